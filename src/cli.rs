@@ -1,0 +1,120 @@
+//! The command line (clap derive). Each subcommand's arguments live here; the
+//! work is done in [`crate::commands`].
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+/// husky-sim: train a diffusion-based feedback policy and drive URDF Huskies
+/// with it in a physics engine, recording every run for the rerun viewer.
+#[derive(Debug, Parser)]
+#[command(name = "husky-sim", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Train a policy by the paper's Algorithm 1 (forward diffusion, reverse
+    /// rollout, kernel KL, back-propagation through time).
+    Train(TrainArgs),
+    /// Evaluate a policy on fresh test states from p_initial.
+    Eval(EvalArgs),
+    /// Run a scenario: Huskies in rapier3d driven by a policy.
+    Run(RunArgs),
+    /// Benchmarks: a training epoch, physics throughput, a whole run.
+    Bench(BenchArgs),
+}
+
+/// `husky-sim train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Training config (TOML), e.g. scenarios/train_notebook.toml.
+    pub config: PathBuf,
+    /// Where the policy file goes (default: the config's `output.policy`).
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+    /// Directory for the training log and plots (default: the config's `output.dir`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override the number of epochs.
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Override the seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Record sample clouds and costs to this .rrd file.
+    #[arg(long)]
+    pub rrd: Option<PathBuf>,
+    /// Record the sample clouds every K epochs (with --rrd).
+    #[arg(long, default_value_t = 10)]
+    pub rrd_every: usize,
+}
+
+/// `husky-sim eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Policy file written by `husky-sim train`.
+    pub policy: PathBuf,
+    /// Number of fresh test states.
+    #[arg(long, default_value_t = 2000)]
+    pub samples: usize,
+    /// Seed for the test states.
+    #[arg(long, default_value_t = 12345)]
+    pub seed: u64,
+    /// Directory for the report and plots.
+    #[arg(long, default_value = "out/eval")]
+    pub out: PathBuf,
+}
+
+/// `husky-sim run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Scenario file (TOML), e.g. scenarios/four_husky.toml.
+    pub scenario: PathBuf,
+    /// Output directory (default: the scenario's `output.dir`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override the scenario's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Write the recording here instead of `<out>/<scenario>.rrd`.
+    #[arg(long, conflicts_with_all = ["no_record", "spawn", "connect"])]
+    pub rrd: Option<PathBuf>,
+    /// Open a rerun viewer and stream to it live.
+    #[arg(long, conflicts_with_all = ["no_record", "connect"])]
+    pub spawn: bool,
+    /// Stream to a running viewer (default URL: rerun's local default).
+    #[arg(long, num_args = 0..=1, default_missing_value = "", conflicts_with = "no_record")]
+    pub connect: Option<String>,
+    /// Do not record.
+    #[arg(long)]
+    pub no_record: bool,
+    /// Print only the summary line.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// `husky-sim bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// What to measure.
+    #[arg(value_enum)]
+    pub what: BenchTarget,
+    /// Repetitions (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    pub reps: usize,
+}
+
+/// Benchmark targets.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum BenchTarget {
+    /// One training epoch, unicycle, M = 500 and 2000, 100 steps, N = 10.
+    Train,
+    /// Physics steps per second for 4, 64 and 256 Huskies, with and without the policy.
+    Physics,
+    /// The whole `run` of scenarios/four_husky.toml, with and without recording.
+    Run,
+}

@@ -1,0 +1,6 @@
+//! One file per subcommand: read inputs, call the library, write outputs.
+
+pub mod bench;
+pub mod eval;
+pub mod run;
+pub mod train;

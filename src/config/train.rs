@@ -1,0 +1,1 @@
+//! Training config schema (filled in by the train module).

@@ -1,0 +1,3 @@
+//! The learning side: systems, forward diffusion, divergences, policy, training.
+
+pub mod policy;

@@ -1,0 +1,320 @@
+//! The policy file: the one artifact shared by training and simulation.
+//!
+//! A policy is an MLP `u = NN(x̂, t̂)` over normalised state and time, plus the
+//! metadata needed to use it safely: which system it controls, the domain and
+//! units it was trained in, the normalisation, the horizon, the control bounds,
+//! the target, the whole training config and the final metrics.
+//!
+//! Inference here is plain Rust (no burn) so the physics runner stays lean: a
+//! batch of robots goes through the network in one pass over contiguous rows.
+//! Training builds the same network in burn (`control::train`) and exports it
+//! with [`MlpWeights::from_layers`]; both paths apply [`PolicyMeta`]'s mapping
+//! through the functions below, so they cannot drift apart.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// File format tag written into every policy file.
+pub const POLICY_FORMAT: &str = "husky-sim-policy";
+/// Version of the policy file layout. Bump on incompatible changes.
+pub const POLICY_FORMAT_VERSION: u32 = 1;
+
+/// Everything a user of the weights must know.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyMeta {
+    /// Name of the control-affine system, e.g. `unicycle`.
+    pub system: String,
+    /// State dimension d.
+    pub state_dim: usize,
+    /// Control dimension m.
+    pub control_dim: usize,
+    /// Units of each state coordinate, e.g. `["m", "m", "rad"]`.
+    pub state_units: Vec<String>,
+    /// Units of each control, e.g. `["m/s", "rad/s"]`.
+    pub control_units: Vec<String>,
+    /// Lower corner of the training domain, in state units.
+    pub domain_low: Vec<f64>,
+    /// Upper corner of the training domain, in state units.
+    pub domain_high: Vec<f64>,
+    /// State coordinates that are angles and wrap to (-π, π] instead of
+    /// being clamped to the domain.
+    pub angle_dims: Vec<usize>,
+    /// Horizon T of the reverse process in seconds. The policy's time input is
+    /// t / T, clamped to [0, 1]: t = 0 is the start (p_initial), t = T the target.
+    pub horizon_s: f64,
+    /// Integration step used in training, in seconds.
+    pub dt_s: f64,
+    /// Network input is `(x - state_offset) / state_scale` per coordinate.
+    pub state_offset: Vec<f64>,
+    /// See `state_offset`.
+    pub state_scale: Vec<f64>,
+    /// Optional actuator bounds: `u_i = u_max_i * tanh(raw_i)`, so |u_i| < u_max_i.
+    pub control_bounds: Option<Vec<f64>>,
+    /// Mean of p_target in state units (only `cost_dims` are meaningful).
+    pub target_mean: Vec<f64>,
+    /// Standard deviation of p_target per coordinate, in state units.
+    pub target_std: Vec<f64>,
+    /// The state coordinates the cost compared (e.g. `[0, 1]` for x, y only).
+    pub cost_dims: Vec<usize>,
+    /// The whole training config, as TOML text, so a policy can be reproduced.
+    pub train_config_toml: String,
+    /// Final metrics of the training run (cost, KL, distances).
+    pub metrics: serde_json::Value,
+    /// husky-sim version that wrote the file.
+    pub crate_version: String,
+}
+
+/// One dense layer, `y = x W + b` with `W` stored row-major `[inputs][outputs]`
+/// (the layout of burn's `Linear`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DenseLayer {
+    /// Input width.
+    pub inputs: usize,
+    /// Output width.
+    pub outputs: usize,
+    /// `inputs * outputs` weights, row-major by input.
+    pub weight: Vec<f32>,
+    /// `outputs` biases.
+    pub bias: Vec<f32>,
+}
+
+/// The MLP: ReLU between layers, none after the last.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MlpWeights {
+    /// Hidden activation; only `relu` exists today.
+    pub activation: String,
+    /// Layers from input to output.
+    pub layers: Vec<DenseLayer>,
+}
+
+impl MlpWeights {
+    /// Build from `(inputs, outputs, weight, bias)` per layer.
+    pub fn from_layers(layers: Vec<DenseLayer>) -> Self {
+        Self {
+            activation: "relu".into(),
+            layers,
+        }
+    }
+}
+
+/// The on-disk policy file (JSON).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyFile {
+    /// Always [`POLICY_FORMAT`].
+    pub format: String,
+    /// Always [`POLICY_FORMAT_VERSION`] for files this version reads.
+    pub format_version: u32,
+    /// How to use the weights.
+    pub meta: PolicyMeta,
+    /// The network.
+    pub network: MlpWeights,
+}
+
+/// Wrap an angle to (-π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let two_pi = std::f64::consts::TAU;
+    let mut r = (a + std::f64::consts::PI).rem_euclid(two_pi) - std::f64::consts::PI;
+    if r <= -std::f64::consts::PI {
+        r += two_pi;
+    }
+    r
+}
+
+/// A loaded, validated policy ready for batched inference.
+#[derive(Debug, Clone)]
+pub struct Policy {
+    /// Metadata from the file.
+    pub meta: PolicyMeta,
+    network: MlpWeights,
+    widest: usize,
+}
+
+impl Policy {
+    /// Validate a parsed file; `path` is only used in messages.
+    pub fn from_file(file: PolicyFile, path: &Path) -> Result<Self> {
+        let bad = |message: String| Error::Policy {
+            path: path.to_path_buf(),
+            message,
+        };
+        if file.format != POLICY_FORMAT {
+            return Err(bad(format!(
+                "`format` is {:?}, expected {POLICY_FORMAT:?}",
+                file.format
+            )));
+        }
+        if file.format_version != POLICY_FORMAT_VERSION {
+            return Err(bad(format!(
+                "`format_version` is {}, this husky-sim reads {POLICY_FORMAT_VERSION}",
+                file.format_version
+            )));
+        }
+        let m = &file.meta;
+        let d = m.state_dim;
+        for (name, len) in [
+            ("domain_low", m.domain_low.len()),
+            ("domain_high", m.domain_high.len()),
+            ("state_offset", m.state_offset.len()),
+            ("state_scale", m.state_scale.len()),
+            ("target_mean", m.target_mean.len()),
+            ("target_std", m.target_std.len()),
+            ("state_units", m.state_units.len()),
+        ] {
+            if len != d {
+                return Err(bad(format!(
+                    "`meta.{name}` has {len} values, expected state_dim = {d}"
+                )));
+            }
+        }
+        if m.state_scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(bad("`meta.state_scale` must be finite and > 0".into()));
+        }
+        if !(m.horizon_s.is_finite() && m.horizon_s > 0.0) {
+            return Err(bad("`meta.horizon_s` must be finite and > 0".into()));
+        }
+        if let Some(b) = &m.control_bounds {
+            if b.len() != m.control_dim || b.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                return Err(bad(format!(
+                    "`meta.control_bounds` must hold {} finite values > 0",
+                    m.control_dim
+                )));
+            }
+        }
+        if m.angle_dims.iter().chain(&m.cost_dims).any(|&i| i >= d) {
+            return Err(bad("`meta.angle_dims`/`meta.cost_dims` index past state_dim".into()));
+        }
+        let net = &file.network;
+        if net.activation != "relu" {
+            return Err(bad(format!(
+                "`network.activation` is {:?}, expected \"relu\"",
+                net.activation
+            )));
+        }
+        let mut width = d + 1;
+        for (i, l) in net.layers.iter().enumerate() {
+            if l.inputs != width || l.weight.len() != l.inputs * l.outputs || l.bias.len() != l.outputs
+            {
+                return Err(bad(format!(
+                    "`network.layers[{i}]` has inconsistent shapes (expected {width} inputs)"
+                )));
+            }
+            if l.weight.iter().chain(&l.bias).any(|w| !w.is_finite()) {
+                return Err(bad(format!("`network.layers[{i}]` holds a non-finite weight")));
+            }
+            width = l.outputs;
+        }
+        if net.layers.is_empty() || width != m.control_dim {
+            return Err(bad(format!(
+                "network output width {width} does not match control_dim {}",
+                m.control_dim
+            )));
+        }
+        let widest = net.layers.iter().map(|l| l.outputs.max(l.inputs)).max().unwrap_or(0);
+        Ok(Self {
+            meta: file.meta,
+            network: file.network,
+            widest,
+        })
+    }
+
+    /// Read and validate a policy file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = crate::io::read_to_string(path)?;
+        let file: PolicyFile = serde_json::from_str(&text).map_err(|e| Error::Policy {
+            path: path.to_path_buf(),
+            message: format!("not a valid policy file: {e}"),
+        })?;
+        Self::from_file(file, path)
+    }
+
+    /// Back to the serialisable form.
+    pub fn to_file(&self) -> PolicyFile {
+        PolicyFile {
+            format: POLICY_FORMAT.into(),
+            format_version: POLICY_FORMAT_VERSION,
+            meta: self.meta.clone(),
+            network: self.network.clone(),
+        }
+    }
+
+    /// The network weights.
+    pub fn network(&self) -> &MlpWeights {
+        &self.network
+    }
+
+    /// State dimension.
+    pub fn state_dim(&self) -> usize {
+        self.meta.state_dim
+    }
+
+    /// Control dimension.
+    pub fn control_dim(&self) -> usize {
+        self.meta.control_dim
+    }
+
+    /// Controls for a batch of states at one time `t_s` (seconds since the
+    /// start of the reverse process).
+    ///
+    /// `states` holds `n * state_dim` values row by row, in state units;
+    /// `controls` receives `n * control_dim` values in control units, already
+    /// inside the bounds. Angles are wrapped before normalisation.
+    pub fn act_batch(&self, states: &[f64], t_s: f64, controls: &mut [f64]) {
+        let d = self.meta.state_dim;
+        let m = self.meta.control_dim;
+        let n = states.len() / d;
+        assert_eq!(states.len(), n * d, "states must be n * state_dim long");
+        assert_eq!(controls.len(), n * m, "controls must be n * control_dim long");
+        let t_in = normalised_time(t_s, self.meta.horizon_s) as f32;
+        let mut a = vec![0f32; self.widest];
+        let mut b = vec![0f32; self.widest];
+        for r in 0..n {
+            let x = &states[r * d..(r + 1) * d];
+            for i in 0..d {
+                let xi = if self.meta.angle_dims.contains(&i) {
+                    wrap_angle(x[i])
+                } else {
+                    x[i]
+                };
+                a[i] = ((xi - self.meta.state_offset[i]) / self.meta.state_scale[i]) as f32;
+            }
+            a[d] = t_in;
+            let last = self.network.layers.len() - 1;
+            for (k, layer) in self.network.layers.iter().enumerate() {
+                b[..layer.outputs].copy_from_slice(&layer.bias);
+                for i in 0..layer.inputs {
+                    let ai = a[i];
+                    let row = &layer.weight[i * layer.outputs..(i + 1) * layer.outputs];
+                    for (bj, wij) in b[..layer.outputs].iter_mut().zip(row) {
+                        *bj += ai * wij;
+                    }
+                }
+                if k != last {
+                    for v in &mut b[..layer.outputs] {
+                        *v = v.max(0.0);
+                    }
+                }
+                std::mem::swap(&mut a, &mut b);
+            }
+            for j in 0..m {
+                controls[r * m + j] = bound_control(a[j] as f64, self.meta.control_bounds.as_deref(), j);
+            }
+        }
+    }
+}
+
+/// The policy's time input for time `t_s`: t / T clamped to [0, 1].
+pub fn normalised_time(t_s: f64, horizon_s: f64) -> f64 {
+    (t_s / horizon_s).clamp(0.0, 1.0)
+}
+
+/// Apply the actuator bound of control `j` to a raw network output.
+pub fn bound_control(raw: f64, bounds: Option<&[f64]>, j: usize) -> f64 {
+    match bounds {
+        Some(b) => b[j] * raw.tanh(),
+        None => raw,
+    }
+}

@@ -1,0 +1,26 @@
+//! # husky-sim
+//!
+//! A physics-engine-in-the-loop runner for diffusion-trained robot policies.
+//!
+//! - [`control`]: the learning side, no physics. Control-affine systems, the
+//!   forward (noising) process, the kernel KL divergence, the burn MLP policy and
+//!   the paper's Algorithm 1 (reverse rollout + back-propagation through time).
+//! - [`sim`]: the physics side. A rapier3d world with URDF-loaded Husky-like
+//!   skid-steer robots and parry3d obstacles, driven in a closed loop by a
+//!   [`control::policy::Policy`].
+//! - [`record`]: rerun `.rrd` recordings of runs and trainings.
+//!
+//! `control` never imports `sim` and `sim` never imports the training code:
+//! both meet only at the policy file ([`control::policy`]).
+#![warn(missing_docs)]
+
+pub mod cli;
+pub mod commands;
+pub mod config;
+pub mod control;
+pub mod error;
+pub mod io;
+pub mod record;
+pub mod sim;
+
+pub use error::{Error, Result};

@@ -1,0 +1,3 @@
+//! The physics side: world, robots from URDF, drive mapping, closed-loop runner.
+
+pub mod observe;

@@ -1,0 +1,199 @@
+//! What the closed-loop runner exposes to observers (the rerun recorder, the
+//! report builder, tests): a static scene description once, then one frame per
+//! control tick and discrete events. Plain data, no rapier types, so observers
+//! do not depend on the physics engine.
+
+use serde::Serialize;
+
+/// A rigid transform in the world frame (Z-up), SI units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Pose3 {
+    /// Translation (m).
+    pub translation: [f64; 3],
+    /// Unit quaternion, `[x, y, z, w]`.
+    pub rotation_xyzw: [f64; 4],
+}
+
+impl Pose3 {
+    /// The identity transform.
+    pub const IDENTITY: Pose3 = Pose3 {
+        translation: [0.0; 3],
+        rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+    };
+}
+
+/// A primitive shape for drawing (in its own frame; cylinders along local Z
+/// unless stated).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub enum VisualShape {
+    /// Axis-aligned box with half extents (m).
+    Cuboid {
+        /// Half extents along local x, y, z.
+        half_extents: [f64; 3],
+    },
+    /// Sphere.
+    Ball {
+        /// Radius (m).
+        radius: f64,
+    },
+    /// Cylinder along local Z.
+    Cylinder {
+        /// Radius (m).
+        radius: f64,
+        /// Half of the length (m).
+        half_height: f64,
+    },
+    /// A convex polygon in local x–y extruded along Z from -half_height to +half_height.
+    ConvexPrism {
+        /// Polygon vertices (m), counter-clockwise.
+        points: Vec<[f64; 2]>,
+        /// Half of the extrusion height (m).
+        half_height: f64,
+    },
+}
+
+/// One shape placed relative to its parent frame.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlacedShape {
+    /// Shape in its own frame.
+    pub shape: VisualShape,
+    /// Pose of the shape relative to the parent (link or world).
+    pub pose: Pose3,
+}
+
+/// A robot's drawable geometry, taken from its URDF once.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RobotGeometry {
+    /// Chassis shapes relative to the base link.
+    pub chassis: Vec<PlacedShape>,
+    /// One entry per wheel, in the order of [`RobotFrame::wheel_angles`]:
+    /// the wheel's shape relative to its own link, and the link's rest pose
+    /// relative to the base (the joint origin). Wheels spin about local Y.
+    pub wheels: Vec<(String, PlacedShape, Pose3)>,
+}
+
+/// An obstacle as built in the world.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ObstacleInfo {
+    /// Name from the scenario (or `obstacle_<i>`).
+    pub name: String,
+    /// Shape and world pose.
+    pub placed: PlacedShape,
+}
+
+/// Everything static about a run, logged once.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SceneInfo {
+    /// Scenario name (file stem unless the scenario names itself).
+    pub name: String,
+    /// Robot names, e.g. `husky_0`, in fleet order.
+    pub robot_names: Vec<String>,
+    /// Geometry shared by every robot of the fleet.
+    pub robot_geometry: RobotGeometry,
+    /// Obstacles.
+    pub obstacles: Vec<ObstacleInfo>,
+    /// Target mean (x, y) in m.
+    pub target_xy: [f64; 2],
+    /// Success radius around the target mean (m).
+    pub success_radius: f64,
+    /// Half-size of the ground plane to draw (m).
+    pub ground_half_extent: f64,
+    /// Control ticks per second.
+    pub control_rate_hz: f64,
+    /// Number of control ticks the run will take.
+    pub ticks: u64,
+}
+
+/// One robot at one control tick.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RobotFrame {
+    /// Base link pose in the world.
+    pub base: Pose3,
+    /// Wheel rotation angles (rad) about their axles, same order as the geometry.
+    pub wheel_angles: [f64; 4],
+    /// Commanded forward speed v (m/s), after saturation.
+    pub cmd_v: f64,
+    /// Commanded yaw rate ω (rad/s), after saturation.
+    pub cmd_omega: f64,
+    /// Commanded wheel speeds (rad/s), same order as the geometry.
+    pub wheel_speeds: [f64; 4],
+    /// Planar distance from the base to the target mean (m).
+    pub distance_to_target: f64,
+}
+
+/// The ideal unicycle's state at one tick (kinematic mode).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct UnicycleState {
+    /// x (m).
+    pub x: f64,
+    /// y (m).
+    pub y: f64,
+    /// Heading θ (rad).
+    pub theta: f64,
+}
+
+/// The whole fleet at one control tick. Time is the state *after* the tick's
+/// physics steps, i.e. tick k is at `time_s = k / control_rate`, k ≥ 1.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickFrame<'a> {
+    /// Tick index, starting at 1.
+    pub tick: u64,
+    /// Simulated time (s).
+    pub time_s: f64,
+    /// Physical robots.
+    pub robots: &'a [RobotFrame],
+    /// Kinematic-mode unicycles from the same initial states (empty if disabled).
+    pub kinematic: &'a [UnicycleState],
+}
+
+/// Something that happened to one robot.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub enum RunEvent {
+    /// The robot came within the success radius for the first time.
+    EnteredSuccessRadius {
+        /// Index in the fleet.
+        robot: usize,
+        /// Simulated time (s).
+        time_s: f64,
+    },
+    /// The robot started touching an obstacle.
+    ObstacleContact {
+        /// Index in the fleet.
+        robot: usize,
+        /// Obstacle name.
+        obstacle: String,
+        /// Simulated time (s).
+        time_s: f64,
+    },
+    /// The robot's up axis tilted past the tip-over threshold.
+    TippedOver {
+        /// Index in the fleet.
+        robot: usize,
+        /// Simulated time (s).
+        time_s: f64,
+    },
+}
+
+/// Receives a run as it happens. Every method has a no-op default.
+pub trait RunObserver {
+    /// Called once before the first tick, with the initial frame (tick 0).
+    fn on_start(&mut self, _scene: &SceneInfo, _initial: &TickFrame<'_>) -> crate::Result<()> {
+        Ok(())
+    }
+    /// Called after every control tick.
+    fn on_tick(&mut self, _frame: &TickFrame<'_>) -> crate::Result<()> {
+        Ok(())
+    }
+    /// Called when an event happens (after the tick's `on_tick`).
+    fn on_event(&mut self, _event: &RunEvent, _scene: &SceneInfo) -> crate::Result<()> {
+        Ok(())
+    }
+    /// Called once at the end (also after an interrupt); flush here.
+    fn on_finish(&mut self) -> crate::Result<()> {
+        Ok(())
+    }
+}
+
+/// An observer that ignores everything.
+pub struct NullObserver;
+impl RunObserver for NullObserver {}
