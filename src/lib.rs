@@ -19,7 +19,9 @@ pub mod commands;
 pub mod config;
 pub mod control;
 pub mod error;
+pub mod interrupt;
 pub mod io;
+pub mod plot;
 pub mod record;
 pub mod sim;
 

@@ -1,8 +1,125 @@
-//! `husky-sim eval`.
+//! `husky-sim eval <policy>`: fresh test states from p_initial, a rollout, a
+//! report (JSON + one line) and the sample-cloud plots.
 
 use crate::cli::EvalArgs;
+use crate::config::train::TrainConfig;
+use crate::control::eval::{evaluate, EvalReport};
+use crate::control::obstacles::ObstacleSpec;
+use crate::control::policy::Policy;
+use crate::error::{Error, Result};
+use crate::plot::{Cloud, Outline};
+use std::path::Path;
 
 /// Execute `husky-sim eval`.
-pub fn execute(_args: &EvalArgs) -> crate::Result<()> {
-    Err(crate::Error::Runtime("`eval` is not implemented yet".into()))
+pub fn execute(args: &EvalArgs) -> Result<()> {
+    let policy = Policy::load(&args.policy)?;
+    let config = config_of(&policy, &args.policy)?;
+    let report = evaluate(&policy, &config, args.samples, args.seed)?;
+    let json = serde_json::to_string_pretty(&report.summary).expect("plain data");
+    crate::io::write_atomic(&args.out.join("eval.json"), json.as_bytes())?;
+    write_figures(&args.out, &config, &report)?;
+    let s = &report.summary;
+    println!(
+        "{}: {} test states, final divergence {:.3} (target floor {:.3}), mean xy distance {:.3} (median {:.3}), final mean {:?}, final std {:?}, max |u| {:?}, trajectories leaving the free space {}; report and plots -> {}",
+        args.policy.display(),
+        s.samples,
+        s.final_divergence,
+        s.target_floor_divergence,
+        s.mean_xy_distance,
+        s.median_xy_distance,
+        round3(&s.final_mean),
+        round3(&s.final_std),
+        round3(&s.max_abs_control),
+        s.trajectories_leaving_free_space,
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn round3(v: &[f64]) -> Vec<f64> {
+    v.iter().map(|x| (x * 1000.0).round() / 1000.0).collect()
+}
+
+/// The training config stored in a policy's metadata.
+pub fn config_of(policy: &Policy, path: &Path) -> Result<TrainConfig> {
+    let config: TrainConfig =
+        toml::from_str(&policy.meta.train_config_toml).map_err(|e| Error::Policy {
+            path: path.to_path_buf(),
+            message: format!("`meta.train_config_toml` is not a valid training config: {e}"),
+        })?;
+    config.validate(path)?;
+    Ok(config)
+}
+
+/// Planar outlines of the obstacles, for plots.
+pub fn outlines(obstacles: &[ObstacleSpec]) -> Vec<Outline> {
+    obstacles
+        .iter()
+        .map(|o| match o {
+            ObstacleSpec::Ball { center, radius } => Outline::Circle {
+                center: *center,
+                radius: *radius,
+            },
+            ObstacleSpec::Cuboid {
+                center,
+                half_extents,
+                yaw,
+            } => {
+                let (s, c) = yaw.sin_cos();
+                let corners = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)];
+                Outline::Polygon(
+                    corners
+                        .iter()
+                        .map(|(a, b)| {
+                            let (x, y) = (a * half_extents[0], b * half_extents[1]);
+                            [center[0] + c * x - s * y, center[1] + s * x + c * y]
+                        })
+                        .collect(),
+                )
+            }
+            ObstacleSpec::ConvexPolygon { points } => Outline::Polygon(points.clone()),
+        })
+        .collect()
+}
+
+/// `clouds.png`: the initial test states and the final states beside p_target
+/// samples, in the x–y plane (the paper's figures 1 and 4).
+pub fn write_figures(dir: &Path, config: &TrainConfig, report: &EvalReport) -> Result<()> {
+    let initial = report.initial.xy();
+    let fin = report.final_states.xy();
+    let target = report.target.xy();
+    let x_range = (config.domain.low[0], config.domain.high[0]);
+    let y_range = (config.domain.low[1], config.domain.high[1]);
+    let panels = vec![
+        (
+            "t = 0: test states from p_initial",
+            vec![Cloud {
+                label: "initial",
+                color: (31, 119, 180),
+                points: &initial,
+            }],
+        ),
+        (
+            "t = T: controlled states and p_target",
+            vec![
+                Cloud {
+                    label: "p_target samples",
+                    color: (200, 200, 200),
+                    points: &target,
+                },
+                Cloud {
+                    label: "controlled",
+                    color: (214, 39, 40),
+                    points: &fin,
+                },
+            ],
+        ),
+    ];
+    crate::plot::plot_cloud_panels(
+        &dir.join("clouds.png"),
+        &panels,
+        x_range,
+        y_range,
+        &outlines(&config.obstacles),
+    )
 }

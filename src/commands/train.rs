@@ -1,8 +1,113 @@
-//! `husky-sim train`.
+//! `husky-sim train <config>`: Algorithm 1, then the policy file, the training
+//! log (CSV), the plots and the final evaluation.
 
 use crate::cli::TrainArgs;
+use crate::config::train::TrainConfig;
+use crate::control::train::{train, EpochLog, TrainObserver};
+use crate::error::{Error, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::Path;
+
+/// A progress bar on a terminal, silence otherwise.
+struct Progress {
+    bar: Option<ProgressBar>,
+}
+
+impl TrainObserver for Progress {
+    fn on_epoch(&mut self, log: &EpochLog) -> Result<()> {
+        if let Some(bar) = &self.bar {
+            bar.set_message(format!("cost {:.4}", log.cost));
+            bar.inc(1);
+        }
+        Ok(())
+    }
+}
 
 /// Execute `husky-sim train`.
-pub fn execute(_args: &TrainArgs) -> crate::Result<()> {
-    Err(crate::Error::Runtime("`train` is not implemented yet".into()))
+pub fn execute(args: &TrainArgs) -> Result<()> {
+    let mut config = TrainConfig::load(&args.config)?;
+    if let Some(e) = args.epochs {
+        config.optim.epochs = e;
+    }
+    if let Some(s) = args.seed {
+        config.seed = s;
+    }
+    config.validate(&args.config)?;
+    let policy_path = args.policy.clone().unwrap_or_else(|| config.policy_path());
+    let out_dir = args.out.clone().unwrap_or_else(|| config.output_dir());
+    crate::interrupt::install();
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let bar = ProgressBar::new(config.optim.epochs as u64);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "training {bar:40} {pos}/{len} epochs {msg} [{elapsed}<{eta}]",
+            )
+            .expect("valid template"),
+        );
+        bar
+    });
+    let mut progress = Progress { bar };
+    let outcome = train(&config, &mut progress)?;
+    if let Some(bar) = &progress.bar {
+        bar.finish_and_clear();
+    }
+    let json = serde_json::to_string_pretty(&outcome.policy)
+        .map_err(|e| Error::Runtime(format!("cannot serialise the policy: {e}")))?;
+    crate::io::write_atomic(&policy_path, json.as_bytes())?;
+    write_log(&out_dir.join("training_log.csv"), &outcome.log)?;
+    let eval_json = serde_json::to_string_pretty(&outcome.eval.summary).expect("plain data");
+    crate::io::write_atomic(&out_dir.join("eval.json"), eval_json.as_bytes())?;
+    super::eval::write_figures(&out_dir, &config, &outcome.eval)?;
+    let cost: Vec<(f64, f64)> = outcome
+        .log
+        .iter()
+        .map(|l| (l.epoch as f64, l.cost))
+        .collect();
+    crate::plot::plot_series(
+        &out_dir.join("cost.png"),
+        &format!("{}: training cost", config.name),
+        "epoch",
+        "cost",
+        &[crate::plot::Series {
+            label: "weighted divergence",
+            color: (31, 119, 180),
+            points: &cost,
+        }],
+        false,
+    )?;
+    let s = &outcome.eval.summary;
+    println!(
+        "trained {} for {} epochs in {:.1} s: final cost {:.4}; on {} fresh test states: divergence {:.3} (target floor {:.3}), mean xy distance {:.3}, final mean {:?}; policy -> {}, log and plots -> {}",
+        config.name,
+        config.optim.epochs,
+        outcome.log.last().map_or(0.0, |l| l.seconds),
+        outcome.log.last().map_or(f64::NAN, |l| l.cost),
+        s.samples,
+        s.final_divergence,
+        s.target_floor_divergence,
+        s.mean_xy_distance,
+        s.final_mean.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+        policy_path.display(),
+        out_dir.display()
+    );
+    Ok(())
+}
+
+/// The training log as CSV: epoch, cost, kl_1..kl_N, seconds.
+fn write_log(path: &Path, log: &[EpochLog]) -> Result<()> {
+    let n = log.first().map_or(0, |l| l.per_instance.len());
+    let mut text = String::from("epoch,cost");
+    for i in 1..=n {
+        text.push_str(&format!(",div_{i}"));
+    }
+    text.push_str(",seconds\n");
+    for l in log {
+        text.push_str(&format!("{},{}", l.epoch, l.cost));
+        for v in &l.per_instance {
+            text.push_str(&format!(",{v}"));
+        }
+        text.push_str(&format!(",{:.3}\n", l.seconds));
+    }
+    crate::io::write_atomic(path, text.as_bytes())
 }

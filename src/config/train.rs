@@ -1,1 +1,397 @@
-//! Training config schema (filled in by the train module).
+//! Training config (`husky-sim train <config.toml>`): the system, the domain,
+//! the target, the forward (noising) process, the obstacles, the cost, the
+//! network and the optimiser. Every field is documented with its unit; the
+//! whole file is stored in the policy's metadata so a policy can be reproduced.
+
+use super::Validator;
+use crate::control::obstacles::ObstacleSpec;
+use crate::error::Result;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The whole training config.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// A short name, used for output file names.
+    pub name: String,
+    /// Seed of every random draw (forward samples, network init, test states).
+    #[serde(default)]
+    pub seed: u64,
+    /// The control-affine system: `unicycle`, `five_d` or `brockett`.
+    pub system: String,
+    /// The box domain Ω.
+    pub domain: DomainConfig,
+    /// p_target, a Gaussian with diagonal covariance.
+    pub target: TargetConfig,
+    /// The forward (noising) process.
+    pub forward: ForwardConfig,
+    /// Obstacles in the x–y plane (coordinates 0 and 1), never entered by samples.
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleSpec>,
+    /// The training cost.
+    pub cost: CostConfig,
+    /// The network and its output bounds.
+    pub policy: PolicyConfig,
+    /// The optimiser.
+    pub optim: OptimConfig,
+    /// Where outputs go.
+    #[serde(default)]
+    pub output: OutputConfig,
+}
+
+/// A box Ω = Π [low_i, high_i] in state units.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DomainConfig {
+    /// Lower corner (state units).
+    pub low: Vec<f64>,
+    /// Upper corner (state units).
+    pub high: Vec<f64>,
+    /// Coordinates that are angles: they wrap to (-π, π] instead of reflecting
+    /// at the box (their low/high must then be -π and π).
+    #[serde(default)]
+    pub angle_dims: Vec<usize>,
+}
+
+/// p_target = N(mean, diag(std²)).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TargetConfig {
+    /// Mean (state units).
+    pub mean: Vec<f64>,
+    /// Standard deviation per coordinate (state units).
+    pub std: Vec<f64>,
+    /// Coordinates on which p_target is uniform over the domain instead (e.g.
+    /// the heading when any final heading will do). They are not noised, the
+    /// cost ignores them by default, and p_initial is uniform on them too.
+    #[serde(default)]
+    pub uniform_dims: Vec<usize>,
+}
+
+/// How the noise scale evolves with forward time.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseSchedule {
+    /// σ(t) = σ: the paper's notebooks.
+    #[default]
+    Constant,
+    /// σ(t) = σ · e^{α t / 2}: the variance grows geometrically (variance
+    /// exploding), so the reverse velocity stays proportional to the distance
+    /// to the target and fits actuator limits (see DESIGN.md §2).
+    Geometric,
+}
+
+/// Euler–Maruyama forward process `X += V(X) dt + σ(t) √dt ξ` in Ω.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ForwardConfig {
+    /// Number of samples M.
+    pub samples: usize,
+    /// Noise scale σ (state units / √s); with `geometric`, σ at t = 0.
+    pub sigma: f64,
+    /// Noise schedule.
+    #[serde(default)]
+    pub schedule: NoiseSchedule,
+    /// Growth rate α (1/s) of the geometric schedule.
+    #[serde(default)]
+    pub alpha: f64,
+    /// Drift V(x) = -k (x - target mean); 0 gives V = 0 (uniform p_initial).
+    #[serde(default)]
+    pub drift_k: f64,
+    /// Horizon T (s).
+    pub horizon_s: f64,
+    /// Integration step dt (s), shared by the forward and reverse processes.
+    pub dt_s: f64,
+}
+
+/// Which divergence the cost uses.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CostKind {
+    /// The kernel (blob) KL estimate of the paper's section 5.1.
+    #[default]
+    Kl,
+    /// Squared differences of mean and standard deviation per coordinate.
+    Moments,
+}
+
+/// The cost: divergence at N measurement instances t_i = i T / N.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CostConfig {
+    /// Divergence.
+    #[serde(default)]
+    pub kind: CostKind,
+    /// Number of measurement instances N.
+    pub instances: usize,
+    /// Weight of each instance (default all 1); the cost is Σ w_i D_i / Σ w_i.
+    #[serde(default)]
+    pub instance_weights: Option<Vec<f64>>,
+    /// Gaussian kernel bandwidth δ (state units), or, with
+    /// `relative_bandwidth`, δ as a fraction of the forward cloud's spread.
+    #[serde(default = "default_bandwidth")]
+    pub bandwidth: f64,
+    /// Scale δ at each instance by the mean standard deviation (over the cost
+    /// coordinates) of the forward samples it is compared with. One δ cannot
+    /// suit both a 40 m wide cloud and a 0.45 m target; this keeps the kernel
+    /// at a fixed fraction of the cloud's size.
+    #[serde(default)]
+    pub relative_bandwidth: bool,
+    /// Coordinates the divergence compares (default: all but `target.uniform_dims`).
+    #[serde(default)]
+    pub dims: Option<Vec<usize>>,
+}
+
+fn default_bandwidth() -> f64 {
+    0.1
+}
+
+/// The MLP `NN(x̂, t̂)` and its output bounds.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyConfig {
+    /// Hidden layer widths, e.g. `[100, 50]`.
+    pub hidden: Vec<usize>,
+    /// Actuator bounds |u_i| < u_max_i (control units), through a scaled tanh.
+    #[serde(default)]
+    pub control_bounds: Option<Vec<f64>>,
+}
+
+/// Adam.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct OptimConfig {
+    /// Number of epochs E (one full rollout and update each).
+    pub epochs: usize,
+    /// Learning rate.
+    pub learning_rate: f64,
+    /// L2 weight decay (0 = none).
+    #[serde(default)]
+    pub weight_decay: f64,
+    /// Clip the gradient norm to this value (0 = no clipping).
+    #[serde(default)]
+    pub grad_clip_norm: f64,
+}
+
+/// Output paths (relative to the current directory).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct OutputConfig {
+    /// The policy file (default `out/<name>/policy.json`).
+    #[serde(default)]
+    pub policy: Option<PathBuf>,
+    /// Directory of the training log and plots (default `out/<name>`).
+    #[serde(default)]
+    pub dir: Option<PathBuf>,
+}
+
+impl TrainConfig {
+    /// Read and validate a training config.
+    pub fn load(path: &Path) -> Result<Self> {
+        let config: TrainConfig = super::load_toml(path)?;
+        config.validate(path)?;
+        Ok(config)
+    }
+
+    /// Parse and validate config text; `path` is only used in messages.
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Self> {
+        let config: TrainConfig = toml::from_str(text).map_err(|e| crate::Error::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        config.validate(path)?;
+        Ok(config)
+    }
+
+    /// State dimension implied by the domain.
+    pub fn state_dim(&self) -> usize {
+        self.domain.low.len()
+    }
+
+    /// The coordinates the cost compares.
+    pub fn cost_dims(&self) -> Vec<usize> {
+        self.cost.dims.clone().unwrap_or_else(|| self.noise_dims())
+    }
+
+    /// The coordinates the forward process noises: all but the uniform ones.
+    pub fn noise_dims(&self) -> Vec<usize> {
+        (0..self.state_dim())
+            .filter(|i| !self.target.uniform_dims.contains(i))
+            .collect()
+    }
+
+    /// Number of integration steps K = T / dt.
+    pub fn steps(&self) -> usize {
+        (self.forward.horizon_s / self.forward.dt_s).round() as usize
+    }
+
+    /// Reverse-process step index of measurement instance i (1-based i ≤ N).
+    pub fn instance_steps(&self) -> Vec<usize> {
+        let k = self.steps();
+        let n = self.cost.instances;
+        (1..=n).map(|i| (i * k + n / 2) / n).collect()
+    }
+
+    /// Normalised instance weights (sum 1).
+    pub fn instance_weights(&self) -> Vec<f64> {
+        let w = self
+            .cost
+            .instance_weights
+            .clone()
+            .unwrap_or_else(|| vec![1.0; self.cost.instances]);
+        let s: f64 = w.iter().sum();
+        w.iter().map(|v| v / s).collect()
+    }
+
+    /// The policy output path.
+    pub fn policy_path(&self) -> PathBuf {
+        self.output
+            .policy
+            .clone()
+            .unwrap_or_else(|| self.output_dir().join("policy.json"))
+    }
+
+    /// The log/plot directory.
+    pub fn output_dir(&self) -> PathBuf {
+        self.output
+            .dir
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("out").join(&self.name))
+    }
+
+    /// Range and consistency checks; each failure names its field.
+    pub fn validate(&self, path: &Path) -> Result<()> {
+        let v = Validator::new(path);
+        let system = crate::control::system::by_name(&self.system).ok_or_else(|| {
+            v.fail(
+                "system",
+                format!(
+                    "one of {:?}, found {:?}",
+                    crate::control::system::NAMES,
+                    self.system
+                ),
+            )
+        })?;
+        let d = system.state_dim();
+        if self.name.is_empty()
+            || !self
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
+            return Err(v.fail("name", "a non-empty name of letters, digits, '_' or '-'"));
+        }
+        v.len("domain.low", self.domain.low.len(), d)?;
+        v.len("domain.high", self.domain.high.len(), d)?;
+        v.all_finite("domain.low", &self.domain.low)?;
+        v.all_finite("domain.high", &self.domain.high)?;
+        for i in 0..d {
+            if self.domain.low[i] >= self.domain.high[i] {
+                return Err(v.fail(
+                    &format!("domain.high[{i}]"),
+                    format!("a value > domain.low[{i}] = {}", self.domain.low[i]),
+                ));
+            }
+        }
+        for &i in &self.domain.angle_dims {
+            if i >= d {
+                return Err(v.fail("domain.angle_dims", format!("indices < {d}, found {i}")));
+            }
+            let pi = std::f64::consts::PI;
+            if (self.domain.low[i] + pi).abs() > 1e-3 || (self.domain.high[i] - pi).abs() > 1e-3 {
+                return Err(v.fail(
+                    &format!("domain.low[{i}]/domain.high[{i}]"),
+                    "-3.14159.. and 3.14159.. for an angle dim",
+                ));
+            }
+        }
+        v.len("target.mean", self.target.mean.len(), d)?;
+        v.len("target.std", self.target.std.len(), d)?;
+        v.all_finite("target.mean", &self.target.mean)?;
+        for (i, s) in self.target.std.iter().enumerate() {
+            v.positive(&format!("target.std[{i}]"), *s)?;
+        }
+        for i in 0..d {
+            let m = self.target.mean[i];
+            if !self.domain.angle_dims.contains(&i)
+                && (m <= self.domain.low[i] || m >= self.domain.high[i])
+            {
+                return Err(v.fail(&format!("target.mean[{i}]"), "a point inside the domain"));
+            }
+        }
+        let f = &self.forward;
+        v.at_least("forward.samples", f.samples, 2)?;
+        v.non_negative("forward.sigma", f.sigma)?;
+        v.non_negative("forward.alpha", f.alpha)?;
+        v.non_negative("forward.drift_k", f.drift_k)?;
+        v.positive("forward.horizon_s", f.horizon_s)?;
+        v.positive("forward.dt_s", f.dt_s)?;
+        if f.dt_s > f.horizon_s {
+            return Err(v.fail("forward.dt_s", "a step no longer than forward.horizon_s"));
+        }
+        if f.schedule == NoiseSchedule::Geometric && f.alpha <= 0.0 {
+            return Err(v.fail("forward.alpha", "a rate > 0 with schedule = \"geometric\""));
+        }
+        if self.target.uniform_dims.iter().any(|&i| i >= d) || self.target.uniform_dims.len() >= d {
+            return Err(v.fail(
+                "target.uniform_dims",
+                format!("indices < {d}, leaving at least one Gaussian coordinate"),
+            ));
+        }
+        check_dims(&v, "cost.dims", self.cost.dims.as_deref(), d)?;
+        for (i, o) in self.obstacles.iter().enumerate() {
+            o.validate(&v, &format!("obstacles[{i}]"))?;
+            if o.contains(self.target.mean[0], self.target.mean[1]) {
+                return Err(v.fail(
+                    &format!("obstacles[{i}]"),
+                    "an obstacle that does not cover the target mean",
+                ));
+            }
+        }
+        if !self.obstacles.is_empty() && d < 2 {
+            return Err(v.fail("obstacles", "a system with at least 2 state coordinates"));
+        }
+        let c = &self.cost;
+        v.at_least("cost.instances", c.instances, 1)?;
+        if c.instances > self.steps() {
+            return Err(v.fail(
+                "cost.instances",
+                format!("at most T/dt = {} instances", self.steps()),
+            ));
+        }
+        v.positive("cost.bandwidth", c.bandwidth)?;
+        if let Some(w) = &c.instance_weights {
+            v.len("cost.instance_weights", w.len(), c.instances)?;
+            for (i, x) in w.iter().enumerate() {
+                v.non_negative(&format!("cost.instance_weights[{i}]"), *x)?;
+            }
+            if w.iter().sum::<f64>() <= 0.0 {
+                return Err(v.fail("cost.instance_weights", "at least one weight > 0"));
+            }
+        }
+        if self.policy.hidden.is_empty() || self.policy.hidden.contains(&0) {
+            return Err(v.fail("policy.hidden", "a non-empty list of widths >= 1"));
+        }
+        if let Some(b) = &self.policy.control_bounds {
+            v.len("policy.control_bounds", b.len(), system.control_dim())?;
+            for (i, x) in b.iter().enumerate() {
+                v.positive(&format!("policy.control_bounds[{i}]"), *x)?;
+            }
+        }
+        v.at_least("optim.epochs", self.optim.epochs, 1)?;
+        v.positive("optim.learning_rate", self.optim.learning_rate)?;
+        v.non_negative("optim.weight_decay", self.optim.weight_decay)?;
+        v.non_negative("optim.grad_clip_norm", self.optim.grad_clip_norm)?;
+        Ok(())
+    }
+}
+
+fn check_dims(v: &Validator<'_>, field: &str, dims: Option<&[usize]>, d: usize) -> Result<()> {
+    if let Some(dims) = dims {
+        if dims.is_empty() || dims.iter().any(|&i| i >= d) {
+            return Err(v.fail(field, format!("a non-empty list of indices < {d}")));
+        }
+    }
+    Ok(())
+}

@@ -1,3 +1,12 @@
-//! The learning side: systems, forward diffusion, divergences, policy, training.
+//! The learning side, no physics: systems, forward diffusion, divergences,
+//! the policy network and file, the reverse rollout, training and evaluation.
 
+pub mod diffusion;
+pub mod divergence;
+pub mod eval;
+pub mod network;
+pub mod obstacles;
 pub mod policy;
+pub mod rollout;
+pub mod system;
+pub mod train;

@@ -1,0 +1,170 @@
+//! Evaluation of a policy on fresh test states from p_initial: roll out with
+//! exactly the trained dynamics and compare the final states with p_target.
+
+use super::diffusion::{sample_initial, sample_target, Region, Samples};
+use super::network::Mlp;
+use super::obstacles::ObstacleField;
+use super::policy::Policy;
+use super::rollout::Rollout;
+use super::system;
+use super::train::{bandwidth_for, divergence, samples_tensor, scalar, select_dims};
+use crate::config::train::TrainConfig;
+use crate::error::{Error, Result};
+use burn::tensor::Device;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// The numbers of an evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalSummary {
+    /// Number of test states.
+    pub samples: usize,
+    /// Seed of the test states.
+    pub seed: u64,
+    /// Divergence (the config's cost kind) of the final states to fresh p_target samples.
+    pub final_divergence: f64,
+    /// The same divergence between two independent p_target sample sets: the
+    /// estimator's floor at this sample size.
+    pub target_floor_divergence: f64,
+    /// Mean of the final states per coordinate.
+    pub final_mean: Vec<f64>,
+    /// Standard deviation of the final states per coordinate.
+    pub final_std: Vec<f64>,
+    /// Mean planar distance of the final (x, y) to the target mean.
+    pub mean_xy_distance: f64,
+    /// Median planar distance of the final (x, y) to the target mean.
+    pub median_xy_distance: f64,
+    /// Largest |u_i| commanded over all test trajectories, per control.
+    pub max_abs_control: Vec<f64>,
+    /// Test trajectories that were ever inside an obstacle or outside the domain.
+    pub trajectories_leaving_free_space: usize,
+}
+
+/// An evaluation with its sample clouds (for plots).
+pub struct EvalReport {
+    /// The numbers.
+    pub summary: EvalSummary,
+    /// The test states at t = 0.
+    pub initial: Samples,
+    /// The test states at t = T.
+    pub final_states: Samples,
+    /// Fresh p_target samples.
+    pub target: Samples,
+}
+
+/// Evaluate `policy` (whose training config is `config`) on `samples` fresh
+/// test states drawn with `seed`.
+pub fn evaluate(
+    policy: &Policy,
+    config: &TrainConfig,
+    samples: usize,
+    seed: u64,
+) -> Result<EvalReport> {
+    if samples < 2 {
+        return Err(Error::Runtime("eval needs at least 2 samples".into()));
+    }
+    let device = Device::flex();
+    let system = system::by_name(&policy.meta.system)
+        .ok_or_else(|| Error::Runtime(format!("unknown system {:?}", policy.meta.system)))?;
+    let net = Mlp::from_weights(policy.network(), &device);
+    let obstacles = ObstacleField::new(&config.obstacles);
+    let rollout = Rollout {
+        system: system.as_ref(),
+        meta: &policy.meta,
+        obstacles: &obstacles,
+        steps: config.steps(),
+        dt_s: config.forward.dt_s,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let initial = sample_initial(config, &mut rng, samples);
+    let target = sample_target(config, &mut rng, samples);
+    let target_b = sample_target(config, &mut rng, samples);
+    let keep: Vec<usize> = (0..=config.steps()).collect();
+    let states = rollout.run(&net, samples_tensor(&initial, &device), &keep);
+    let d = initial.dim;
+    let to_samples = |t: &burn::tensor::Tensor<2>| Samples {
+        dim: d,
+        data: t
+            .clone()
+            .into_data()
+            .try_into_vec::<f32>()
+            .expect("f32 states")
+            .into_iter()
+            .map(f64::from)
+            .collect(),
+    };
+    // Every state along every trajectory must be in the free space; the
+    // controls are recomputed per step for the bound check.
+    let region = Region::new(config);
+    let mut leaving = vec![false; samples];
+    let mut max_abs_control = vec![0.0f64; policy.control_dim()];
+    for (k, x) in states.iter().enumerate() {
+        let s = to_samples(x);
+        for (i, flag) in leaving.iter_mut().enumerate() {
+            // Angles are confined by wrapping, so only the box and obstacles count.
+            *flag |= !region.admits(s.row(i));
+        }
+        if k < config.steps() {
+            let u = rollout.controls(&net, x.clone(), k as f64 * config.forward.dt_s, &device);
+            let u = u.into_data().try_into_vec::<f32>().expect("f32 controls");
+            for (j, v) in u.iter().enumerate() {
+                let c = j % policy.control_dim();
+                max_abs_control[c] = max_abs_control[c].max(v.abs() as f64);
+            }
+        }
+    }
+    let final_states = to_samples(states.last().expect("final state"));
+    let dims = config.cost_dims();
+    let fin = select_dims(samples_tensor(&final_states, &device), &dims);
+    let tgt = select_dims(samples_tensor(&target, &device), &dims);
+    let tgt_b = select_dims(samples_tensor(&target_b, &device), &dims);
+    let h = bandwidth_for(config, &target);
+    let final_divergence = scalar(&divergence(config, fin, tgt.clone(), h));
+    let target_floor_divergence = scalar(&divergence(config, tgt_b, tgt, h));
+    let (final_mean, final_std) = mean_std(&final_states);
+    let mut distances: Vec<f64> = (0..samples)
+        .map(|i| {
+            let r = final_states.row(i);
+            (r[0] - config.target.mean[0]).hypot(r[1] - config.target.mean[1])
+        })
+        .collect();
+    let mean_xy_distance = distances.iter().sum::<f64>() / samples as f64;
+    distances.sort_by(|a, b| a.total_cmp(b));
+    let median_xy_distance = distances[samples / 2];
+    Ok(EvalReport {
+        summary: EvalSummary {
+            samples,
+            seed,
+            final_divergence,
+            target_floor_divergence,
+            final_mean,
+            final_std,
+            mean_xy_distance,
+            median_xy_distance,
+            max_abs_control,
+            trajectories_leaving_free_space: leaving.iter().filter(|&&b| b).count(),
+        },
+        initial,
+        final_states,
+        target,
+    })
+}
+
+/// Per-coordinate mean and (population) standard deviation.
+pub fn mean_std(s: &Samples) -> (Vec<f64>, Vec<f64>) {
+    let n = s.len() as f64;
+    let mut mean = vec![0.0; s.dim];
+    let mut var = vec![0.0; s.dim];
+    for i in 0..s.len() {
+        for (k, v) in s.row(i).iter().enumerate() {
+            mean[k] += v / n;
+        }
+    }
+    for i in 0..s.len() {
+        for (k, v) in s.row(i).iter().enumerate() {
+            var[k] += (v - mean[k]).powi(2) / n;
+        }
+    }
+    (mean, var.into_iter().map(f64::sqrt).collect())
+}

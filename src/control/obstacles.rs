@@ -1,0 +1,149 @@
+//! Obstacles in the x–y plane, built as parry3d shapes. The forward process
+//! never moves a sample into one, and the reverse rollout is blocked the same
+//! way (a step that would end inside is not taken).
+
+use crate::config::Validator;
+use crate::error::Result;
+use parry3d::math::{Pose, Vector};
+use parry3d::shape::{Ball, Cuboid, SharedShape};
+use serde::{Deserialize, Serialize};
+
+/// An obstacle's footprint in the plane (m, or state units).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(tag = "shape", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ObstacleSpec {
+    /// A disc.
+    Ball {
+        /// Centre (x, y).
+        center: [f64; 2],
+        /// Radius.
+        radius: f64,
+    },
+    /// A rectangle rotated by `yaw` about its centre.
+    Cuboid {
+        /// Centre (x, y).
+        center: [f64; 2],
+        /// Half extents along the rectangle's own axes.
+        half_extents: [f64; 2],
+        /// Rotation (rad), counter-clockwise.
+        #[serde(default)]
+        yaw: f64,
+    },
+    /// A convex polygon (its convex hull is used).
+    ConvexPolygon {
+        /// Vertices (x, y).
+        points: Vec<[f64; 2]>,
+    },
+}
+
+impl ObstacleSpec {
+    /// Range checks, naming `field`.
+    pub fn validate(&self, v: &Validator<'_>, field: &str) -> Result<()> {
+        match self {
+            ObstacleSpec::Ball { center, radius } => {
+                v.all_finite(&format!("{field}.center"), center)?;
+                v.positive(&format!("{field}.radius"), *radius)?;
+            }
+            ObstacleSpec::Cuboid {
+                center,
+                half_extents,
+                yaw,
+            } => {
+                v.all_finite(&format!("{field}.center"), center)?;
+                v.positive(&format!("{field}.half_extents[0]"), half_extents[0])?;
+                v.positive(&format!("{field}.half_extents[1]"), half_extents[1])?;
+                v.finite(&format!("{field}.yaw"), *yaw)?;
+            }
+            ObstacleSpec::ConvexPolygon { points } => {
+                for (i, p) in points.iter().enumerate() {
+                    v.all_finite(&format!("{field}.points[{i}]"), p)?;
+                }
+                if self.shape().is_none() {
+                    return Err(v.fail(
+                        &format!("{field}.points"),
+                        "at least 3 points that span an area",
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The parry3d shape and its pose. The plane is z = 0; shapes extend
+    /// ±1 along z so a point at z = 0 is inside exactly when its (x, y) is.
+    pub fn shape(&self) -> Option<(SharedShape, Pose)> {
+        match self {
+            ObstacleSpec::Ball { center, radius } => Some((
+                SharedShape::new(Ball::new(*radius as f32)),
+                Pose::from_translation(Vector::new(center[0] as f32, center[1] as f32, 0.0)),
+            )),
+            ObstacleSpec::Cuboid {
+                center,
+                half_extents,
+                yaw,
+            } => Some((
+                SharedShape::new(Cuboid::new(Vector::new(
+                    half_extents[0] as f32,
+                    half_extents[1] as f32,
+                    1.0,
+                ))),
+                Pose::from_parts(
+                    Vector::new(center[0] as f32, center[1] as f32, 0.0),
+                    parry3d::math::Rotation::from_rotation_z(*yaw as f32),
+                ),
+            )),
+            ObstacleSpec::ConvexPolygon { points } => {
+                if points.len() < 3 {
+                    return None;
+                }
+                let prism: Vec<Vector> = points
+                    .iter()
+                    .flat_map(|p| {
+                        [
+                            Vector::new(p[0] as f32, p[1] as f32, -1.0),
+                            Vector::new(p[0] as f32, p[1] as f32, 1.0),
+                        ]
+                    })
+                    .collect();
+                SharedShape::convex_hull(&prism).map(|s| (s, Pose::IDENTITY))
+            }
+        }
+    }
+
+    /// Whether the planar point (x, y) lies inside (or on) the obstacle.
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        match self.shape() {
+            Some((shape, pose)) => {
+                shape.contains_point(&pose, Vector::new(x as f32, y as f32, 0.0))
+            }
+            None => false,
+        }
+    }
+}
+
+/// A set of obstacles with their shapes built once.
+pub struct ObstacleField {
+    shapes: Vec<(SharedShape, Pose)>,
+}
+
+impl ObstacleField {
+    /// Build the shapes of `specs` (invalid ones were refused by validation).
+    pub fn new(specs: &[ObstacleSpec]) -> Self {
+        Self {
+            shapes: specs.iter().filter_map(|s| s.shape()).collect(),
+        }
+    }
+
+    /// No obstacles at all.
+    pub fn is_empty(&self) -> bool {
+        self.shapes.is_empty()
+    }
+
+    /// Whether (x, y) is inside any obstacle.
+    pub fn blocked(&self, x: f64, y: f64) -> bool {
+        let p = Vector::new(x as f32, y as f32, 0.0);
+        self.shapes
+            .iter()
+            .any(|(s, pose)| s.contains_point(pose, p))
+    }
+}

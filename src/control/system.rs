@@ -1,0 +1,143 @@
+//! Driftless control-affine systems `ẋ = Σ_i g_i(x) u_i`.
+//!
+//! Each system is written once per numeric path: batched burn tensors for the
+//! differentiable rollout, and scalar f64 for tests and the kinematic checks.
+//! Adding a system is one impl of [`ControlAffine`] plus a line in [`by_name`].
+
+use burn::tensor::Tensor;
+
+/// A driftless control-affine system.
+pub trait ControlAffine: Send + Sync {
+    /// Name used in configs and policy files.
+    fn name(&self) -> &'static str;
+    /// State dimension d.
+    fn state_dim(&self) -> usize;
+    /// Control dimension m.
+    fn control_dim(&self) -> usize;
+    /// Units of each state coordinate.
+    fn state_units(&self) -> Vec<String>;
+    /// Units of each control.
+    fn control_units(&self) -> Vec<String>;
+    /// ẋ for a batch: `x` is `[M, d]`, `u` is `[M, m]`, the result `[M, d]`.
+    fn velocity(&self, x: Tensor<2>, u: Tensor<2>) -> Tensor<2>;
+    /// ẋ for one state, in f64.
+    fn velocity_one(&self, x: &[f64], u: &[f64], xdot: &mut [f64]);
+}
+
+/// Names accepted by [`by_name`].
+pub const NAMES: [&str; 3] = ["unicycle", "five_d", "brockett"];
+
+/// Look a system up by its config name.
+pub fn by_name(name: &str) -> Option<Box<dyn ControlAffine>> {
+    match name {
+        "unicycle" => Some(Box::new(Unicycle)),
+        "five_d" => Some(Box::new(FiveD)),
+        "brockett" => Some(Box::new(Brockett)),
+        _ => None,
+    }
+}
+
+fn col(x: &Tensor<2>, i: usize) -> Tensor<2> {
+    x.clone().narrow(1, i, 1)
+}
+
+/// The unicycle: ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω; state (x, y, θ), control (v, ω).
+pub struct Unicycle;
+
+impl ControlAffine for Unicycle {
+    fn name(&self) -> &'static str {
+        "unicycle"
+    }
+    fn state_dim(&self) -> usize {
+        3
+    }
+    fn control_dim(&self) -> usize {
+        2
+    }
+    fn state_units(&self) -> Vec<String> {
+        vec!["m".into(), "m".into(), "rad".into()]
+    }
+    fn control_units(&self) -> Vec<String> {
+        vec!["m/s".into(), "rad/s".into()]
+    }
+    fn velocity(&self, x: Tensor<2>, u: Tensor<2>) -> Tensor<2> {
+        let theta = col(&x, 2);
+        let v = col(&u, 0);
+        let omega = col(&u, 1);
+        Tensor::cat(
+            vec![v.clone() * theta.clone().cos(), v * theta.sin(), omega],
+            1,
+        )
+    }
+    fn velocity_one(&self, x: &[f64], u: &[f64], xdot: &mut [f64]) {
+        xdot[0] = u[0] * x[2].cos();
+        xdot[1] = u[0] * x[2].sin();
+        xdot[2] = u[1];
+    }
+}
+
+/// The paper's 5-D bilinear system: ẋ1 = u1, ẋ2 = u2, ẋ3 = x2 u1, ẋ4 = x3 u1, ẋ5 = x4 u1.
+pub struct FiveD;
+
+impl ControlAffine for FiveD {
+    fn name(&self) -> &'static str {
+        "five_d"
+    }
+    fn state_dim(&self) -> usize {
+        5
+    }
+    fn control_dim(&self) -> usize {
+        2
+    }
+    fn state_units(&self) -> Vec<String> {
+        vec!["1".into(); 5]
+    }
+    fn control_units(&self) -> Vec<String> {
+        vec!["1/s".into(); 2]
+    }
+    fn velocity(&self, x: Tensor<2>, u: Tensor<2>) -> Tensor<2> {
+        let u1 = col(&u, 0);
+        let u2 = col(&u, 1);
+        let x234 = x.narrow(1, 1, 3);
+        Tensor::cat(vec![u1.clone(), u2, x234 * u1], 1)
+    }
+    fn velocity_one(&self, x: &[f64], u: &[f64], xdot: &mut [f64]) {
+        xdot[0] = u[0];
+        xdot[1] = u[1];
+        xdot[2] = x[1] * u[0];
+        xdot[3] = x[2] * u[0];
+        xdot[4] = x[3] * u[0];
+    }
+}
+
+/// The Brockett (nonholonomic) integrator: ẋ1 = u1, ẋ2 = u2, ẋ3 = x1 u2 − x2 u1.
+pub struct Brockett;
+
+impl ControlAffine for Brockett {
+    fn name(&self) -> &'static str {
+        "brockett"
+    }
+    fn state_dim(&self) -> usize {
+        3
+    }
+    fn control_dim(&self) -> usize {
+        2
+    }
+    fn state_units(&self) -> Vec<String> {
+        vec!["1".into(); 3]
+    }
+    fn control_units(&self) -> Vec<String> {
+        vec!["1/s".into(); 2]
+    }
+    fn velocity(&self, x: Tensor<2>, u: Tensor<2>) -> Tensor<2> {
+        let u1 = col(&u, 0);
+        let u2 = col(&u, 1);
+        let z = col(&x, 0) * u2.clone() - col(&x, 1) * u1.clone();
+        Tensor::cat(vec![u1, u2, z], 1)
+    }
+    fn velocity_one(&self, x: &[f64], u: &[f64], xdot: &mut [f64]) {
+        xdot[0] = u[0];
+        xdot[1] = u[1];
+        xdot[2] = x[0] * u[1] - x[1] * u[0];
+    }
+}

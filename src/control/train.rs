@@ -1,0 +1,346 @@
+//! The paper's Algorithm 1.
+//!
+//! 1. Run the forward process for M samples of p_target over [0, T] and keep
+//!    the samples at the forward times T − t_i of the N measurement instances.
+//! 2. Each epoch: roll the controlled system forward from the final forward
+//!    samples under `u = NN(x̂, t̂)`, measure it at t_i, estimate the divergence
+//!    to the forward samples at T − t_i, and take one Adam step on the
+//!    weighted sum, back-propagating through the whole rollout.
+
+use super::diffusion::{run_forward, sample_target, Samples};
+use super::divergence::{kernel_kl, moment_distance};
+use super::eval::{evaluate, EvalReport};
+use super::network::Mlp;
+use super::obstacles::ObstacleField;
+use super::policy::{PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION};
+use super::rollout::Rollout;
+use super::system::{self, ControlAffine};
+use crate::config::train::{CostKind, TrainConfig};
+use crate::error::{Error, Result};
+use burn::optim::{decay::WeightDecayConfig, AdamConfig, GradientsParams};
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use std::time::Instant;
+
+/// One line of the training log.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpochLog {
+    /// Epoch, from 1.
+    pub epoch: usize,
+    /// The weighted cost that was minimised.
+    pub cost: f64,
+    /// The divergence at each measurement instance t_1 … t_N.
+    pub per_instance: Vec<f64>,
+    /// Wall time since training started (s).
+    pub seconds: f64,
+}
+
+/// Receives training progress (the rerun recorder, a progress bar).
+pub trait TrainObserver {
+    /// After each epoch.
+    fn on_epoch(&mut self, _log: &EpochLog) -> Result<()> {
+        Ok(())
+    }
+    /// Whether this epoch's sample clouds are wanted.
+    fn wants_clouds(&self, _epoch: usize) -> bool {
+        false
+    }
+    /// The forward and reverse clouds at instance `index` (reverse time `t_s`),
+    /// both `[M, dim]` row-major.
+    fn on_clouds(
+        &mut self,
+        _epoch: usize,
+        _index: usize,
+        _t_s: f64,
+        _forward: &[f32],
+        _reverse: &[f32],
+        _dim: usize,
+    ) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// What a training run produced.
+pub struct TrainOutcome {
+    /// The policy file (weights + metadata, final metrics included).
+    pub policy: PolicyFile,
+    /// One entry per epoch.
+    pub log: Vec<EpochLog>,
+    /// The evaluation on fresh test states that went into the metadata.
+    pub eval: EvalReport,
+    /// The reverse starting cloud (final forward samples) and the target samples.
+    pub forward_final: Samples,
+    /// Samples of p_target used in training.
+    pub target: Samples,
+}
+
+/// Number of fresh test states in the final evaluation stored in a policy.
+pub const FINAL_EVAL_SAMPLES: usize = 2000;
+
+/// Build the policy metadata (without metrics) for a config.
+pub fn policy_meta(config: &TrainConfig, system: &dyn ControlAffine) -> Result<PolicyMeta> {
+    let d = config.state_dim();
+    let dom = &config.domain;
+    let mut offset = vec![0.0; d];
+    let mut scale = vec![1.0; d];
+    for i in 0..d {
+        offset[i] = 0.5 * (dom.low[i] + dom.high[i]);
+        scale[i] = 0.5 * (dom.high[i] - dom.low[i]);
+    }
+    Ok(PolicyMeta {
+        system: system.name().into(),
+        state_dim: d,
+        control_dim: system.control_dim(),
+        state_units: system.state_units(),
+        control_units: system.control_units(),
+        domain_low: dom.low.clone(),
+        domain_high: dom.high.clone(),
+        angle_dims: dom.angle_dims.clone(),
+        horizon_s: config.forward.horizon_s,
+        dt_s: config.forward.dt_s,
+        state_offset: offset,
+        state_scale: scale,
+        control_bounds: config.policy.control_bounds.clone(),
+        target_mean: config.target.mean.clone(),
+        target_std: config.target.std.clone(),
+        cost_dims: config.cost_dims(),
+        train_config_toml: toml::to_string(config)
+            .map_err(|e| Error::Runtime(format!("cannot serialise the training config: {e}")))?,
+        metrics: serde_json::Value::Null,
+        crate_version: env!("CARGO_PKG_VERSION").into(),
+    })
+}
+
+/// Tensor `[M, d]` of samples.
+pub fn samples_tensor(s: &Samples, device: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(s.to_f32(), [s.len(), s.dim]), device)
+}
+
+/// Columns `dims` of `x`.
+pub fn select_dims(x: Tensor<2>, dims: &[usize]) -> Tensor<2> {
+    let [_, d] = x.dims();
+    if dims.len() == d && dims.iter().enumerate().all(|(i, &k)| i == k) {
+        return x;
+    }
+    let contiguous = dims.windows(2).all(|w| w[1] == w[0] + 1);
+    if contiguous {
+        return x.narrow(1, dims[0], dims.len());
+    }
+    Tensor::cat(dims.iter().map(|&i| x.clone().narrow(1, i, 1)).collect(), 1)
+}
+
+/// The divergence the config asks for, with kernel bandwidth `bandwidth`.
+pub fn divergence(config: &TrainConfig, q: Tensor<2>, r: Tensor<2>, bandwidth: f64) -> Tensor<1> {
+    match config.cost.kind {
+        CostKind::Kl => kernel_kl(q, r, bandwidth),
+        CostKind::Moments => moment_distance(q, r),
+    }
+}
+
+/// The kernel bandwidth for comparing with the reference cloud `reference`:
+/// `cost.bandwidth`, or that fraction of the cloud's mean standard deviation
+/// over the cost coordinates with `cost.relative_bandwidth`.
+pub fn bandwidth_for(config: &TrainConfig, reference: &Samples) -> f64 {
+    if !config.cost.relative_bandwidth {
+        return config.cost.bandwidth;
+    }
+    let (_, std) = super::eval::mean_std(reference);
+    let dims = config.cost_dims();
+    let spread = dims.iter().map(|&i| std[i]).sum::<f64>() / dims.len() as f64;
+    config.cost.bandwidth * spread
+}
+
+/// The training problem: forward snapshots and everything an epoch needs.
+pub struct Problem<'a> {
+    /// The config.
+    pub config: &'a TrainConfig,
+    /// The system.
+    pub system: Box<dyn ControlAffine>,
+    /// The policy metadata (mapping used by the rollout).
+    pub meta: PolicyMeta,
+    /// Obstacles.
+    pub obstacles: ObstacleField,
+    /// Reverse step index of each instance.
+    pub instance_steps: Vec<usize>,
+    /// Normalised instance weights.
+    pub weights: Vec<f64>,
+    /// Samples of p_target (forward step 0).
+    pub target: Samples,
+    /// Forward samples at forward time T − t_i, per instance.
+    pub forward_at_instances: Vec<Samples>,
+    /// Forward samples at T: the reverse starting cloud.
+    pub forward_final: Samples,
+    /// Kernel bandwidth per instance.
+    pub bandwidths: Vec<f64>,
+}
+
+impl<'a> Problem<'a> {
+    /// Step 1 of Algorithm 1 (forward process), from the config's seed.
+    pub fn new(config: &'a TrainConfig) -> Result<Self> {
+        let system = system::by_name(&config.system)
+            .ok_or_else(|| Error::Runtime(format!("unknown system {:?}", config.system)))?;
+        let meta = policy_meta(config, system.as_ref())?;
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+        let target = sample_target(config, &mut rng, config.forward.samples);
+        let k = config.steps();
+        let instance_steps = config.instance_steps();
+        let mut keep: Vec<usize> = instance_steps.iter().map(|&s| k - s).collect();
+        keep.push(k);
+        let mut snaps = run_forward(config, &mut rng, &target, &keep);
+        let forward_final = snaps.pop().expect("final snapshot");
+        let bandwidths = snaps.iter().map(|s| bandwidth_for(config, s)).collect();
+        Ok(Self {
+            bandwidths,
+            config,
+            system,
+            meta,
+            obstacles: ObstacleField::new(&config.obstacles),
+            instance_steps,
+            weights: config.instance_weights(),
+            target,
+            forward_at_instances: snaps,
+            forward_final,
+        })
+    }
+
+    /// The rollout of this problem.
+    pub fn rollout(&self) -> Rollout<'_> {
+        Rollout {
+            system: self.system.as_ref(),
+            meta: &self.meta,
+            obstacles: &self.obstacles,
+            steps: self.config.steps(),
+            dt_s: self.config.forward.dt_s,
+        }
+    }
+
+    /// The cost and its per-instance terms for one reverse rollout, plus the
+    /// reverse states at the instances.
+    pub fn cost(
+        &self,
+        net: &Mlp,
+        start: Tensor<2>,
+        forward: &[Tensor<2>],
+    ) -> (Tensor<1>, Vec<Tensor<1>>, Vec<Tensor<2>>) {
+        let dims = self.config.cost_dims();
+        let states = self.rollout().run(net, start, &self.instance_steps);
+        let terms: Vec<Tensor<1>> = states
+            .iter()
+            .zip(forward)
+            .zip(&self.bandwidths)
+            .map(|((x, f), &h)| {
+                divergence(self.config, select_dims(x.clone(), &dims), f.clone(), h)
+            })
+            .collect();
+        let cost = terms
+            .iter()
+            .zip(&self.weights)
+            .map(|(t, &w)| t.clone().mul_scalar(w))
+            .reduce(|a, b| a + b)
+            .expect("at least one instance");
+        (cost, terms, states)
+    }
+}
+
+/// Train a policy (Algorithm 1) and evaluate it on fresh test states.
+pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<TrainOutcome> {
+    let started = Instant::now();
+    let device = Device::flex().autodiff();
+    let problem = Problem::new(config)?;
+    let dims = config.cost_dims();
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed_0001);
+    let mut widths = vec![problem.meta.state_dim + 1];
+    widths.extend(&config.policy.hidden);
+    widths.push(problem.meta.control_dim);
+    let mut net = Mlp::init(&widths, &mut rng, &device);
+    let mut adam = AdamConfig::new();
+    if config.optim.weight_decay > 0.0 {
+        adam = adam.with_weight_decay(Some(WeightDecayConfig::new(
+            config.optim.weight_decay as f32,
+        )));
+    }
+    if config.optim.grad_clip_norm > 0.0 {
+        adam = adam.with_grad_clipping(Some(burn::grad_clipping::GradientClippingConfig::Norm(
+            config.optim.grad_clip_norm as f32,
+        )));
+    }
+    let mut optim = adam.init();
+    let start = samples_tensor(&problem.forward_final, &device);
+    let forward: Vec<Tensor<2>> = problem
+        .forward_at_instances
+        .iter()
+        .map(|s| select_dims(samples_tensor(s, &device), &dims))
+        .collect();
+    let mut log = Vec::with_capacity(config.optim.epochs);
+    for epoch in 1..=config.optim.epochs {
+        let (cost, terms, states) = problem.cost(&net, start.clone(), &forward);
+        let cost_value = scalar(&cost);
+        if !cost_value.is_finite() {
+            return Err(Error::Runtime(format!(
+                "training diverged at epoch {epoch}: cost is {cost_value}; lower optim.learning_rate or cost.bandwidth"
+            )));
+        }
+        let per_instance: Vec<f64> = terms.iter().map(scalar).collect();
+        if observer.wants_clouds(epoch) {
+            for (i, x) in states.iter().enumerate() {
+                let reverse = x
+                    .clone()
+                    .detach()
+                    .into_data()
+                    .try_into_vec::<f32>()
+                    .expect("f32");
+                let fwd = problem.forward_at_instances[i].to_f32();
+                let t = problem.instance_steps[i] as f64 * config.forward.dt_s;
+                observer.on_clouds(epoch, i, t, &fwd, &reverse, problem.meta.state_dim)?;
+            }
+        }
+        let grads = GradientsParams::from_grads(cost.backward(), &net);
+        net = optim.step(config.optim.learning_rate, net, grads);
+        let entry = EpochLog {
+            epoch,
+            cost: cost_value,
+            per_instance,
+            seconds: started.elapsed().as_secs_f64(),
+        };
+        observer.on_epoch(&entry)?;
+        log.push(entry);
+        if crate::interrupt::requested() {
+            return Err(Error::Interrupted);
+        }
+    }
+    let mut file = PolicyFile {
+        format: POLICY_FORMAT.into(),
+        format_version: POLICY_FORMAT_VERSION,
+        meta: problem.meta.clone(),
+        network: net.to_weights(),
+    };
+    let policy = super::policy::Policy::from_file(file.clone(), std::path::Path::new("<trained>"))?;
+    let eval = evaluate(
+        &policy,
+        config,
+        FINAL_EVAL_SAMPLES,
+        config.seed.wrapping_add(1),
+    )?;
+    file.meta.metrics = serde_json::json!({
+        "final_cost": log.last().map(|l| l.cost),
+        "epochs": config.optim.epochs,
+        "eval": eval.summary,
+    });
+    Ok(TrainOutcome {
+        policy: file,
+        log,
+        eval,
+        forward_final: problem.forward_final,
+        target: problem.target,
+    })
+}
+
+/// The value of a 1-element tensor.
+pub fn scalar(t: &Tensor<1>) -> f64 {
+    t.clone()
+        .into_data()
+        .try_into_vec::<f32>()
+        .expect("f32 scalar")[0] as f64
+}

@@ -1,0 +1,267 @@
+//! Guards the numerical building blocks of training: the kernel KL estimate,
+//! the system dynamics, the forward process's geometry, and the gradient of
+//! a rollout through the policy (autodiff against finite differences).
+
+use burn::tensor::{Device, Tensor, TensorData};
+use husky_sim::config::train::TrainConfig;
+use husky_sim::control::diffusion::{run_forward, sample_target, Region, Samples};
+use husky_sim::control::divergence::kernel_kl;
+use husky_sim::control::network::Mlp;
+use husky_sim::control::system::{by_name, ControlAffine, Unicycle};
+use husky_sim::control::train::{samples_tensor, scalar, Problem};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use std::path::Path;
+
+fn gaussian(m: usize, d: usize, shift: f64, seed: u64) -> Samples {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let data = (0..m * d)
+        .map(|i| {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            z + if i % d == 0 { shift } else { 0.0 }
+        })
+        .collect();
+    Samples { dim: d, data }
+}
+
+#[test]
+fn kernel_kl_is_zero_for_identical_sets_and_grows_with_separation() {
+    let device = Device::flex();
+    let a = samples_tensor(&gaussian(400, 2, 0.0, 1), &device);
+    let same = scalar(&kernel_kl(a.clone(), a.clone(), 0.3));
+    assert!(same.abs() < 1e-5, "KL(Q|Q) = {same}");
+    let mut last = -1.0;
+    for shift in [0.0, 0.5, 1.0, 2.0, 4.0] {
+        let b = samples_tensor(&gaussian(400, 2, shift, 2), &device);
+        let kl = scalar(&kernel_kl(a.clone(), b, 0.3));
+        assert!(
+            kl > last,
+            "KL must grow with separation: {kl} after {last} at shift {shift}"
+        );
+        last = kl;
+    }
+    // For N(0, I) vs N(4 e1, I) the true KL is 4^2 / 2 = 8; the kernel estimate
+    // with a small bandwidth is of that order.
+    assert!(last > 4.0 && last < 16.0, "KL at shift 4 = {last}");
+}
+
+#[test]
+fn unicycle_step_matches_the_analytic_model() {
+    let device = Device::flex();
+    let x = [0.3, -1.2, 0.7];
+    let u = [0.8, -0.4];
+    let dt = 0.05;
+    let xt = Tensor::<2>::from_data(
+        TensorData::new(x.map(|v| v as f32).to_vec(), [1, 3]),
+        &device,
+    );
+    let ut = Tensor::<2>::from_data(
+        TensorData::new(u.map(|v| v as f32).to_vec(), [1, 2]),
+        &device,
+    );
+    let next: Vec<f32> = (xt
+        + Unicycle
+            .velocity(
+                Tensor::<2>::from_data(
+                    TensorData::new(x.map(|v| v as f32).to_vec(), [1, 3]),
+                    &device,
+                ),
+                ut,
+            )
+            .mul_scalar(dt))
+    .into_data()
+    .to_vec()
+    .unwrap();
+    let expected = [
+        x[0] + u[0] * x[2].cos() * dt,
+        x[1] + u[0] * x[2].sin() * dt,
+        x[2] + u[1] * dt,
+    ];
+    let mut xdot = [0.0; 3];
+    Unicycle.velocity_one(&x, &u, &mut xdot);
+    for i in 0..3 {
+        assert!(
+            (next[i] as f64 - expected[i]).abs() < 1e-6,
+            "tensor path coord {i}"
+        );
+        assert!(
+            (x[i] + xdot[i] * dt - expected[i]).abs() < 1e-12,
+            "scalar path coord {i}"
+        );
+    }
+    // Tensor and scalar paths agree for every system.
+    for name in husky_sim::control::system::NAMES {
+        let sys = by_name(name).unwrap();
+        let d = sys.state_dim();
+        let xs: Vec<f64> = (0..d).map(|i| 0.3 * i as f64 - 0.5).collect();
+        let us = [0.7, -0.2];
+        let mut want = vec![0.0; d];
+        sys.velocity_one(&xs, &us, &mut want);
+        let got: Vec<f32> = sys
+            .velocity(
+                Tensor::from_data(
+                    TensorData::new(xs.iter().map(|&v| v as f32).collect(), [1, d]),
+                    &device,
+                ),
+                Tensor::from_data(
+                    TensorData::new(us.map(|v| v as f32).to_vec(), [1, 2]),
+                    &device,
+                ),
+            )
+            .into_data()
+            .to_vec()
+            .unwrap();
+        for i in 0..d {
+            assert!((got[i] as f64 - want[i]).abs() < 1e-6, "{name} coord {i}");
+        }
+    }
+}
+
+const SMALL: &str = r#"
+name = "small"
+seed = 3
+system = "unicycle"
+[domain]
+low = [-3.0, -3.0, -3.0]
+high = [3.0, 3.0, 3.0]
+[target]
+mean = [0.0, 0.0, 0.0]
+std = [0.3, 0.3, 0.3]
+[forward]
+samples = 300
+sigma = 1.0
+horizon_s = 5.0
+dt_s = 0.05
+[[obstacles]]
+shape = "ball"
+center = [-1.5, -1.5]
+radius = 0.5
+[[obstacles]]
+shape = "cuboid"
+center = [1.5, 1.0]
+half_extents = [0.4, 0.8]
+yaw = 0.5
+[cost]
+instances = 5
+bandwidth = 0.3
+[policy]
+hidden = [16, 8]
+[optim]
+epochs = 5
+learning_rate = 0.005
+"#;
+
+#[test]
+fn forward_samples_stay_in_the_domain_and_out_of_obstacles() {
+    let config = TrainConfig::from_toml_str(SMALL, Path::new("small.toml")).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let start = sample_target(&config, &mut rng, 300);
+    let keep: Vec<usize> = (0..=config.steps()).collect();
+    let snaps = run_forward(&config, &mut rng, &start, &keep);
+    let region = Region::new(&config);
+    for (k, s) in snaps.iter().enumerate() {
+        for i in 0..s.len() {
+            assert!(
+                region.admits(s.row(i)),
+                "step {k} sample {i} left the free space: {:?}",
+                s.row(i)
+            );
+        }
+    }
+    // The forward process mixes: at T = 5 with sigma = 1 the x spread is far
+    // wider than the target's 0.3.
+    let last = snaps.last().unwrap();
+    let var_x: f64 =
+        (0..last.len()).map(|i| last.row(i)[0].powi(2)).sum::<f64>() / last.len() as f64;
+    assert!(
+        var_x.sqrt() > 1.2,
+        "forward process did not spread: std_x = {}",
+        var_x.sqrt()
+    );
+}
+
+#[test]
+fn rollout_gradient_matches_finite_differences() {
+    let mut config = TrainConfig::from_toml_str(SMALL, Path::new("small.toml")).unwrap();
+    config.forward.samples = 60;
+    config.forward.horizon_s = 0.5;
+    config.cost.instances = 2;
+    config.cost.bandwidth = 0.8;
+    config.obstacles.clear();
+    config.policy.control_bounds = Some(vec![1.5, 2.0]);
+    let problem = Problem::new(&config).unwrap();
+    let device = Device::flex().autodiff();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let widths = [4, 16, 8, 2];
+    let net = Mlp::init(&widths, &mut rng, &device);
+    let start = samples_tensor(&problem.forward_final, &device);
+    let forward: Vec<Tensor<2>> = problem
+        .forward_at_instances
+        .iter()
+        .map(|s| samples_tensor(s, &device))
+        .collect();
+    let (cost, _, _) = problem.cost(&net, start.clone(), &forward);
+    // Gradient with respect to the first layer's weights via autodiff.
+    let weights = net.to_weights();
+    let grads = cost.backward();
+    let analytic: Vec<f32> = {
+        use burn::module::Module;
+        let mut out = Vec::new();
+        net.visit(&mut GradGrab {
+            grads: &grads,
+            out: &mut out,
+        });
+        out
+    };
+    let plain = Device::flex();
+    let eval_cost = |w: &husky_sim::control::policy::MlpWeights| {
+        let n = Mlp::from_weights(w, &plain);
+        let fwd: Vec<Tensor<2>> = problem
+            .forward_at_instances
+            .iter()
+            .map(|s| samples_tensor(s, &plain))
+            .collect();
+        let (c, _, _) = problem.cost(&n, samples_tensor(&problem.forward_final, &plain), &fwd);
+        scalar(&c)
+    };
+    // Compare on a handful of first-layer weights and last-layer biases.
+    let mut checked = 0;
+    for (layer, index) in [(0usize, 0usize), (0, 5), (0, 17), (1, 3), (2, 1), (2, 9)] {
+        let mut plus = weights.clone();
+        let mut minus = weights.clone();
+        let h = 1e-2f32;
+        plus.layers[layer].weight[index] += h;
+        minus.layers[layer].weight[index] -= h;
+        let fd = (eval_cost(&plus) - eval_cost(&minus)) / (2.0 * h as f64);
+        let offset: usize = weights.layers[..layer]
+            .iter()
+            .map(|l| l.weight.len() + l.bias.len())
+            .sum();
+        let ad = analytic[offset + index] as f64;
+        let scale = fd.abs().max(ad.abs()).max(1e-3);
+        assert!(
+            (fd - ad).abs() / scale < 0.05,
+            "layer {layer} weight {index}: autodiff {ad} vs finite difference {fd}"
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, 6);
+}
+
+/// Collects the gradient of every float parameter, in visit order (weight, bias per layer).
+struct GradGrab<'a> {
+    grads: &'a burn::tensor::Gradients,
+    out: &'a mut Vec<f32>,
+}
+
+impl burn::module::ModuleVisitor for GradGrab<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+        let g = param
+            .val()
+            .grad(self.grads)
+            .expect("gradient of a parameter");
+        self.out
+            .extend(g.into_data().try_into_vec::<f32>().unwrap());
+    }
+}

@@ -1,0 +1,210 @@
+//! Guards the training pipeline end to end: a short run cuts the cost, the
+//! same seed gives the same policy file, a saved and reloaded policy gives
+//! identical actions, and bad configs fail with a clear message.
+
+use burn::tensor::{Device, Tensor, TensorData};
+use husky_sim::config::train::TrainConfig;
+use husky_sim::control::network::Mlp;
+use husky_sim::control::policy::Policy;
+use husky_sim::control::rollout::Rollout;
+use husky_sim::control::train::{train, Problem, TrainObserver};
+use std::path::Path;
+use std::process::Command;
+
+struct Quiet;
+impl TrainObserver for Quiet {}
+
+const SHORT: &str = r#"
+name = "short"
+seed = 5
+system = "unicycle"
+[domain]
+low = [-3.0, -3.0, -3.0]
+high = [3.0, 3.0, 3.0]
+[target]
+mean = [0.0, 0.0, 0.0]
+std = [0.3, 0.3, 0.3]
+[forward]
+samples = 200
+sigma = 1.0
+horizon_s = 5.0
+dt_s = 0.05
+[cost]
+instances = 10
+bandwidth = 0.3
+[policy]
+hidden = [32, 16]
+control_bounds = [3.0, 3.0]
+[optim]
+epochs = 40
+learning_rate = 0.01
+"#;
+
+fn short_config() -> TrainConfig {
+    TrainConfig::from_toml_str(SHORT, Path::new("short.toml")).unwrap()
+}
+
+#[test]
+fn short_training_cuts_the_cost_by_a_third_and_is_repeatable() {
+    let config = short_config();
+    let a = train(&config, &mut Quiet).unwrap();
+    let first = a.log.first().unwrap().cost;
+    let last = a.log.last().unwrap().cost;
+    assert!(
+        last < 0.67 * first,
+        "40 epochs should cut the cost by at least a third: {first} -> {last}"
+    );
+    // The policy pulls fresh uniform test states towards the target.
+    let s = &a.eval.summary;
+    assert!(
+        s.mean_xy_distance < 1.6,
+        "mean distance {}",
+        s.mean_xy_distance
+    );
+    assert!(
+        s.max_abs_control.iter().all(|&u| u <= 3.0),
+        "bounds violated: {:?}",
+        s.max_abs_control
+    );
+    // Same config and seed: the same policy, bit for bit.
+    let b = train(&config, &mut Quiet).unwrap();
+    assert_eq!(
+        serde_json::to_string(&a.policy).unwrap(),
+        serde_json::to_string(&b.policy).unwrap()
+    );
+}
+
+#[test]
+fn saved_and_reloaded_policy_gives_identical_actions() {
+    let mut config = short_config();
+    config.optim.epochs = 3;
+    let outcome = train(&config, &mut Quiet).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("p.json");
+    std::fs::write(
+        &path,
+        serde_json::to_string_pretty(&outcome.policy).unwrap(),
+    )
+    .unwrap();
+    let loaded = Policy::load(&path).unwrap();
+    assert_eq!(
+        loaded.to_file(),
+        outcome.policy,
+        "the file round-trips exactly"
+    );
+    // Burn network before saving vs after reloading: bit-identical controls.
+    let device = Device::flex();
+    let problem = Problem::new(&config).unwrap();
+    let before = Mlp::from_weights(&outcome.policy.network, &device);
+    let after = Mlp::from_weights(loaded.network(), &device);
+    let rollout: Rollout<'_> = problem.rollout();
+    let states: Vec<f32> = problem.forward_final.to_f32();
+    let n = problem.forward_final.len();
+    let x = Tensor::<2>::from_data(TensorData::new(states.clone(), [n, 3]), &device);
+    let ua: Vec<f32> = rollout
+        .controls(&before, x.clone(), 1.25, &device)
+        .into_data()
+        .try_into_vec()
+        .unwrap();
+    let ub: Vec<f32> = rollout
+        .controls(&after, x, 1.25, &device)
+        .into_data()
+        .try_into_vec()
+        .unwrap();
+    assert_eq!(ua, ub);
+    // The plain-Rust inference used by the simulator agrees with burn to f32 precision.
+    let xs: Vec<f64> = states.iter().map(|&v| v as f64).collect();
+    let mut uc = vec![0.0; n * 2];
+    loaded.act_batch(&xs, 1.25, &mut uc);
+    for (i, (a, c)) in ua.iter().zip(&uc).enumerate() {
+        assert!(
+            (*a as f64 - c).abs() < 1e-4,
+            "sample {i}: burn {a} vs plain {c}"
+        );
+    }
+}
+
+fn husky_sim(args: &[&str]) -> (i32, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn bad_config(edit: &str, from: &str, to: &str) -> (i32, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join(format!("{edit}.toml"));
+    assert!(SHORT.contains(from), "fixture edit {edit}");
+    std::fs::write(&path, SHORT.replacen(from, to, 1)).unwrap();
+    let policy = dir.path().join("policy.json");
+    let r = husky_sim(&[
+        "train",
+        path.to_str().unwrap(),
+        "--policy",
+        policy.to_str().unwrap(),
+    ]);
+    assert!(!policy.exists(), "{edit}: no policy may be written");
+    r
+}
+
+#[test]
+fn bad_configs_fail_with_a_clear_message() {
+    for (edit, from, to, needle) in [
+        ("unknown_field", "seed = 5", "seed = 5\nsede = 4", "sede"),
+        (
+            "negative_sigma",
+            "sigma = 1.0",
+            "sigma = -1.0",
+            "forward.sigma",
+        ),
+        (
+            "zero_samples",
+            "samples = 200",
+            "samples = 0",
+            "forward.samples",
+        ),
+        (
+            "nan",
+            "horizon_s = 5.0",
+            "horizon_s = nan",
+            "forward.horizon_s",
+        ),
+        ("bad_system", "\"unicycle\"", "\"bicycle\"", "system"),
+    ] {
+        let (code, stderr) = bad_config(edit, from, to);
+        assert_eq!(code, 2, "{edit}: exit code, stderr: {stderr}");
+        assert!(
+            stderr.contains(needle),
+            "{edit}: message should name `{needle}`: {stderr}"
+        );
+        assert!(
+            stderr.contains(&format!("{edit}.toml")),
+            "{edit}: message should name the file: {stderr}"
+        );
+    }
+    let (code, stderr) = husky_sim(&["train", "/nonexistent/config.toml"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("/nonexistent/config.toml"), "{stderr}");
+    let dir = tempfile::tempdir().unwrap();
+    let corrupt = dir.path().join("corrupt.json");
+    std::fs::write(
+        &corrupt,
+        "{\"format\": \"husky-sim-policy\", \"format_version\": 1, \"meta\": {",
+    )
+    .unwrap();
+    let (code, stderr) = husky_sim(&[
+        "eval",
+        corrupt.to_str().unwrap(),
+        "--out",
+        dir.path().join("e").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert!(
+        stderr.contains("corrupt.json") && stderr.contains("not a valid policy file"),
+        "{stderr}"
+    );
+}
