@@ -114,7 +114,12 @@ pub fn evaluate(
             }
         }
     }
-    let final_states = to_samples(states.last().expect("final state"));
+    let mut final_states = to_samples(states.last().expect("final state"));
+    for i in 0..samples {
+        for &a in &policy.meta.angle_dims {
+            final_states.data[i * d + a] = super::policy::wrap_angle(final_states.data[i * d + a]);
+        }
+    }
     let dims = config.cost_dims();
     let fin = select_dims(samples_tensor(&final_states, &device), &dims);
     let tgt = select_dims(samples_tensor(&target, &device), &dims);

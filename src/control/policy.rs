@@ -41,9 +41,11 @@ pub struct PolicyMeta {
     /// State coordinates that are angles and wrap to (-π, π] instead of
     /// being clamped to the domain.
     pub angle_dims: Vec<usize>,
-    /// Horizon T of the reverse process in seconds. The policy's time input is
-    /// t / T, clamped to [0, 1]: t = 0 is the start (p_initial), t = T the target.
+    /// Horizon T of the reverse process in seconds: t = 0 is the start
+    /// (p_initial), t = T the target. Later times are clamped to T.
     pub horizon_s: f64,
+    /// The network's time input is `min(max(t, 0), T) / time_scale_s`.
+    pub time_scale_s: f64,
     /// Integration step used in training, in seconds.
     pub dt_s: f64,
     /// Network input is `(x - state_offset) / state_scale` per coordinate.
@@ -176,6 +178,9 @@ impl Policy {
         if !(m.horizon_s.is_finite() && m.horizon_s > 0.0) {
             return Err(bad("`meta.horizon_s` must be finite and > 0".into()));
         }
+        if !(m.time_scale_s.is_finite() && m.time_scale_s > 0.0) {
+            return Err(bad("`meta.time_scale_s` must be finite and > 0".into()));
+        }
         if let Some(b) = &m.control_bounds {
             if b.len() != m.control_dim || b.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
                 return Err(bad(format!(
@@ -283,7 +288,7 @@ impl Policy {
             n * m,
             "controls must be n * control_dim long"
         );
-        let t_in = normalised_time(t_s, self.meta.horizon_s) as f32;
+        let t_in = time_input(t_s, &self.meta) as f32;
         let mut a = vec![0f32; self.widest];
         let mut b = vec![0f32; self.widest];
         for r in 0..n {
@@ -322,9 +327,9 @@ impl Policy {
     }
 }
 
-/// The policy's time input for time `t_s`: t / T clamped to [0, 1].
-pub fn normalised_time(t_s: f64, horizon_s: f64) -> f64 {
-    (t_s / horizon_s).clamp(0.0, 1.0)
+/// The network's time input for reverse time `t_s`.
+pub fn time_input(t_s: f64, meta: &PolicyMeta) -> f64 {
+    t_s.clamp(0.0, meta.horizon_s) / meta.time_scale_s
 }
 
 /// Apply the actuator bound of control `j` to a raw network output.

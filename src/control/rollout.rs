@@ -39,7 +39,7 @@ impl Rollout<'_> {
         let [n, _] = x.dims();
         let x = self.wrap_angles(x);
         let xn = (x - row(&m.state_offset, device)) / row(&m.state_scale, device);
-        let t = super::policy::normalised_time(t_s, m.horizon_s);
+        let t = super::policy::time_input(t_s, m);
         let tcol = Tensor::<2>::full([n, 1], t as f32, device);
         let raw = net.forward(Tensor::cat(vec![xn, tcol], 1));
         match &m.control_bounds {

@@ -15,7 +15,7 @@ use super::obstacles::ObstacleField;
 use super::policy::{PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION};
 use super::rollout::Rollout;
 use super::system::{self, ControlAffine};
-use crate::config::train::{CostKind, TrainConfig};
+use crate::config::train::{CostKind, InputScaling, TrainConfig};
 use crate::error::{Error, Result};
 use burn::optim::{decay::WeightDecayConfig, AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -85,9 +85,13 @@ pub fn policy_meta(config: &TrainConfig, system: &dyn ControlAffine) -> Result<P
     let dom = &config.domain;
     let mut offset = vec![0.0; d];
     let mut scale = vec![1.0; d];
-    for i in 0..d {
-        offset[i] = 0.5 * (dom.low[i] + dom.high[i]);
-        scale[i] = 0.5 * (dom.high[i] - dom.low[i]);
+    let mut time_scale_s = 1.0;
+    if config.policy.input_scaling == InputScaling::Domain {
+        for i in 0..d {
+            offset[i] = 0.5 * (dom.low[i] + dom.high[i]);
+            scale[i] = 0.5 * (dom.high[i] - dom.low[i]);
+        }
+        time_scale_s = config.forward.horizon_s;
     }
     Ok(PolicyMeta {
         system: system.name().into(),
@@ -99,6 +103,7 @@ pub fn policy_meta(config: &TrainConfig, system: &dyn ControlAffine) -> Result<P
         domain_high: dom.high.clone(),
         angle_dims: dom.angle_dims.clone(),
         horizon_s: config.forward.horizon_s,
+        time_scale_s,
         dt_s: config.forward.dt_s,
         state_offset: offset,
         state_scale: scale,
@@ -244,7 +249,8 @@ impl<'a> Problem<'a> {
     }
 }
 
-/// Train a policy (Algorithm 1) and evaluate it on fresh test states.
+/// Train a policy (Algorithm 1) and evaluate it on fresh test states. The
+/// policy returned is the network of the epoch with the lowest cost.
 pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<TrainOutcome> {
     let started = Instant::now();
     let device = Device::flex().autodiff();
@@ -274,6 +280,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         .map(|s| select_dims(samples_tensor(s, &device), &dims))
         .collect();
     let mut log = Vec::with_capacity(config.optim.epochs);
+    let mut best: Option<(f64, usize, Mlp)> = None;
     for epoch in 1..=config.optim.epochs {
         let (cost, terms, states) = problem.cost(&net, start.clone(), &forward);
         let cost_value = scalar(&cost);
@@ -296,6 +303,11 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
                 observer.on_clouds(epoch, i, t, &fwd, &reverse, problem.meta.state_dim)?;
             }
         }
+        // Keep the network of the lowest cost seen: BPTT through a long
+        // horizon can take a bad Adam step late in training.
+        if best.as_ref().is_none_or(|(c, _, _)| cost_value < *c) {
+            best = Some((cost_value, epoch, net.clone()));
+        }
         let grads = GradientsParams::from_grads(cost.backward(), &net);
         net = optim.step(config.optim.learning_rate, net, grads);
         let entry = EpochLog {
@@ -310,11 +322,12 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
             return Err(Error::Interrupted);
         }
     }
+    let (best_cost, best_epoch, best_net) = best.expect("at least one epoch");
     let mut file = PolicyFile {
         format: POLICY_FORMAT.into(),
         format_version: POLICY_FORMAT_VERSION,
         meta: problem.meta.clone(),
-        network: net.to_weights(),
+        network: best_net.to_weights(),
     };
     let policy = super::policy::Policy::from_file(file.clone(), std::path::Path::new("<trained>"))?;
     let eval = evaluate(
@@ -325,6 +338,8 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
     )?;
     file.meta.metrics = serde_json::json!({
         "final_cost": log.last().map(|l| l.cost),
+        "best_cost": best_cost,
+        "best_epoch": best_epoch,
         "epochs": config.optim.epochs,
         "eval": eval.summary,
     });
