@@ -21,6 +21,7 @@ pub mod control;
 pub mod error;
 pub mod io;
 pub mod record;
+pub mod report;
 pub mod sim;
 
 pub use error::{Error, Result};

@@ -1,8 +1,94 @@
-//! `husky-sim run`.
+//! `husky-sim run`: load a scenario and its policy, check that they fit,
+//! drive the fleet in rapier with the kinematic unicycle beside it, write the
+//! report (atomically) and print a short summary.
+//!
+//! Every check on the inputs runs before anything is written, so a bad
+//! scenario leaves no output behind. Ctrl-C stops the run at the next control
+//! tick; the observers are finalised, the partial report is written with
+//! `"completed": false`, and the command exits with code 130.
 
 use crate::cli::RunArgs;
+use crate::config::scenario::Scenario;
+use crate::error::{Error, Result};
+use crate::record::RecordTarget;
+use crate::sim::interrupt;
+use crate::sim::observe::RunObserver;
+use crate::sim::runner::{self, RunOptions};
+use std::io::IsTerminal;
+
+/// The recording target named by the arguments: `--no-record`, `--spawn`,
+/// `--connect [URL]`, `--rrd FILE`, else `<out dir>/<scenario name>.rrd`.
+pub fn record_target(args: &RunArgs, scenario: &Scenario) -> RecordTarget {
+    if args.no_record {
+        RecordTarget::Off
+    } else if args.spawn {
+        RecordTarget::Spawn
+    } else if let Some(url) = &args.connect {
+        RecordTarget::Connect(if url.is_empty() {
+            None
+        } else {
+            Some(url.clone())
+        })
+    } else if let Some(p) = &args.rrd {
+        RecordTarget::File(p.clone())
+    } else {
+        RecordTarget::File(scenario.out_dir.join(format!("{}.rrd", scenario.name)))
+    }
+}
+
+/// The recorder for a target, when the recording module provides one.
+/// Recording (issue 4) is not wired in yet: this returns `None`.
+fn open_recorder(
+    _target: &RecordTarget,
+    _scenario: &Scenario,
+) -> Result<Option<Box<dyn RunObserver>>> {
+    Ok(None)
+}
 
 /// Execute `husky-sim run`.
-pub fn execute(_args: &RunArgs) -> crate::Result<()> {
-    Err(crate::Error::Runtime("`run` is not implemented yet".into()))
+pub fn execute(args: &RunArgs) -> Result<()> {
+    let mut scenario = Scenario::load(&args.scenario)?;
+    if let Some(dir) = &args.out {
+        scenario.set_out_dir(dir.clone());
+    }
+    let (mut setup, mut commander) = runner::prepare(&scenario, args.seed)?;
+    let target = record_target(args, &scenario);
+    let mut recorder = open_recorder(&target, &scenario)?;
+    if recorder.is_none() && target != RecordTarget::Off && !args.quiet {
+        eprintln!("husky-sim: note: recording is not available in this build; running without it");
+    }
+
+    interrupt::reset();
+    interrupt::install();
+    let mut observers: Vec<&mut dyn RunObserver> = Vec::new();
+    if let Some(r) = recorder.as_mut() {
+        observers.push(r.as_mut());
+    }
+    let opts = RunOptions {
+        kinematic: true,
+        progress: !args.quiet && std::io::stderr().is_terminal(),
+    };
+    let outcome = runner::run_loop(&mut setup, &mut commander, &mut observers, opts)?;
+    let json = serde_json::to_string_pretty(&outcome.report)
+        .map_err(|e| Error::Runtime(format!("cannot serialise the report: {e}")))?;
+    crate::io::write_atomic(&scenario.report_path, json.as_bytes())?;
+    if args.quiet {
+        let p = &outcome.report.fleet.physics;
+        println!(
+            "{}: mean {:.3} m, median {:.3} m, max {:.3} m, success {:.0}% -> {}",
+            outcome.report.scenario,
+            p.mean_final_distance_m,
+            p.median_final_distance_m,
+            p.max_final_distance_m,
+            100.0 * p.success_fraction,
+            scenario.report_path.display()
+        );
+    } else {
+        println!("{}", outcome.report.summary());
+        println!("  report: {}", scenario.report_path.display());
+    }
+    if outcome.interrupted {
+        return Err(Error::Interrupted);
+    }
+    Ok(())
 }

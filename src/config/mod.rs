@@ -1,6 +1,7 @@
 //! Serde schemas for the two input files (training configs and scenarios) and
 //! the shared helpers that turn bad values into [`Error::Invalid`] messages.
 
+pub mod scenario;
 pub mod train;
 
 use crate::error::{Error, Result};

@@ -1,3 +1,20 @@
 //! The physics side: world, robots from URDF, drive mapping, closed-loop runner.
+//!
+//! - [`robot`]: a skid-steer robot model from URDF (rapier3d-urdf), instanced
+//!   with impulse joints and wheel velocity motors.
+//! - [`world`]: the rapier world: ground, parry3d obstacles, the fleet.
+//! - [`drive`]: (v, ω) → wheel speeds with saturation; the ideal unicycle.
+//! - [`runner`]: the closed loop (one batched policy call per control tick),
+//!   the kinematic mode beside it, observers, the report.
+//! - [`bench`]: `husky-sim bench physics|run`.
+//! - [`interrupt`]: Ctrl-C stops a run at the next tick.
+//!
+//! Only [`crate::control::policy::Policy`] is used from the learning side.
 
+pub mod bench;
+pub mod drive;
+pub mod interrupt;
 pub mod observe;
+pub mod robot;
+pub mod runner;
+pub mod world;

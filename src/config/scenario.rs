@@ -1,0 +1,757 @@
+//! The scenario file (TOML) of `husky-sim run`: world, robot, fleet, policy,
+//! target, obstacles, timing and outputs.
+//!
+//! Parsing is strict (`deny_unknown_fields` everywhere) and every value is
+//! range-checked by [`ScenarioFile::validate`], so each bad value gives one
+//! [`Error::Invalid`] naming the file, the dotted field and what is expected.
+//!
+//! **Paths.** `robot.urdf` and `policy.file` are resolved relative to the
+//! directory that holds the scenario file (so `scenarios/four_husky.toml`
+//! names `../assets/husky/husky.urdf`); absolute paths are used as they are.
+//! `output.dir` is relative to the current working directory (default
+//! `out/<name>`), like every other output path of the CLI.
+//!
+//! A minimal scenario:
+//!
+//! ```toml
+//! duration_s = 80.0
+//! control_rate_hz = 20.0
+//! seed = 1
+//!
+//! [robot]
+//! urdf = "../assets/husky/husky.urdf"
+//!
+//! [fleet]
+//! count = 4
+//! uniform = { x_m = [-20.0, 20.0], y_m = [-20.0, 20.0], yaw_rad = [-3.14159, 3.14159] }
+//!
+//! [target]
+//! mean_m = [0.0, 0.0]
+//! covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]
+//! success_radius_m = 1.0
+//! ```
+
+use crate::config::{load_toml, Validator};
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The whole scenario file.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// Scenario name (default: the file stem). Names the output directory and
+    /// the recording.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Simulated duration (s).
+    pub duration_s: f64,
+    /// Control ticks per second (Hz). The control period must be a whole
+    /// number of physics timesteps.
+    #[serde(default = "default_control_rate")]
+    pub control_rate_hz: f64,
+    /// Seed of every random draw of the run (initial poses, reference
+    /// samples of the target). `--seed` overrides it.
+    #[serde(default)]
+    pub seed: u64,
+    /// Physics world.
+    #[serde(default)]
+    pub world: WorldConfig,
+    /// The robot model and its drive.
+    pub robot: RobotConfig,
+    /// How many robots and where they start.
+    pub fleet: FleetConfig,
+    /// The feedback policy and its coordinate/time mapping.
+    #[serde(default)]
+    pub policy: PolicyConfig,
+    /// Where the robots should end.
+    pub target: TargetConfig,
+    /// Fixed obstacles (rapier colliders).
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleConfig>,
+    /// Output paths.
+    #[serde(default)]
+    pub output: OutputConfig,
+}
+
+fn default_control_rate() -> f64 {
+    20.0
+}
+
+/// rapier's friction model.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum FrictionModelConfig {
+    /// rapier's default: one Coulomb constraint per 4 contacts plus a twist
+    /// constraint (faster, less accurate).
+    #[default]
+    Simplified,
+    /// One Coulomb friction constraint per contact point.
+    Coulomb,
+}
+
+/// `[world]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct WorldConfig {
+    /// Gravity (m/s²), world frame Z-up.
+    pub gravity_mps2: [f64; 3],
+    /// Physics timestep (s), one rapier step.
+    pub timestep_s: f64,
+    /// rapier solver substeps per timestep (`num_solver_iterations`; rapier's
+    /// TGS-soft solver integrates positions once per substep).
+    pub substeps: usize,
+    /// Projected Gauss–Seidel iterations per substep
+    /// (`num_internal_pgs_iterations`).
+    pub solver_iterations: usize,
+    /// Friction coefficient of the ground. rapier combines it with the
+    /// robot's by the average.
+    pub ground_friction: f64,
+    /// rapier's friction model: `simplified` or `coulomb`.
+    pub friction_model: FrictionModelConfig,
+    /// Half-size of the square ground plane (m).
+    pub ground_half_extent_m: f64,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        Self {
+            gravity_mps2: [0.0, 0.0, -9.81],
+            timestep_s: 1.0 / 240.0,
+            substeps: 4,
+            solver_iterations: 1,
+            ground_friction: 1.0,
+            friction_model: FrictionModelConfig::Simplified,
+            ground_half_extent_m: 100.0,
+        }
+    }
+}
+
+/// `[robot]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// URDF file, relative to the scenario file's directory.
+    pub urdf: PathBuf,
+    /// Names of the four wheel joints (default: the URDF's continuous joints).
+    #[serde(default)]
+    pub wheel_joints: Option<Vec<String>>,
+    /// Friction coefficient of the robot's colliders (wheels and chassis).
+    #[serde(default = "one")]
+    pub wheel_friction: f64,
+    /// Linear damping of every link (1/s).
+    #[serde(default)]
+    pub linear_damping: f64,
+    /// Angular damping of every link (1/s).
+    #[serde(default)]
+    pub angular_damping: f64,
+    /// Multiplies every link's mass and inertia from the URDF.
+    #[serde(default = "one")]
+    pub mass_scale: f64,
+    /// Torque limit of each wheel motor (N·m).
+    #[serde(default = "default_torque")]
+    pub motor_max_torque_nm: f64,
+    /// Stiffness of rapier's velocity motor (its `factor`; 1e5 holds the
+    /// wheel speed within 0.5 %, 1e3 does not).
+    #[serde(default = "default_motor_factor")]
+    pub motor_factor: f64,
+    /// Forward speed limit |v| (m/s); commands are saturated here.
+    #[serde(default = "one")]
+    pub max_speed_mps: f64,
+    /// Yaw rate limit |ω| (rad/s); commands are saturated here.
+    #[serde(default = "default_yaw_rate")]
+    pub max_yaw_rate_rps: f64,
+    /// Effective track = URDF track × this factor, used in the diff-drive
+    /// mapping to compensate for skid-steer scrubbing (calibrated: see
+    /// `tests/sim_drive.rs`).
+    #[serde(default = "default_track_factor")]
+    pub effective_track_factor: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn default_torque() -> f64 {
+    100.0
+}
+fn default_motor_factor() -> f64 {
+    1e5
+}
+fn default_yaw_rate() -> f64 {
+    2.0
+}
+/// The calibrated effective-track factor for the shipped URDF on the default
+/// world (cylinder wheels, friction 1.0, `simplified` friction model).
+pub const DEFAULT_EFFECTIVE_TRACK_FACTOR: f64 = 1.7;
+fn default_track_factor() -> f64 {
+    DEFAULT_EFFECTIVE_TRACK_FACTOR
+}
+
+/// `[fleet]`: `count` robots, either drawn uniformly (`uniform`) or listed
+/// (`poses`), exactly one of the two.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FleetConfig {
+    /// Number of robots (≥ 1).
+    pub count: usize,
+    /// Uniform initial poses in a box.
+    #[serde(default)]
+    pub uniform: Option<UniformBox>,
+    /// Listed initial poses `[x m, y m, yaw rad]`, one per robot.
+    #[serde(default)]
+    pub poses: Option<Vec<[f64; 3]>>,
+    /// Minimum distance between two robots' initial positions (m), enforced
+    /// by re-drawing (uniform) or checked (listed).
+    #[serde(default = "default_separation")]
+    pub min_separation_m: f64,
+}
+
+fn default_separation() -> f64 {
+    1.5
+}
+
+/// A box of initial poses.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct UniformBox {
+    /// x range `[low, high]` (m).
+    pub x_m: [f64; 2],
+    /// y range `[low, high]` (m).
+    pub y_m: [f64; 2],
+    /// Heading range `[low, high]` (rad).
+    #[serde(default = "full_turn")]
+    pub yaw_rad: [f64; 2],
+}
+
+fn full_turn() -> [f64; 2] {
+    [-std::f64::consts::PI, std::f64::consts::PI]
+}
+
+/// `[policy]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyConfig {
+    /// Policy file written by `husky-sim train`, relative to the scenario
+    /// file's directory.
+    pub file: PathBuf,
+    /// Robot metres per policy length unit (1.0: trained in metres). The
+    /// policy sees `(x / s, y / s, θ)`; its speed becomes `v · s · k` (m/s).
+    pub position_scale: f64,
+    /// Policy seconds per robot second `k`: the policy's time input is
+    /// `t · k`, and its yaw rate becomes `ω · k`.
+    pub time_scale: f64,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        Self {
+            file: PathBuf::from("../assets/policies/husky.json"),
+            position_scale: 1.0,
+            time_scale: 1.0,
+        }
+    }
+}
+
+/// `[target]`: a Gaussian in the plane and the radius that counts as success.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TargetConfig {
+    /// Mean (x, y) in m.
+    pub mean_m: [f64; 2],
+    /// Covariance (m²), symmetric positive definite.
+    pub covariance_m2: [[f64; 2]; 2],
+    /// A robot has succeeded when it ends within this distance of the mean (m).
+    pub success_radius_m: f64,
+}
+
+/// Shape of an obstacle.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum ObstacleShape {
+    /// Box: `half_extents_m`.
+    Cuboid,
+    /// Sphere: `radius_m`.
+    Ball,
+    /// Cylinder along the obstacle's local Z: `radius_m`, `half_height_m`.
+    Cylinder,
+    /// Convex polygon in local x–y extruded along Z: `points_m`, `half_height_m`.
+    Prism,
+}
+
+/// `[[obstacles]]`: a fixed collider.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleConfig {
+    /// Name (default `obstacle_<i>`).
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Which shape; decides which size fields are required.
+    pub shape: ObstacleShape,
+    /// Cuboid half extents (m).
+    #[serde(default)]
+    pub half_extents_m: Option<[f64; 3]>,
+    /// Ball / cylinder radius (m).
+    #[serde(default)]
+    pub radius_m: Option<f64>,
+    /// Cylinder / prism half height (m).
+    #[serde(default)]
+    pub half_height_m: Option<f64>,
+    /// Prism polygon vertices in local x–y (m), convex, either orientation.
+    #[serde(default)]
+    pub points_m: Option<Vec<[f64; 2]>>,
+    /// Position of the shape's centre in the world (m).
+    pub position_m: [f64; 3],
+    /// Rotation about the world Z axis (rad).
+    #[serde(default)]
+    pub yaw_rad: f64,
+    /// Friction coefficient.
+    #[serde(default = "one")]
+    pub friction: f64,
+}
+
+/// `[output]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputConfig {
+    /// Output directory, relative to the working directory (default `out/<name>`).
+    pub dir: Option<PathBuf>,
+    /// Report file name inside the output directory (default `report.json`).
+    pub report: Option<String>,
+}
+
+/// A parsed and validated scenario with its paths resolved.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// The scenario file it came from.
+    pub path: PathBuf,
+    /// Scenario name.
+    pub name: String,
+    /// The file's contents (validated).
+    pub file: ScenarioFile,
+    /// `robot.urdf` resolved against the scenario directory.
+    pub urdf_path: PathBuf,
+    /// `policy.file` resolved against the scenario directory.
+    pub policy_path: PathBuf,
+    /// Output directory.
+    pub out_dir: PathBuf,
+    /// Report path inside the output directory.
+    pub report_path: PathBuf,
+    /// Physics steps per control tick.
+    pub steps_per_tick: usize,
+    /// Number of control ticks.
+    pub ticks: u64,
+}
+
+impl Scenario {
+    /// Read, parse and validate a scenario file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let file: ScenarioFile = load_toml(path)?;
+        Self::from_file(file, path)
+    }
+
+    /// Validate a parsed scenario; `path` gives the directory that relative
+    /// paths are resolved against, and the file name used in messages.
+    pub fn from_file(file: ScenarioFile, path: &Path) -> Result<Self> {
+        let (steps_per_tick, ticks) = file.validate(path)?;
+        let name = match &file.name {
+            Some(n) => n.clone(),
+            None => path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "scenario".into()),
+        };
+        let base = path.parent().unwrap_or_else(|| Path::new(""));
+        let resolve = |p: &Path| {
+            if p.is_absolute() {
+                p.to_path_buf()
+            } else {
+                base.join(p)
+            }
+        };
+        let urdf_path = resolve(&file.robot.urdf);
+        let policy_path = resolve(&file.policy.file);
+        let out_dir = file
+            .output
+            .dir
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("out").join(&name));
+        let report_name = file
+            .output
+            .report
+            .clone()
+            .unwrap_or_else(|| "report.json".into());
+        let report_path = out_dir.join(&report_name);
+        Ok(Self {
+            path: path.to_path_buf(),
+            name,
+            file,
+            urdf_path,
+            policy_path,
+            out_dir,
+            report_path,
+            steps_per_tick,
+            ticks,
+        })
+    }
+
+    /// Change the output directory (the report keeps its file name).
+    pub fn set_out_dir(&mut self, dir: PathBuf) {
+        let report_name = self
+            .report_path
+            .file_name()
+            .map(|n| n.to_os_string())
+            .unwrap_or_else(|| "report.json".into());
+        self.report_path = dir.join(report_name);
+        self.out_dir = dir;
+    }
+
+    /// Control period (s).
+    pub fn control_dt(&self) -> f64 {
+        1.0 / self.file.control_rate_hz
+    }
+}
+
+impl ScenarioFile {
+    /// Range and consistency checks. Returns (physics steps per control tick,
+    /// number of ticks).
+    pub fn validate(&self, path: &Path) -> Result<(usize, u64)> {
+        let v = Validator::new(path);
+        if let Some(n) = &self.name {
+            if n.is_empty() || n.contains(['/', '\\']) {
+                return Err(v.fail("name", "a non-empty name without path separators"));
+            }
+        }
+        v.positive("duration_s", self.duration_s)?;
+        v.positive("control_rate_hz", self.control_rate_hz)?;
+
+        // [world]
+        let w = &self.world;
+        v.all_finite("world.gravity_mps2", &w.gravity_mps2)?;
+        v.positive("world.timestep_s", w.timestep_s)?;
+        if w.timestep_s > 0.05 {
+            return Err(v.fail(
+                "world.timestep_s",
+                format!("a timestep <= 0.05 s, found {}", w.timestep_s),
+            ));
+        }
+        v.at_least("world.substeps", w.substeps, 1)?;
+        v.at_least("world.solver_iterations", w.solver_iterations, 1)?;
+        v.non_negative("world.ground_friction", w.ground_friction)?;
+        v.positive("world.ground_half_extent_m", w.ground_half_extent_m)?;
+        let period = 1.0 / self.control_rate_hz;
+        let steps = period / w.timestep_s;
+        let steps_per_tick = steps.round();
+        if steps_per_tick < 1.0 || (steps - steps_per_tick).abs() > 1e-6 * steps.max(1.0) {
+            return Err(v.fail(
+                "control_rate_hz",
+                format!(
+                    "a control period (1 / {} Hz) that is a whole number >= 1 of world.timestep_s \
+                     ({} s); it is {steps:.4} timesteps",
+                    self.control_rate_hz, w.timestep_s
+                ),
+            ));
+        }
+        let ticks = (self.duration_s * self.control_rate_hz).round();
+        if ticks < 1.0 || ticks > 1e9 {
+            return Err(v.fail(
+                "duration_s",
+                "a duration of at least one control period and at most 1e9 ticks",
+            ));
+        }
+
+        // [robot]
+        let r = &self.robot;
+        if r.urdf.as_os_str().is_empty() {
+            return Err(v.fail("robot.urdf", "a path to a URDF file"));
+        }
+        if let Some(names) = &r.wheel_joints {
+            v.len("robot.wheel_joints", names.len(), 4)?;
+        }
+        v.non_negative("robot.wheel_friction", r.wheel_friction)?;
+        v.non_negative("robot.linear_damping", r.linear_damping)?;
+        v.non_negative("robot.angular_damping", r.angular_damping)?;
+        v.positive("robot.mass_scale", r.mass_scale)?;
+        v.positive("robot.motor_max_torque_nm", r.motor_max_torque_nm)?;
+        v.positive("robot.motor_factor", r.motor_factor)?;
+        v.positive("robot.max_speed_mps", r.max_speed_mps)?;
+        v.positive("robot.max_yaw_rate_rps", r.max_yaw_rate_rps)?;
+        v.positive("robot.effective_track_factor", r.effective_track_factor)?;
+
+        // [fleet]
+        let f = &self.fleet;
+        v.at_least("fleet.count", f.count, 1)?;
+        if f.count > 100_000 {
+            return Err(v.fail("fleet.count", "at most 100000 robots"));
+        }
+        v.non_negative("fleet.min_separation_m", f.min_separation_m)?;
+        match (&f.uniform, &f.poses) {
+            (Some(_), Some(_)) | (None, None) => {
+                return Err(v.fail(
+                    "fleet",
+                    "exactly one of `fleet.uniform` (a box) or `fleet.poses` (a list)",
+                ))
+            }
+            (Some(b), None) => {
+                for (name, range) in [("x_m", b.x_m), ("y_m", b.y_m), ("yaw_rad", b.yaw_rad)] {
+                    let field = format!("fleet.uniform.{name}");
+                    v.all_finite(&field, &range)?;
+                    if range[0] > range[1] {
+                        return Err(v.fail(&field, "[low, high] with low <= high"));
+                    }
+                }
+            }
+            (None, Some(poses)) => {
+                v.len("fleet.poses", poses.len(), f.count)?;
+                for (i, p) in poses.iter().enumerate() {
+                    v.all_finite(&format!("fleet.poses[{i}]"), p)?;
+                    for (k, o) in self.obstacles.iter().enumerate() {
+                        let d = footprint_distance(o, p[0], p[1]);
+                        if d < INITIAL_OBSTACLE_CLEARANCE_M {
+                            return Err(v.fail(
+                                &format!("fleet.poses[{i}]"),
+                                format!(
+                                    "a position at least {INITIAL_OBSTACLE_CLEARANCE_M} m from \
+                                     obstacles[{k}], found {d:.3} m"
+                                ),
+                            ));
+                        }
+                    }
+                }
+                for i in 0..poses.len() {
+                    for j in 0..i {
+                        let d = (poses[i][0] - poses[j][0]).hypot(poses[i][1] - poses[j][1]);
+                        if d < f.min_separation_m {
+                            return Err(v.fail(
+                                &format!("fleet.poses[{i}]"),
+                                format!(
+                                    "a position at least fleet.min_separation_m = {} m from \
+                                     fleet.poses[{j}], found {d:.3} m",
+                                    f.min_separation_m
+                                ),
+                            ));
+                        }
+                    }
+                }
+            }
+        }
+
+        // [policy]
+        v.positive("policy.position_scale", self.policy.position_scale)?;
+        v.positive("policy.time_scale", self.policy.time_scale)?;
+
+        // [target]
+        let t = &self.target;
+        v.all_finite("target.mean_m", &t.mean_m)?;
+        let c = t.covariance_m2;
+        v.all_finite("target.covariance_m2", &[c[0][0], c[0][1], c[1][0], c[1][1]])?;
+        let det = c[0][0] * c[1][1] - c[0][1] * c[1][0];
+        if (c[0][1] - c[1][0]).abs() > 1e-12 || c[0][0] <= 0.0 || det <= 0.0 {
+            return Err(v.fail(
+                "target.covariance_m2",
+                "a symmetric positive-definite 2x2 matrix [[sxx, sxy], [sxy, syy]]",
+            ));
+        }
+        v.positive("target.success_radius_m", t.success_radius_m)?;
+
+        // [[obstacles]]
+        for (i, o) in self.obstacles.iter().enumerate() {
+            validate_obstacle(&v, &format!("obstacles[{i}]"), o)?;
+        }
+
+        Ok((steps_per_tick as usize, ticks as u64))
+    }
+}
+
+fn validate_obstacle(v: &Validator<'_>, field: &str, o: &ObstacleConfig) -> Result<()> {
+    v.all_finite(&format!("{field}.position_m"), &o.position_m)?;
+    v.finite(&format!("{field}.yaw_rad"), o.yaw_rad)?;
+    v.non_negative(&format!("{field}.friction"), o.friction)?;
+    let need = |name: &str, present: bool| -> Result<()> {
+        if present {
+            Ok(())
+        } else {
+            Err(v.fail(
+                &format!("{field}.{name}"),
+                format!("a value: a {:?} obstacle needs it", o.shape).to_lowercase(),
+            ))
+        }
+    };
+    let forbid = |name: &str, present: bool| -> Result<()> {
+        if present {
+            Err(v.fail(
+                &format!("{field}.{name}"),
+                format!("no such field on a {:?} obstacle", o.shape).to_lowercase(),
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    let (he, r, hh, pts) = (
+        o.half_extents_m.is_some(),
+        o.radius_m.is_some(),
+        o.half_height_m.is_some(),
+        o.points_m.is_some(),
+    );
+    match o.shape {
+        ObstacleShape::Cuboid => {
+            need("half_extents_m", he)?;
+            forbid("radius_m", r)?;
+            forbid("half_height_m", hh)?;
+            forbid("points_m", pts)?;
+        }
+        ObstacleShape::Ball => {
+            need("radius_m", r)?;
+            forbid("half_extents_m", he)?;
+            forbid("half_height_m", hh)?;
+            forbid("points_m", pts)?;
+        }
+        ObstacleShape::Cylinder => {
+            need("radius_m", r)?;
+            need("half_height_m", hh)?;
+            forbid("half_extents_m", he)?;
+            forbid("points_m", pts)?;
+        }
+        ObstacleShape::Prism => {
+            need("points_m", pts)?;
+            need("half_height_m", hh)?;
+            forbid("half_extents_m", he)?;
+            forbid("radius_m", r)?;
+        }
+    }
+    if let Some(h) = o.half_extents_m {
+        for (k, x) in h.iter().enumerate() {
+            v.positive(&format!("{field}.half_extents_m[{k}]"), *x)?;
+        }
+    }
+    if let Some(x) = o.radius_m {
+        v.positive(&format!("{field}.radius_m"), x)?;
+    }
+    if let Some(x) = o.half_height_m {
+        v.positive(&format!("{field}.half_height_m"), x)?;
+    }
+    if let Some(p) = &o.points_m {
+        let f = format!("{field}.points_m");
+        if p.len() < 3 {
+            return Err(v.fail(&f, format!("at least 3 vertices, found {}", p.len())));
+        }
+        for (k, q) in p.iter().enumerate() {
+            v.all_finite(&format!("{f}[{k}]"), q)?;
+        }
+        if !is_strictly_convex(p) {
+            return Err(v.fail(
+                &f,
+                "the vertices of a convex polygon in order (no three collinear, no crossing)",
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Whether the polygon's vertices, in the order given, form a strictly
+/// convex polygon (either orientation).
+pub fn is_strictly_convex(p: &[[f64; 2]]) -> bool {
+    let n = p.len();
+    if n < 3 {
+        return false;
+    }
+    let mut sign = 0.0f64;
+    let mut turn = 0.0f64;
+    for i in 0..n {
+        let a = p[i];
+        let b = p[(i + 1) % n];
+        let c = p[(i + 2) % n];
+        let cross = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0]);
+        if cross.abs() < 1e-12 {
+            return false;
+        }
+        if sign == 0.0 {
+            sign = cross.signum();
+        } else if cross.signum() != sign {
+            return false;
+        }
+        let h1 = (b[1] - a[1]).atan2(b[0] - a[0]);
+        let h2 = (c[1] - b[1]).atan2(c[0] - b[0]);
+        let mut d = h2 - h1;
+        while d > std::f64::consts::PI {
+            d -= std::f64::consts::TAU;
+        }
+        while d <= -std::f64::consts::PI {
+            d += std::f64::consts::TAU;
+        }
+        turn += d;
+    }
+    // A simple convex polygon turns exactly once.
+    (turn.abs() - std::f64::consts::TAU).abs() < 1e-6
+}
+
+/// A scenario error for a file that exists but whose URDF/policy path is missing.
+pub fn missing_file(path: &Path, field: &str, target: &Path) -> Error {
+    Error::invalid(
+        path,
+        field,
+        format!("an existing file, `{}` was not found", target.display()),
+    )
+}
+
+/// Planar distance (m) from the point `(x, y)` to the obstacle's footprint
+/// (its shape projected on the ground plane; a ball counts with its full
+/// radius). Negative inside. Used to keep initial poses clear of obstacles.
+pub fn footprint_distance(o: &ObstacleConfig, x: f64, y: f64) -> f64 {
+    let (c, s) = (o.yaw_rad.cos(), o.yaw_rad.sin());
+    let dx = x - o.position_m[0];
+    let dy = y - o.position_m[1];
+    // Into the obstacle's frame.
+    let lx = c * dx + s * dy;
+    let ly = -s * dx + c * dy;
+    match o.shape {
+        ObstacleShape::Ball | ObstacleShape::Cylinder => {
+            lx.hypot(ly) - o.radius_m.unwrap_or(0.0)
+        }
+        ObstacleShape::Cuboid => {
+            let h = o.half_extents_m.unwrap_or([0.0; 3]);
+            let qx = lx.abs() - h[0];
+            let qy = ly.abs() - h[1];
+            let outside = qx.max(0.0).hypot(qy.max(0.0));
+            outside + qx.max(qy).min(0.0)
+        }
+        ObstacleShape::Prism => {
+            let p = o.points_m.as_deref().unwrap_or(&[]);
+            polygon_distance(p, lx, ly)
+        }
+    }
+}
+
+/// Signed distance from a point to a simple polygon (negative inside).
+pub fn polygon_distance(p: &[[f64; 2]], x: f64, y: f64) -> f64 {
+    let n = p.len();
+    if n == 0 {
+        return f64::INFINITY;
+    }
+    let mut best = f64::INFINITY;
+    let mut inside = false;
+    for i in 0..n {
+        let a = p[i];
+        let b = p[(i + 1) % n];
+        let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+        let len2 = ex * ex + ey * ey;
+        let t = if len2 > 0.0 {
+            (((x - a[0]) * ex + (y - a[1]) * ey) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let d = (x - a[0] - t * ex).hypot(y - a[1] - t * ey);
+        best = best.min(d);
+        if (a[1] > y) != (b[1] > y) && x < a[0] + (y - a[1]) / (b[1] - a[1]) * ex {
+            inside = !inside;
+        }
+    }
+    if inside {
+        -best
+    } else {
+        best
+    }
+}
+
+/// Clearance (m) an initial position keeps from every obstacle footprint:
+/// about the Husky's half diagonal plus a margin.
+pub const INITIAL_OBSTACLE_CLEARANCE_M: f64 = 0.9;

@@ -1,0 +1,283 @@
+//! `husky-sim bench physics` and `husky-sim bench run`.
+//!
+//! - **physics**: for 4, 64 and 256 Huskies on flat ground at 240 Hz,
+//!   (a) bare physics steps with fixed wheel commands, and (b) the whole
+//!   closed loop of [`runner::run_loop`] with a policy at 20 Hz (batched
+//!   inference, diff-drive mapping, motors, the kinematic unicycles, the
+//!   report observer). The policy is `assets/policies/husky.json` when it
+//!   exists, else a synthetic MLP of the training architecture
+//!   (4 → 100 → 50 → 2, ReLU, tanh bounds [1, 2]) with seeded random weights;
+//!   the output names which.
+//! - **run**: the whole `husky-sim run scenarios/four_husky.toml` loop
+//!   without recording (recording is issue 4).
+//!
+//! Each figure is the median of `--reps` repetitions; results are printed
+//! and written to `out/bench/<what>.json`.
+
+use crate::config::scenario::{
+    FleetConfig, PolicyConfig, RobotConfig, Scenario, ScenarioFile, TargetConfig, UniformBox,
+    WorldConfig,
+};
+use crate::control::policy::{
+    DenseLayer, MlpWeights, Policy, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION,
+};
+use crate::error::{Error, Result};
+use crate::report::median;
+use crate::sim::runner::{self, ConstantCommander, PolicyCommander, RunOptions};
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// One measured configuration.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    /// What was measured.
+    pub mode: String,
+    /// Number of robots.
+    pub robots: usize,
+    /// Physics steps per measurement.
+    pub steps: u64,
+    /// Median wall time (s).
+    pub wall_s: f64,
+    /// Physics steps per second.
+    pub steps_per_s: f64,
+    /// Robot-steps per second.
+    pub robot_steps_per_s: f64,
+    /// Simulated seconds per wall second.
+    pub real_time_factor: f64,
+}
+
+fn find_asset(rel: &str) -> PathBuf {
+    let p = PathBuf::from(rel);
+    if p.exists() {
+        p
+    } else {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+    }
+}
+
+/// A synthetic unicycle policy of the training architecture with seeded
+/// random weights (for throughput only: its commands are meaningless).
+pub fn synthetic_policy(seed: u64) -> Policy {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let widths = [4usize, 100, 50, 2];
+    let layers = widths
+        .windows(2)
+        .map(|w| {
+            let scale = (2.0 / w[0] as f32).sqrt();
+            DenseLayer {
+                inputs: w[0],
+                outputs: w[1],
+                weight: (0..w[0] * w[1])
+                    .map(|_| rng.random_range(-scale..scale))
+                    .collect(),
+                bias: vec![0.0; w[1]],
+            }
+        })
+        .collect();
+    let file = PolicyFile {
+        format: POLICY_FORMAT.into(),
+        format_version: POLICY_FORMAT_VERSION,
+        meta: PolicyMeta {
+            system: "unicycle".into(),
+            state_dim: 3,
+            control_dim: 2,
+            state_units: vec!["m".into(), "m".into(), "rad".into()],
+            control_units: vec!["m/s".into(), "rad/s".into()],
+            domain_low: vec![-200.0, -200.0, -std::f64::consts::PI],
+            domain_high: vec![200.0, 200.0, std::f64::consts::PI],
+            angle_dims: vec![2],
+            horizon_s: 65.0,
+            dt_s: 0.05,
+            state_offset: vec![0.0; 3],
+            state_scale: vec![20.0, 20.0, std::f64::consts::PI],
+            control_bounds: Some(vec![1.0, 2.0]),
+            target_mean: vec![0.0; 3],
+            target_std: vec![0.45, 0.45, 1.0],
+            cost_dims: vec![0, 1],
+            train_config_toml: String::new(),
+            metrics: serde_json::Value::Null,
+            crate_version: env!("CARGO_PKG_VERSION").into(),
+        },
+        network: MlpWeights::from_layers(layers),
+    };
+    Policy::from_file(file, Path::new("<synthetic>")).expect("synthetic policy is valid")
+}
+
+/// A flat-ground scenario with `n` Huskies spread 3 m apart, run for `duration_s`.
+pub fn flat_scenario(n: usize, duration_s: f64) -> Result<Scenario> {
+    let half = 1.5 * (n as f64).sqrt() * 3.0 / 2.0 + 2.0;
+    let file = ScenarioFile {
+        name: Some(format!("bench_{n}")),
+        duration_s,
+        control_rate_hz: 20.0,
+        seed: 7,
+        world: WorldConfig {
+            ground_half_extent_m: half + 20.0,
+            ..WorldConfig::default()
+        },
+        robot: RobotConfig {
+            urdf: find_asset("assets/husky/husky.urdf")
+                .canonicalize()
+                .unwrap_or_else(|_| find_asset("assets/husky/husky.urdf")),
+            wheel_joints: None,
+            wheel_friction: 1.0,
+            linear_damping: 0.1,
+            angular_damping: 0.1,
+            mass_scale: 1.0,
+            motor_max_torque_nm: 100.0,
+            motor_factor: 1e5,
+            max_speed_mps: 1.0,
+            max_yaw_rate_rps: 2.0,
+            effective_track_factor: crate::config::scenario::DEFAULT_EFFECTIVE_TRACK_FACTOR,
+        },
+        fleet: FleetConfig {
+            count: n,
+            uniform: Some(UniformBox {
+                x_m: [-half, half],
+                y_m: [-half, half],
+                yaw_rad: [-std::f64::consts::PI, std::f64::consts::PI],
+            }),
+            poses: None,
+            min_separation_m: 1.5,
+        },
+        policy: PolicyConfig::default(),
+        target: TargetConfig {
+            mean_m: [0.0, 0.0],
+            covariance_m2: [[0.2, 0.0], [0.0, 0.2]],
+            success_radius_m: 1.0,
+        },
+        obstacles: Vec::new(),
+        output: Default::default(),
+    };
+    Scenario::from_file(file, Path::new("<bench>"))
+}
+
+fn row(mode: &str, robots: usize, steps: u64, walls: &[f64], dt: f64) -> BenchRow {
+    let wall_s = median(walls);
+    let steps_per_s = steps as f64 / wall_s;
+    BenchRow {
+        mode: mode.into(),
+        robots,
+        steps,
+        wall_s,
+        steps_per_s,
+        robot_steps_per_s: steps_per_s * robots as f64,
+        real_time_factor: steps as f64 * dt / wall_s,
+    }
+}
+
+fn print_row(r: &BenchRow) {
+    println!(
+        "{:<34} {:>4} robots {:>7} steps {:>8.3} s {:>10.1} steps/s {:>11.0} robot-steps/s {:>7.2}x real time",
+        r.mode, r.robots, r.steps, r.wall_s, r.steps_per_s, r.robot_steps_per_s, r.real_time_factor
+    );
+}
+
+/// `husky-sim bench physics`.
+pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
+    let reps = reps.max(1);
+    let policy_path = find_asset("assets/policies/husky.json");
+    let (policy, policy_name) = if policy_path.is_file() {
+        (Policy::load(&policy_path)?, policy_path.display().to_string())
+    } else {
+        (synthetic_policy(1), "synthetic 4-100-50-2 MLP".to_string())
+    };
+    println!("husky-sim bench physics: 240 Hz, 4 substeps, impulse joints, flat ground, one thread");
+    println!("policy in the loop: {policy_name}, 20 Hz, with the kinematic unicycles");
+    let mut rows = Vec::new();
+    for &(n, duration) in &[(4usize, 20.0f64), (64, 10.0), (256, 5.0)] {
+        let sc = flat_scenario(n, duration)?;
+        let dt = sc.file.world.timestep_s;
+        let steps = sc.ticks * sc.steps_per_tick as u64;
+        // (a) bare physics, wheel commands set once.
+        let mut walls = Vec::new();
+        for _ in 0..reps {
+            let mut setup = runner::build(&sc, sc.file.seed)?;
+            for i in 0..n {
+                setup.world.set_command(i, 0.5, 0.2);
+            }
+            let t0 = Instant::now();
+            for _ in 0..steps {
+                setup.world.step();
+            }
+            walls.push(t0.elapsed().as_secs_f64());
+        }
+        let r = row("physics only (fixed commands)", n, steps, &walls, dt);
+        print_row(&r);
+        rows.push(r);
+        // (b) the closed loop with the policy.
+        let mut walls = Vec::new();
+        for _ in 0..reps {
+            let mut setup = runner::build(&sc, sc.file.seed)?;
+            let mut cmd = PolicyCommander::new(policy.clone(), policy_path.clone(), 1.0, 1.0);
+            let out = runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default())?;
+            walls.push(out.report.timing.wall_s);
+        }
+        let r = row("closed loop, policy + kinematic", n, steps, &walls, dt);
+        print_row(&r);
+        rows.push(r);
+    }
+    // The runner's overhead alone: constant commands through the loop.
+    let sc = flat_scenario(256, 5.0)?;
+    let steps = sc.ticks * sc.steps_per_tick as u64;
+    let mut walls = Vec::new();
+    for _ in 0..reps {
+        let mut setup = runner::build(&sc, sc.file.seed)?;
+        let mut cmd = ConstantCommander { v: 0.5, omega: 0.2 };
+        let out = runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default())?;
+        walls.push(out.report.timing.wall_s);
+    }
+    let r = row(
+        "closed loop, constant commands",
+        256,
+        steps,
+        &walls,
+        sc.file.world.timestep_s,
+    );
+    print_row(&r);
+    rows.push(r);
+    write_rows("physics", &rows)?;
+    Ok(rows)
+}
+
+/// `husky-sim bench run`.
+pub fn bench_run(reps: usize) -> Result<Vec<BenchRow>> {
+    let reps = reps.max(1);
+    let path = find_asset("scenarios/four_husky.toml");
+    let scenario = Scenario::load(&path)?;
+    let mut walls = Vec::new();
+    let mut steps = 0;
+    for _ in 0..reps {
+        let t0 = Instant::now();
+        let (mut setup, mut cmd) = runner::prepare(&scenario, None)?;
+        let out = runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default())?;
+        walls.push(t0.elapsed().as_secs_f64());
+        steps = out.report.timing.physics_steps;
+    }
+    println!(
+        "husky-sim bench run: {} (setup + loop + report, no recording: recording is not wired in)",
+        path.display()
+    );
+    let r = row(
+        "four_husky.toml, no recording",
+        scenario.file.fleet.count,
+        steps,
+        &walls,
+        scenario.file.world.timestep_s,
+    );
+    print_row(&r);
+    let rows = vec![r];
+    write_rows("run", &rows)?;
+    Ok(rows)
+}
+
+fn write_rows(what: &str, rows: &[BenchRow]) -> Result<()> {
+    let path = PathBuf::from("out/bench").join(format!("{what}.json"));
+    let json = serde_json::to_string_pretty(rows)
+        .map_err(|e| Error::Runtime(format!("cannot serialise bench results: {e}")))?;
+    crate::io::write_atomic(&path, json.as_bytes())?;
+    println!("results: {}", path.display());
+    Ok(())
+}

@@ -1,0 +1,34 @@
+//! SIGINT handling: Ctrl-C sets a flag that the runner polls once per control
+//! tick, so a run stops cleanly at the next tick, finalises its observers and
+//! returns [`crate::Error::Interrupted`].
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Once;
+
+static REQUESTED: AtomicBool = AtomicBool::new(false);
+static INSTALL: Once = Once::new();
+
+/// Install the Ctrl-C handler (once per process; later calls do nothing).
+/// Failing to install it is not fatal: the run just cannot be interrupted cleanly.
+pub fn install() {
+    INSTALL.call_once(|| {
+        if let Err(e) = ctrlc::set_handler(|| REQUESTED.store(true, Ordering::SeqCst)) {
+            eprintln!("husky-sim: warning: cannot install the Ctrl-C handler: {e}");
+        }
+    });
+}
+
+/// Ask the running loop to stop at its next tick (what Ctrl-C does).
+pub fn request() {
+    REQUESTED.store(true, Ordering::SeqCst);
+}
+
+/// Whether a stop was requested.
+pub fn requested() -> bool {
+    REQUESTED.load(Ordering::Relaxed)
+}
+
+/// Clear a pending request (before a new run).
+pub fn reset() {
+    REQUESTED.store(false, Ordering::SeqCst);
+}

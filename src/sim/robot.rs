@@ -1,0 +1,500 @@
+//! A skid-steer robot model loaded from URDF with rapier3d-urdf (which wraps
+//! urdf-rs; no second URDF loader here), and its instances in the world.
+//!
+//! The model is read once: link masses scaled, the loader's body and collider
+//! blueprints set (damping, friction, no sleeping), the four wheel joints found
+//! and measured (radius, track, wheelbase, axle height). Each robot of the
+//! fleet is then a clone of that template, placed with
+//! `UrdfRobot::append_transform` and inserted with impulse joints (multibody
+//! joints turn badly, see DESIGN.md §6).
+
+use crate::error::{Error, Result};
+use crate::sim::observe::{PlacedShape, Pose3, RobotGeometry, VisualShape};
+use rapier3d::glamx::EulerRot;
+use rapier3d::math::{Pose, Real, Rotation, Vector};
+use rapier3d::prelude::*;
+use rapier3d_urdf::urdf_rs;
+use rapier3d_urdf::{UrdfLoaderOptions, UrdfRobot};
+use std::path::{Path, PathBuf};
+
+/// How to build the robot's rigid bodies and colliders.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotParams {
+    /// Wheel joint names; `None` finds the URDF's continuous joints.
+    pub wheel_joints: Option<Vec<String>>,
+    /// Friction coefficient of every collider of the robot.
+    pub friction: f64,
+    /// Linear damping of every link (1/s).
+    pub linear_damping: f64,
+    /// Angular damping of every link (1/s).
+    pub angular_damping: f64,
+    /// Multiplies every link's mass and inertia.
+    pub mass_scale: f64,
+    /// Torque limit of each wheel motor (N·m).
+    pub motor_max_torque_nm: f64,
+    /// rapier velocity-motor stiffness (`factor`).
+    pub motor_factor: f64,
+}
+
+impl Default for RobotParams {
+    fn default() -> Self {
+        Self {
+            wheel_joints: None,
+            friction: 1.0,
+            linear_damping: 0.0,
+            angular_damping: 0.0,
+            mass_scale: 1.0,
+            motor_max_torque_nm: 100.0,
+            motor_factor: 1e5,
+        }
+    }
+}
+
+/// One wheel of the model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WheelInfo {
+    /// URDF joint name.
+    pub joint_name: String,
+    /// URDF child link name.
+    pub link_name: String,
+    /// Index of the joint in the template's `joints`.
+    joint_index: usize,
+    /// Index of the wheel link in the template's `links`.
+    link_index: usize,
+    /// Whether the wheel is on the left (+y) side.
+    pub left: bool,
+    /// Wheel centre in the base frame (m).
+    pub offset_m: [f64; 3],
+    /// Rolling radius (m), from the collision shape.
+    pub radius_m: f64,
+}
+
+/// A robot model ready to be instantiated.
+#[derive(Clone)]
+pub struct RobotModel {
+    /// The URDF file.
+    pub path: PathBuf,
+    /// Robot name from the URDF.
+    pub name: String,
+    template: UrdfRobot,
+    base_index: usize,
+    /// The four wheels, in the order of the observer's wheel arrays.
+    pub wheels: Vec<WheelInfo>,
+    /// Wheel radius R (m).
+    pub wheel_radius_m: f64,
+    /// Track: lateral distance between left and right wheel centres (m).
+    pub track_m: f64,
+    /// Wheelbase: longitudinal distance between front and rear axles (m).
+    pub wheelbase_m: f64,
+    /// Height of the base link's origin above flat ground when the wheels
+    /// touch it (m).
+    pub base_height_m: f64,
+    /// Sum of the (scaled) link masses (kg).
+    pub total_mass_kg: f64,
+    /// Drawable geometry.
+    pub geometry: RobotGeometry,
+    params: RobotParams,
+}
+
+impl std::fmt::Debug for RobotModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RobotModel")
+            .field("path", &self.path)
+            .field("name", &self.name)
+            .field("wheels", &self.wheels)
+            .field("wheel_radius_m", &self.wheel_radius_m)
+            .field("track_m", &self.track_m)
+            .field("wheelbase_m", &self.wheelbase_m)
+            .field("base_height_m", &self.base_height_m)
+            .field("total_mass_kg", &self.total_mass_kg)
+            .finish()
+    }
+}
+
+/// Handles of one robot in the world.
+#[derive(Debug, Clone)]
+pub struct RobotHandles {
+    /// The base link's body.
+    pub base: RigidBodyHandle,
+    /// Wheel bodies, model order.
+    pub wheel_bodies: [RigidBodyHandle; 4],
+    /// Wheel joints, model order.
+    pub wheel_joints: [ImpulseJointHandle; 4],
+    /// Every body of the robot.
+    pub bodies: Vec<RigidBodyHandle>,
+    /// Every collider of the robot.
+    pub colliders: Vec<ColliderHandle>,
+}
+
+fn urdf_err(path: &Path, message: impl Into<String>) -> Error {
+    Error::Urdf {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
+}
+
+fn urdf_pose(p: &urdf_rs::Pose) -> Pose {
+    Pose::from_parts(
+        Vector::new(p.xyz[0] as Real, p.xyz[1] as Real, p.xyz[2] as Real),
+        Rotation::from_euler(
+            EulerRot::ZYX,
+            p.rpy[2] as Real,
+            p.rpy[1] as Real,
+            p.rpy[0] as Real,
+        ),
+    )
+}
+
+/// A rapier pose as plain data.
+pub fn pose3(p: &Pose) -> Pose3 {
+    let t = p.translation;
+    let r = p.rotation;
+    Pose3 {
+        translation: [t.x as f64, t.y as f64, t.z as f64],
+        rotation_xyzw: [r.x as f64, r.y as f64, r.z as f64, r.w as f64],
+    }
+}
+
+fn visual_shape(g: &urdf_rs::Geometry) -> Option<VisualShape> {
+    match g {
+        urdf_rs::Geometry::Box { size } => Some(VisualShape::Cuboid {
+            half_extents: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0],
+        }),
+        urdf_rs::Geometry::Cylinder { radius, length } => Some(VisualShape::Cylinder {
+            radius: *radius,
+            half_height: length / 2.0,
+        }),
+        urdf_rs::Geometry::Sphere { radius } => Some(VisualShape::Ball { radius: *radius }),
+        _ => None,
+    }
+}
+
+impl RobotModel {
+    /// Read a URDF and prepare the template. Fails with [`Error::Urdf`] when
+    /// the file does not parse, the root link is empty (e.g. a bare
+    /// `base_footprint`), or there are not exactly four wheel joints (two on
+    /// each side) with cylinder or sphere collision shapes.
+    pub fn load(path: &Path, params: &RobotParams) -> Result<Self> {
+        let text = crate::io::read_to_string(path)?;
+        let mut robot = urdf_rs::read_from_string(&text)
+            .map_err(|e| urdf_err(path, format!("does not parse: {e}")))?;
+        let mesh_dir = path.parent().unwrap_or_else(|| Path::new("."));
+        Self::from_robot(&mut robot, path, mesh_dir, params)
+    }
+
+    fn from_robot(
+        robot: &mut urdf_rs::Robot,
+        path: &Path,
+        mesh_dir: &Path,
+        params: &RobotParams,
+    ) -> Result<Self> {
+        if robot.links.is_empty() {
+            return Err(urdf_err(path, "has no links"));
+        }
+        // Scale masses before rapier sees them.
+        for link in &mut robot.links {
+            let s = params.mass_scale;
+            link.inertial.mass.value *= s;
+            let i = &mut link.inertial.inertia;
+            i.ixx *= s;
+            i.ixy *= s;
+            i.ixz *= s;
+            i.iyy *= s;
+            i.iyz *= s;
+            i.izz *= s;
+        }
+        let total_mass_kg: f64 = robot.links.iter().map(|l| l.inertial.mass.value).sum();
+
+        // The root link: the one that is no joint's child.
+        let roots: Vec<usize> = (0..robot.links.len())
+            .filter(|&i| !robot.joints.iter().any(|j| j.child.link == robot.links[i].name))
+            .collect();
+        if roots.len() != 1 {
+            return Err(urdf_err(
+                path,
+                format!("expected one root link, found {}", roots.len()),
+            ));
+        }
+        let root = roots[0];
+        let root_name = robot.links[root].name.clone();
+        if robot.links[root].inertial.mass.value <= 0.0 {
+            return Err(urdf_err(
+                path,
+                format!(
+                    "the root link `{root_name}` has no mass; make the chassis link \
+                     (base_link) the root, not an empty frame such as base_footprint"
+                ),
+            ));
+        }
+
+        // Wheel joints.
+        let wheel_joint_ids: Vec<usize> = match &params.wheel_joints {
+            Some(names) => names
+                .iter()
+                .map(|n| {
+                    robot
+                        .joints
+                        .iter()
+                        .position(|j| &j.name == n)
+                        .ok_or_else(|| urdf_err(path, format!("has no joint named `{n}`")))
+                })
+                .collect::<Result<_>>()?,
+            None => (0..robot.joints.len())
+                .filter(|&i| robot.joints[i].joint_type == urdf_rs::JointType::Continuous)
+                .collect(),
+        };
+        if wheel_joint_ids.len() != 4 {
+            return Err(urdf_err(
+                path,
+                format!(
+                    "expected 4 wheel joints (continuous joints, two per side), found {}",
+                    wheel_joint_ids.len()
+                ),
+            ));
+        }
+        for &j in &wheel_joint_ids {
+            let jt = &robot.joints[j].joint_type;
+            if !matches!(
+                jt,
+                urdf_rs::JointType::Continuous | urdf_rs::JointType::Revolute
+            ) {
+                return Err(urdf_err(
+                    path,
+                    format!(
+                        "wheel joint `{}` is {jt:?}, expected continuous",
+                        robot.joints[j].name
+                    ),
+                ));
+            }
+        }
+
+        let options = UrdfLoaderOptions {
+            create_colliders_from_collision_shapes: true,
+            create_colliders_from_visual_shapes: false,
+            apply_imported_mass_props: true,
+            enable_joint_collisions: false,
+            make_roots_fixed: false,
+            collider_blueprint: ColliderBuilder::default()
+                .density(0.0)
+                .friction(params.friction as Real),
+            rigid_body_blueprint: RigidBodyBuilder::dynamic()
+                .linear_damping(params.linear_damping as Real)
+                .angular_damping(params.angular_damping as Real)
+                .can_sleep(false),
+            ..UrdfLoaderOptions::default()
+        };
+        let template = UrdfRobot::from_robot(robot, options, mesh_dir);
+        let base_index = template
+            .links
+            .iter()
+            .position(|l| l.urdf_link_index == root)
+            .ok_or_else(|| urdf_err(path, format!("root link `{root_name}` was dropped")))?;
+        if !template.links[base_index].body.is_dynamic() {
+            return Err(urdf_err(
+                path,
+                format!("root link `{root_name}` would be fixed; make base_link the root"),
+            ));
+        }
+        let base_pose = *template.links[base_index].body.position();
+
+        let mut wheels = Vec::with_capacity(4);
+        for &j in &wheel_joint_ids {
+            let uj = &robot.joints[j];
+            let joint_index = template
+                .joints
+                .iter()
+                .position(|tj| tj.urdf_joint_index == j)
+                .ok_or_else(|| urdf_err(path, format!("wheel joint `{}` was dropped", uj.name)))?;
+            let link_index = template.joints[joint_index].link2;
+            let link = &robot.links[template.links[link_index].urdf_link_index];
+            let radius = link
+                .collision
+                .iter()
+                .find_map(|c| match &c.geometry {
+                    urdf_rs::Geometry::Cylinder { radius, .. } => Some(*radius),
+                    urdf_rs::Geometry::Sphere { radius } => Some(*radius),
+                    _ => None,
+                })
+                .ok_or_else(|| {
+                    urdf_err(
+                        path,
+                        format!(
+                            "wheel link `{}` needs a cylinder or sphere collision shape",
+                            link.name
+                        ),
+                    )
+                })?;
+            let wheel_pose = *template.links[link_index].body.position();
+            let rel = base_pose.inv_mul(&wheel_pose);
+            let o = rel.translation;
+            let axis = Vector::new(
+                uj.axis.xyz[0] as Real,
+                uj.axis.xyz[1] as Real,
+                uj.axis.xyz[2] as Real,
+            );
+            if axis.normalize_or_zero().y < 0.99 {
+                return Err(urdf_err(
+                    path,
+                    format!(
+                        "wheel joint `{}` must turn about +y (axis 0 1 0), found axis {:?}",
+                        uj.name, uj.axis.xyz
+                    ),
+                ));
+            }
+            wheels.push(WheelInfo {
+                joint_name: uj.name.clone(),
+                link_name: link.name.clone(),
+                joint_index,
+                link_index,
+                left: o.y > 0.0,
+                offset_m: [o.x as f64, o.y as f64, o.z as f64],
+                radius_m: radius,
+            });
+        }
+        let lefts: Vec<&WheelInfo> = wheels.iter().filter(|w| w.left).collect();
+        let rights: Vec<&WheelInfo> = wheels.iter().filter(|w| !w.left).collect();
+        if lefts.len() != 2 || rights.len() != 2 {
+            return Err(urdf_err(
+                path,
+                format!(
+                    "expected two wheels on each side (y > 0 left, y < 0 right), found {} left \
+                     and {} right",
+                    lefts.len(),
+                    rights.len()
+                ),
+            ));
+        }
+        let r0 = wheels[0].radius_m;
+        if wheels
+            .iter()
+            .any(|w| (w.radius_m - r0).abs() > 0.01 * r0 || w.radius_m <= 0.0)
+        {
+            return Err(urdf_err(path, "wheel radii differ by more than 1 %"));
+        }
+        let wheel_radius_m = wheels.iter().map(|w| w.radius_m).sum::<f64>() / 4.0;
+        let mean = |ws: &[&WheelInfo], k: usize| ws.iter().map(|w| w.offset_m[k]).sum::<f64>() / 2.0;
+        let track_m = mean(&lefts, 1) - mean(&rights, 1);
+        let xs: Vec<f64> = wheels.iter().map(|w| w.offset_m[0]).collect();
+        let wheelbase_m = xs.iter().cloned().fold(f64::MIN, f64::max)
+            - xs.iter().cloned().fold(f64::MAX, f64::min);
+        let axle_z = wheels.iter().map(|w| w.offset_m[2]).sum::<f64>() / 4.0;
+        let base_height_m = wheel_radius_m - axle_z;
+
+        // Drawable geometry from the collision shapes.
+        let placed = |link: &urdf_rs::Link| -> Vec<PlacedShape> {
+            link.collision
+                .iter()
+                .filter_map(|c| {
+                    visual_shape(&c.geometry).map(|shape| PlacedShape {
+                        shape,
+                        pose: pose3(&urdf_pose(&c.origin)),
+                    })
+                })
+                .collect()
+        };
+        let chassis = placed(&robot.links[root]);
+        let wheel_geo = wheels
+            .iter()
+            .map(|w| {
+                let link = robot.links.iter().find(|l| l.name == w.link_name).unwrap();
+                let shape = placed(link).into_iter().next().unwrap();
+                let rest = base_pose.inv_mul(template.links[w.link_index].body.position());
+                (w.joint_name.clone(), shape, pose3(&rest))
+            })
+            .collect();
+
+        Ok(Self {
+            path: path.to_path_buf(),
+            name: robot.name.clone(),
+            template,
+            base_index,
+            wheels,
+            wheel_radius_m,
+            track_m,
+            wheelbase_m,
+            base_height_m,
+            total_mass_kg,
+            geometry: RobotGeometry {
+                chassis,
+                wheels: wheel_geo,
+            },
+            params: params.clone(),
+        })
+    }
+
+    /// Insert one robot with its base at `(x, y)` on flat ground (wheels
+    /// `drop_m` above it), heading `yaw`. `robot_index + 1` is stored in every
+    /// collider's `user_data` so contacts can be attributed.
+    #[allow(clippy::too_many_arguments)]
+    pub fn spawn(
+        &self,
+        bodies: &mut RigidBodySet,
+        colliders: &mut ColliderSet,
+        joints: &mut ImpulseJointSet,
+        x: f64,
+        y: f64,
+        yaw: f64,
+        drop_m: f64,
+        robot_index: usize,
+    ) -> RobotHandles {
+        let mut robot = self.template.clone();
+        let place = Pose::from_parts(
+            Vector::new(x as Real, y as Real, (self.base_height_m + drop_m) as Real),
+            Rotation::from_rotation_z(yaw as Real),
+        );
+        robot.append_transform(&place);
+        let handles = robot.insert_using_impulse_joints(bodies, colliders, joints);
+        let mut all_colliders = Vec::new();
+        for link in &handles.links {
+            for c in &link.colliders {
+                if let Some(col) = colliders.get_mut(c.handle) {
+                    col.user_data = robot_index as u128 + 1;
+                }
+                all_colliders.push(c.handle);
+            }
+        }
+        let wheel_joints: [ImpulseJointHandle; 4] =
+            std::array::from_fn(|k| handles.joints[self.wheels[k].joint_index].joint);
+        let wheel_bodies: [RigidBodyHandle; 4] =
+            std::array::from_fn(|k| handles.links[self.wheels[k].link_index].body);
+        for &h in &wheel_joints {
+            if let Some(j) = joints.get_mut(h, false) {
+                j.data
+                    .set_motor_velocity(JointAxis::AngX, 0.0, self.params.motor_factor as Real)
+                    .set_motor_max_force(JointAxis::AngX, self.params.motor_max_torque_nm as Real);
+            }
+        }
+        RobotHandles {
+            base: handles.links[self.base_index].body,
+            wheel_bodies,
+            wheel_joints,
+            bodies: handles.links.iter().map(|l| l.body).collect(),
+            colliders: all_colliders,
+        }
+    }
+
+    /// The loader parameters this model was built with.
+    pub fn params(&self) -> &RobotParams {
+        &self.params
+    }
+}
+
+/// Yaw (rad) of a rotation about world Z, in (-π, π].
+pub fn yaw_of(r: &Rotation) -> f64 {
+    let (x, y, z, w) = (r.x as f64, r.y as f64, r.z as f64, r.w as f64);
+    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+}
+
+/// World-Z component of the body's up axis (1 upright, 0 on its side).
+pub fn up_z_of(r: &Rotation) -> f64 {
+    let (x, y) = (r.x as f64, r.y as f64);
+    1.0 - 2.0 * (x * x + y * y)
+}
+
+/// Rotation angle (rad) of a wheel about its axle (+y of the base), from the
+/// base and wheel orientations.
+pub fn wheel_angle(base: &Rotation, wheel: &Rotation) -> f64 {
+    let q = base.inverse() * *wheel;
+    let a = 2.0 * (q.y as f64).atan2(q.w as f64);
+    crate::sim::drive::wrap_angle(a)
+}

@@ -1,0 +1,302 @@
+//! Bad scenarios get one clear message naming the file and the field, a
+//! non-zero exit code, and leave no output behind; a good one runs and writes
+//! its report. Runs the real binary.
+
+use husky_sim::control::policy::{
+    DenseLayer, MlpWeights, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION,
+};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// A unicycle policy whose network has zero weights: it outputs the bounded
+/// constants `(1.0 · tanh(bv), 2.0 · tanh(bw))`.
+pub fn constant_policy(bv: f32, bw: f32, domain: f64) -> PolicyFile {
+    PolicyFile {
+        format: POLICY_FORMAT.into(),
+        format_version: POLICY_FORMAT_VERSION,
+        meta: PolicyMeta {
+            system: "unicycle".into(),
+            state_dim: 3,
+            control_dim: 2,
+            state_units: vec!["m".into(), "m".into(), "rad".into()],
+            control_units: vec!["m/s".into(), "rad/s".into()],
+            domain_low: vec![-domain, -domain, -std::f64::consts::PI],
+            domain_high: vec![domain, domain, std::f64::consts::PI],
+            angle_dims: vec![2],
+            horizon_s: 60.0,
+            dt_s: 0.05,
+            state_offset: vec![0.0; 3],
+            state_scale: vec![domain, domain, std::f64::consts::PI],
+            control_bounds: Some(vec![1.0, 2.0]),
+            target_mean: vec![0.0; 3],
+            target_std: vec![0.45, 0.45, 1.0],
+            cost_dims: vec![0, 1],
+            train_config_toml: String::new(),
+            metrics: serde_json::Value::Null,
+            crate_version: "test".into(),
+        },
+        network: MlpWeights::from_layers(vec![DenseLayer {
+            inputs: 4,
+            outputs: 2,
+            weight: vec![0.0; 8],
+            bias: vec![bv, bw],
+        }]),
+    }
+}
+
+struct Case {
+    dir: tempfile::TempDir,
+}
+
+impl Case {
+    fn new() -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let policy = constant_policy(0.3, 0.2, 20.0);
+        std::fs::write(
+            dir.path().join("policy.json"),
+            serde_json::to_string(&policy).unwrap(),
+        )
+        .unwrap();
+        Self { dir }
+    }
+
+    fn out_dir(&self) -> PathBuf {
+        self.dir.path().join("out")
+    }
+
+    /// A valid scenario, with `edit` applied to its text.
+    fn scenario(&self, edit: impl Fn(String) -> String) -> PathBuf {
+        let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/husky/husky.urdf");
+        let text = format!(
+            r#"name = "case"
+duration_s = 1.0
+control_rate_hz = 20.0
+seed = 3
+
+[world]
+ground_friction = 1.0
+
+[robot]
+urdf = "{urdf}"
+wheel_friction = 1.0
+linear_damping = 0.1
+
+[fleet]
+count = 2
+uniform = {{ x_m = [-5.0, 5.0], y_m = [-5.0, 5.0] }}
+
+[policy]
+file = "policy.json"
+
+[target]
+mean_m = [0.0, 0.0]
+covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]
+success_radius_m = 1.0
+
+[output]
+dir = "{out}"
+"#,
+            urdf = urdf.display(),
+            out = self.out_dir().display()
+        );
+        let p = self.dir.path().join("case.toml");
+        std::fs::write(&p, edit(text)).unwrap();
+        p
+    }
+
+    fn run(&self, scenario: &Path) -> (i32, String, String) {
+        let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+            .arg("run")
+            .arg(scenario)
+            .arg("--no-record")
+            .output()
+            .unwrap();
+        (
+            out.status.code().unwrap_or(-1),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    }
+
+    /// Run a bad scenario: exit code 2, stderr names `needles`, no output.
+    fn refused(&self, edit: impl Fn(String) -> String, needles: &[&str]) {
+        let p = self.scenario(edit);
+        let (code, _stdout, stderr) = self.run(&p);
+        assert_eq!(code, 2, "exit code; stderr: {stderr}");
+        for n in needles {
+            assert!(stderr.contains(n), "stderr lacks {n:?}: {stderr}");
+        }
+        assert!(
+            stderr.starts_with("husky-sim: error: ") && stderr.matches("error:").count() == 1,
+            "one error message, got: {stderr}"
+        );
+        assert!(!self.out_dir().exists(), "output left behind for: {stderr}");
+    }
+}
+
+#[test]
+fn a_good_scenario_runs_and_writes_its_report() {
+    let c = Case::new();
+    let p = c.scenario(|s| s);
+    let (code, stdout, stderr) = c.run(&p);
+    assert_eq!(code, 0, "stderr: {stderr}");
+    assert!(stdout.contains("kinematic"), "{stdout}");
+    let report: husky_sim::report::RunReport = serde_json::from_str(
+        &std::fs::read_to_string(c.out_dir().join("report.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(report.robots.len(), 2);
+    assert!(report.completed);
+    assert!((report.simulated_s - 1.0).abs() < 1e-9);
+}
+
+#[test]
+fn unknown_field() {
+    Case::new().refused(
+        |s| s.replace("ground_friction = 1.0", "ground_friction = 1.0\ngravty = 1.0"),
+        &["case.toml", "unknown field", "gravty"],
+    );
+}
+
+#[test]
+fn unknown_field_in_fleet_box() {
+    Case::new().refused(
+        |s| s.replace("y_m = [-5.0, 5.0]", "y_m = [-5.0, 5.0], z_m = [0.0, 1.0]"),
+        &["unknown field", "z_m"],
+    );
+}
+
+#[test]
+fn zero_robots() {
+    Case::new().refused(
+        |s| s.replace("count = 2", "count = 0"),
+        &["case.toml", "fleet.count", ">= 1"],
+    );
+}
+
+#[test]
+fn negative_friction() {
+    Case::new().refused(
+        |s| s.replace("ground_friction = 1.0", "ground_friction = -0.5"),
+        &["case.toml", "world.ground_friction", ">= 0"],
+    );
+    Case::new().refused(
+        |s| s.replace("wheel_friction = 1.0", "wheel_friction = -1.0"),
+        &["robot.wheel_friction"],
+    );
+}
+
+#[test]
+fn nan_value() {
+    Case::new().refused(
+        |s| s.replace("linear_damping = 0.1", "linear_damping = nan"),
+        &["case.toml", "robot.linear_damping", "NaN"],
+    );
+    Case::new().refused(
+        |s| s.replace("mean_m = [0.0, 0.0]", "mean_m = [nan, 0.0]"),
+        &["target.mean_m[0]"],
+    );
+}
+
+#[test]
+fn bad_covariance_and_rate() {
+    Case::new().refused(
+        |s| s.replace("[[0.2, 0.0], [0.0, 0.2]]", "[[0.2, 0.5], [0.5, 0.2]]"),
+        &["target.covariance_m2", "positive-definite"],
+    );
+    Case::new().refused(
+        |s| s.replace("control_rate_hz = 20.0", "control_rate_hz = 7.0"),
+        &["control_rate_hz", "whole number"],
+    );
+}
+
+#[test]
+fn urdf_without_wheel_joints() {
+    let c = Case::new();
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/husky/husky.urdf"),
+    )
+    .unwrap()
+    .replace("type=\"continuous\"", "type=\"fixed\"");
+    let bad = c.dir.path().join("no_wheels.urdf");
+    std::fs::write(&bad, text).unwrap();
+    let bad_s = bad.display().to_string();
+    c.refused(
+        |s| {
+            let start = s.find("urdf = \"").unwrap();
+            let end = s[start + 8..].find('"').unwrap() + start + 8;
+            format!("{}urdf = \"{bad_s}\"{}", &s[..start], &s[end + 1..])
+        },
+        &["no_wheels.urdf", "wheel joints"],
+    );
+}
+
+#[test]
+fn missing_urdf_and_policy_files() {
+    Case::new().refused(
+        |s| s.replace("file = \"policy.json\"", "file = \"nope.json\""),
+        &["policy.file", "nope.json"],
+    );
+}
+
+#[test]
+fn policy_for_another_system() {
+    let c = Case::new();
+    let mut p = constant_policy(0.3, 0.2, 20.0);
+    p.meta.system = "brockett".into();
+    std::fs::write(c.dir.path().join("other.json"), serde_json::to_string(&p).unwrap()).unwrap();
+    c.refused(
+        |s| s.replace("file = \"policy.json\"", "file = \"other.json\""),
+        &["other.json", "brockett", "unicycle"],
+    );
+}
+
+#[test]
+fn policy_domain_too_small_for_the_fleet() {
+    let c = Case::new();
+    let p = constant_policy(0.3, 0.2, 3.0);
+    std::fs::write(c.dir.path().join("small.json"), serde_json::to_string(&p).unwrap()).unwrap();
+    c.refused(
+        |s| s.replace("file = \"policy.json\"", "file = \"small.json\""),
+        &["small.json", "trained on x in [-3, 3]", "position_scale"],
+    );
+    // The same policy fits once the positions are scaled.
+    let p2 = c.scenario(|s| {
+        s.replace("file = \"policy.json\"", "file = \"small.json\"")
+            .replace("[policy]", "[policy]\nposition_scale = 2.0")
+    });
+    let (code, _, stderr) = c.run(&p2);
+    assert_eq!(code, 0, "{stderr}");
+}
+
+#[test]
+fn corrupt_policy() {
+    let c = Case::new();
+    std::fs::write(c.dir.path().join("junk.json"), "{ not json").unwrap();
+    c.refused(
+        |s| s.replace("file = \"policy.json\"", "file = \"junk.json\""),
+        &["junk.json", "not a valid policy file"],
+    );
+}
+
+#[test]
+fn bad_obstacles() {
+    Case::new().refused(
+        |s| {
+            s + "\n[[obstacles]]\nshape = \"prism\"\npoints_m = [[0.0, 0.0], [1.0, 0.0]]\n\
+                 half_height_m = 0.5\nposition_m = [8.0, 8.0, 0.5]\n"
+        },
+        &["obstacles[0].points_m", "at least 3"],
+    );
+    Case::new().refused(
+        |s| s + "\n[[obstacles]]\nshape = \"ball\"\nposition_m = [8.0, 8.0, 0.5]\n",
+        &["obstacles[0].radius_m"],
+    );
+    Case::new().refused(
+        |s| {
+            s + "\n[[obstacles]]\nshape = \"cuboid\"\nhalf_extents_m = [1.0, 1.0, 1.0]\n\
+                 radius_m = 1.0\nposition_m = [8.0, 8.0, 0.5]\n"
+        },
+        &["obstacles[0].radius_m", "no such field"],
+    );
+}

@@ -1,0 +1,122 @@
+//! The drive: commanded (v, ω) through the diff-drive mapping, wheel motors
+//! and skid-steer contact give the commanded straight speed and turn rates
+//! within 5 %, on flat ground, whatever the heading. Turning goes through the
+//! calibrated effective track (factor 1.7 by default).
+
+use husky_sim::config::scenario::Scenario;
+use husky_sim::sim::bench::flat_scenario;
+use husky_sim::sim::observe::{RunObserver, TickFrame};
+use husky_sim::sim::runner::{self, ConstantCommander, RunOptions};
+use std::path::Path;
+
+#[derive(Default)]
+struct Track {
+    /// (t, x, y, yaw)
+    samples: Vec<(f64, f64, f64, f64)>,
+}
+
+impl RunObserver for Track {
+    fn on_tick(&mut self, f: &TickFrame<'_>) -> husky_sim::Result<()> {
+        let b = f.robots[0].base;
+        let [x, y, z, w] = b.rotation_xyzw;
+        let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
+        self.samples
+            .push((f.time_s, b.translation[0], b.translation[1], yaw));
+        Ok(())
+    }
+}
+
+fn one_robot(yaw: f64, duration_s: f64, factor: Option<f64>) -> Scenario {
+    let mut file = flat_scenario(1, duration_s).unwrap().file;
+    file.fleet.uniform = None;
+    file.fleet.poses = Some(vec![[0.0, 0.0, yaw]]);
+    if let Some(f) = factor {
+        file.robot.effective_track_factor = f;
+    }
+    Scenario::from_file(file, Path::new("<test>")).unwrap()
+}
+
+/// Mean forward speed and yaw rate over [t0, end] under a constant command.
+fn measure(yaw0: f64, v: f64, omega: f64, factor: Option<f64>) -> (f64, f64) {
+    let sc = one_robot(yaw0, 8.0, factor);
+    let mut setup = runner::build(&sc, 1).unwrap();
+    let mut track = Track::default();
+    let mut cmd = ConstantCommander { v, omega };
+    runner::run_loop(&mut setup, &mut cmd, &mut [&mut track], RunOptions::default()).unwrap();
+    let s = &track.samples;
+    let start = s.iter().position(|p| p.0 >= 2.0).unwrap();
+    let mut dist = 0.0;
+    let mut dyaw = 0.0;
+    for w in s[start..].windows(2) {
+        dist += (w[1].1 - w[0].1).hypot(w[1].2 - w[0].2);
+        let mut d = w[1].3 - w[0].3;
+        while d > std::f64::consts::PI {
+            d -= std::f64::consts::TAU;
+        }
+        while d < -std::f64::consts::PI {
+            d += std::f64::consts::TAU;
+        }
+        dyaw += d;
+    }
+    let t = s.last().unwrap().0 - s[start].0;
+    (dist / t, dyaw / t)
+}
+
+fn within(found: f64, want: f64, rel: f64) -> bool {
+    (found - want).abs() <= rel * want.abs()
+}
+
+#[test]
+fn straight_run_holds_half_a_metre_per_second() {
+    for yaw in [0.0, 1.0, -2.5] {
+        let (v, w) = measure(yaw, 0.5, 0.0, None);
+        assert!(within(v, 0.5, 0.05), "heading {yaw}: speed {v} m/s, want 0.5 ± 5 %");
+        assert!(w.abs() < 0.01, "heading {yaw}: drifting yaw rate {w} rad/s");
+    }
+}
+
+#[test]
+fn turn_in_place_meets_the_commanded_rate() {
+    for (yaw, omega) in [(0.0, 1.0), (0.8, -1.0), (2.0, 0.5), (-1.0, 2.0)] {
+        let (v, w) = measure(yaw, 0.0, omega, None);
+        assert!(
+            within(w, omega, 0.05),
+            "heading {yaw}: yaw rate {w} rad/s for {omega} commanded"
+        );
+        assert!(v < 0.05, "turning in place drifts at {v} m/s");
+    }
+}
+
+#[test]
+fn arc_meets_the_commanded_speed_and_rate() {
+    for (yaw, v_cmd, omega) in [(0.0, 0.5, 0.5), (1.5, 1.0, -0.5), (-0.7, 0.5, 1.0)] {
+        let (v, w) = measure(yaw, v_cmd, omega, None);
+        assert!(within(w, omega, 0.05), "arc: yaw rate {w} for {omega}");
+        assert!(within(v, v_cmd, 0.05), "arc: speed {v} for {v_cmd}");
+    }
+}
+
+#[test]
+fn geometric_track_under_turns() {
+    // Without the effective track the robot turns far slower than commanded:
+    // the factor is needed, and the test above can fail.
+    let (_, w) = measure(0.0, 0.0, 1.0, Some(1.0));
+    assert!(w < 0.85, "geometric track already gives {w} rad/s of 1.0");
+}
+
+/// Prints achieved/commanded yaw rate for a range of factors.
+/// `cargo test --release --test sim_drive calibrate -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn calibrate_effective_track_factor() {
+    for f in [1.0, 1.5, 1.6, 1.65, 1.7, 1.75, 1.8, 1.9] {
+        let rows: Vec<String> = [(0.0, 0.5), (0.0, 1.0), (0.0, 2.0), (0.5, 0.5), (1.0, 1.0)]
+            .iter()
+            .map(|&(v, om)| {
+                let (vv, w) = measure(0.3, v, om, Some(f));
+                format!("v={v} w={om}: {:.3} ({vv:.3} m/s)", w / om)
+            })
+            .collect();
+        println!("factor {f}: {}", rows.join(", "));
+    }
+}

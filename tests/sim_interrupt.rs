@@ -1,0 +1,106 @@
+//! An interrupt (what Ctrl-C does) stops a run at the next control tick,
+//! finalises the observers and marks the report partial. Alone in its test
+//! binary because the stop flag is process-wide.
+
+use husky_sim::config::scenario::Scenario;
+use husky_sim::control::policy::{
+    DenseLayer, MlpWeights, Policy, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION,
+};
+use husky_sim::sim::bench::flat_scenario;
+use husky_sim::sim::runner::{self, PolicyCommander, RunOptions};
+use std::path::{Path, PathBuf};
+
+fn constant_policy(bv: f32, bw: f32) -> Policy {
+    let file = PolicyFile {
+        format: POLICY_FORMAT.into(),
+        format_version: POLICY_FORMAT_VERSION,
+        meta: PolicyMeta {
+            system: "unicycle".into(),
+            state_dim: 3,
+            control_dim: 2,
+            state_units: vec!["m".into(), "m".into(), "rad".into()],
+            control_units: vec!["m/s".into(), "rad/s".into()],
+            domain_low: vec![-20.0, -20.0, -std::f64::consts::PI],
+            domain_high: vec![20.0, 20.0, std::f64::consts::PI],
+            angle_dims: vec![2],
+            horizon_s: 60.0,
+            dt_s: 0.05,
+            state_offset: vec![0.0; 3],
+            state_scale: vec![20.0, 20.0, std::f64::consts::PI],
+            control_bounds: Some(vec![1.0, 2.0]),
+            target_mean: vec![0.0; 3],
+            target_std: vec![0.45, 0.45, 1.0],
+            cost_dims: vec![0, 1],
+            train_config_toml: String::new(),
+            metrics: serde_json::Value::Null,
+            crate_version: "test".into(),
+        },
+        network: MlpWeights::from_layers(vec![DenseLayer {
+            inputs: 4,
+            outputs: 2,
+            weight: vec![0.0; 8],
+            bias: vec![bv, bw],
+        }]),
+    };
+    Policy::from_file(file, Path::new("<test>")).unwrap()
+}
+
+fn scenario(n: usize, duration: f64) -> Scenario {
+    let mut file = flat_scenario(n, duration).unwrap().file;
+    file.fleet.uniform = Some(husky_sim::config::scenario::UniformBox {
+        x_m: [-10.0, 10.0],
+        y_m: [-10.0, 10.0],
+        yaw_rad: [-3.0, 3.0],
+    });
+    Scenario::from_file(file, Path::new("<test>")).unwrap()
+}
+
+use husky_sim::sim::interrupt;
+use husky_sim::sim::observe::{RunEvent, RunObserver, SceneInfo, TickFrame};
+
+/// Counts calls; requests an interrupt at tick 10.
+#[derive(Default)]
+struct Interrupter {
+    starts: usize,
+    ticks: u64,
+    finishes: usize,
+}
+
+impl RunObserver for Interrupter {
+    fn on_start(&mut self, _s: &SceneInfo, f: &TickFrame<'_>) -> husky_sim::Result<()> {
+        assert_eq!(f.tick, 0);
+        self.starts += 1;
+        Ok(())
+    }
+    fn on_tick(&mut self, f: &TickFrame<'_>) -> husky_sim::Result<()> {
+        self.ticks = f.tick;
+        if f.tick == 10 {
+            interrupt::request();
+        }
+        Ok(())
+    }
+    fn on_event(&mut self, _e: &RunEvent, _s: &SceneInfo) -> husky_sim::Result<()> {
+        Ok(())
+    }
+    fn on_finish(&mut self) -> husky_sim::Result<()> {
+        self.finishes += 1;
+        Ok(())
+    }
+}
+
+#[test]
+fn interrupt_stops_at_the_next_tick_and_finalises() {
+    interrupt::reset();
+    let sc = scenario(2, 5.0);
+    let mut setup = runner::build(&sc, 1).unwrap();
+    let mut cmd = PolicyCommander::new(constant_policy(0.2, 0.0), PathBuf::from("<t>"), 1.0, 1.0);
+    let mut obs = Interrupter::default();
+    let out = runner::run_loop(&mut setup, &mut cmd, &mut [&mut obs], RunOptions::default())
+        .unwrap();
+    interrupt::reset();
+    assert!(out.interrupted);
+    assert!(!out.report.completed);
+    assert_eq!(obs.ticks, 10);
+    assert_eq!((obs.starts, obs.finishes), (1, 1));
+    assert!((out.report.simulated_s - 0.5).abs() < 1e-9);
+}

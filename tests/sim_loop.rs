@@ -1,0 +1,123 @@
+//! The closed loop with a policy in it: one batched policy call drives the
+//! physical fleet and the kinematic unicycles; the kinematic mode is the exact
+//! unicycle; physics follows it closely for gentle commands (a small transfer
+//! gap); runs are reproducible from the seed; and saturation holds.
+
+use husky_sim::config::scenario::Scenario;
+use husky_sim::control::policy::{
+    DenseLayer, MlpWeights, Policy, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION,
+};
+use husky_sim::sim::bench::flat_scenario;
+use husky_sim::sim::runner::{self, PolicyCommander, RunOptions};
+use std::path::{Path, PathBuf};
+
+fn constant_policy(bv: f32, bw: f32) -> Policy {
+    let file = PolicyFile {
+        format: POLICY_FORMAT.into(),
+        format_version: POLICY_FORMAT_VERSION,
+        meta: PolicyMeta {
+            system: "unicycle".into(),
+            state_dim: 3,
+            control_dim: 2,
+            state_units: vec!["m".into(), "m".into(), "rad".into()],
+            control_units: vec!["m/s".into(), "rad/s".into()],
+            domain_low: vec![-20.0, -20.0, -std::f64::consts::PI],
+            domain_high: vec![20.0, 20.0, std::f64::consts::PI],
+            angle_dims: vec![2],
+            horizon_s: 60.0,
+            dt_s: 0.05,
+            state_offset: vec![0.0; 3],
+            state_scale: vec![20.0, 20.0, std::f64::consts::PI],
+            control_bounds: Some(vec![1.0, 2.0]),
+            target_mean: vec![0.0; 3],
+            target_std: vec![0.45, 0.45, 1.0],
+            cost_dims: vec![0, 1],
+            train_config_toml: String::new(),
+            metrics: serde_json::Value::Null,
+            crate_version: "test".into(),
+        },
+        network: MlpWeights::from_layers(vec![DenseLayer {
+            inputs: 4,
+            outputs: 2,
+            weight: vec![0.0; 8],
+            bias: vec![bv, bw],
+        }]),
+    };
+    Policy::from_file(file, Path::new("<test>")).unwrap()
+}
+
+fn scenario(n: usize, duration: f64) -> Scenario {
+    let mut file = flat_scenario(n, duration).unwrap().file;
+    file.fleet.uniform = Some(husky_sim::config::scenario::UniformBox {
+        x_m: [-10.0, 10.0],
+        y_m: [-10.0, 10.0],
+        yaw_rad: [-3.0, 3.0],
+    });
+    Scenario::from_file(file, Path::new("<test>")).unwrap()
+}
+
+fn run(sc: &Scenario, policy: Policy, seed: u64) -> husky_sim::report::RunReport {
+    let mut setup = runner::build(sc, seed).unwrap();
+    let mut cmd = PolicyCommander::new(policy, PathBuf::from("<test>"), 1.0, 1.0);
+    runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default())
+        .unwrap()
+        .report
+}
+
+#[test]
+fn kinematic_mode_is_the_exact_unicycle_and_physics_follows_it() {
+    let sc = scenario(3, 10.0);
+    let report = run(&sc, constant_policy(0.3, 0.2), 5);
+    let v = (0.3f64).tanh();
+    let w = 2.0 * (0.2f64).tanh();
+    let t = 10.0;
+    for (r, k) in report.robots.iter().zip(&report.kinematic) {
+        let (x0, y0, th0) = (r.initial.x_m, r.initial.y_m, r.initial.yaw_rad);
+        let rad = v / w;
+        let x = x0 + rad * ((th0 + w * t).sin() - th0.sin());
+        let y = y0 - rad * ((th0 + w * t).cos() - th0.cos());
+        let kp = k.final_pose;
+        assert!(
+            (kp.x_m - x).abs() < 1e-3 && (kp.y_m - y).abs() < 1e-3,
+            "kinematic ({}, {}) vs exact ({x}, {y})",
+            kp.x_m,
+            kp.y_m
+        );
+        // Commands are what the policy gives, inside the limits.
+        assert!((r.max_cmd_speed_mps - v).abs() < 1e-6, "{}", r.max_cmd_speed_mps);
+        assert!((r.max_cmd_yaw_rate_rps - w).abs() < 1e-6);
+        // Physics follows the arc (the calibrated track keeps the turn rate).
+        let gap = (r.final_pose.x_m - kp.x_m).hypot(r.final_pose.y_m - kp.y_m);
+        assert!(gap < 0.25, "physics {gap:.3} m from the unicycle after {t} s");
+        assert!(!r.tipped_over);
+    }
+    let g = report.fleet.transfer_gap.unwrap();
+    assert!(g.mean_final_position_gap_m < 0.25);
+}
+
+#[test]
+fn saturation_caps_the_commands() {
+    // A policy without bounds asking for 5 m/s and 4 rad/s.
+    let mut p = constant_policy(5.0, 4.0).to_file();
+    p.meta.control_bounds = None;
+    let p = Policy::from_file(p, Path::new("<test>")).unwrap();
+    let sc = scenario(2, 3.0);
+    let report = run(&sc, p, 1);
+    assert_eq!(report.fleet.max_cmd_speed_mps, 1.0);
+    for r in &report.robots {
+        assert_eq!(r.max_cmd_yaw_rate_rps, 2.0);
+        assert!(r.max_ground_speed_mps < 1.1, "{}", r.max_ground_speed_mps);
+    }
+}
+
+#[test]
+fn same_seed_same_report() {
+    let sc = scenario(4, 4.0);
+    let mut a = run(&sc, constant_policy(0.5, -0.3), 9);
+    let mut b = run(&sc, constant_policy(0.5, -0.3), 9);
+    let c = run(&sc, constant_policy(0.5, -0.3), 10);
+    a.timing = b.timing;
+    assert_eq!(a, b);
+    b.timing = c.timing;
+    assert_ne!(b.robots[0].initial, c.robots[0].initial);
+}
