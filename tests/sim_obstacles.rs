@@ -38,7 +38,8 @@ fn obstacle(shape: ObstacleShape) -> (ObstacleConfig, f64) {
         }
         ObstacleShape::Ball => {
             o.radius_m = Some(0.8);
-            o.position_m = [face + 0.8, 0.0, 0.6];
+            // Centre at chassis height, so its equator is what the chassis meets.
+            o.position_m = [face + 0.8, 0.0, 0.25];
         }
         ObstacleShape::Prism => {
             // A wedge whose flat face x = 0 (local) looks at the robot.

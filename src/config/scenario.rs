@@ -182,7 +182,7 @@ fn default_yaw_rate() -> f64 {
 }
 /// The calibrated effective-track factor for the shipped URDF on the default
 /// world (cylinder wheels, friction 1.0, `simplified` friction model).
-pub const DEFAULT_EFFECTIVE_TRACK_FACTOR: f64 = 1.7;
+pub const DEFAULT_EFFECTIVE_TRACK_FACTOR: f64 = 1.74;
 fn default_track_factor() -> f64 {
     DEFAULT_EFFECTIVE_TRACK_FACTOR
 }

@@ -242,7 +242,8 @@ impl SimWorld {
     }
 
     /// Mark `touching[robot * obstacles + obstacle] = true` for every robot
-    /// collider closer than [`CONTACT_DISTANCE_M`] to an obstacle.
+    /// collider closer than [`CONTACT_DISTANCE_M`] to an obstacle (exact
+    /// parry distance, for the pairs rapier's broad phase reports).
     pub fn mark_obstacle_contacts(&self, touching: &mut [bool]) {
         let n_obs = self.obstacle_colliders.len();
         let np = &self.physics.narrow_phase;
@@ -259,10 +260,12 @@ impl SimWorld {
                     continue;
                 }
                 let robot = (c.user_data - 1) as usize;
-                if let Some((_, contact)) = pair.find_deepest_contact() {
-                    if (contact.dist as f64) <= CONTACT_DISTANCE_M {
-                        touching[robot * n_obs + k] = true;
-                    }
+                // The manifold's `dist` goes stale while rapier recycles a
+                // pair's contacts, so measure the pair exactly (only pairs
+                // whose bounding volumes overlap get here: few, and cheap).
+                let idx = robot * n_obs + k;
+                if !touching[idx] && parry_distance(c, &cs[oh]) <= CONTACT_DISTANCE_M {
+                    touching[idx] = true;
                 }
             }
         }
