@@ -23,6 +23,7 @@ pub mod interrupt;
 pub mod io;
 pub mod plot;
 pub mod record;
+pub mod report;
 pub mod sim;
 
 pub use error::{Error, Result};

@@ -1,0 +1,89 @@
+//! `husky-sim bench train`: the wall time of one training epoch (reverse
+//! rollout, kernel KL at every instance, backward pass, Adam step) for the
+//! issue's reference set-up: unicycle, 100 steps of dt = 0.05, N = 10
+//! instances, MLP 4 → 100 → 50 → 2, M = 500 and M = 2000.
+
+use super::network::Mlp;
+use super::train::{samples_tensor, select_dims, Problem};
+use crate::config::train::TrainConfig;
+use crate::error::Result;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Device, Tensor};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::path::Path;
+use std::time::Instant;
+
+/// The benchmark config for `m` samples (the paper's notebook set-up).
+pub fn bench_config(m: usize) -> TrainConfig {
+    let text = format!(
+        r#"
+name = "bench"
+seed = 1
+system = "unicycle"
+[domain]
+low = [-3.0, -3.0, -3.0]
+high = [3.0, 3.0, 3.0]
+[target]
+mean = [0.0, 0.0, 0.0]
+std = [0.3, 0.3, 0.3]
+[forward]
+samples = {m}
+sigma = 1.0
+horizon_s = 5.0
+dt_s = 0.05
+[cost]
+instances = 10
+bandwidth = 0.2333
+relative_bandwidth = true
+[policy]
+hidden = [100, 50]
+[optim]
+epochs = 1
+learning_rate = 0.005
+"#
+    );
+    TrainConfig::from_toml_str(&text, Path::new("<bench>")).expect("valid bench config")
+}
+
+/// Median seconds per epoch over `reps` epochs (after one warm-up epoch), per M.
+pub fn bench_train_epoch(reps: usize) -> Result<Vec<(usize, f64)>> {
+    let mut results = Vec::new();
+    for m in [500, 2000] {
+        let config = bench_config(m);
+        let problem = Problem::new(&config)?;
+        let device = Device::flex().autodiff();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut net = Mlp::init(&[4, 100, 50, 2], &mut rng, &device);
+        let mut optim = AdamConfig::new().init();
+        let start = samples_tensor(&problem.forward_final, &device);
+        let dims = config.cost_dims();
+        let forward: Vec<Tensor<2>> = problem
+            .forward_at_instances
+            .iter()
+            .map(|s| select_dims(samples_tensor(s, &device), &dims))
+            .collect();
+        let mut times = Vec::new();
+        for rep in 0..=reps.max(1) {
+            let t0 = Instant::now();
+            let (cost, _, _) = problem.cost(&net, start.clone(), &forward);
+            let _ = super::train::scalar(&cost);
+            let grads = GradientsParams::from_grads(cost.backward(), &net);
+            net = optim.step(0.005, net, grads);
+            // Force the update to finish before stopping the clock.
+            let _ = net.to_weights();
+            if rep > 0 {
+                times.push(t0.elapsed().as_secs_f64());
+            }
+        }
+        times.sort_by(|a, b| a.total_cmp(b));
+        let median = times[times.len() / 2];
+        println!(
+            "train epoch: unicycle, M = {m}, 100 steps, N = 10, MLP 4-100-50-2, kernel KL: {:.3} s/epoch (median of {})",
+            median,
+            times.len()
+        );
+        results.push((m, median));
+    }
+    Ok(results)
+}
