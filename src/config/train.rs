@@ -156,6 +156,22 @@ pub struct PolicyConfig {
     /// Actuator bounds |u_i| < u_max_i (control units), through a scaled tanh.
     #[serde(default)]
     pub control_bounds: Option<Vec<f64>>,
+    /// How inputs reach the network: `domain` maps the box to [-1, 1]^d and
+    /// time to [0, 1]; `none` feeds raw state units and seconds (the paper's
+    /// notebooks).
+    #[serde(default)]
+    pub input_scaling: InputScaling,
+}
+
+/// See [`PolicyConfig::input_scaling`].
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum InputScaling {
+    /// Box to [-1, 1]^d, time to [0, 1].
+    #[default]
+    Domain,
+    /// Raw state units and seconds.
+    None,
 }
 
 /// Adam.
