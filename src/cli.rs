@@ -24,6 +24,8 @@ pub enum Command {
     Eval(EvalArgs),
     /// Run a scenario: Huskies in rapier3d driven by a policy.
     Run(RunArgs),
+    /// Run a scenario over seeds and parameter variants; tables and a plot.
+    Sweep(SweepArgs),
     /// Benchmarks: a training epoch, physics throughput, a whole run.
     Bench(BenchArgs),
 }
@@ -95,6 +97,36 @@ pub struct RunArgs {
     /// Print only the summary line.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// `husky-sim sweep`.
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// Scenario file (TOML). Not used with --merge.
+    #[arg(required_unless_present = "merge")]
+    pub scenario: Option<PathBuf>,
+    /// Number of seeds per variant.
+    #[arg(long, default_value_t = 16)]
+    pub seeds: u64,
+    /// First seed (seeds are first_seed, first_seed + 1, …).
+    #[arg(long, default_value_t = 0)]
+    pub first_seed: u64,
+    /// A scenario field and the values to try, e.g.
+    /// `--set robot.wheel_friction=0.5,0.8,1.0`. Repeat for a grid.
+    #[arg(long = "set", value_name = "FIELD=V1,V2,…")]
+    pub set: Vec<String>,
+    /// Worker threads (default: the machine's cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Run only shard i of n (0-based), e.g. `--shard 3/16`.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
+    /// Join the run lists (runs*.json) of the shards of one sweep.
+    #[arg(long, num_args = 1.., value_name = "RUNS_JSON", conflicts_with_all = ["set", "shard"])]
+    pub merge: Vec<PathBuf>,
+    /// Output directory (default: out/sweep_<scenario>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 /// `husky-sim bench`.

@@ -25,5 +25,6 @@ pub mod plot;
 pub mod record;
 pub mod report;
 pub mod sim;
+pub mod sweep;
 
 pub use error::{Error, Result};

@@ -12,6 +12,7 @@ fn main() {
         Command::Train(args) => commands::train::execute(&args),
         Command::Eval(args) => commands::eval::execute(&args),
         Command::Run(args) => commands::run::execute(&args),
+        Command::Sweep(args) => commands::sweep::execute(&args),
         Command::Bench(args) => commands::bench::execute(&args),
     };
     if let Err(err) = result {

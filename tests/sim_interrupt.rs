@@ -55,7 +55,7 @@ fn scenario(n: usize, duration: f64) -> Scenario {
     Scenario::from_file(file, Path::new("<test>")).unwrap()
 }
 
-use husky_sim::sim::interrupt;
+use husky_sim::interrupt;
 use husky_sim::sim::observe::{RunEvent, RunObserver, SceneInfo, TickFrame};
 
 /// Counts calls; requests an interrupt at tick 10.

@@ -3,4 +3,5 @@
 pub mod bench;
 pub mod eval;
 pub mod run;
+pub mod sweep;
 pub mod train;

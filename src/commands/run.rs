@@ -11,7 +11,7 @@ use crate::cli::RunArgs;
 use crate::config::scenario::Scenario;
 use crate::error::{Error, Result};
 use crate::record::RecordTarget;
-use crate::sim::interrupt;
+use crate::interrupt;
 use crate::sim::observe::RunObserver;
 use crate::sim::runner::{self, RunOptions};
 use std::io::IsTerminal;

@@ -7,13 +7,11 @@
 //! - [`runner`]: the closed loop (one batched policy call per control tick),
 //!   the kinematic mode beside it, observers, the report.
 //! - [`bench`]: `husky-sim bench physics|run`.
-//! - [`interrupt`]: Ctrl-C stops a run at the next tick.
 //!
 //! Only [`crate::control::policy::Policy`] is used from the learning side.
 
 pub mod bench;
 pub mod drive;
-pub mod interrupt;
 pub mod observe;
 pub mod robot;
 pub mod runner;

@@ -19,7 +19,7 @@ use crate::control::policy::Policy;
 use crate::error::{Error, Result};
 use crate::report::{ReportBuilder, ReportMeta, RunReport, TargetReport, Timing};
 use crate::sim::drive::{unicycle_step, wrap_angle, DiffDrive};
-use crate::sim::interrupt;
+use crate::interrupt;
 use crate::sim::observe::{
     RobotFrame, RunEvent, RunObserver, SceneInfo, TickFrame, UnicycleState,
 };

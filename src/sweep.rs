@@ -1,0 +1,438 @@
+//! Sweeps: one scenario over a range of seeds and over parameter variants, so a
+//! single run becomes a statistical statement about the transfer.
+//!
+//! A sweep is a list of *runs*: every combination of the `--set` values (the
+//! variants) times every seed. Runs are spread over worker threads; `--shard
+//! i/n` keeps every n-th run starting at i, so a batch scheduler can split one
+//! sweep over machines, and [`merge`] joins the shards' run lists. Tables are
+//! always computed from the run list, so a merged table equals the table of an
+//! unsharded sweep.
+
+use crate::config::scenario::{Scenario, ScenarioFile};
+use crate::error::{Error, Result};
+use crate::report::median;
+use crate::sim::runner::{prepare, run_loop, RunOptions};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// File format tag of a sweep's run list.
+pub const SWEEP_FORMAT: &str = "husky-sim-sweep-runs";
+
+/// One `--set path=v1,v2,…`: a dotted scenario field and the values to try.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Axis {
+    /// Dotted path into the scenario, e.g. `robot.wheel_friction`.
+    pub field: String,
+    /// Values, as TOML scalars.
+    pub values: Vec<toml::Value>,
+}
+
+impl Axis {
+    /// Parse `field=v1,v2,…`; values are TOML scalars (numbers, booleans,
+    /// quoted strings).
+    pub fn parse(spec: &str) -> Result<Self> {
+        let bad = |why: &str| Error::Runtime(format!("--set {spec:?}: {why}"));
+        let (field, values) = spec.split_once('=').ok_or_else(|| bad("expected field=v1,v2,..."))?;
+        let field = field.trim();
+        if field.is_empty() {
+            return Err(bad("the field name is empty"));
+        }
+        let values = values
+            .split(',')
+            .map(|v| {
+                let v = v.trim();
+                toml::from_str::<toml::Table>(&format!("v = {v}"))
+                    .ok()
+                    .and_then(|mut t| t.remove("v"))
+                    .ok_or_else(|| bad(&format!("{v:?} is not a TOML scalar")))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        if values.is_empty() {
+            return Err(bad("no values"));
+        }
+        Ok(Self {
+            field: field.to_string(),
+            values,
+        })
+    }
+}
+
+/// Set a dotted field of a TOML document; the field must already exist or its
+/// parent table must (so a typo is refused, not silently added).
+fn set_field(doc: &mut toml::Table, field: &str, value: toml::Value, path: &Path) -> Result<()> {
+    let mut parts: Vec<&str> = field.split('.').collect();
+    let last = parts.pop().expect("split yields one part");
+    let mut table = doc;
+    for p in &parts {
+        table = table
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .ok_or_else(|| Error::invalid(path, field, format!("`{p}` to be a table")))?;
+    }
+    if let Some(old) = table.get(last) {
+        if std::mem::discriminant(old) != std::mem::discriminant(&value)
+            && !(old.is_float() && value.is_integer())
+        {
+            return Err(Error::invalid(
+                path,
+                field,
+                format!("a value of the same type as {old} (got {value})"),
+            ));
+        }
+    }
+    let value = match (table.get(last), value) {
+        (Some(old), toml::Value::Integer(i)) if old.is_float() => toml::Value::Float(i as f64),
+        (_, v) => v,
+    };
+    table.insert(last.to_string(), value);
+    Ok(())
+}
+
+/// One variant: a value per axis.
+pub type Assignment = Vec<(String, toml::Value)>;
+
+/// Every combination of the axes' values (one empty assignment without axes).
+pub fn variants(axes: &[Axis]) -> Vec<Assignment> {
+    let mut out: Vec<Assignment> = vec![Vec::new()];
+    for axis in axes {
+        out = out
+            .into_iter()
+            .flat_map(|a| {
+                axis.values.iter().map(move |v| {
+                    let mut b = a.clone();
+                    b.push((axis.field.clone(), v.clone()));
+                    b
+                })
+            })
+            .collect();
+    }
+    out
+}
+
+/// A scenario with an assignment applied (validated like a file).
+pub fn scenario_with(path: &Path, assignment: &Assignment) -> Result<Scenario> {
+    let text = crate::io::read_to_string(path)?;
+    let mut doc: toml::Table = toml::from_str(&text).map_err(|e| Error::Parse {
+        path: path.to_path_buf(),
+        message: e.to_string().trim_end().to_string(),
+    })?;
+    for (field, value) in assignment {
+        set_field(&mut doc, field, value.clone(), path)?;
+    }
+    let file: ScenarioFile = doc.try_into().map_err(|e: toml::de::Error| Error::Parse {
+        path: path.to_path_buf(),
+        message: format!("after --set: {}", e.to_string().trim_end()),
+    })?;
+    Scenario::from_file(file, path)
+}
+
+/// The outcome of one run of a sweep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepRun {
+    /// Index of the run in the whole (unsharded) sweep.
+    pub index: usize,
+    /// Index of its variant.
+    pub variant: usize,
+    /// The variant's values.
+    pub assignment: Assignment,
+    /// Scenario seed.
+    pub seed: u64,
+    /// Final distance of every robot to the target mean (m), physics.
+    pub physics_m: Vec<f64>,
+    /// The same for the kinematic (ideal unicycle) mode.
+    pub kinematic_m: Vec<f64>,
+    /// Success radius (m).
+    pub success_radius_m: f64,
+}
+
+/// The run list a sweep (or a shard of one) writes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepRuns {
+    /// Always [`SWEEP_FORMAT`].
+    pub format: String,
+    /// The scenario file.
+    pub scenario: String,
+    /// The swept axes.
+    pub axes: Vec<Axis>,
+    /// The seeds.
+    pub seeds: Vec<u64>,
+    /// Total number of runs of the whole sweep.
+    pub total_runs: usize,
+    /// The runs of this shard (or of all shards, merged), sorted by index.
+    pub runs: Vec<SweepRun>,
+}
+
+/// Statistics of one set of final distances.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DistanceStats {
+    /// Mean (m).
+    pub mean_m: f64,
+    /// Median (m).
+    pub median_m: f64,
+    /// 95th percentile (nearest rank) (m).
+    pub p95_m: f64,
+    /// Maximum (m).
+    pub max_m: f64,
+    /// Fraction within the success radius.
+    pub success_fraction: f64,
+}
+
+impl DistanceStats {
+    /// Statistics of `d` (NaN when empty).
+    pub fn of(d: &[f64], radius: f64) -> Self {
+        if d.is_empty() {
+            return Self {
+                mean_m: f64::NAN,
+                median_m: f64::NAN,
+                p95_m: f64::NAN,
+                max_m: f64::NAN,
+                success_fraction: f64::NAN,
+            };
+        }
+        let mut s = d.to_vec();
+        s.sort_by(|a, b| a.total_cmp(b));
+        let rank = ((0.95 * s.len() as f64).ceil() as usize).clamp(1, s.len());
+        Self {
+            mean_m: s.iter().sum::<f64>() / s.len() as f64,
+            median_m: median(&s),
+            p95_m: s[rank - 1],
+            max_m: s[s.len() - 1],
+            success_fraction: s.iter().filter(|&&x| x <= radius).count() as f64 / s.len() as f64,
+        }
+    }
+}
+
+/// One row of the sweep table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VariantRow {
+    /// The variant's values.
+    pub assignment: Assignment,
+    /// Runs (seeds) included.
+    pub runs: usize,
+    /// Robots included (runs × fleet size).
+    pub robots: usize,
+    /// Physics final distances.
+    pub physics: DistanceStats,
+    /// Kinematic-mode final distances.
+    pub kinematic: DistanceStats,
+}
+
+/// The per-variant table of a run list.
+pub fn table(runs: &SweepRuns) -> Vec<VariantRow> {
+    let mut rows: Vec<VariantRow> = Vec::new();
+    let n_variants = runs.runs.iter().map(|r| r.variant + 1).max().unwrap_or(0);
+    for v in 0..n_variants {
+        let of: Vec<&SweepRun> = runs.runs.iter().filter(|r| r.variant == v).collect();
+        let Some(first) = of.first() else { continue };
+        let phys: Vec<f64> = of.iter().flat_map(|r| r.physics_m.iter().copied()).collect();
+        let kin: Vec<f64> = of.iter().flat_map(|r| r.kinematic_m.iter().copied()).collect();
+        rows.push(VariantRow {
+            assignment: first.assignment.clone(),
+            runs: of.len(),
+            robots: phys.len(),
+            physics: DistanceStats::of(&phys, first.success_radius_m),
+            kinematic: DistanceStats::of(&kin, first.success_radius_m),
+        });
+    }
+    rows
+}
+
+/// `i/n`: this process runs the runs whose index ≡ i (mod n).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Shard {
+    /// 0-based shard index.
+    pub index: usize,
+    /// Number of shards.
+    pub count: usize,
+}
+
+impl Shard {
+    /// Parse `i/n` with 0 ≤ i < n.
+    pub fn parse(s: &str) -> Result<Self> {
+        let bad = || Error::Runtime(format!("--shard {s:?}: expected i/n with 0 <= i < n, e.g. 0/4"));
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let index: usize = i.trim().parse().map_err(|_| bad())?;
+        let count: usize = n.trim().parse().map_err(|_| bad())?;
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Self { index, count })
+    }
+}
+
+/// Run a sweep (or one shard of it) on `jobs` worker threads.
+pub fn run_sweep(
+    scenario: &Path,
+    axes: &[Axis],
+    seeds: &[u64],
+    shard: Shard,
+    jobs: usize,
+    mut progress: impl FnMut(usize, usize) + Send,
+) -> Result<SweepRuns> {
+    let variants = variants(axes);
+    // Validate every variant before running anything.
+    let scenarios = variants
+        .iter()
+        .map(|a| scenario_with(scenario, a))
+        .collect::<Result<Vec<_>>>()?;
+    let total = variants.len() * seeds.len();
+    let mine: Vec<usize> = (0..total).filter(|i| i % shard.count == shard.index).collect();
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let results: Mutex<Vec<Result<SweepRun>>> = Mutex::new(Vec::new());
+    let progress = Mutex::new(&mut progress);
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.max(1) {
+            scope.spawn(|| loop {
+                let k = next.fetch_add(1, Ordering::SeqCst);
+                let Some(&index) = mine.get(k) else { break };
+                if crate::interrupt::requested() {
+                    break;
+                }
+                let variant = index / seeds.len();
+                let seed = seeds[index % seeds.len()];
+                let run = final_distances(&scenarios[variant], seed).map(|(physics_m, kinematic_m, r)| SweepRun {
+                    index,
+                    variant,
+                    assignment: variants[variant].clone(),
+                    seed,
+                    physics_m,
+                    kinematic_m,
+                    success_radius_m: r,
+                });
+                results.lock().expect("no panics while holding the lock").push(run);
+                let d = done.fetch_add(1, Ordering::SeqCst) + 1;
+                (progress.lock().expect("no panics while holding the lock"))(d, mine.len());
+            });
+        }
+    });
+    if crate::interrupt::requested() {
+        return Err(Error::Interrupted);
+    }
+    let mut runs = results
+        .into_inner()
+        .expect("workers finished")
+        .into_iter()
+        .collect::<Result<Vec<_>>>()?;
+    runs.sort_by_key(|r| r.index);
+    Ok(SweepRuns {
+        format: SWEEP_FORMAT.into(),
+        scenario: scenario.display().to_string(),
+        axes: axes.to_vec(),
+        seeds: seeds.to_vec(),
+        total_runs: total,
+        runs,
+    })
+}
+
+/// Run `scenario` at `seed` without recording: the final distances of every
+/// robot (physics, kinematic) and the success radius.
+pub fn final_distances(scenario: &Scenario, seed: u64) -> Result<(Vec<f64>, Vec<f64>, f64)> {
+    let (mut setup, mut commander) = prepare(scenario, Some(seed))?;
+    let outcome = run_loop(
+        &mut setup,
+        &mut commander,
+        &mut [],
+        RunOptions {
+            kinematic: true,
+            progress: false,
+        },
+    )?;
+    let r = &outcome.report;
+    Ok((
+        r.robots.iter().map(|x| x.final_distance_m).collect(),
+        r.kinematic.iter().map(|x| x.final_distance_m).collect(),
+        r.target.success_radius_m,
+    ))
+}
+
+/// Join the run lists of the shards of one sweep. They must describe the same
+/// sweep (scenario, axes, seeds) and together hold each run at most once.
+pub fn merge(parts: Vec<(PathBuf, SweepRuns)>) -> Result<SweepRuns> {
+    let mut iter = parts.into_iter();
+    let (first_path, mut merged) = iter
+        .next()
+        .ok_or_else(|| Error::Runtime("sweep --merge: no run lists given".into()))?;
+    for (path, p) in iter {
+        if p.axes != merged.axes || p.seeds != merged.seeds || p.total_runs != merged.total_runs {
+            return Err(Error::Runtime(format!(
+                "sweep --merge: {} is a different sweep than {} (axes, seeds or size differ)",
+                path.display(),
+                first_path.display()
+            )));
+        }
+        merged.runs.extend(p.runs);
+    }
+    merged.runs.sort_by_key(|r| r.index);
+    if let Some(w) = merged.runs.windows(2).find(|w| w[0].index == w[1].index) {
+        return Err(Error::Runtime(format!(
+            "sweep --merge: run {} appears in two shards",
+            w[0].index
+        )));
+    }
+    Ok(merged)
+}
+
+/// A variant's values as `field=value` text.
+pub fn describe(a: &Assignment) -> String {
+    if a.is_empty() {
+        return "(scenario as is)".into();
+    }
+    a.iter()
+        .map(|(f, v)| format!("{f}={v}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The table as CSV.
+pub fn table_csv(rows: &[VariantRow]) -> String {
+    let mut s = String::from("variant,runs,robots,mean_m,median_m,p95_m,max_m,success_fraction,kin_mean_m,kin_median_m,kin_p95_m,kin_max_m,kin_success_fraction\n");
+    for r in rows {
+        let (p, k) = (&r.physics, &r.kinematic);
+        s.push_str(&format!(
+            "\"{}\",{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}\n",
+            describe(&r.assignment),
+            r.runs,
+            r.robots,
+            p.mean_m,
+            p.median_m,
+            p.p95_m,
+            p.max_m,
+            p.success_fraction,
+            k.mean_m,
+            k.median_m,
+            k.p95_m,
+            k.max_m,
+            k.success_fraction
+        ));
+    }
+    s
+}
+
+/// The table for a terminal.
+pub fn table_text(rows: &[VariantRow]) -> String {
+    let mut s = format!(
+        "{:<40} {:>6} {:>7} {:>7} {:>7} {:>7} {:>6} | {:>7} {:>7} {:>6}\n",
+        "variant", "robots", "mean", "median", "p95", "max", "succ", "k.mean", "k.med", "k.succ"
+    );
+    for r in rows {
+        let (p, k) = (&r.physics, &r.kinematic);
+        s.push_str(&format!(
+            "{:<40} {:>6} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>6.3} | {:>7.3} {:>7.3} {:>6.3}\n",
+            describe(&r.assignment),
+            r.robots,
+            p.mean_m,
+            p.median_m,
+            p.p95_m,
+            p.max_m,
+            p.success_fraction,
+            k.mean_m,
+            k.median_m,
+            k.success_fraction
+        ));
+    }
+    s
+}
