@@ -14,6 +14,25 @@ pub fn temp_path(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.partial-{}", std::process::id()))
 }
 
+/// A temporary name beside `path` that keeps its extension, for writers that
+/// choose the format from the extension (e.g. plotters' PNG encoder), which
+/// [`temp_path`]'s `.partial-<pid>` suffix would defeat.
+pub fn temp_path_keep_ext(path: &Path) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = match path.extension() {
+        Some(ext) => format!(
+            ".{stem}.partial-{}.{}",
+            std::process::id(),
+            ext.to_string_lossy()
+        ),
+        None => format!(".{stem}.partial-{}", std::process::id()),
+    };
+    path.with_file_name(name)
+}
+
 /// Create the parent directory of `path` if it does not exist.
 pub fn ensure_parent(path: &Path) -> Result<()> {
     if let Some(parent) = path.parent() {
