@@ -49,8 +49,8 @@ fn kernel_kl_is_zero_for_identical_sets_and_grows_with_separation() {
 #[test]
 fn unicycle_step_matches_the_analytic_model() {
     let device = Device::flex();
-    let x = [0.3, -1.2, 0.7];
-    let u = [0.8, -0.4];
+    let x: [f64; 3] = [0.3, -1.2, 0.7];
+    let u: [f64; 2] = [0.8, -0.4];
     let dt = 0.05;
     let xt = Tensor::<2>::from_data(
         TensorData::new(x.map(|v| v as f32).to_vec(), [1, 3]),
@@ -71,7 +71,7 @@ fn unicycle_step_matches_the_analytic_model() {
             )
             .mul_scalar(dt))
     .into_data()
-    .to_vec()
+    .try_into_vec()
     .unwrap();
     let expected = [
         x[0] + u[0] * x[2].cos() * dt,

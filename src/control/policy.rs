@@ -305,9 +305,8 @@ impl Policy {
             let last = self.network.layers.len() - 1;
             for (k, layer) in self.network.layers.iter().enumerate() {
                 b[..layer.outputs].copy_from_slice(&layer.bias);
-                for i in 0..layer.inputs {
-                    let ai = a[i];
-                    let row = &layer.weight[i * layer.outputs..(i + 1) * layer.outputs];
+                let rows = layer.weight.chunks_exact(layer.outputs);
+                for (&ai, row) in a[..layer.inputs].iter().zip(rows) {
                     for (bj, wij) in b[..layer.outputs].iter_mut().zip(row) {
                         *bj += ai * wij;
                     }
