@@ -1,6 +1,25 @@
 //! rerun `.rrd` recordings of runs and trainings.
+//!
+//! - [`run::RunRecorder`] (via [`open_run_recorder`]) records `husky-sim run`:
+//!   the static scene, per-tick robot poses, trajectories, commands and
+//!   events, with a blueprint (3-D view beside time-series plots). Its module
+//!   docs list the entity paths.
+//! - [`train::TrainRecorder`] records `husky-sim train --rrd PATH`: cost and
+//!   per-instance KL per epoch, and the forward / reverse sample clouds.
+//!
+//! Files are written to a temporary name and renamed when complete. The viewer
+//! must be rerun 0.36 (`pip install "rerun-sdk==0.36.*"`).
 
 use std::path::PathBuf;
+
+mod blueprint;
+pub mod run;
+mod shapes;
+mod stream;
+pub mod train;
+
+pub use run::{open_run_recorder, RunRecorder};
+pub use train::TrainRecorder;
 
 /// Where a recording goes.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,0 +1,142 @@
+//! What recording costs: a synthetic run of N robots × T ticks fed to a
+//! [`RunRecorder`] writing a file, against the same loop without it.
+//!
+//! `cargo run --release --example record_overhead -- [ROBOTS] [TICKS] [RATE_HZ]`
+//! (defaults 4, 2400, 40). Prints the recording time in total and per tick,
+//! the file size, and the size per robot-minute of simulated time.
+
+use husky_sim::record::{open_run_recorder, RecordTarget};
+use husky_sim::sim::observe::{
+    NullObserver, PlacedShape, Pose3, RobotFrame, RobotGeometry, RunObserver, SceneInfo,
+    TickFrame, UnicycleState, VisualShape,
+};
+use std::time::Instant;
+
+fn scene(n: usize, rate: f64, ticks: u64) -> SceneInfo {
+    let s = std::f64::consts::FRAC_1_SQRT_2;
+    let wheel = |name: &str, x: f64, y: f64| {
+        (
+            name.to_owned(),
+            PlacedShape {
+                shape: VisualShape::Cylinder { radius: 0.1651, half_height: 0.05715 },
+                pose: Pose3 { translation: [0.0; 3], rotation_xyzw: [s, 0.0, 0.0, s] },
+            },
+            Pose3 { translation: [x, y, 0.03282], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
+        )
+    };
+    SceneInfo {
+        name: "overhead".into(),
+        robot_names: (0..n).map(|i| format!("husky_{i}")).collect(),
+        robot_geometry: RobotGeometry {
+            chassis: vec![PlacedShape {
+                shape: VisualShape::Cuboid { half_extents: [0.4937, 0.28545, 0.12375] },
+                pose: Pose3::IDENTITY,
+            }],
+            wheels: vec![
+                wheel("front_left_wheel", 0.256, 0.2854),
+                wheel("front_right_wheel", 0.256, -0.2854),
+                wheel("rear_left_wheel", -0.256, 0.2854),
+                wheel("rear_right_wheel", -0.256, -0.2854),
+            ],
+        },
+        obstacles: vec![],
+        target_xy: [0.0, 0.0],
+        success_radius: 0.5,
+        ground_half_extent: 25.0,
+        control_rate_hz: rate,
+        ticks,
+    }
+}
+
+fn frames(n: usize, k: u64, rate: f64, robots: &mut [RobotFrame], kin: &mut [UnicycleState]) {
+    let t = k as f64 / rate;
+    for i in 0..n {
+        let a = i as f64 + 0.3 * t;
+        let r = 15.0 * (-0.05 * t).exp();
+        let (x, y) = (r * a.cos(), r * a.sin());
+        robots[i] = RobotFrame {
+            base: Pose3 {
+                translation: [x, y, 0.1],
+                rotation_xyzw: [0.0, 0.0, (0.5 * a).sin(), (0.5 * a).cos()],
+            },
+            wheel_angles: [3.0 * t; 4],
+            cmd_v: 0.5,
+            cmd_omega: 0.3,
+            wheel_speeds: [3.0; 4],
+            distance_to_target: r,
+        };
+        kin[i] = UnicycleState { x: 0.9 * x, y: 0.9 * y, theta: a };
+    }
+}
+
+fn drive(obs: &mut dyn RunObserver, sc: &SceneInfo) -> f64 {
+    let n = sc.robot_names.len();
+    let rate = sc.control_rate_hz;
+    let mut robots = vec![
+        RobotFrame {
+            base: Pose3::IDENTITY,
+            wheel_angles: [0.0; 4],
+            cmd_v: 0.0,
+            cmd_omega: 0.0,
+            wheel_speeds: [0.0; 4],
+            distance_to_target: 0.0
+        };
+        n
+    ];
+    let mut kin = vec![UnicycleState { x: 0.0, y: 0.0, theta: 0.0 }; n];
+    let start = Instant::now();
+    frames(n, 0, rate, &mut robots, &mut kin);
+    obs.on_start(sc, &TickFrame { tick: 0, time_s: 0.0, robots: &robots, kinematic: &kin })
+        .unwrap();
+    for k in 1..=sc.ticks {
+        frames(n, k, rate, &mut robots, &mut kin);
+        let f = TickFrame { tick: k, time_s: k as f64 / rate, robots: &robots, kinematic: &kin };
+        obs.on_tick(&f).unwrap();
+    }
+    obs.on_finish().unwrap();
+    start.elapsed().as_secs_f64()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let n: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(4);
+    let ticks: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(2400);
+    let rate: f64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(40.0);
+    let sc = scene(n, rate, ticks);
+    let dir = std::env::temp_dir().join(format!("husky-sim-overhead-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("overhead.rrd");
+
+    let base = drive(&mut NullObserver, &sc);
+    let mut times = Vec::new();
+    for _ in 0..3 {
+        let mut rec = open_run_recorder(&RecordTarget::File(path.clone()), &sc.name)
+            .unwrap()
+            .unwrap();
+        let t0 = Instant::now();
+        let t = drive(&mut rec, &sc);
+        drop(rec);
+        times.push((t, t0.elapsed().as_secs_f64()));
+    }
+    times.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let (_, total) = times[1];
+    let rec_s = total - base;
+    let bytes = std::fs::metadata(&path).unwrap().len();
+    let sim_min = ticks as f64 / rate / 60.0;
+    println!(
+        "robots {n}, ticks {ticks} at {rate} Hz ({:.1} s simulated)",
+        ticks as f64 / rate
+    );
+    println!(
+        "recording: {:.1} ms total (median of 3, incl. open/blueprint/flush/finalise), {:.1} µs per tick, {:.2} µs per robot-tick",
+        rec_s * 1e3,
+        rec_s * 1e6 / ticks as f64,
+        rec_s * 1e6 / (ticks as f64 * n as f64)
+    );
+    println!(
+        "file: {:.2} MB, {:.1} kB per robot-minute",
+        bytes as f64 / 1e6,
+        bytes as f64 / 1e3 / (n as f64 * sim_min)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,0 +1,133 @@
+//! Opening a rerun stream for a [`RecordTarget`] and closing it so that a file
+//! target is complete (footer written, flushed) before it gets its final name.
+
+use super::RecordTarget;
+use crate::error::{Error, Result};
+use crate::io;
+use rerun::{RecordingStream, RecordingStreamBuilder};
+use std::path::{Path, PathBuf};
+
+/// A live recording stream plus, for a file target, where the file is being
+/// written and where it goes when complete.
+pub(crate) struct Sink {
+    pub(crate) rec: RecordingStream,
+    /// `(temporary path, final path)` for a file target.
+    file: Option<(PathBuf, PathBuf)>,
+    /// What the stream goes to, for error messages.
+    label: String,
+}
+
+/// A recording error, naming where the recording goes.
+pub(crate) fn rec_err(label: &str, err: impl std::fmt::Display) -> Error {
+    Error::Runtime(format!("recording {label}: {err}"))
+}
+
+/// The label used in error messages for a target.
+fn target_label(target: &RecordTarget) -> String {
+    match target {
+        RecordTarget::Off => "off".into(),
+        RecordTarget::File(p) => p.display().to_string(),
+        RecordTarget::Spawn => "spawned viewer".into(),
+        RecordTarget::Connect(None) => format!("viewer at {}", rerun::DEFAULT_CONNECT_URL),
+        RecordTarget::Connect(Some(url)) if url.is_empty() => {
+            format!("viewer at {}", rerun::DEFAULT_CONNECT_URL)
+        }
+        RecordTarget::Connect(Some(url)) => format!("viewer at {url}"),
+    }
+}
+
+impl Sink {
+    /// Open a stream for `target`; `None` for [`RecordTarget::Off`].
+    ///
+    /// A file target is written to [`io::temp_path`] and renamed by
+    /// [`Sink::finish`]. A spawned viewer is bound to 127.0.0.1.
+    pub(crate) fn open(
+        app_id: &'static str,
+        recording_name: &str,
+        target: &RecordTarget,
+    ) -> Result<Option<Sink>> {
+        let label = target_label(target);
+        let builder = RecordingStreamBuilder::new(app_id)
+            .recording_name(recording_name)
+            // The user asked for a recording: ignore a stray `RERUN=off`.
+            .enabled(true);
+        let (rec, file) = match target {
+            RecordTarget::Off => return Ok(None),
+            RecordTarget::File(path) => {
+                if path.as_os_str().is_empty() {
+                    return Err(Error::Runtime("recording: empty .rrd path".into()));
+                }
+                io::ensure_parent(path)?;
+                let temp = io::temp_path(path);
+                let rec = builder.save(&temp).map_err(|e| rec_err(&label, e))?;
+                (rec, Some((temp, path.clone())))
+            }
+            RecordTarget::Spawn => {
+                let opts = rerun::SpawnOptions {
+                    extra_args: vec!["--bind".into(), "127.0.0.1".into()],
+                    ..Default::default()
+                };
+                let rec = builder.spawn_opts(&opts).map_err(|e| {
+                    rec_err(
+                        &label,
+                        format!(
+                            "{e} (the viewer comes from `pip install \"rerun-sdk==0.36.*\"`, \
+                             and `rerun` must be on PATH)"
+                        ),
+                    )
+                })?;
+                (rec, None)
+            }
+            RecordTarget::Connect(url) => {
+                let url = match url.as_deref() {
+                    None | Some("") => rerun::DEFAULT_CONNECT_URL.to_owned(),
+                    Some(u) => u.to_owned(),
+                };
+                let rec = builder
+                    .connect_grpc_opts(url)
+                    .map_err(|e| rec_err(&label, e))?;
+                (rec, None)
+            }
+        };
+        // Only our own timelines (`sim_time`, `tick`, `epoch`): no wall-clock
+        // `log_time` / `log_tick` columns on rows logged with `log`.
+        rec.set_log_time_enabled(false);
+        rec.set_log_tick_enabled(false);
+        Ok(Some(Sink { rec, file, label }))
+    }
+
+    /// The label for error messages.
+    pub(crate) fn label(&self) -> &str {
+        &self.label
+    }
+
+    /// The temporary file being written (file targets only).
+    pub(crate) fn temp_file(&self) -> Option<&Path> {
+        self.file.as_ref().map(|(t, _)| t.as_path())
+    }
+
+    /// Flush everything, finalise the file (footer), close it, and rename it to
+    /// its final name. For live targets, flush (bounded wait) and disconnect.
+    pub(crate) fn finish(self) -> Result<()> {
+        let Sink { rec, file, label } = self;
+        match file {
+            Some((temp, path)) => {
+                rec.flush_blocking().map_err(|e| rec_err(&label, e))?;
+                // Writes the footer and closes the file (FileSink defers its
+                // finalisation to shutdown).
+                rec.finalize_deferred_sinks();
+                drop(rec);
+                if !temp.exists() {
+                    return Err(rec_err(&label, "the temporary recording file vanished"));
+                }
+                io::commit_temp(&temp, &path)
+            }
+            None => {
+                // A viewer that went away must not hang the run.
+                let res = rec.flush_with_timeout(std::time::Duration::from_secs(10));
+                drop(rec);
+                res.map_err(|e| rec_err(&label, e))
+            }
+        }
+    }
+}
