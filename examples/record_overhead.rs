@@ -7,8 +7,8 @@
 
 use husky_sim::record::{open_run_recorder, RecordTarget};
 use husky_sim::sim::observe::{
-    NullObserver, PlacedShape, Pose3, RobotFrame, RobotGeometry, RunObserver, SceneInfo,
-    TickFrame, UnicycleState, VisualShape,
+    NullObserver, PlacedShape, Pose3, RobotFrame, RobotGeometry, RunObserver, SceneInfo, TickFrame,
+    UnicycleState, VisualShape,
 };
 use std::time::Instant;
 
@@ -18,10 +18,19 @@ fn scene(n: usize, rate: f64, ticks: u64) -> SceneInfo {
         (
             name.to_owned(),
             PlacedShape {
-                shape: VisualShape::Cylinder { radius: 0.1651, half_height: 0.05715 },
-                pose: Pose3 { translation: [0.0; 3], rotation_xyzw: [s, 0.0, 0.0, s] },
+                shape: VisualShape::Cylinder {
+                    radius: 0.1651,
+                    half_height: 0.05715,
+                },
+                pose: Pose3 {
+                    translation: [0.0; 3],
+                    rotation_xyzw: [s, 0.0, 0.0, s],
+                },
             },
-            Pose3 { translation: [x, y, 0.03282], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
+            Pose3 {
+                translation: [x, y, 0.03282],
+                rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            },
         )
     };
     SceneInfo {
@@ -29,7 +38,9 @@ fn scene(n: usize, rate: f64, ticks: u64) -> SceneInfo {
         robot_names: (0..n).map(|i| format!("husky_{i}")).collect(),
         robot_geometry: RobotGeometry {
             chassis: vec![PlacedShape {
-                shape: VisualShape::Cuboid { half_extents: [0.4937, 0.28545, 0.12375] },
+                shape: VisualShape::Cuboid {
+                    half_extents: [0.4937, 0.28545, 0.12375],
+                },
                 pose: Pose3::IDENTITY,
             }],
             wheels: vec![
@@ -65,7 +76,11 @@ fn frames(n: usize, k: u64, rate: f64, robots: &mut [RobotFrame], kin: &mut [Uni
             wheel_speeds: [3.0; 4],
             distance_to_target: r,
         };
-        kin[i] = UnicycleState { x: 0.9 * x, y: 0.9 * y, theta: a };
+        kin[i] = UnicycleState {
+            x: 0.9 * x,
+            y: 0.9 * y,
+            theta: a,
+        };
     }
 }
 
@@ -83,14 +98,34 @@ fn drive(obs: &mut dyn RunObserver, sc: &SceneInfo) -> f64 {
         };
         n
     ];
-    let mut kin = vec![UnicycleState { x: 0.0, y: 0.0, theta: 0.0 }; n];
+    let mut kin = vec![
+        UnicycleState {
+            x: 0.0,
+            y: 0.0,
+            theta: 0.0
+        };
+        n
+    ];
     let start = Instant::now();
     frames(n, 0, rate, &mut robots, &mut kin);
-    obs.on_start(sc, &TickFrame { tick: 0, time_s: 0.0, robots: &robots, kinematic: &kin })
-        .unwrap();
+    obs.on_start(
+        sc,
+        &TickFrame {
+            tick: 0,
+            time_s: 0.0,
+            robots: &robots,
+            kinematic: &kin,
+        },
+    )
+    .unwrap();
     for k in 1..=sc.ticks {
         frames(n, k, rate, &mut robots, &mut kin);
-        let f = TickFrame { tick: k, time_s: k as f64 / rate, robots: &robots, kinematic: &kin };
+        let f = TickFrame {
+            tick: k,
+            time_s: k as f64 / rate,
+            robots: &robots,
+            kinematic: &kin,
+        };
         obs.on_tick(&f).unwrap();
     }
     obs.on_finish().unwrap();

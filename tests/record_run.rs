@@ -21,7 +21,10 @@ fn full_run_reads_back_with_expected_paths_positions_and_tick_count() {
     let temp = rec.temp_file().unwrap().to_path_buf();
     let fed = feed(&mut rec, &sc, sc.ticks);
     assert!(temp.exists(), "written to the temporary name while running");
-    assert!(!rrd.exists(), "nothing under the final name before on_finish");
+    assert!(
+        !rrd.exists(),
+        "nothing under the final name before on_finish"
+    );
     assert_eq!(rec.rows_recorded(), sc.ticks + 1);
     rec.on_finish().unwrap();
     assert!(rrd.exists(), "renamed to the final name by on_finish");
@@ -35,7 +38,11 @@ fn full_run_reads_back_with_expected_paths_positions_and_tick_count() {
     rr.verify(&rrd);
     let (ok, stats) = rr.cli(&["rrd", "stats", rrd.to_str().unwrap()]);
     assert!(ok, "rerun rrd stats failed:\n{stats}");
-    for needle in ["/viewport", "VisibleTimeRanges", "/world/husky_3/rear_right_wheel"] {
+    for needle in [
+        "/viewport",
+        "VisibleTimeRanges",
+        "/world/husky_3/rear_right_wheel",
+    ] {
         assert!(stats.contains(needle), "rrd stats lacks {needle}:\n{stats}");
     }
     let exp = expected_json(&sc, &fed, dir.path());
@@ -119,7 +126,9 @@ fn bad_frames_are_errors_not_panics() {
 
 #[test]
 fn off_target_records_nothing() {
-    assert!(open_run_recorder(&RecordTarget::Off, "x").unwrap().is_none());
+    assert!(open_run_recorder(&RecordTarget::Off, "x")
+        .unwrap()
+        .is_none());
 }
 
 #[test]

@@ -42,7 +42,8 @@ fn training_recording_reads_back() {
             for (inst, dim) in [(0usize, 3usize), (4, 5)] {
                 let f = cloud(e + inst, 50, dim);
                 let r = cloud(e + inst + 1000, 50, dim);
-                rec.log_clouds(e, inst, 0.1 * inst as f64, &f, &r, dim).unwrap();
+                rec.log_clouds(e, inst, 0.1 * inst as f64, &f, &r, dim)
+                    .unwrap();
                 clouds.insert(
                     format!("clouds/instance_{inst:02}"),
                     serde_json::json!({
@@ -67,7 +68,11 @@ fn training_recording_reads_back() {
     assert!(rec.log_clouds(0, 0, 0.0, &[1.0, 2.0], &[], 3).is_err());
     rec.finish().unwrap();
     assert!(rrd.exists());
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temp file left");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        1,
+        "no temp file left"
+    );
 
     let Some(rr) = Rerun::find() else { return };
     rr.verify(&rrd);

@@ -185,7 +185,9 @@ impl Policy {
             }
         }
         if m.angle_dims.iter().chain(&m.cost_dims).any(|&i| i >= d) {
-            return Err(bad("`meta.angle_dims`/`meta.cost_dims` index past state_dim".into()));
+            return Err(bad(
+                "`meta.angle_dims`/`meta.cost_dims` index past state_dim".into(),
+            ));
         }
         let net = &file.network;
         if net.activation != "relu" {
@@ -196,14 +198,18 @@ impl Policy {
         }
         let mut width = d + 1;
         for (i, l) in net.layers.iter().enumerate() {
-            if l.inputs != width || l.weight.len() != l.inputs * l.outputs || l.bias.len() != l.outputs
+            if l.inputs != width
+                || l.weight.len() != l.inputs * l.outputs
+                || l.bias.len() != l.outputs
             {
                 return Err(bad(format!(
                     "`network.layers[{i}]` has inconsistent shapes (expected {width} inputs)"
                 )));
             }
             if l.weight.iter().chain(&l.bias).any(|w| !w.is_finite()) {
-                return Err(bad(format!("`network.layers[{i}]` holds a non-finite weight")));
+                return Err(bad(format!(
+                    "`network.layers[{i}]` holds a non-finite weight"
+                )));
             }
             width = l.outputs;
         }
@@ -213,7 +219,12 @@ impl Policy {
                 m.control_dim
             )));
         }
-        let widest = net.layers.iter().map(|l| l.outputs.max(l.inputs)).max().unwrap_or(0);
+        let widest = net
+            .layers
+            .iter()
+            .map(|l| l.outputs.max(l.inputs))
+            .max()
+            .unwrap_or(0);
         Ok(Self {
             meta: file.meta,
             network: file.network,
@@ -267,7 +278,11 @@ impl Policy {
         let m = self.meta.control_dim;
         let n = states.len() / d;
         assert_eq!(states.len(), n * d, "states must be n * state_dim long");
-        assert_eq!(controls.len(), n * m, "controls must be n * control_dim long");
+        assert_eq!(
+            controls.len(),
+            n * m,
+            "controls must be n * control_dim long"
+        );
         let t_in = normalised_time(t_s, self.meta.horizon_s) as f32;
         let mut a = vec![0f32; self.widest];
         let mut b = vec![0f32; self.widest];
@@ -300,7 +315,8 @@ impl Policy {
                 std::mem::swap(&mut a, &mut b);
             }
             for j in 0..m {
-                controls[r * m + j] = bound_control(a[j] as f64, self.meta.control_bounds.as_deref(), j);
+                controls[r * m + j] =
+                    bound_control(a[j] as f64, self.meta.control_bounds.as_deref(), j);
             }
         }
     }

@@ -303,7 +303,9 @@ impl RunRecorder {
                     Color::from_rgb(40, 40, 40),
                 )
                 .map_err(e)?;
-                let (c, h) = shapes::wheel_spoke(shape);
+                let Some((c, h)) = shapes::wheel_spoke(shape) else {
+                    continue;
+                };
                 rec.log_static(
                     wp.clone(),
                     &Boxes3D::from_centers_and_half_sizes([c], [h])
@@ -394,9 +396,7 @@ impl RunRecorder {
     /// Copy one frame into the buffers.
     fn push(&mut self, frame: &TickFrame<'_>) -> Result<()> {
         let Some(layout) = self.layout.as_mut() else {
-            return Err(Error::Runtime(
-                "recording: on_tick before on_start".into(),
-            ));
+            return Err(Error::Runtime("recording: on_tick before on_start".into()));
         };
         if frame.robots.len() != layout.n {
             return Err(Error::Runtime(format!(
@@ -476,9 +476,10 @@ impl RunRecorder {
                 let (t, _) = layout.wheel_rest[w];
                 let tr = Transform3D::update_fields()
                     .with_many_translation(std::iter::repeat_n(t, rows))
-                    .with_many_quaternion((0..rows).map(|r| {
-                        Quaternion::from_xyzw(b.wheel_q[r * n * nw + i * nw + w])
-                    }))
+                    .with_many_quaternion(
+                        (0..rows)
+                            .map(|r| Quaternion::from_xyzw(b.wheel_q[r * n * nw + i * nw + w])),
+                    )
                     .columns_of_unit_batches()
                     .map_err(|x| e(&x))?;
                 rec.send_columns(layout.wheel_paths[i * nw + w].clone(), idx(), tr)

@@ -99,7 +99,12 @@ pub(crate) fn prism_mesh(
         let len = (ex * ex + ey * ey).sqrt().max(1e-12);
         let normal = dir([ey / len, -ex / len, 0.0]);
         let base = pos.len() as u32;
-        for p in [[a[0], a[1], -h], [b[0], b[1], -h], [b[0], b[1], h], [a[0], a[1], h]] {
+        for p in [
+            [a[0], a[1], -h],
+            [b[0], b[1], -h],
+            [b[0], b[1], h],
+            [a[0], a[1], h],
+        ] {
             pos.push(place(p));
             nrm.push(normal);
         }
@@ -111,7 +116,10 @@ pub(crate) fn prism_mesh(
 
 /// Rotate `v` by unit quaternion `q` (`[x, y, z, w]`).
 pub(crate) fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
-    let p = quat_mul(quat_mul(q, [v[0], v[1], v[2], 0.0]), [-q[0], -q[1], -q[2], q[3]]);
+    let p = quat_mul(
+        quat_mul(q, [v[0], v[1], v[2], 0.0]),
+        [-q[0], -q[1], -q[2], q[3]],
+    );
     [p[0], p[1], p[2]]
 }
 
@@ -210,25 +218,25 @@ pub(crate) fn log_shapes_static(
 }
 
 /// A thin bar across a wheel, in the wheel link's frame, so that its spin is
-/// visible (a spinning cylinder looks still). `(center, half size)`.
-pub(crate) fn wheel_spoke(shape: &PlacedShape) -> ([f32; 3], [f32; 3]) {
+/// visible (a spinning cylinder looks still): `(center, half size)`, or
+/// `None` for wheel shapes whose spin is visible anyway (boxes, prisms).
+pub(crate) fn wheel_spoke(shape: &PlacedShape) -> Option<([f32; 3], [f32; 3])> {
     let (r, half_w) = match &shape.shape {
         VisualShape::Cylinder {
             radius,
             half_height,
         } => (*radius, *half_height),
         VisualShape::Ball { radius } => (*radius, 0.3 * radius),
-        VisualShape::Cuboid { half_extents } => (half_extents[0], half_extents[1]),
-        VisualShape::ConvexPrism { half_height, .. } => (0.1, *half_height),
+        VisualShape::Cuboid { .. } | VisualShape::ConvexPrism { .. } => return None,
     };
-    (
+    Some((
         f32x3(shape.pose.translation),
         [
             (0.92 * r) as f32,
             (1.06 * half_w) as f32,
             (0.08 * r).max(0.005) as f32,
         ],
-    )
+    ))
 }
 
 /// A fixed palette of distinguishable robot colours (cycled).
@@ -281,6 +289,9 @@ mod tests {
     #[test]
     fn bad_quaternion_becomes_identity() {
         assert_eq!(quat_normalized([0.0; 4]), [0.0, 0.0, 0.0, 1.0]);
-        assert_eq!(quat_normalized([f64::NAN, 0.0, 0.0, 1.0]), [0.0, 0.0, 0.0, 1.0]);
+        assert_eq!(
+            quat_normalized([f64::NAN, 0.0, 0.0, 1.0]),
+            [0.0, 0.0, 0.0, 1.0]
+        );
     }
 }

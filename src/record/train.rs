@@ -70,7 +70,8 @@ impl TrainRecorder {
                 Node::view("3D", "sample clouds", "clouds"),
                 Node::vertical(
                     vec![
-                        Node::view("TimeSeries", "cost", "train").with_contents(&["+ $origin/cost"]),
+                        Node::view("TimeSeries", "cost", "train")
+                            .with_contents(&["+ $origin/cost"]),
                         Node::view("TimeSeries", "KL per instance", "train")
                             .with_contents(&["+ $origin/kl"]),
                     ],

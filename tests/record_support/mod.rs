@@ -267,8 +267,15 @@ pub fn feed(obs: &mut dyn RunObserver, scene: &SceneInfo, ticks_fed: u64) -> Fed
         })
         .expect("on_tick");
         if k == 10 {
-            obs.on_event(&RunEvent::ObstacleContact { robot: 0, obstacle: "wall".into(), time_s }, scene)
-                .expect("event");
+            obs.on_event(
+                &RunEvent::ObstacleContact {
+                    robot: 0,
+                    obstacle: "wall".into(),
+                    time_s,
+                },
+                scene,
+            )
+            .expect("event");
         }
         if k == 20 {
             obs.on_event(&RunEvent::EnteredSuccessRadius { robot: 1, time_s }, scene)
