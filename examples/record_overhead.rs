@@ -118,6 +118,7 @@ fn drive(obs: &mut dyn RunObserver, sc: &SceneInfo) -> f64 {
         },
     )
     .unwrap();
+    let t_start = start.elapsed().as_secs_f64();
     for k in 1..=sc.ticks {
         frames(n, k, rate, &mut robots, &mut kin);
         let f = TickFrame {
@@ -128,8 +129,18 @@ fn drive(obs: &mut dyn RunObserver, sc: &SceneInfo) -> f64 {
         };
         obs.on_tick(&f).unwrap();
     }
+    let t_ticks = start.elapsed().as_secs_f64();
     obs.on_finish().unwrap();
-    start.elapsed().as_secs_f64()
+    let t = start.elapsed().as_secs_f64();
+    if std::env::var_os("TIMING").is_some() {
+        eprintln!(
+            "  on_start {:.1} ms, ticks {:.1} ms, on_finish {:.1} ms",
+            t_start * 1e3,
+            (t_ticks - t_start) * 1e3,
+            (t - t_ticks) * 1e3
+        );
+    }
+    t
 }
 
 fn main() {
@@ -173,5 +184,9 @@ fn main() {
         bytes as f64 / 1e6,
         bytes as f64 / 1e3 / (n as f64 * sim_min)
     );
-    std::fs::remove_dir_all(&dir).ok();
+    if std::env::var_os("KEEP_RRD").is_some() {
+        println!("kept {}", path.display());
+    } else {
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
