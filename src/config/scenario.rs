@@ -99,7 +99,8 @@ pub struct WorldConfig {
     /// Physics timestep (s), one rapier step.
     pub timestep_s: f64,
     /// rapier solver substeps per timestep (`num_solver_iterations`; rapier's
-    /// TGS-soft solver integrates positions once per substep).
+    /// TGS-soft solver integrates positions once per substep). Default 2: the
+    /// drive, turn and obstacle tests hold at 2 and 4; 4 costs ~1.5x more.
     pub substeps: usize,
     /// Projected Gauss–Seidel iterations per substep
     /// (`num_internal_pgs_iterations`).
@@ -118,7 +119,7 @@ impl Default for WorldConfig {
         Self {
             gravity_mps2: [0.0, 0.0, -9.81],
             timestep_s: 1.0 / 240.0,
-            substeps: 4,
+            substeps: 2,
             solver_iterations: 1,
             ground_friction: 1.0,
             friction_model: FrictionModelConfig::Simplified,
@@ -181,8 +182,10 @@ fn default_yaw_rate() -> f64 {
     2.0
 }
 /// The calibrated effective-track factor for the shipped URDF on the default
-/// world (cylinder wheels, friction 1.0, `simplified` friction model).
-pub const DEFAULT_EFFECTIVE_TRACK_FACTOR: f64 = 1.74;
+/// world (cylinder wheels, friction 1.0, `simplified` friction model, 2
+/// substeps; 1.74 is best at 4 substeps). `tests/sim_drive.rs` holds turn
+/// rates within 5 % with it and prints the calibration sweep.
+pub const DEFAULT_EFFECTIVE_TRACK_FACTOR: f64 = 1.75;
 fn default_track_factor() -> f64 {
     DEFAULT_EFFECTIVE_TRACK_FACTOR
 }

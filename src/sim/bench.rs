@@ -1,6 +1,7 @@
 //! `husky-sim bench physics` and `husky-sim bench run`.
 //!
-//! - **physics**: for 4, 64 and 256 Huskies on flat ground at 240 Hz,
+//! - **physics**: for 4, 64 and 256 Huskies on flat ground at 240 Hz (2
+//!   rapier substeps, the default; 4 and 256 also at 4 substeps),
 //!   (a) bare physics steps with fixed wheel commands, and (b) the whole
 //!   closed loop of [`runner::run_loop`] with a policy at 20 Hz (batched
 //!   inference, diff-drive mapping, motors, the kinematic unicycles, the
@@ -46,6 +47,32 @@ pub struct BenchRow {
     pub robot_steps_per_s: f64,
     /// Simulated seconds per wall second.
     pub real_time_factor: f64,
+    /// Median on-CPU time of the measuring thread (s), from
+    /// `/proc/thread-self/schedstat` (Linux); `None` elsewhere. On a shared
+    /// machine wall time includes waiting for a core; CPU time does not.
+    pub cpu_s: Option<f64>,
+    /// Robot-steps per CPU second, when `cpu_s` is known.
+    pub robot_steps_per_cpu_s: Option<f64>,
+}
+
+/// On-CPU time of the calling thread (s), Linux only.
+pub fn thread_cpu_s() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
+}
+
+/// Wall and CPU time of `f`.
+fn timed(f: impl FnOnce() -> Result<()>) -> Result<(f64, Option<f64>)> {
+    let c0 = thread_cpu_s();
+    let t0 = Instant::now();
+    f()?;
+    let wall = t0.elapsed().as_secs_f64();
+    let cpu = match (c0, thread_cpu_s()) {
+        (Some(a), Some(b)) => Some(b - a),
+        _ => None,
+    };
+    Ok((wall, cpu))
 }
 
 fn find_asset(rel: &str) -> PathBuf {
@@ -154,8 +181,11 @@ pub fn flat_scenario(n: usize, duration_s: f64) -> Result<Scenario> {
     Scenario::from_file(file, Path::new("<bench>"))
 }
 
-fn row(mode: &str, robots: usize, steps: u64, walls: &[f64], dt: f64) -> BenchRow {
-    let wall_s = median(walls);
+fn row(mode: &str, robots: usize, steps: u64, times: &[(f64, Option<f64>)], dt: f64) -> BenchRow {
+    let walls: Vec<f64> = times.iter().map(|t| t.0).collect();
+    let cpus: Option<Vec<f64>> = times.iter().map(|t| t.1).collect();
+    let cpu_s = cpus.map(|c| median(&c));
+    let wall_s = median(&walls);
     let steps_per_s = steps as f64 / wall_s;
     BenchRow {
         mode: mode.into(),
@@ -165,12 +195,18 @@ fn row(mode: &str, robots: usize, steps: u64, walls: &[f64], dt: f64) -> BenchRo
         steps_per_s,
         robot_steps_per_s: steps_per_s * robots as f64,
         real_time_factor: steps as f64 * dt / wall_s,
+        cpu_s,
+        robot_steps_per_cpu_s: cpu_s.map(|c| steps as f64 * robots as f64 / c),
     }
 }
 
 fn print_row(r: &BenchRow) {
+    let cpu = match (r.cpu_s, r.robot_steps_per_cpu_s) {
+        (Some(c), Some(x)) => format!(" | cpu {c:.3} s, {x:.0} robot-steps/cpu-s"),
+        _ => String::new(),
+    };
     println!(
-        "{:<34} {:>4} robots {:>7} steps {:>8.3} s {:>10.1} steps/s {:>11.0} robot-steps/s {:>7.2}x real time",
+        "{:<34} {:>4} robots {:>6} steps {:>7.3} s {:>9.1} steps/s {:>8.0} robot-steps/s {:>6.2}x real time{cpu}",
         r.mode, r.robots, r.steps, r.wall_s, r.steps_per_s, r.robot_steps_per_s, r.real_time_factor
     );
 }
@@ -184,11 +220,20 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
     } else {
         (synthetic_policy(1), "synthetic 4-100-50-2 MLP".to_string())
     };
-    println!("husky-sim bench physics: 240 Hz, 4 substeps, impulse joints, flat ground, one thread");
+    println!("husky-sim bench physics: 240 Hz, impulse joints, flat ground, one thread");
     println!("policy in the loop: {policy_name}, 20 Hz, with the kinematic unicycles");
     let mut rows = Vec::new();
-    for &(n, duration) in &[(4usize, 20.0f64), (64, 10.0), (256, 5.0)] {
-        let sc = flat_scenario(n, duration)?;
+    // (substeps, robots, simulated seconds); the default world has 2 substeps.
+    let configs: &[(usize, usize, f64)] = &[
+        (2, 4, 20.0),
+        (2, 64, 10.0),
+        (2, 256, 5.0),
+        (4, 4, 20.0),
+        (4, 256, 5.0),
+    ];
+    for &(substeps, n, duration) in configs {
+        let mut sc = flat_scenario(n, duration)?;
+        sc.file.world.substeps = substeps;
         let dt = sc.file.world.timestep_s;
         let steps = sc.ticks * sc.steps_per_tick as u64;
         // (a) bare physics, wheel commands set once.
@@ -198,13 +243,20 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
             for i in 0..n {
                 setup.world.set_command(i, 0.5, 0.2);
             }
-            let t0 = Instant::now();
-            for _ in 0..steps {
-                setup.world.step();
-            }
-            walls.push(t0.elapsed().as_secs_f64());
+            walls.push(timed(|| {
+                for _ in 0..steps {
+                    setup.world.step();
+                }
+                Ok(())
+            })?);
         }
-        let r = row("physics only (fixed commands)", n, steps, &walls, dt);
+        let r = row(
+            &format!("{substeps} substeps, physics only"),
+            n,
+            steps,
+            &walls,
+            dt,
+        );
         print_row(&r);
         rows.push(r);
         // (b) the closed loop with the policy.
@@ -212,10 +264,17 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
         for _ in 0..reps {
             let mut setup = runner::build(&sc, sc.file.seed)?;
             let mut cmd = PolicyCommander::new(policy.clone(), policy_path.clone(), 1.0, 1.0);
-            let out = runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default())?;
-            walls.push(out.report.timing.wall_s);
+            walls.push(timed(|| {
+                runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default()).map(|_| ())
+            })?);
         }
-        let r = row("closed loop, policy + kinematic", n, steps, &walls, dt);
+        let r = row(
+            &format!("{substeps} substeps, closed loop + policy"),
+            n,
+            steps,
+            &walls,
+            dt,
+        );
         print_row(&r);
         rows.push(r);
     }
@@ -226,11 +285,12 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
     for _ in 0..reps {
         let mut setup = runner::build(&sc, sc.file.seed)?;
         let mut cmd = ConstantCommander { v: 0.5, omega: 0.2 };
-        let out = runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default())?;
-        walls.push(out.report.timing.wall_s);
+        walls.push(timed(|| {
+            runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default()).map(|_| ())
+        })?);
     }
     let r = row(
-        "closed loop, constant commands",
+        "2 substeps, closed loop, constant",
         256,
         steps,
         &walls,
@@ -250,11 +310,12 @@ pub fn bench_run(reps: usize) -> Result<Vec<BenchRow>> {
     let mut walls = Vec::new();
     let mut steps = 0;
     for _ in 0..reps {
-        let t0 = Instant::now();
-        let (mut setup, mut cmd) = runner::prepare(&scenario, None)?;
-        let out = runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default())?;
-        walls.push(t0.elapsed().as_secs_f64());
-        steps = out.report.timing.physics_steps;
+        walls.push(timed(|| {
+            let (mut setup, mut cmd) = runner::prepare(&scenario, None)?;
+            let out = runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default())?;
+            steps = out.report.timing.physics_steps;
+            Ok(())
+        })?);
     }
     println!(
         "husky-sim bench run: {} (setup + loop + report, no recording: recording is not wired in)",

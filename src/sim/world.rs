@@ -30,7 +30,7 @@ pub struct SimWorld {
 }
 
 impl SimWorld {
-    /// An empty world with flat ground (top face at z = 0).
+    /// An empty world with flat ground (the plane z = 0).
     pub fn new(cfg: &WorldConfig, model: RobotModel, drive: DiffDrive) -> Self {
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vector::new(
@@ -46,9 +46,9 @@ impl SimWorld {
             FrictionModelConfig::Simplified => FrictionModel::Simplified,
             FrictionModelConfig::Coulomb => FrictionModel::Coulomb,
         };
-        let he = cfg.ground_half_extent_m as Real;
-        let ground = ColliderBuilder::cuboid(he, he, 0.5)
-            .translation(Vector::new(0.0, 0.0, -0.5))
+        // An infinite plane: its contacts with cylinder wheels are much cheaper
+        // than a big cuboid's (`ground_half_extent_m` only sizes the drawing).
+        let ground = ColliderBuilder::new(SharedShape::halfspace(Vector::Z))
             .friction(cfg.ground_friction as Real)
             .build();
         physics.colliders.insert(ground);
