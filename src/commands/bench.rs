@@ -5,9 +5,7 @@ use crate::cli::{BenchArgs, BenchTarget};
 /// Execute `husky-sim bench`.
 pub fn execute(args: &BenchArgs) -> crate::Result<()> {
     match args.what {
-        BenchTarget::Train => Err(crate::Error::Runtime(
-            "`bench train` is not implemented yet".into(),
-        )),
+        BenchTarget::Train => crate::control::bench::bench_train_epoch(args.reps).map(|_| ()),
         BenchTarget::Physics => crate::sim::bench::bench_physics(args.reps).map(|_| ()),
         BenchTarget::Run => crate::sim::bench::bench_run(args.reps).map(|_| ()),
     }
