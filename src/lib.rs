@@ -19,8 +19,11 @@ pub mod commands;
 pub mod config;
 pub mod control;
 pub mod error;
+pub mod interrupt;
 pub mod io;
+pub mod plot;
 pub mod record;
+pub mod report;
 pub mod sim;
 
 pub use error::{Error, Result};
