@@ -5,13 +5,18 @@ use crate::cli::TrainArgs;
 use crate::config::train::TrainConfig;
 use crate::control::train::{train, EpochLog, TrainObserver};
 use crate::error::{Error, Result};
+use crate::record::TrainRecorder;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::Path;
 
-/// A progress bar on a terminal, silence otherwise.
+/// A progress bar on a terminal (silence otherwise) and the optional rerun
+/// recording of costs and sample clouds.
 struct Progress {
     bar: Option<ProgressBar>,
+    recorder: Option<TrainRecorder>,
+    clouds_every: usize,
+    epochs: usize,
 }
 
 impl TrainObserver for Progress {
@@ -20,7 +25,30 @@ impl TrainObserver for Progress {
             bar.set_message(format!("cost {:.4}", log.cost));
             bar.inc(1);
         }
+        if let Some(r) = &mut self.recorder {
+            r.log_epoch(log.epoch, log.cost, &log.per_instance)?;
+        }
         Ok(())
+    }
+
+    fn wants_clouds(&self, epoch: usize) -> bool {
+        self.recorder.is_some()
+            && (epoch == 1 || epoch == self.epochs || epoch % self.clouds_every.max(1) == 0)
+    }
+
+    fn on_clouds(
+        &mut self,
+        epoch: usize,
+        index: usize,
+        t_s: f64,
+        forward: &[f32],
+        reverse: &[f32],
+        dim: usize,
+    ) -> Result<()> {
+        match &mut self.recorder {
+            Some(r) => r.log_clouds(epoch, index, t_s, forward, reverse, dim),
+            None => Ok(()),
+        }
     }
 }
 
@@ -47,11 +75,26 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         );
         bar
     });
-    let mut progress = Progress { bar };
-    let outcome = train(&config, &mut progress)?;
+    let recorder = match &args.rrd {
+        Some(path) => Some(TrainRecorder::open(path)?),
+        None => None,
+    };
+    let mut progress = Progress {
+        bar,
+        recorder,
+        clouds_every: args.rrd_every,
+        epochs: config.optim.epochs,
+    };
+    let outcome = train(&config, &mut progress);
     if let Some(bar) = &progress.bar {
         bar.finish_and_clear();
     }
+    // Finish the recording also after an error or an interrupt: what was
+    // recorded so far stays viewable.
+    if let Some(r) = progress.recorder.take() {
+        r.finish()?;
+    }
+    let outcome = outcome?;
     let json = serde_json::to_string_pretty(&outcome.policy)
         .map_err(|e| Error::Runtime(format!("cannot serialise the policy: {e}")))?;
     crate::io::write_atomic(&policy_path, json.as_bytes())?;
