@@ -34,7 +34,9 @@ impl Axis {
     /// quoted strings).
     pub fn parse(spec: &str) -> Result<Self> {
         let bad = |why: &str| Error::Runtime(format!("--set {spec:?}: {why}"));
-        let (field, values) = spec.split_once('=').ok_or_else(|| bad("expected field=v1,v2,..."))?;
+        let (field, values) = spec
+            .split_once('=')
+            .ok_or_else(|| bad("expected field=v1,v2,..."))?;
         let field = field.trim();
         if field.is_empty() {
             return Err(bad("the field name is empty"));
@@ -227,8 +229,14 @@ pub fn table(runs: &SweepRuns) -> Vec<VariantRow> {
     for v in 0..n_variants {
         let of: Vec<&SweepRun> = runs.runs.iter().filter(|r| r.variant == v).collect();
         let Some(first) = of.first() else { continue };
-        let phys: Vec<f64> = of.iter().flat_map(|r| r.physics_m.iter().copied()).collect();
-        let kin: Vec<f64> = of.iter().flat_map(|r| r.kinematic_m.iter().copied()).collect();
+        let phys: Vec<f64> = of
+            .iter()
+            .flat_map(|r| r.physics_m.iter().copied())
+            .collect();
+        let kin: Vec<f64> = of
+            .iter()
+            .flat_map(|r| r.kinematic_m.iter().copied())
+            .collect();
         rows.push(VariantRow {
             assignment: first.assignment.clone(),
             runs: of.len(),
@@ -252,7 +260,11 @@ pub struct Shard {
 impl Shard {
     /// Parse `i/n` with 0 ≤ i < n.
     pub fn parse(s: &str) -> Result<Self> {
-        let bad = || Error::Runtime(format!("--shard {s:?}: expected i/n with 0 <= i < n, e.g. 0/4"));
+        let bad = || {
+            Error::Runtime(format!(
+                "--shard {s:?}: expected i/n with 0 <= i < n, e.g. 0/4"
+            ))
+        };
         let (i, n) = s.split_once('/').ok_or_else(bad)?;
         let index: usize = i.trim().parse().map_err(|_| bad())?;
         let count: usize = n.trim().parse().map_err(|_| bad())?;
@@ -279,7 +291,9 @@ pub fn run_sweep(
         .map(|a| scenario_with(scenario, a))
         .collect::<Result<Vec<_>>>()?;
     let total = variants.len() * seeds.len();
-    let mine: Vec<usize> = (0..total).filter(|i| i % shard.count == shard.index).collect();
+    let mine: Vec<usize> = (0..total)
+        .filter(|i| i % shard.count == shard.index)
+        .collect();
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let results: Mutex<Vec<Result<SweepRun>>> = Mutex::new(Vec::new());
@@ -294,16 +308,21 @@ pub fn run_sweep(
                 }
                 let variant = index / seeds.len();
                 let seed = seeds[index % seeds.len()];
-                let run = final_distances(&scenarios[variant], seed).map(|(physics_m, kinematic_m, r)| SweepRun {
-                    index,
-                    variant,
-                    assignment: variants[variant].clone(),
-                    seed,
-                    physics_m,
-                    kinematic_m,
-                    success_radius_m: r,
-                });
-                results.lock().expect("no panics while holding the lock").push(run);
+                let run = final_distances(&scenarios[variant], seed).map(
+                    |(physics_m, kinematic_m, r)| SweepRun {
+                        index,
+                        variant,
+                        assignment: variants[variant].clone(),
+                        seed,
+                        physics_m,
+                        kinematic_m,
+                        success_radius_m: r,
+                    },
+                );
+                results
+                    .lock()
+                    .expect("no panics while holding the lock")
+                    .push(run);
                 let d = done.fetch_add(1, Ordering::SeqCst) + 1;
                 (progress.lock().expect("no panics while holding the lock"))(d, mine.len());
             });

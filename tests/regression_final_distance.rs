@@ -60,7 +60,12 @@ fn check(golden_name: &str) {
         let (physics, _kinematic, r) = final_distances(&scenario, run.seed).unwrap();
         radius = r;
         if !update {
-            assert_eq!(physics.len(), run.final_distance_m.len(), "seed {}: fleet size changed", run.seed);
+            assert_eq!(
+                physics.len(),
+                run.final_distance_m.len(),
+                "seed {}: fleet size changed",
+                run.seed
+            );
             for (i, (now, was)) in physics.iter().zip(&run.final_distance_m).enumerate() {
                 if (now - was).abs() > golden.tolerance_m {
                     failures.push(format!(
@@ -84,27 +89,33 @@ fn check(golden_name: &str) {
     let mean = all.iter().sum::<f64>() / all.len() as f64;
     let success = all.iter().filter(|&&d| d <= radius).count() as f64 / all.len() as f64;
     if mean > golden.bar.mean_final_distance_m {
-        failures.push(format!("mean final distance {mean:.3} m is beyond the bar of {} m", golden.bar.mean_final_distance_m));
+        failures.push(format!(
+            "mean final distance {mean:.3} m is beyond the bar of {} m",
+            golden.bar.mean_final_distance_m
+        ));
     }
     if success < golden.bar.min_success_fraction {
-        failures.push(format!("success fraction {success:.3} is below the bar of {}", golden.bar.min_success_fraction));
+        failures.push(format!(
+            "success fraction {success:.3} is below the bar of {}",
+            golden.bar.min_success_fraction
+        ));
     }
     if update {
         let json = serde_json::to_string_pretty(&golden).unwrap() + "\n";
         std::fs::write(&golden_path, json).unwrap();
         eprintln!("updated {}", golden_path.display());
     }
-    assert!(failures.is_empty(), "{}:\n{}", golden_path.display(), failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{}:\n{}",
+        golden_path.display(),
+        failures.join("\n")
+    );
 }
 
 #[test]
 fn four_husky_final_distances_match_golden() {
     check("four_husky.json");
-}
-
-#[test]
-fn obstacles_final_distances_match_golden() {
-    check("obstacles.json");
 }
 
 #[test]

@@ -4,7 +4,9 @@
 use crate::cli::SweepArgs;
 use crate::error::{Error, Result};
 use crate::plot::Series;
-use crate::sweep::{merge, run_sweep, table, table_csv, table_text, Axis, Shard, SweepRuns, VariantRow};
+use crate::sweep::{
+    merge, run_sweep, table, table_csv, table_text, Axis, Shard, SweepRuns, VariantRow,
+};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
@@ -12,8 +14,15 @@ use std::path::{Path, PathBuf};
 pub fn execute(args: &SweepArgs) -> Result<()> {
     crate::interrupt::install();
     let (runs, out, runs_name) = if args.merge.is_empty() {
-        let scenario = args.scenario.as_ref().expect("clap requires a scenario without --merge");
-        let axes = args.set.iter().map(|s| Axis::parse(s)).collect::<Result<Vec<_>>>()?;
+        let scenario = args
+            .scenario
+            .as_ref()
+            .expect("clap requires a scenario without --merge");
+        let axes = args
+            .set
+            .iter()
+            .map(|s| Axis::parse(s))
+            .collect::<Result<Vec<_>>>()?;
         if args.seeds == 0 {
             return Err(Error::Runtime("--seeds must be at least 1".into()));
         }
@@ -25,8 +34,13 @@ pub fn execute(args: &SweepArgs) -> Result<()> {
         let jobs = args
             .jobs
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-        let stem = scenario.file_stem().map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
-        let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(format!("sweep_{stem}")));
+        let stem = scenario
+            .file_stem()
+            .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
+        let out = args
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("out").join(format!("sweep_{stem}")));
         let tty = std::io::stderr().is_terminal();
         let started = std::time::Instant::now();
         let runs = run_sweep(scenario, &axes, &seeds, shard, jobs, |done, total| {
@@ -62,7 +76,10 @@ pub fn execute(args: &SweepArgs) -> Result<()> {
                 merged.total_runs
             );
         }
-        let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join("sweep_merged"));
+        let out = args
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("out").join("sweep_merged"));
         (merged, out, "runs.json".to_string())
     };
     let json = serde_json::to_string_pretty(&runs).expect("plain data");
@@ -86,7 +103,11 @@ fn read_runs(path: &Path) -> Result<SweepRuns> {
     if runs.format != crate::sweep::SWEEP_FORMAT {
         return Err(Error::Parse {
             path: path.to_path_buf(),
-            message: format!("`format` is {:?}, expected {:?}", runs.format, crate::sweep::SWEEP_FORMAT),
+            message: format!(
+                "`format` is {:?}, expected {:?}",
+                runs.format,
+                crate::sweep::SWEEP_FORMAT
+            ),
         });
     }
     Ok(runs)
@@ -115,18 +136,57 @@ fn plot(path: &Path, runs: &SweepRuns, rows: &[VariantRow]) -> Result<()> {
             None => groups.push((rest, vec![(i, r)])),
         }
     }
-    let palette = [(31, 119, 180), (214, 39, 40), (44, 160, 44), (148, 103, 189), (255, 127, 14)];
+    let palette = [
+        (31, 119, 180),
+        (214, 39, 40),
+        (44, 160, 44),
+        (148, 103, 189),
+        (255, 127, 14),
+    ];
     let mut owned: Vec<(String, (u8, u8, u8), Vec<(f64, f64)>)> = Vec::new();
     for (gi, (rest, g)) in groups.iter().enumerate() {
         let c = palette[gi % palette.len()];
-        let suffix = if groups.len() > 1 { format!(" {rest}") } else { String::new() };
-        owned.push((format!("median{suffix}"), c, g.iter().map(|(i, r)| (x_of(*i, r), r.physics.median_m)).collect()));
-        owned.push((format!("p95{suffix}"), (c.0 / 2, c.1 / 2, c.2 / 2), g.iter().map(|(i, r)| (x_of(*i, r), r.physics.p95_m)).collect()));
-        owned.push((format!("kinematic median{suffix}"), (180, 180, 180), g.iter().map(|(i, r)| (x_of(*i, r), r.kinematic.median_m)).collect()));
+        let suffix = if groups.len() > 1 {
+            format!(" {rest}")
+        } else {
+            String::new()
+        };
+        owned.push((
+            format!("median{suffix}"),
+            c,
+            g.iter()
+                .map(|(i, r)| (x_of(*i, r), r.physics.median_m))
+                .collect(),
+        ));
+        owned.push((
+            format!("p95{suffix}"),
+            (c.0 / 2, c.1 / 2, c.2 / 2),
+            g.iter()
+                .map(|(i, r)| (x_of(*i, r), r.physics.p95_m))
+                .collect(),
+        ));
+        owned.push((
+            format!("kinematic median{suffix}"),
+            (180, 180, 180),
+            g.iter()
+                .map(|(i, r)| (x_of(*i, r), r.kinematic.median_m))
+                .collect(),
+        ));
     }
     let series: Vec<Series> = owned
         .iter()
-        .map(|(label, color, points)| Series { label, color: *color, points })
+        .map(|(label, color, points)| Series {
+            label,
+            color: *color,
+            points,
+        })
         .collect();
-    crate::plot::plot_series(path, "final distance to the target", &x_label, "final distance (m)", &series, false)
+    crate::plot::plot_series(
+        path,
+        "final distance to the target",
+        &x_label,
+        "final distance (m)",
+        &series,
+        false,
+    )
 }

@@ -96,6 +96,12 @@ pub struct ForwardConfig {
     /// Growth rate α (1/s) of the geometric schedule.
     #[serde(default)]
     pub alpha: f64,
+    /// A floor under σ(t) (state units / √s). With the geometric schedule the
+    /// noise near the target is tiny, so the reverse velocity there is too
+    /// slow to correct a residual error; a floor gives the last seconds of
+    /// the reverse process the authority of a constant-σ process.
+    #[serde(default)]
+    pub sigma_min: f64,
     /// Drift V(x) = -k (x - target mean); 0 gives V = 0 (uniform p_initial).
     #[serde(default)]
     pub drift_k: f64,
@@ -340,6 +346,7 @@ impl TrainConfig {
         v.at_least("forward.samples", f.samples, 2)?;
         v.non_negative("forward.sigma", f.sigma)?;
         v.non_negative("forward.alpha", f.alpha)?;
+        v.non_negative("forward.sigma_min", f.sigma_min)?;
         v.non_negative("forward.drift_k", f.drift_k)?;
         v.positive("forward.horizon_s", f.horizon_s)?;
         v.positive("forward.dt_s", f.dt_s)?;

@@ -152,10 +152,11 @@ pub fn sample_initial(config: &TrainConfig, rng: &mut ChaCha8Rng, m: usize) -> S
 /// The noise scale σ(t) at forward time `t_s`.
 pub fn noise_scale(config: &TrainConfig, t_s: f64) -> f64 {
     let f = &config.forward;
-    match f.schedule {
+    let sigma = match f.schedule {
         NoiseSchedule::Constant => f.sigma,
         NoiseSchedule::Geometric => f.sigma * (0.5 * f.alpha * t_s).exp(),
-    }
+    };
+    sigma.max(f.sigma_min)
 }
 
 /// Run the forward process from `start` for K = T/dt steps and return the

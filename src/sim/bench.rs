@@ -217,7 +217,10 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
     let reps = reps.max(1);
     let policy_path = find_asset("assets/policies/husky.json");
     let (policy, policy_name) = if policy_path.is_file() {
-        (Policy::load(&policy_path)?, policy_path.display().to_string())
+        (
+            Policy::load(&policy_path)?,
+            policy_path.display().to_string(),
+        )
     } else {
         (synthetic_policy(1), "synthetic 4-100-50-2 MLP".to_string())
     };
