@@ -36,13 +36,14 @@ pub fn record_target(args: &RunArgs, scenario: &Scenario) -> RecordTarget {
     }
 }
 
-/// The recorder for a target, when the recording module provides one.
-/// Recording (issue 4) is not wired in yet: this returns `None`.
+/// The rerun recorder for a target (`None` for `--no-record`). It is opened
+/// after the scenario and policy are checked, so bad input leaves no file.
 fn open_recorder(
-    _target: &RecordTarget,
-    _scenario: &Scenario,
+    target: &RecordTarget,
+    scenario: &Scenario,
 ) -> Result<Option<Box<dyn RunObserver>>> {
-    Ok(None)
+    Ok(crate::record::open_run_recorder(target, &scenario.name)?
+        .map(|r| Box::new(r) as Box<dyn RunObserver>))
 }
 
 /// Execute `husky-sim run`.
@@ -54,9 +55,6 @@ pub fn execute(args: &RunArgs) -> Result<()> {
     let (mut setup, mut commander) = runner::prepare(&scenario, args.seed)?;
     let target = record_target(args, &scenario);
     let mut recorder = open_recorder(&target, &scenario)?;
-    if recorder.is_none() && target != RecordTarget::Off && !args.quiet {
-        eprintln!("husky-sim: note: recording is not available in this build; running without it");
-    }
 
     interrupt::reset();
     interrupt::install();
@@ -86,6 +84,9 @@ pub fn execute(args: &RunArgs) -> Result<()> {
     } else {
         println!("{}", outcome.report.summary());
         println!("  report: {}", scenario.report_path.display());
+        if let RecordTarget::File(rrd) = &target {
+            println!("  recording: {}", rrd.display());
+        }
     }
     if outcome.interrupted {
         return Err(Error::Interrupted);

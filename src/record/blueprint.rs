@@ -12,7 +12,7 @@
 //! so the same run gives the same blueprint.
 
 use rerun::blueprint::components::{
-    AutoLayout, AutoViews, ColumnShare, ContainerKind, IncludedContent, QueryExpression,
+    AutoLayout, AutoViews, ColumnShare, ContainerKind, IncludedContent, PlayState, QueryExpression,
     RootContainer, RowShare, TimelineName, ViewClass, VisibleTimeRange,
 };
 use rerun::external::re_log_types::{BlueprintActivationCommand, LogMsg};
@@ -232,7 +232,11 @@ pub(crate) fn send(
     )?;
     bp.log(
         "time_panel",
-        &TimePanelBlueprint::new().with_timeline(TimelineName(timeline.into())),
+        &TimePanelBlueprint::new()
+            .with_timeline(TimelineName(timeline.into()))
+            // Open at the latest time: a finished run shows its whole
+            // trajectories at once; a live one follows the data.
+            .with_play_state(PlayState::Following),
     )?;
     bp.flush_blocking().ok();
     let msgs = storage.take();

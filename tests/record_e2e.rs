@@ -1,0 +1,270 @@
+//! `husky-sim run` writes a recording that the rerun 0.36 Python SDK reads
+//! back: the last logged base positions equal the report's final positions to
+//! 1 mm, one row per control tick; and a run stopped with SIGINT still leaves
+//! a recording that `rerun rrd verify` accepts. Runs the real binary.
+
+mod record_support;
+
+use husky_sim::control::policy::{
+    DenseLayer, MlpWeights, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION,
+};
+use record_support::Rerun;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A unicycle policy with zero weights: constant `(tanh(bv), 2 tanh(bw))`.
+fn constant_policy(bv: f32, bw: f32) -> PolicyFile {
+    let d = 20.0;
+    PolicyFile {
+        format: POLICY_FORMAT.into(),
+        format_version: POLICY_FORMAT_VERSION,
+        meta: PolicyMeta {
+            system: "unicycle".into(),
+            state_dim: 3,
+            control_dim: 2,
+            state_units: vec!["m".into(), "m".into(), "rad".into()],
+            control_units: vec!["m/s".into(), "rad/s".into()],
+            domain_low: vec![-d, -d, -std::f64::consts::PI],
+            domain_high: vec![d, d, std::f64::consts::PI],
+            angle_dims: vec![2],
+            horizon_s: 60.0,
+            dt_s: 0.05,
+            state_offset: vec![0.0; 3],
+            state_scale: vec![d, d, std::f64::consts::PI],
+            control_bounds: Some(vec![1.0, 2.0]),
+            target_mean: vec![0.0; 3],
+            target_std: vec![0.45, 0.45, 1.0],
+            cost_dims: vec![0, 1],
+            train_config_toml: String::new(),
+            metrics: serde_json::Value::Null,
+            crate_version: "test".into(),
+        },
+        network: MlpWeights::from_layers(vec![DenseLayer {
+            inputs: 4,
+            outputs: 2,
+            weight: vec![0.0; 8],
+            bias: vec![bv, bw],
+        }]),
+    }
+}
+
+/// A scenario with `n` robots for `duration_s` at 20 Hz, two obstacles, and
+/// its output in `<dir>/out`; returns the scenario path.
+fn write_scenario(dir: &Path, n: usize, duration_s: f64) -> PathBuf {
+    std::fs::write(
+        dir.join("policy.json"),
+        serde_json::to_string(&constant_policy(0.3, 0.2)).unwrap(),
+    )
+    .unwrap();
+    let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/husky/husky.urdf");
+    let text = format!(
+        r#"name = "rec_e2e"
+duration_s = {duration_s}
+control_rate_hz = 20.0
+seed = 5
+
+[world]
+ground_friction = 1.0
+
+[robot]
+urdf = "{urdf}"
+wheel_friction = 1.0
+linear_damping = 0.1
+
+[fleet]
+count = {n}
+uniform = {{ x_m = [-6.0, 6.0], y_m = [-6.0, 6.0] }}
+
+[policy]
+file = "policy.json"
+
+[target]
+mean_m = [0.0, 0.0]
+covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]
+success_radius_m = 1.0
+
+[[obstacles]]
+name = "pillar"
+shape = "cylinder"
+radius_m = 0.5
+half_height_m = 1.0
+position_m = [15.0, 15.0, 1.0]
+
+[[obstacles]]
+name = "wedge"
+shape = "prism"
+points_m = [[-1.0, -1.0], [1.0, -1.0], [0.0, 1.0]]
+half_height_m = 0.5
+position_m = [-15.0, 15.0, 0.5]
+yaw_rad = 0.4
+
+[output]
+dir = "{out}"
+"#,
+        urdf = urdf.display(),
+        out = dir.join("out").display(),
+    );
+    let p = dir.join("scenario.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// The expectations for tests/py/check_run_rrd.py from the report.
+fn expected_from_report(report: &serde_json::Value, dir: &Path) -> PathBuf {
+    let rate = report["control_rate_hz"].as_f64().unwrap();
+    let ticks = (report["simulated_s"].as_f64().unwrap() * rate).round() as u64;
+    let robots = report["robots"].as_array().unwrap();
+    let names: Vec<String> = robots
+        .iter()
+        .map(|r| r["name"].as_str().unwrap().to_owned())
+        .collect();
+    let mut pos = serde_json::Map::new();
+    let mut entities: Vec<String> = [
+        "/world",
+        "/world/ground",
+        "/world/target/pole",
+        "/world/target/success_radius",
+        "/world/trajectories",
+        "/world/kinematic",
+        "/world/obstacles/pillar",
+        "/world/obstacles/wedge",
+        "/plots/distance",
+        "/plots/cmd_v",
+        "/plots/cmd_omega",
+        "/plots/wheel_speed",
+        "/events",
+    ]
+    .iter()
+    .map(|s| (*s).to_owned())
+    .collect();
+    for r in robots {
+        let name = r["name"].as_str().unwrap();
+        let f = &r["final_pose"];
+        pos.insert(
+            name.into(),
+            serde_json::json!([
+                f["x_m"].as_f64().unwrap(),
+                f["y_m"].as_f64().unwrap(),
+                r["final_z_m"].as_f64().unwrap()
+            ]),
+        );
+        entities.push(format!("/world/{name}"));
+        entities.push(format!("/world/{name}/chassis"));
+    }
+    let v = serde_json::json!({
+        "robots": names,
+        "final_position": pos,
+        "control_ticks": ticks,
+        "last_tick": ticks,
+        "control_rate_hz": rate,
+        "kinematic": true,
+        "entities": entities,
+        "position_tol_m": 1e-3,
+    });
+    let p = dir.join("expected.json");
+    std::fs::write(&p, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
+    p
+}
+
+#[test]
+fn run_recording_matches_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let scen = write_scenario(dir.path(), 4, 4.0);
+    let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+        .args(["run", scen.to_str().unwrap(), "--quiet"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "run failed: {stderr}");
+    let out_dir = dir.path().join("out");
+    let rrd = out_dir.join("rec_e2e.rrd");
+    assert!(rrd.exists(), "default recording path <out>/<name>.rrd");
+    let leftovers: Vec<_> = std::fs::read_dir(&out_dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("partial"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap())
+            .unwrap();
+    assert_eq!(report["completed"], true);
+    // duration × control rate.
+    assert!((report["simulated_s"].as_f64().unwrap() * 20.0 - 80.0).abs() < 1e-6);
+
+    let Some(rr) = Rerun::find() else { return };
+    rr.verify(&rrd);
+    let exp = expected_from_report(&report, dir.path());
+    println!("{}", rr.script("check_run_rrd.py", &[&rrd, &exp]));
+
+    // --rrd puts it elsewhere; --no-record writes none.
+    let other = dir.path().join("elsewhere/x.rrd");
+    let st = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+        .args(["run", scen.to_str().unwrap(), "--quiet", "--no-record"])
+        .args(["--out", dir.path().join("out2").to_str().unwrap()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert!(!dir.path().join("out2/rec_e2e.rrd").exists());
+    let st = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+        .args(["run", scen.to_str().unwrap(), "--quiet", "--rrd"])
+        .arg(&other)
+        .args(["--out", dir.path().join("out3").to_str().unwrap()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert!(other.exists());
+    assert!(!dir.path().join("out3/rec_e2e.rrd").exists());
+}
+
+#[test]
+fn sigint_mid_run_leaves_a_recording_that_opens() {
+    let dir = tempfile::tempdir().unwrap();
+    // Long enough that it cannot finish before the signal (600 s simulated).
+    let scen = write_scenario(dir.path(), 4, 600.0);
+    let out_dir = dir.path().join("out");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+        .args(["run", scen.to_str().unwrap(), "--quiet"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let temp = out_dir.join(format!(".rec_e2e.rrd.partial-{}", child.id()));
+    let t0 = Instant::now();
+    while !temp.exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the recording never started"
+        );
+        if let Some(st) = child.try_wait().unwrap() {
+            panic!("run ended before the signal: {st}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Let it run some ticks, then Ctrl-C.
+    std::thread::sleep(Duration::from_millis(700));
+    assert!(child.try_wait().unwrap().is_none(), "still running");
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "exit code after SIGINT: {stderr}");
+    let rrd = out_dir.join("rec_e2e.rrd");
+    assert!(rrd.exists(), "interrupted run still renames its recording");
+    assert!(!temp.exists());
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap())
+            .unwrap();
+    assert_eq!(report["completed"], false);
+    let simulated = report["simulated_s"].as_f64().unwrap();
+    assert!(simulated > 0.0 && simulated < 600.0, "{simulated}");
+
+    let Some(rr) = Rerun::find() else { return };
+    rr.verify(&rrd);
+    let exp = expected_from_report(&report, dir.path());
+    rr.script("check_run_rrd.py", &[&rrd, &exp]);
+}
