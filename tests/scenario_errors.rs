@@ -24,6 +24,7 @@ pub fn constant_policy(bv: f32, bw: f32, domain: f64) -> PolicyFile {
             domain_high: vec![domain, domain, std::f64::consts::PI],
             angle_dims: vec![2],
             horizon_s: 60.0,
+            time_scale_s: 60.0,
             dt_s: 0.05,
             state_offset: vec![0.0; 3],
             state_scale: vec![domain, domain, std::f64::consts::PI],

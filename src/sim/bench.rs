@@ -116,6 +116,7 @@ pub fn synthetic_policy(seed: u64) -> Policy {
             domain_high: vec![200.0, 200.0, std::f64::consts::PI],
             angle_dims: vec![2],
             horizon_s: 65.0,
+            time_scale_s: 65.0,
             dt_s: 0.05,
             state_offset: vec![0.0; 3],
             state_scale: vec![20.0, 20.0, std::f64::consts::PI],

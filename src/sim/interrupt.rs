@@ -1,34 +1,30 @@
-//! SIGINT handling: Ctrl-C sets a flag that the runner polls once per control
-//! tick, so a run stops cleanly at the next tick, finalises its observers and
-//! returns [`crate::Error::Interrupted`].
+//! Stopping a run at the next control tick. Ctrl-C is handled by
+//! [`crate::interrupt`] (one handler per process: the first Ctrl-C sets its
+//! flag, a second exits at once); this module adds a local stop request that
+//! tests and embedding code can raise and clear without a signal. The runner
+//! polls [`requested`] once per control tick, finalises its observers and
+//! reports the run as interrupted.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Once;
 
-static REQUESTED: AtomicBool = AtomicBool::new(false);
-static INSTALL: Once = Once::new();
+static LOCAL: AtomicBool = AtomicBool::new(false);
 
-/// Install the Ctrl-C handler (once per process; later calls do nothing).
-/// Failing to install it is not fatal: the run just cannot be interrupted cleanly.
+/// Install the process's Ctrl-C handler (idempotent).
 pub fn install() {
-    INSTALL.call_once(|| {
-        if let Err(e) = ctrlc::set_handler(|| REQUESTED.store(true, Ordering::SeqCst)) {
-            eprintln!("husky-sim: warning: cannot install the Ctrl-C handler: {e}");
-        }
-    });
+    crate::interrupt::install();
 }
 
-/// Ask the running loop to stop at its next tick (what Ctrl-C does).
+/// Ask the running loop to stop at its next tick, as Ctrl-C does.
 pub fn request() {
-    REQUESTED.store(true, Ordering::SeqCst);
+    LOCAL.store(true, Ordering::SeqCst);
 }
 
-/// Whether a stop was requested.
+/// Whether a stop was requested (Ctrl-C or [`request`]).
 pub fn requested() -> bool {
-    REQUESTED.load(Ordering::Relaxed)
+    LOCAL.load(Ordering::Relaxed) || crate::interrupt::requested()
 }
 
-/// Clear a pending request (before a new run).
+/// Clear a pending [`request`] (a Ctrl-C cannot be taken back).
 pub fn reset() {
-    REQUESTED.store(false, Ordering::SeqCst);
+    LOCAL.store(false, Ordering::SeqCst);
 }
