@@ -11,7 +11,7 @@ use crate::cli::RunArgs;
 use crate::config::scenario::Scenario;
 use crate::error::{Error, Result};
 use crate::record::RecordTarget;
-use crate::sim::interrupt;
+use crate::interrupt;
 use crate::sim::observe::RunObserver;
 use crate::sim::runner::{self, RunOptions};
 use std::io::IsTerminal;
@@ -36,13 +36,13 @@ pub fn record_target(args: &RunArgs, scenario: &Scenario) -> RecordTarget {
     }
 }
 
-/// The recorder for a target, when the recording module provides one.
-/// Recording (issue 4) is not wired in yet: this returns `None`.
+/// The run recorder (issue 4) for a target; `None` for `--no-record`.
 fn open_recorder(
-    _target: &RecordTarget,
-    _scenario: &Scenario,
+    target: &RecordTarget,
+    scenario: &Scenario,
 ) -> Result<Option<Box<dyn RunObserver>>> {
-    Ok(None)
+    Ok(crate::record::open_run_recorder(target, &scenario.name)?
+        .map(|r| Box::new(r) as Box<dyn RunObserver>))
 }
 
 /// Execute `husky-sim run`.
@@ -54,9 +54,6 @@ pub fn execute(args: &RunArgs) -> Result<()> {
     let (mut setup, mut commander) = runner::prepare(&scenario, args.seed)?;
     let target = record_target(args, &scenario);
     let mut recorder = open_recorder(&target, &scenario)?;
-    if recorder.is_none() && target != RecordTarget::Off && !args.quiet {
-        eprintln!("husky-sim: note: recording is not available in this build; running without it");
-    }
 
     interrupt::reset();
     interrupt::install();
