@@ -112,6 +112,11 @@ pub struct WorldConfig {
     pub friction_model: FrictionModelConfig,
     /// Half-size of the square ground plane (m).
     pub ground_half_extent_m: f64,
+    /// Whether robots collide with each other. The paper's experiment drives
+    /// each robot individually to p_target; several Huskies (1 m long) cannot
+    /// all sit inside N(0, 0.2 I) at once, so the transfer experiment turns
+    /// robot–robot contact off (ground and obstacles always collide).
+    pub robot_collisions: bool,
 }
 
 impl Default for WorldConfig {
@@ -124,6 +129,7 @@ impl Default for WorldConfig {
             ground_friction: 1.0,
             friction_model: FrictionModelConfig::Simplified,
             ground_half_extent_m: 100.0,
+            robot_collisions: true,
         }
     }
 }

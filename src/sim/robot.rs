@@ -34,6 +34,9 @@ pub struct RobotParams {
     pub motor_max_torque_nm: f64,
     /// rapier velocity-motor stiffness (`factor`).
     pub motor_factor: f64,
+    /// Whether robots collide with each other (they always collide with the
+    /// ground and the obstacles).
+    pub robot_collisions: bool,
 }
 
 impl Default for RobotParams {
@@ -46,6 +49,7 @@ impl Default for RobotParams {
             mass_scale: 1.0,
             motor_max_torque_nm: 100.0,
             motor_factor: 1e5,
+            robot_collisions: true,
         }
     }
 }
@@ -455,6 +459,15 @@ impl RobotModel {
             for c in &link.colliders {
                 if let Some(col) = colliders.get_mut(c.handle) {
                     col.user_data = robot_index as u128 + 1;
+                    if !self.params.robot_collisions {
+                        // Robots are in group 2 and ignore group 2: they
+                        // still touch the ground and the obstacles.
+                        col.set_collision_groups(InteractionGroups::new(
+                            Group::GROUP_2,
+                            Group::ALL.difference(Group::GROUP_2),
+                            InteractionTestMode::And,
+                        ));
+                    }
                 }
                 all_colliders.push(c.handle);
             }

@@ -286,6 +286,7 @@ pub fn robot_params(scenario: &Scenario) -> RobotParams {
         mass_scale: r.mass_scale,
         motor_max_torque_nm: r.motor_max_torque_nm,
         motor_factor: r.motor_factor,
+        robot_collisions: scenario.file.world.robot_collisions,
     }
 }
 
