@@ -416,7 +416,10 @@ impl ReportBuilder {
             physics,
             kinematic: kin_stats,
             transfer_gap: gap,
-            max_cmd_speed_mps: robots.iter().map(|r| r.max_cmd_speed_mps).fold(0.0, f64::max),
+            max_cmd_speed_mps: robots
+                .iter()
+                .map(|r| r.max_cmd_speed_mps)
+                .fold(0.0, f64::max),
             robots_touching_obstacles: robots.iter().filter(|r| r.touched_obstacle).count(),
             robots_tipped_over: robots.iter().filter(|r| r.tipped_over).count(),
         };

@@ -142,10 +142,9 @@ fn a_good_scenario_runs_and_writes_its_report() {
     let (code, stdout, stderr) = c.run(&p);
     assert_eq!(code, 0, "stderr: {stderr}");
     assert!(stdout.contains("kinematic"), "{stdout}");
-    let report: husky_sim::report::RunReport = serde_json::from_str(
-        &std::fs::read_to_string(c.out_dir().join("report.json")).unwrap(),
-    )
-    .unwrap();
+    let report: husky_sim::report::RunReport =
+        serde_json::from_str(&std::fs::read_to_string(c.out_dir().join("report.json")).unwrap())
+            .unwrap();
     assert_eq!(report.robots.len(), 2);
     assert!(report.completed);
     assert!((report.simulated_s - 1.0).abs() < 1e-9);
@@ -154,7 +153,12 @@ fn a_good_scenario_runs_and_writes_its_report() {
 #[test]
 fn unknown_field() {
     Case::new().refused(
-        |s| s.replace("ground_friction = 1.0", "ground_friction = 1.0\ngravty = 1.0"),
+        |s| {
+            s.replace(
+                "ground_friction = 1.0",
+                "ground_friction = 1.0\ngravty = 1.0",
+            )
+        },
         &["case.toml", "unknown field", "gravty"],
     );
 }
@@ -245,7 +249,11 @@ fn policy_for_another_system() {
     let c = Case::new();
     let mut p = constant_policy(0.3, 0.2, 20.0);
     p.meta.system = "brockett".into();
-    std::fs::write(c.dir.path().join("other.json"), serde_json::to_string(&p).unwrap()).unwrap();
+    std::fs::write(
+        c.dir.path().join("other.json"),
+        serde_json::to_string(&p).unwrap(),
+    )
+    .unwrap();
     c.refused(
         |s| s.replace("file = \"policy.json\"", "file = \"other.json\""),
         &["other.json", "brockett", "unicycle"],
@@ -256,7 +264,11 @@ fn policy_for_another_system() {
 fn policy_domain_too_small_for_the_fleet() {
     let c = Case::new();
     let p = constant_policy(0.3, 0.2, 3.0);
-    std::fs::write(c.dir.path().join("small.json"), serde_json::to_string(&p).unwrap()).unwrap();
+    std::fs::write(
+        c.dir.path().join("small.json"),
+        serde_json::to_string(&p).unwrap(),
+    )
+    .unwrap();
     c.refused(
         |s| s.replace("file = \"policy.json\"", "file = \"small.json\""),
         &["small.json", "trained on x in [-3, 3]", "position_scale"],

@@ -7,7 +7,9 @@ use husky_sim::sim::runner;
 use std::path::{Path, PathBuf};
 
 fn path(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios")
+        .join(name)
 }
 
 #[test]
@@ -41,7 +43,11 @@ fn obstacles_scenario_starts_clear() {
         let poses = runner::initial_poses(&sc, seed).unwrap();
         for p in &poses {
             for o in &sc.file.obstacles {
-                assert!(footprint_distance(o, p[0], p[1]) >= 0.9, "{p:?} near {:?}", o.name);
+                assert!(
+                    footprint_distance(o, p[0], p[1]) >= 0.9,
+                    "{p:?} near {:?}",
+                    o.name
+                );
             }
         }
     }

@@ -42,7 +42,13 @@ fn measure(yaw0: f64, v: f64, omega: f64, factor: Option<f64>) -> (f64, f64) {
     let mut setup = runner::build(&sc, 1).unwrap();
     let mut track = Track::default();
     let mut cmd = ConstantCommander { v, omega };
-    runner::run_loop(&mut setup, &mut cmd, &mut [&mut track], RunOptions::default()).unwrap();
+    runner::run_loop(
+        &mut setup,
+        &mut cmd,
+        &mut [&mut track],
+        RunOptions::default(),
+    )
+    .unwrap();
     let s = &track.samples;
     let start = s.iter().position(|p| p.0 >= 2.0).unwrap();
     let mut dist = 0.0;
@@ -70,7 +76,10 @@ fn within(found: f64, want: f64, rel: f64) -> bool {
 fn straight_run_holds_half_a_metre_per_second() {
     for yaw in [0.0, 1.0, -2.5] {
         let (v, w) = measure(yaw, 0.5, 0.0, None);
-        assert!(within(v, 0.5, 0.05), "heading {yaw}: speed {v} m/s, want 0.5 ± 5 %");
+        assert!(
+            within(v, 0.5, 0.05),
+            "heading {yaw}: speed {v} m/s, want 0.5 ± 5 %"
+        );
         assert!(w.abs() < 0.01, "heading {yaw}: drifting yaw rate {w} rad/s");
     }
 }

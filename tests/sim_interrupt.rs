@@ -96,8 +96,8 @@ fn interrupt_stops_at_the_next_tick_and_finalises() {
     let mut setup = runner::build(&sc, 1).unwrap();
     let mut cmd = PolicyCommander::new(constant_policy(0.2, 0.0), PathBuf::from("<t>"), 1.0, 1.0);
     let mut obs = Interrupter::default();
-    let out = runner::run_loop(&mut setup, &mut cmd, &mut [&mut obs], RunOptions::default())
-        .unwrap();
+    let out =
+        runner::run_loop(&mut setup, &mut cmd, &mut [&mut obs], RunOptions::default()).unwrap();
     interrupt::reset();
     assert!(out.interrupted);
     assert!(!out.report.completed);

@@ -85,11 +85,18 @@ fn kinematic_mode_is_the_exact_unicycle_and_physics_follows_it() {
             kp.y_m
         );
         // Commands are what the policy gives, inside the limits.
-        assert!((r.max_cmd_speed_mps - v).abs() < 1e-6, "{}", r.max_cmd_speed_mps);
+        assert!(
+            (r.max_cmd_speed_mps - v).abs() < 1e-6,
+            "{}",
+            r.max_cmd_speed_mps
+        );
         assert!((r.max_cmd_yaw_rate_rps - w).abs() < 1e-6);
         // Physics follows the arc (the calibrated track keeps the turn rate).
         let gap = (r.final_pose.x_m - kp.x_m).hypot(r.final_pose.y_m - kp.y_m);
-        assert!(gap < 0.25, "physics {gap:.3} m from the unicycle after {t} s");
+        assert!(
+            gap < 0.25,
+            "physics {gap:.3} m from the unicycle after {t} s"
+        );
         assert!(!r.tipped_over);
     }
     let g = report.fleet.transfer_gap.unwrap();

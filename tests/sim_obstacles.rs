@@ -83,8 +83,13 @@ fn robots_stop_at_every_obstacle_shape() {
         let mut setup = runner::build(&sc, 1).unwrap();
         let mut max_x = MaxX::default();
         let mut cmd = ConstantCommander { v: 1.0, omega: 0.0 };
-        let out = runner::run_loop(&mut setup, &mut cmd, &mut [&mut max_x], RunOptions::default())
-            .unwrap();
+        let out = runner::run_loop(
+            &mut setup,
+            &mut cmd,
+            &mut [&mut max_x],
+            RunOptions::default(),
+        )
+        .unwrap();
         let r = &out.report.robots[0];
         assert!(
             r.touched_obstacle && r.obstacle_contacts >= 1,
@@ -107,7 +112,10 @@ fn robots_stop_at_every_obstacle_shape() {
             deepest = deepest.min(setup.world.obstacle_distance(0, 0));
         }
         assert!(deepest > -0.02, "{shape:?}: penetrated {deepest:.4} m");
-        assert!(deepest < 0.01, "{shape:?}: never reached the obstacle ({deepest:.3} m)");
+        assert!(
+            deepest < 0.01,
+            "{shape:?}: never reached the obstacle ({deepest:.3} m)"
+        );
     }
 }
 

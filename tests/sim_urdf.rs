@@ -16,8 +16,16 @@ const EXPECTED_MASS: f64 = 46.0 + 4.0 * 2.637;
 fn husky_urdf_has_the_real_dimensions() {
     let m = RobotModel::load(&urdf(), &RobotParams::default()).unwrap();
     assert_eq!(m.wheels.len(), 4);
-    assert!((m.total_mass_kg - EXPECTED_MASS).abs() < 1e-9, "{}", m.total_mass_kg);
-    assert!((m.wheel_radius_m - 0.1651).abs() < 1e-6, "{}", m.wheel_radius_m);
+    assert!(
+        (m.total_mass_kg - EXPECTED_MASS).abs() < 1e-9,
+        "{}",
+        m.total_mass_kg
+    );
+    assert!(
+        (m.wheel_radius_m - 0.1651).abs() < 1e-6,
+        "{}",
+        m.wheel_radius_m
+    );
     assert!((m.track_m - 0.5708).abs() < 1e-5, "{}", m.track_m);
     assert!((m.wheelbase_m - 0.512).abs() < 1e-5, "{}", m.wheelbase_m);
     assert!((m.base_height_m - (0.1651 - 0.03282)).abs() < 1e-6);
@@ -47,7 +55,10 @@ fn rapier_mass(params: &RobotParams) -> f64 {
 #[test]
 fn rapier_bodies_carry_the_urdf_masses() {
     let total = rapier_mass(&RobotParams::default());
-    assert!((total - EXPECTED_MASS).abs() < 1e-3, "rapier total mass {total}");
+    assert!(
+        (total - EXPECTED_MASS).abs() < 1e-3,
+        "rapier total mass {total}"
+    );
 }
 
 #[test]
@@ -110,7 +121,9 @@ fn empty_root_link_is_refused() {
     );
     let p = write(dir.path(), "footprint.urdf", &text);
     match RobotModel::load(&p, &RobotParams::default()) {
-        Err(Error::Urdf { message, .. }) => assert!(message.contains("base_footprint"), "{message}"),
+        Err(Error::Urdf { message, .. }) => {
+            assert!(message.contains("base_footprint"), "{message}")
+        }
         other => panic!("expected a URDF error, got {other:?}"),
     }
 }

@@ -10,8 +10,8 @@
 use crate::cli::RunArgs;
 use crate::config::scenario::Scenario;
 use crate::error::{Error, Result};
-use crate::record::RecordTarget;
 use crate::interrupt;
+use crate::record::RecordTarget;
 use crate::sim::observe::RunObserver;
 use crate::sim::runner::{self, RunOptions};
 use std::io::IsTerminal;

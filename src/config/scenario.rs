@@ -546,7 +546,10 @@ impl ScenarioFile {
         let t = &self.target;
         v.all_finite("target.mean_m", &t.mean_m)?;
         let c = t.covariance_m2;
-        v.all_finite("target.covariance_m2", &[c[0][0], c[0][1], c[1][0], c[1][1]])?;
+        v.all_finite(
+            "target.covariance_m2",
+            &[c[0][0], c[0][1], c[1][0], c[1][1]],
+        )?;
         let det = c[0][0] * c[1][1] - c[0][1] * c[1][0];
         if (c[0][1] - c[1][0]).abs() > 1e-12 || c[0][0] <= 0.0 || det <= 0.0 {
             return Err(v.fail(
@@ -707,9 +710,7 @@ pub fn footprint_distance(o: &ObstacleConfig, x: f64, y: f64) -> f64 {
     let lx = c * dx + s * dy;
     let ly = -s * dx + c * dy;
     match o.shape {
-        ObstacleShape::Ball | ObstacleShape::Cylinder => {
-            lx.hypot(ly) - o.radius_m.unwrap_or(0.0)
-        }
+        ObstacleShape::Ball | ObstacleShape::Cylinder => lx.hypot(ly) - o.radius_m.unwrap_or(0.0),
         ObstacleShape::Cuboid => {
             let h = o.half_extents_m.unwrap_or([0.0; 3]);
             let qx = lx.abs() - h[0];

@@ -217,7 +217,10 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
     let reps = reps.max(1);
     let policy_path = find_asset("assets/policies/husky.json");
     let (policy, policy_name) = if policy_path.is_file() {
-        (Policy::load(&policy_path)?, policy_path.display().to_string())
+        (
+            Policy::load(&policy_path)?,
+            policy_path.display().to_string(),
+        )
     } else {
         (synthetic_policy(1), "synthetic 4-100-50-2 MLP".to_string())
     };
@@ -312,13 +315,31 @@ pub fn bench_run(reps: usize) -> Result<Vec<BenchRow>> {
         "husky-sim bench run: {} (setup + loop + report; the recording to out/bench/four_husky.rrd)",
         path.display()
     );
+    if !scenario.policy_path.is_file() {
+        println!(
+            "note: {} is missing; using the synthetic policy",
+            scenario.policy_path.display()
+        );
+    }
     let mut rows = Vec::new();
     for record in [false, true] {
         let mut times = Vec::new();
         let mut steps = 0;
         for _ in 0..reps {
             times.push(timed(|| {
-                let (mut setup, mut cmd) = runner::prepare(&scenario, None)?;
+                let (mut setup, mut cmd) = if scenario.policy_path.is_file() {
+                    runner::prepare(&scenario, None)?
+                } else {
+                    // No trained policy yet: time the same loop with a synthetic one.
+                    let setup = runner::build(&scenario, scenario.file.seed)?;
+                    let cmd = PolicyCommander::new(
+                        synthetic_policy(1),
+                        PathBuf::from("<synthetic>"),
+                        1.0,
+                        1.0,
+                    );
+                    (setup, cmd)
+                };
                 let target = if record {
                     crate::record::RecordTarget::File(PathBuf::from("out/bench/four_husky.rrd"))
                 } else {

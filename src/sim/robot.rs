@@ -207,7 +207,12 @@ impl RobotModel {
 
         // The root link: the one that is no joint's child.
         let roots: Vec<usize> = (0..robot.links.len())
-            .filter(|&i| !robot.joints.iter().any(|j| j.child.link == robot.links[i].name))
+            .filter(|&i| {
+                !robot
+                    .joints
+                    .iter()
+                    .any(|j| j.child.link == robot.links[i].name)
+            })
             .collect();
         if roots.len() != 1 {
             return Err(urdf_err(
@@ -372,7 +377,8 @@ impl RobotModel {
             return Err(urdf_err(path, "wheel radii differ by more than 1 %"));
         }
         let wheel_radius_m = wheels.iter().map(|w| w.radius_m).sum::<f64>() / 4.0;
-        let mean = |ws: &[&WheelInfo], k: usize| ws.iter().map(|w| w.offset_m[k]).sum::<f64>() / 2.0;
+        let mean =
+            |ws: &[&WheelInfo], k: usize| ws.iter().map(|w| w.offset_m[k]).sum::<f64>() / 2.0;
         let track_m = mean(&lefts, 1) - mean(&rights, 1);
         let xs: Vec<f64> = wheels.iter().map(|w| w.offset_m[0]).collect();
         let wheelbase_m = xs.iter().cloned().fold(f64::MIN, f64::max)

@@ -17,12 +17,10 @@
 use crate::config::scenario::{footprint_distance, Scenario, INITIAL_OBSTACLE_CLEARANCE_M};
 use crate::control::policy::Policy;
 use crate::error::{Error, Result};
+use crate::interrupt;
 use crate::report::{ReportBuilder, ReportMeta, RunReport, TargetReport, Timing};
 use crate::sim::drive::{unicycle_step, wrap_angle, DiffDrive};
-use crate::interrupt;
-use crate::sim::observe::{
-    RobotFrame, RunEvent, RunObserver, SceneInfo, TickFrame, UnicycleState,
-};
+use crate::sim::observe::{RobotFrame, RunEvent, RunObserver, SceneInfo, TickFrame, UnicycleState};
 use crate::sim::robot::{RobotModel, RobotParams};
 use crate::sim::world::SimWorld;
 use rand::{Rng, SeedableRng};
@@ -208,13 +206,19 @@ pub fn initial_poses(scenario: &Scenario, seed: u64) -> Result<Vec<[f64; 3]>> {
     for _ in 0..f.count {
         let mut tries = 0;
         loop {
-            let p = [draw(&mut rng, b.x_m), draw(&mut rng, b.y_m), draw(&mut rng, b.yaw_rad)];
+            let p = [
+                draw(&mut rng, b.x_m),
+                draw(&mut rng, b.y_m),
+                draw(&mut rng, b.yaw_rad),
+            ];
             let clear = out
                 .iter()
                 .all(|q| (p[0] - q[0]).hypot(p[1] - q[1]) >= f.min_separation_m)
-                && scenario.file.obstacles.iter().all(|o| {
-                    footprint_distance(o, p[0], p[1]) >= INITIAL_OBSTACLE_CLEARANCE_M
-                });
+                && scenario
+                    .file
+                    .obstacles
+                    .iter()
+                    .all(|o| footprint_distance(o, p[0], p[1]) >= INITIAL_OBSTACLE_CLEARANCE_M);
             if clear {
                 out.push(p);
                 break;
@@ -562,7 +566,12 @@ fn run_inner(
         let time_s = (k + 1) as f64 * period;
         events.clear();
         for i in 0..n {
-            let f = read_frame(world, i, (frames[i].cmd_v, frames[i].cmd_omega), frames[i].wheel_speeds);
+            let f = read_frame(
+                world,
+                i,
+                (frames[i].cmd_v, frames[i].cmd_omega),
+                frames[i].wheel_speeds,
+            );
             frames[i] = f;
             if !succeeded[i] && f.distance_to_target <= radius {
                 succeeded[i] = true;

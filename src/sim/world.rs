@@ -177,8 +177,13 @@ impl SimWorld {
     /// returns the wheel speeds (rad/s) in model wheel order.
     pub fn set_command(&mut self, i: usize, v: f64, omega: f64) -> [f64; 4] {
         let (right, left) = self.drive.wheel_speeds(v, omega);
-        let speeds: [f64; 4] =
-            std::array::from_fn(|k| if self.model.wheels[k].left { left } else { right });
+        let speeds: [f64; 4] = std::array::from_fn(|k| {
+            if self.model.wheels[k].left {
+                left
+            } else {
+                right
+            }
+        });
         self.set_wheel_speeds(i, &speeds);
         speeds
     }
@@ -225,7 +230,10 @@ impl SimWorld {
         let b = &self.physics.bodies;
         let base = b[self.robots[i].base].position().rotation;
         std::array::from_fn(|k| {
-            wheel_angle(&base, &b[self.robots[i].wheel_bodies[k]].position().rotation)
+            wheel_angle(
+                &base,
+                &b[self.robots[i].wheel_bodies[k]].position().rotation,
+            )
         })
     }
 
