@@ -455,7 +455,7 @@ impl ScenarioFile {
             ));
         }
         let ticks = (self.duration_s * self.control_rate_hz).round();
-        if ticks < 1.0 || ticks > 1e9 {
+        if !(1.0..=1e9).contains(&ticks) {
             return Err(v.fail(
                 "duration_s",
                 "a duration of at least one control period and at most 1e9 ticks",

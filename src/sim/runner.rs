@@ -542,9 +542,9 @@ fn run_inner(
             frames[i].cmd_omega = w;
             frames[i].wheel_speeds = speeds;
         }
-        for j in 0..kin.len() {
+        for (j, c) in kin_cmd.iter_mut().enumerate() {
             let r = n + j;
-            kin_cmd[j] = drive.saturate(controls[2 * r], controls[2 * r + 1]);
+            *c = drive.saturate(controls[2 * r], controls[2 * r + 1]);
         }
         // 5. physics.
         for _ in 0..steps_per_tick {
