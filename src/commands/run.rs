@@ -36,7 +36,8 @@ pub fn record_target(args: &RunArgs, scenario: &Scenario) -> RecordTarget {
     }
 }
 
-/// The run recorder (issue 4) for a target; `None` for `--no-record`.
+/// The rerun recorder for a target (`None` for `--no-record`). It is opened
+/// after the scenario and policy are checked, so bad input leaves no file.
 fn open_recorder(
     target: &RecordTarget,
     scenario: &Scenario,
@@ -83,6 +84,9 @@ pub fn execute(args: &RunArgs) -> Result<()> {
     } else {
         println!("{}", outcome.report.summary());
         println!("  report: {}", scenario.report_path.display());
+        if let RecordTarget::File(rrd) = &target {
+            println!("  recording: {}", rrd.display());
+        }
     }
     if outcome.interrupted {
         return Err(Error::Interrupted);
