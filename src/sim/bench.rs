@@ -315,13 +315,31 @@ pub fn bench_run(reps: usize) -> Result<Vec<BenchRow>> {
         "husky-sim bench run: {} (setup + loop + report; the recording to out/bench/four_husky.rrd)",
         path.display()
     );
+    if !scenario.policy_path.is_file() {
+        println!(
+            "note: {} is missing; using the synthetic policy",
+            scenario.policy_path.display()
+        );
+    }
     let mut rows = Vec::new();
     for record in [false, true] {
         let mut times = Vec::new();
         let mut steps = 0;
         for _ in 0..reps {
             times.push(timed(|| {
-                let (mut setup, mut cmd) = runner::prepare(&scenario, None)?;
+                let (mut setup, mut cmd) = if scenario.policy_path.is_file() {
+                    runner::prepare(&scenario, None)?
+                } else {
+                    // No trained policy yet: time the same loop with a synthetic one.
+                    let setup = runner::build(&scenario, scenario.file.seed)?;
+                    let cmd = PolicyCommander::new(
+                        synthetic_policy(1),
+                        PathBuf::from("<synthetic>"),
+                        1.0,
+                        1.0,
+                    );
+                    (setup, cmd)
+                };
                 let target = if record {
                     crate::record::RecordTarget::File(PathBuf::from("out/bench/four_husky.rrd"))
                 } else {
