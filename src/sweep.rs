@@ -347,9 +347,11 @@ pub fn run_sweep(
     })
 }
 
-/// Run `scenario` at `seed` without recording: the final distances of every
-/// robot (physics, kinematic) and the success radius.
-pub fn final_distances(scenario: &Scenario, seed: u64) -> Result<(Vec<f64>, Vec<f64>, f64)> {
+/// Final distances of every robot (physics, kinematic) and the success radius.
+pub type FinalDistances = (Vec<f64>, Vec<f64>, f64);
+
+/// Run `scenario` at `seed` without recording.
+pub fn final_distances(scenario: &Scenario, seed: u64) -> Result<FinalDistances> {
     let (mut setup, mut commander) = prepare(scenario, Some(seed))?;
     let outcome = run_loop(
         &mut setup,

@@ -29,6 +29,7 @@ fn constant_policy(bv: f32, bw: f32) -> PolicyFile {
             domain_high: vec![d, d, std::f64::consts::PI],
             angle_dims: vec![2],
             horizon_s: 60.0,
+            time_scale_s: 60.0,
             dt_s: 0.05,
             state_offset: vec![0.0; 3],
             state_scale: vec![d, d, std::f64::consts::PI],
@@ -252,7 +253,11 @@ fn sigint_mid_run_leaves_a_recording_that_opens() {
     assert!(kill.success());
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(130), "exit code after SIGINT: {stderr}");
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "exit code after SIGINT: {stderr}"
+    );
     let rrd = out_dir.join("rec_e2e.rrd");
     assert!(rrd.exists(), "interrupted run still renames its recording");
     assert!(!temp.exists());

@@ -10,6 +10,9 @@ use crate::sweep::{
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
+/// A plot series that owns its label and points.
+type OwnedSeries = (String, crate::plot::Rgb, Vec<(f64, f64)>);
+
 /// Execute `husky-sim sweep`.
 pub fn execute(args: &SweepArgs) -> Result<()> {
     crate::interrupt::install();
@@ -143,7 +146,7 @@ fn plot(path: &Path, runs: &SweepRuns, rows: &[VariantRow]) -> Result<()> {
         (148, 103, 189),
         (255, 127, 14),
     ];
-    let mut owned: Vec<(String, (u8, u8, u8), Vec<(f64, f64)>)> = Vec::new();
+    let mut owned: Vec<OwnedSeries> = Vec::new();
     for (gi, (rest, g)) in groups.iter().enumerate() {
         let c = palette[gi % palette.len()];
         let suffix = if groups.len() > 1 {

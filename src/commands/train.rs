@@ -33,7 +33,9 @@ impl TrainObserver for Progress {
 
     fn wants_clouds(&self, epoch: usize) -> bool {
         self.recorder.is_some()
-            && (epoch == 1 || epoch == self.epochs || epoch % self.clouds_every.max(1) == 0)
+            && (epoch == 1
+                || epoch == self.epochs
+                || epoch.is_multiple_of(self.clouds_every.max(1)))
     }
 
     fn on_clouds(
