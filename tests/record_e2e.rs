@@ -252,7 +252,11 @@ fn sigint_mid_run_leaves_a_recording_that_opens() {
     assert!(kill.success());
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(130), "exit code after SIGINT: {stderr}");
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "exit code after SIGINT: {stderr}"
+    );
     let rrd = out_dir.join("rec_e2e.rrd");
     assert!(rrd.exists(), "interrupted run still renames its recording");
     assert!(!temp.exists());
