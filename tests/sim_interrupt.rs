@@ -24,6 +24,7 @@ fn constant_policy(bv: f32, bw: f32) -> Policy {
             domain_high: vec![20.0, 20.0, std::f64::consts::PI],
             angle_dims: vec![2],
             horizon_s: 60.0,
+            time_scale_s: 60.0,
             dt_s: 0.05,
             state_offset: vec![0.0; 3],
             state_scale: vec![20.0, 20.0, std::f64::consts::PI],
@@ -55,7 +56,7 @@ fn scenario(n: usize, duration: f64) -> Scenario {
     Scenario::from_file(file, Path::new("<test>")).unwrap()
 }
 
-use husky_sim::sim::interrupt;
+use husky_sim::interrupt;
 use husky_sim::sim::observe::{RunEvent, RunObserver, SceneInfo, TickFrame};
 
 /// Counts calls; requests an interrupt at tick 10.
@@ -95,8 +96,8 @@ fn interrupt_stops_at_the_next_tick_and_finalises() {
     let mut setup = runner::build(&sc, 1).unwrap();
     let mut cmd = PolicyCommander::new(constant_policy(0.2, 0.0), PathBuf::from("<t>"), 1.0, 1.0);
     let mut obs = Interrupter::default();
-    let out = runner::run_loop(&mut setup, &mut cmd, &mut [&mut obs], RunOptions::default())
-        .unwrap();
+    let out =
+        runner::run_loop(&mut setup, &mut cmd, &mut [&mut obs], RunOptions::default()).unwrap();
     interrupt::reset();
     assert!(out.interrupted);
     assert!(!out.report.completed);

@@ -25,6 +25,7 @@ fn constant_policy(bv: f32, bw: f32) -> Policy {
             domain_high: vec![20.0, 20.0, std::f64::consts::PI],
             angle_dims: vec![2],
             horizon_s: 60.0,
+            time_scale_s: 60.0,
             dt_s: 0.05,
             state_offset: vec![0.0; 3],
             state_scale: vec![20.0, 20.0, std::f64::consts::PI],
@@ -84,11 +85,18 @@ fn kinematic_mode_is_the_exact_unicycle_and_physics_follows_it() {
             kp.y_m
         );
         // Commands are what the policy gives, inside the limits.
-        assert!((r.max_cmd_speed_mps - v).abs() < 1e-6, "{}", r.max_cmd_speed_mps);
+        assert!(
+            (r.max_cmd_speed_mps - v).abs() < 1e-6,
+            "{}",
+            r.max_cmd_speed_mps
+        );
         assert!((r.max_cmd_yaw_rate_rps - w).abs() < 1e-6);
         // Physics follows the arc (the calibrated track keeps the turn rate).
         let gap = (r.final_pose.x_m - kp.x_m).hypot(r.final_pose.y_m - kp.y_m);
-        assert!(gap < 0.25, "physics {gap:.3} m from the unicycle after {t} s");
+        assert!(
+            gap < 0.25,
+            "physics {gap:.3} m from the unicycle after {t} s"
+        );
         assert!(!r.tipped_over);
     }
     let g = report.fleet.transfer_gap.unwrap();

@@ -9,8 +9,8 @@
 //!   exists, else a synthetic MLP of the training architecture
 //!   (4 → 100 → 50 → 2, ReLU, tanh bounds [1, 2]) with seeded random weights;
 //!   the output names which.
-//! - **run**: the whole `husky-sim run scenarios/four_husky.toml` loop
-//!   without recording (recording is issue 4).
+//! - **run**: the whole `husky-sim run scenarios/four_husky.toml` (setup,
+//!   closed loop, report), without and with the `.rrd` recording.
 //!
 //! Each figure is the median of `--reps` repetitions; results are printed
 //! and written to `out/bench/<what>.json`.
@@ -116,6 +116,7 @@ pub fn synthetic_policy(seed: u64) -> Policy {
             domain_high: vec![200.0, 200.0, std::f64::consts::PI],
             angle_dims: vec![2],
             horizon_s: 65.0,
+            time_scale_s: 65.0,
             dt_s: 0.05,
             state_offset: vec![0.0; 3],
             state_scale: vec![20.0, 20.0, std::f64::consts::PI],
@@ -216,7 +217,10 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
     let reps = reps.max(1);
     let policy_path = find_asset("assets/policies/husky.json");
     let (policy, policy_name) = if policy_path.is_file() {
-        (Policy::load(&policy_path)?, policy_path.display().to_string())
+        (
+            Policy::load(&policy_path)?,
+            policy_path.display().to_string(),
+        )
     } else {
         (synthetic_policy(1), "synthetic 4-100-50-2 MLP".to_string())
     };
@@ -307,29 +311,47 @@ pub fn bench_run(reps: usize) -> Result<Vec<BenchRow>> {
     let reps = reps.max(1);
     let path = find_asset("scenarios/four_husky.toml");
     let scenario = Scenario::load(&path)?;
-    let mut walls = Vec::new();
-    let mut steps = 0;
-    for _ in 0..reps {
-        walls.push(timed(|| {
-            let (mut setup, mut cmd) = runner::prepare(&scenario, None)?;
-            let out = runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default())?;
-            steps = out.report.timing.physics_steps;
-            Ok(())
-        })?);
-    }
     println!(
-        "husky-sim bench run: {} (setup + loop + report, no recording: recording is not wired in)",
+        "husky-sim bench run: {} (setup + loop + report; the recording to out/bench/four_husky.rrd)",
         path.display()
     );
-    let r = row(
-        "four_husky.toml, no recording",
-        scenario.file.fleet.count,
-        steps,
-        &walls,
-        scenario.file.world.timestep_s,
-    );
-    print_row(&r);
-    let rows = vec![r];
+    let mut rows = Vec::new();
+    for record in [false, true] {
+        let mut times = Vec::new();
+        let mut steps = 0;
+        for _ in 0..reps {
+            times.push(timed(|| {
+                let (mut setup, mut cmd) = runner::prepare(&scenario, None)?;
+                let target = if record {
+                    crate::record::RecordTarget::File(PathBuf::from("out/bench/four_husky.rrd"))
+                } else {
+                    crate::record::RecordTarget::Off
+                };
+                let mut recorder = crate::record::open_run_recorder(&target, &scenario.name)?;
+                let mut observers: Vec<&mut dyn crate::sim::observe::RunObserver> = Vec::new();
+                if let Some(r) = recorder.as_mut() {
+                    observers.push(r);
+                }
+                let out =
+                    runner::run_loop(&mut setup, &mut cmd, &mut observers, RunOptions::default())?;
+                steps = out.report.timing.physics_steps;
+                Ok(())
+            })?);
+        }
+        let r = row(
+            if record {
+                "four_husky.toml, recording to .rrd"
+            } else {
+                "four_husky.toml, no recording"
+            },
+            scenario.file.fleet.count,
+            steps,
+            &times,
+            scenario.file.world.timestep_s,
+        );
+        print_row(&r);
+        rows.push(r);
+    }
     write_rows("run", &rows)?;
     Ok(rows)
 }
