@@ -29,6 +29,7 @@ fn constant_policy(bv: f32, bw: f32) -> PolicyFile {
             domain_high: vec![d, d, std::f64::consts::PI],
             angle_dims: vec![2],
             horizon_s: 60.0,
+            time_scale_s: 60.0,
             dt_s: 0.05,
             state_offset: vec![0.0; 3],
             state_scale: vec![d, d, std::f64::consts::PI],
