@@ -29,6 +29,7 @@
 //! | `world/<robot>/<wheel>` | Transform3D (translation, quaternion) | joint origin ∘ spin about the axle (Y) |
 //! | `world/trajectories` | LineStrips3D | per tick, one segment per robot (previous → current base x, y, on the ground) |
 //! | `world/kinematic` | LineStrips3D | the same for the kinematic-mode unicycles, a faint ghost |
+//! | `world/paths` | LineStrips3D (one per robot) | the whole path so far, re-sent at each flush (every 1024 ticks, at the end) |
 //! | `plots/distance` | Scalars (one per robot) | planar distance to the target mean (m) |
 //! | `plots/distance_kinematic` | Scalars (one per robot) | the same in kinematic mode (m) |
 //! | `plots/cmd_v` | Scalars (one per robot) | commanded forward speed (m/s) |
@@ -60,7 +61,7 @@ use super::stream::{rec_err, Sink};
 use super::RecordTarget;
 use crate::error::{Error, Result};
 use crate::sim::observe::{RunEvent, RunObserver, SceneInfo, TickFrame};
-use rerun::components::{Color, FillMode, TextLogLevel};
+use rerun::components::{Color, FillMode, Radius, TextLogLevel};
 use rerun::{
     Boxes3D, Cylinders3D, EntityPath, EntityPathPart, LineStrips3D, Quaternion, Scalars,
     SeriesLines, TextLog, TimeColumn, Transform3D, ViewCoordinates,
@@ -132,6 +133,9 @@ struct Layout {
     success_radius: f64,
     /// Target mean (x, y) in m.
     target_xy: [f64; 2],
+    /// Every base position so far (on the ground), per robot: the whole
+    /// paths, re-sent at each flush on `world/paths`.
+    history: Vec<Vec<[f32; 3]>>,
     /// Last base and kinematic positions (on the ground), for segments.
     prev: Vec<[f32; 3]>,
     prev_kin: Vec<[f32; 3]>,
@@ -326,14 +330,22 @@ impl RunRecorder {
             "world/trajectories",
             &LineStrips3D::update_fields()
                 .with_colors(colors.clone())
-                .with_radii([0.03]),
+                // In UI points: visible at any zoom of a 40 m field.
+                .with_radii([Radius::new_ui_points(2.5)]),
+        )
+        .map_err(e)?;
+        rec.log_static(
+            "world/paths",
+            &LineStrips3D::update_fields()
+                .with_colors(colors.clone())
+                .with_radii([Radius::new_ui_points(1.5)]),
         )
         .map_err(e)?;
         rec.log_static(
             "world/kinematic",
             &LineStrips3D::update_fields()
-                .with_colors([Color::from_unmultiplied_rgba(90, 90, 90, 70)])
-                .with_radii([0.02]),
+                .with_colors([Color::from_unmultiplied_rgba(90, 90, 90, 110)])
+                .with_radii([Radius::new_ui_points(1.5)]),
         )
         .map_err(e)?;
 
@@ -424,6 +436,7 @@ impl RunRecorder {
             let ground = [t[0], t[1], TRAJ_Z];
             b.traj.push(layout.prev[i]);
             b.traj.push(ground);
+            layout.history[i].push(ground);
             layout.prev[i] = ground;
             b.dist.push(r.distance_to_target);
             b.cmd_v.push(r.cmd_v);
@@ -525,6 +538,24 @@ impl RunRecorder {
                 .map_err(|x| e(&x))?;
             rec.send_columns(ent, idx(), cols).map_err(|x| e(&x))?;
         }
+        // The whole paths so far, at the last time of this chunk: what the
+        // viewer shows at that time even without the accumulating view.
+        let (Some(&t_last), Some(&k_last)) = (b.time_s.last(), b.tick.last()) else {
+            return Ok(());
+        };
+        let paths = LineStrips3D::update_fields()
+            .with_strips(layout.history.iter().cloned())
+            .columns([n])
+            .map_err(|x| e(&x))?;
+        rec.send_columns(
+            "world/paths",
+            [
+                TimeColumn::new_duration_secs("sim_time", [t_last]),
+                TimeColumn::new_sequence("tick", [k_last]),
+            ],
+            paths,
+        )
+        .map_err(|x| e(&x))?;
         self.rows_sent += rows as u64;
         self.buf.clear();
         self.last_flush = Instant::now();
@@ -609,6 +640,7 @@ impl RunObserver for RunRecorder {
             planned_ticks: scene.ticks,
             success_radius: scene.success_radius,
             target_xy: scene.target_xy,
+            history: vec![Vec::new(); n],
             prev,
             prev_kin,
         };
