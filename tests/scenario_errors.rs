@@ -2,47 +2,14 @@
 //! non-zero exit code, and leave no output behind; a good one runs and writes
 //! its report. Runs the real binary.
 
-use husky_sim::control::policy::{
-    DenseLayer, MlpWeights, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION,
-};
+use husky_sim::control::policy::PolicyFile;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// A unicycle policy whose network has zero weights: it outputs the bounded
 /// constants `(1.0 · tanh(bv), 2.0 · tanh(bw))`.
 pub fn constant_policy(bv: f32, bw: f32, domain: f64) -> PolicyFile {
-    PolicyFile {
-        format: POLICY_FORMAT.into(),
-        format_version: POLICY_FORMAT_VERSION,
-        meta: PolicyMeta {
-            system: "unicycle".into(),
-            state_dim: 3,
-            control_dim: 2,
-            state_units: vec!["m".into(), "m".into(), "rad".into()],
-            control_units: vec!["m/s".into(), "rad/s".into()],
-            domain_low: vec![-domain, -domain, -std::f64::consts::PI],
-            domain_high: vec![domain, domain, std::f64::consts::PI],
-            angle_dims: vec![2],
-            horizon_s: 60.0,
-            time_scale_s: 60.0,
-            dt_s: 0.05,
-            state_offset: vec![0.0; 3],
-            state_scale: vec![domain, domain, std::f64::consts::PI],
-            control_bounds: Some(vec![1.0, 2.0]),
-            target_mean: vec![0.0; 3],
-            target_std: vec![0.45, 0.45, 1.0],
-            cost_dims: vec![0, 1],
-            train_config_toml: String::new(),
-            metrics: serde_json::Value::Null,
-            crate_version: "test".into(),
-        },
-        network: MlpWeights::from_layers(vec![DenseLayer {
-            inputs: 4,
-            outputs: 2,
-            weight: vec![0.0; 8],
-            bias: vec![bv, bw],
-        }]),
-    }
+    husky_sim::sim::bench::constant_policy_file(bv, bw, domain)
 }
 
 struct Case {

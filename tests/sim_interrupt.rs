@@ -3,47 +3,13 @@
 //! binary because the stop flag is process-wide.
 
 use husky_sim::config::scenario::Scenario;
-use husky_sim::control::policy::{
-    DenseLayer, MlpWeights, Policy, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION,
-};
-use husky_sim::sim::bench::flat_scenario;
+use husky_sim::control::policy::Policy;
+use husky_sim::sim::bench::{constant_policy_file, flat_scenario};
 use husky_sim::sim::runner::{self, PolicyCommander, RunOptions};
 use std::path::{Path, PathBuf};
 
 fn constant_policy(bv: f32, bw: f32) -> Policy {
-    let file = PolicyFile {
-        format: POLICY_FORMAT.into(),
-        format_version: POLICY_FORMAT_VERSION,
-        meta: PolicyMeta {
-            system: "unicycle".into(),
-            state_dim: 3,
-            control_dim: 2,
-            state_units: vec!["m".into(), "m".into(), "rad".into()],
-            control_units: vec!["m/s".into(), "rad/s".into()],
-            domain_low: vec![-20.0, -20.0, -std::f64::consts::PI],
-            domain_high: vec![20.0, 20.0, std::f64::consts::PI],
-            angle_dims: vec![2],
-            horizon_s: 60.0,
-            time_scale_s: 60.0,
-            dt_s: 0.05,
-            state_offset: vec![0.0; 3],
-            state_scale: vec![20.0, 20.0, std::f64::consts::PI],
-            control_bounds: Some(vec![1.0, 2.0]),
-            target_mean: vec![0.0; 3],
-            target_std: vec![0.45, 0.45, 1.0],
-            cost_dims: vec![0, 1],
-            train_config_toml: String::new(),
-            metrics: serde_json::Value::Null,
-            crate_version: "test".into(),
-        },
-        network: MlpWeights::from_layers(vec![DenseLayer {
-            inputs: 4,
-            outputs: 2,
-            weight: vec![0.0; 8],
-            bias: vec![bv, bw],
-        }]),
-    };
-    Policy::from_file(file, Path::new("<test>")).unwrap()
+    Policy::from_file(constant_policy_file(bv, bw, 20.0), Path::new("<test>")).unwrap()
 }
 
 fn scenario(n: usize, duration: f64) -> Scenario {

@@ -84,6 +84,51 @@ fn find_asset(rel: &str) -> PathBuf {
     }
 }
 
+/// Metadata of a unicycle policy in metres over (−`half_extent_m`, `half_extent_m`)²
+/// with the Husky's bounds (1 m/s, 2 rad/s): the fixture shared by the
+/// benchmarks and the tests, which build networks by hand.
+pub fn unicycle_meta(half_extent_m: f64, input_scale_m: f64, horizon_s: f64) -> PolicyMeta {
+    let d = half_extent_m;
+    PolicyMeta {
+        system: "unicycle".into(),
+        state_dim: 3,
+        control_dim: 2,
+        state_units: vec!["m".into(), "m".into(), "rad".into()],
+        control_units: vec!["m/s".into(), "rad/s".into()],
+        domain_low: vec![-d, -d, -std::f64::consts::PI],
+        domain_high: vec![d, d, std::f64::consts::PI],
+        angle_dims: vec![2],
+        horizon_s,
+        time_scale_s: horizon_s,
+        dt_s: 0.05,
+        state_offset: vec![0.0; 3],
+        state_scale: vec![input_scale_m, input_scale_m, std::f64::consts::PI],
+        control_bounds: Some(vec![1.0, 2.0]),
+        target_mean: vec![0.0; 3],
+        target_std: vec![0.45, 0.45, 1.0],
+        cost_dims: vec![0, 1],
+        train_config_toml: String::new(),
+        metrics: serde_json::Value::Null,
+        crate_version: env!("CARGO_PKG_VERSION").into(),
+    }
+}
+
+/// A unicycle policy file whose network has zero weights: it commands the
+/// constants `(1.0 · tanh(bv), 2.0 · tanh(bw))` everywhere in (−`domain_m`, `domain_m`)².
+pub fn constant_policy_file(bv: f32, bw: f32, domain_m: f64) -> PolicyFile {
+    PolicyFile {
+        format: POLICY_FORMAT.into(),
+        format_version: POLICY_FORMAT_VERSION,
+        meta: unicycle_meta(domain_m, domain_m, 60.0),
+        network: MlpWeights::from_layers(vec![DenseLayer {
+            inputs: 4,
+            outputs: 2,
+            weight: vec![0.0; 8],
+            bias: vec![bv, bw],
+        }]),
+    }
+}
+
 /// A synthetic unicycle policy of the training architecture with seeded
 /// random weights (for throughput only: its commands are meaningless).
 pub fn synthetic_policy(seed: u64) -> Policy {
@@ -106,28 +151,7 @@ pub fn synthetic_policy(seed: u64) -> Policy {
     let file = PolicyFile {
         format: POLICY_FORMAT.into(),
         format_version: POLICY_FORMAT_VERSION,
-        meta: PolicyMeta {
-            system: "unicycle".into(),
-            state_dim: 3,
-            control_dim: 2,
-            state_units: vec!["m".into(), "m".into(), "rad".into()],
-            control_units: vec!["m/s".into(), "rad/s".into()],
-            domain_low: vec![-200.0, -200.0, -std::f64::consts::PI],
-            domain_high: vec![200.0, 200.0, std::f64::consts::PI],
-            angle_dims: vec![2],
-            horizon_s: 65.0,
-            time_scale_s: 65.0,
-            dt_s: 0.05,
-            state_offset: vec![0.0; 3],
-            state_scale: vec![20.0, 20.0, std::f64::consts::PI],
-            control_bounds: Some(vec![1.0, 2.0]),
-            target_mean: vec![0.0; 3],
-            target_std: vec![0.45, 0.45, 1.0],
-            cost_dims: vec![0, 1],
-            train_config_toml: String::new(),
-            metrics: serde_json::Value::Null,
-            crate_version: env!("CARGO_PKG_VERSION").into(),
-        },
+        meta: unicycle_meta(200.0, 20.0, 65.0),
         network: MlpWeights::from_layers(layers),
     };
     Policy::from_file(file, Path::new("<synthetic>")).expect("synthetic policy is valid")
