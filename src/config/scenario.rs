@@ -574,7 +574,8 @@ impl ScenarioFile {
     }
 }
 
-fn validate_obstacle(v: &Validator<'_>, field: &str, o: &ObstacleConfig) -> Result<()> {
+/// Range and shape checks of one `[[obstacles]]` entry, naming `field`.
+pub fn validate_obstacle(v: &Validator<'_>, field: &str, o: &ObstacleConfig) -> Result<()> {
     v.all_finite(&format!("{field}.position_m"), &o.position_m)?;
     v.finite(&format!("{field}.yaw_rad"), o.yaw_rad)?;
     v.non_negative(&format!("{field}.friction"), o.friction)?;

@@ -3,6 +3,7 @@
 //! network and the optimiser. Every field is documented with its unit; the
 //! whole file is stored in the policy's metadata so a policy can be reproduced.
 
+use super::scenario::{validate_obstacle, ScenarioFile};
 use super::Validator;
 use crate::control::obstacles::ObstacleSpec;
 use crate::error::Result;
@@ -29,6 +30,11 @@ pub struct TrainConfig {
     /// Obstacles in the x–y plane (coordinates 0 and 1), never entered by samples.
     #[serde(default)]
     pub obstacles: Vec<ObstacleSpec>,
+    /// More obstacles: the footprints of a scenario's `[[obstacles]]`, grown
+    /// by a margin. [`TrainConfig::load`] appends them to `obstacles` (and
+    /// clears this field), so a policy's stored config lists them exactly.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub obstacles_from: Option<ObstaclesFrom>,
     /// The training cost.
     pub cost: CostConfig,
     /// The network and its output bounds.
@@ -52,6 +58,18 @@ pub struct DomainConfig {
     /// at the box (their low/high must then be -π and π).
     #[serde(default)]
     pub angle_dims: Vec<usize>,
+}
+
+/// `[obstacles_from]`: train around the obstacles of the scenario the policy
+/// will drive, so the two lists cannot drift apart.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObstaclesFrom {
+    /// Scenario file, relative to this config's directory.
+    pub scenario: PathBuf,
+    /// Grow every footprint by this distance (m): the policy treats a robot
+    /// as a point, so use at least the robot's half diagonal plus a margin.
+    pub inflate_m: f64,
 }
 
 /// p_target = N(mean, diag(std²)).
@@ -211,9 +229,50 @@ pub struct OutputConfig {
 impl TrainConfig {
     /// Read and validate a training config.
     pub fn load(path: &Path) -> Result<Self> {
-        let config: TrainConfig = super::load_toml(path)?;
+        let mut config: TrainConfig = super::load_toml(path)?;
+        config.resolve_obstacles_from(path)?;
         config.validate(path)?;
         Ok(config)
+    }
+
+    /// Append the grown footprints of `obstacles_from`'s scenario to
+    /// `obstacles` and clear `obstacles_from`.
+    fn resolve_obstacles_from(&mut self, path: &Path) -> Result<()> {
+        let Some(from) = self.obstacles_from.take() else {
+            return Ok(());
+        };
+        let v = Validator::new(path);
+        v.non_negative("obstacles_from.inflate_m", from.inflate_m)?;
+        let scenario_path = path
+            .parent()
+            .unwrap_or_else(|| Path::new("."))
+            .join(&from.scenario);
+        if !scenario_path.is_file() {
+            return Err(v.fail(
+                "obstacles_from.scenario",
+                format!(
+                    "an existing scenario file, `{}` was not found",
+                    scenario_path.display()
+                ),
+            ));
+        }
+        let scenario: ScenarioFile = super::load_toml(&scenario_path)?;
+        if scenario.obstacles.is_empty() {
+            return Err(v.fail(
+                "obstacles_from.scenario",
+                format!(
+                    "a scenario with [[obstacles]], `{}` has none",
+                    scenario_path.display()
+                ),
+            ));
+        }
+        let sv = Validator::new(&scenario_path);
+        for (i, o) in scenario.obstacles.iter().enumerate() {
+            validate_obstacle(&sv, &format!("obstacles[{i}]"), o)?;
+            self.obstacles
+                .push(ObstacleSpec::grown_footprint(o, from.inflate_m));
+        }
+        Ok(())
     }
 
     /// Parse and validate config text; `path` is only used in messages.

@@ -2,6 +2,7 @@
 //! never moves a sample into one, and the reverse rollout is blocked the same
 //! way (a step that would end inside is not taken).
 
+use crate::config::scenario::{ObstacleConfig, ObstacleShape};
 use crate::config::Validator;
 use crate::error::Result;
 use parry3d::math::{Pose, Vector};
@@ -67,6 +68,48 @@ impl ObstacleSpec {
             }
         }
         Ok(())
+    }
+
+    /// The ground footprint of a scenario obstacle grown by `margin` (m) on
+    /// every side: discs and rectangles exactly (a rectangle keeps square
+    /// corners, which covers the rounded ones), a prism as the hull of its
+    /// vertices each ringed by a 16-gon that circumscribes the margin circle.
+    pub fn grown_footprint(o: &ObstacleConfig, margin: f64) -> Self {
+        let center = [o.position_m[0], o.position_m[1]];
+        match o.shape {
+            ObstacleShape::Ball | ObstacleShape::Cylinder => ObstacleSpec::Ball {
+                center,
+                radius: o.radius_m.unwrap_or(0.0) + margin,
+            },
+            ObstacleShape::Cuboid => {
+                let h = o.half_extents_m.unwrap_or([0.0; 3]);
+                ObstacleSpec::Cuboid {
+                    center,
+                    half_extents: [h[0] + margin, h[1] + margin],
+                    yaw: o.yaw_rad,
+                }
+            }
+            ObstacleShape::Prism => {
+                const RING: usize = 16;
+                let (c, s) = (o.yaw_rad.cos(), o.yaw_rad.sin());
+                let r = margin / (std::f64::consts::PI / RING as f64).cos();
+                let points = o
+                    .points_m
+                    .as_deref()
+                    .unwrap_or(&[])
+                    .iter()
+                    .flat_map(|p| {
+                        let x = center[0] + c * p[0] - s * p[1];
+                        let y = center[1] + s * p[0] + c * p[1];
+                        (0..if margin > 0.0 { RING } else { 1 }).map(move |k| {
+                            let a = std::f64::consts::TAU * k as f64 / RING as f64;
+                            [x + r * a.cos(), y + r * a.sin()]
+                        })
+                    })
+                    .collect();
+                ObstacleSpec::ConvexPolygon { points }
+            }
+        }
     }
 
     /// The parry3d shape and its pose. The plane is z = 0; shapes extend
