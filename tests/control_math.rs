@@ -266,3 +266,72 @@ impl burn::module::ModuleVisitor for GradGrab<'_> {
             .extend(g.into_data().try_into_vec::<f32>().unwrap());
     }
 }
+
+/// A network whose output is the constant `u` (all weights 0).
+fn constant_net(widths: &[usize], u: &[f32], device: &Device) -> Mlp {
+    use husky_sim::control::policy::{DenseLayer, MlpWeights};
+    let last = widths.len() - 2;
+    let layers = widths
+        .windows(2)
+        .enumerate()
+        .map(|(k, w)| DenseLayer {
+            inputs: w[0],
+            outputs: w[1],
+            weight: vec![0.0; w[0] * w[1]],
+            bias: if k == last {
+                u.to_vec()
+            } else {
+                vec![0.0; w[1]]
+            },
+        })
+        .collect();
+    Mlp::from_weights(&MlpWeights::from_layers(layers), device)
+}
+
+#[test]
+fn reverse_rollout_slides_round_an_obstacle_and_reports_the_intrusion() {
+    // Straight ahead at 1 unit/s from (-2.5, 0) towards the disc of radius
+    // 0.5 at (-1.5, -1.5) moved onto the path's side: (-1.2, -0.3).
+    let mut config = TrainConfig::from_toml_str(SMALL, Path::new("small.toml")).unwrap();
+    config.obstacles.truncate(1);
+    if let husky_sim::control::obstacles::ObstacleSpec::Ball { center, .. } =
+        &mut config.obstacles[0]
+    {
+        *center = [-1.2, -0.3];
+    }
+    config.policy.input_scaling = husky_sim::config::train::InputScaling::None;
+    let problem = Problem::new(&config).unwrap();
+    let device = Device::flex();
+    let net = constant_net(&[4, 16, 8, 2], &[1.0, 0.0], &device);
+    let x0 = Tensor::<2>::from_data(
+        TensorData::new(vec![-2.5f32, 0.0, 0.0, -2.5, 1.5, 0.0], [2, 3]),
+        &device,
+    );
+    let mut rollout = problem.rollout();
+    rollout.steps = 60; // 3 s
+    let keep: Vec<usize> = (0..=60).collect();
+    let run = rollout.run_full(&net, x0, &keep);
+    let field = husky_sim::control::obstacles::ObstacleField::new(&config.obstacles);
+    for (k, x) in run.states.iter().enumerate() {
+        let v: Vec<f32> = x.clone().into_data().try_into_vec().unwrap();
+        assert!(
+            !field.blocked(v[0] as f64, v[1] as f64),
+            "step {k}: inside the obstacle at ({}, {})",
+            v[0],
+            v[1]
+        );
+    }
+    let end: Vec<f32> = run.states[60].clone().into_data().try_into_vec().unwrap();
+    // The first sample slid over the top of the disc and went on: it ends
+    // past it (x > -0.7), above its top (y > 0.2), 3 s of travel cut by the detour.
+    assert!(end[0] > -0.7 && end[0] < 0.5, "x after sliding: {}", end[0]);
+    assert!(end[1] > 0.2 - 1e-3, "y after sliding: {}", end[1]);
+    // The second one never came near it: exactly 3 units straight ahead.
+    assert!((end[3] - 0.5).abs() < 1e-4 && (end[4] - 1.5).abs() < 1e-6);
+    assert_eq!(run.blocked, vec![true, false]);
+    let intrusion = scalar(&run.intrusion);
+    assert!(
+        intrusion > 1e-3 && intrusion < 0.5,
+        "intrusion {intrusion} (mean over the two samples of depth × dt)"
+    );
+}

@@ -208,3 +208,45 @@ fn bad_configs_fail_with_a_clear_message() {
         "{stderr}"
     );
 }
+
+#[test]
+fn cosine_learning_rate_runs_from_the_first_to_the_final_value() {
+    let mut config = short_config();
+    config.optim.epochs = 101;
+    assert_eq!(
+        config.learning_rate_at(1),
+        0.01,
+        "constant without a final rate"
+    );
+    assert_eq!(config.learning_rate_at(101), 0.01);
+    config.optim.final_learning_rate = Some(0.001);
+    assert!((config.learning_rate_at(1) - 0.01).abs() < 1e-12);
+    assert!(
+        (config.learning_rate_at(51) - 0.0055).abs() < 1e-12,
+        "halfway: the mean"
+    );
+    assert!((config.learning_rate_at(101) - 0.001).abs() < 1e-12);
+    let rates: Vec<f64> = (1..=101).map(|e| config.learning_rate_at(e)).collect();
+    assert!(
+        rates.windows(2).all(|w| w[1] < w[0]),
+        "decays monotonically"
+    );
+}
+
+#[test]
+fn resampled_training_is_repeatable_and_differs_from_a_fixed_forward_set() {
+    let mut config = short_config();
+    config.optim.epochs = 6;
+    config.forward.resample_every = 2;
+    let a = train(&config, &mut Quiet).unwrap();
+    let b = train(&config, &mut Quiet).unwrap();
+    assert_eq!(a.policy.network, b.policy.network, "same seed, same policy");
+    let costs = |o: &husky_sim::control::train::TrainOutcome| -> Vec<f64> {
+        o.log.iter().map(|l| l.cost).collect()
+    };
+    config.forward.resample_every = 0;
+    let fixed = train(&config, &mut Quiet).unwrap();
+    // Epochs 1-2 see the same clouds either way; epoch 3 sees new ones.
+    assert_eq!(costs(&a)[..2], costs(&fixed)[..2]);
+    assert_ne!(costs(&a)[2], costs(&fixed)[2]);
+}

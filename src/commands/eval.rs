@@ -20,7 +20,7 @@ pub fn execute(args: &EvalArgs) -> Result<()> {
     write_figures(&args.out, &config, &report)?;
     let s = &report.summary;
     println!(
-        "{}: {} test states, final divergence {:.3} (target floor {:.3}), mean xy distance {:.3} (median {:.3}), final mean {:?}, final std {:?}, max |u| {:?}, trajectories leaving the free space {}; report and plots -> {}",
+        "{}: {} test states, final divergence {:.3} (target floor {:.3}), mean xy distance {:.3} (median {:.3}), final mean {:?}, final std {:?}, max |u| {:?}, trajectories leaving the free space {}, steered into an obstacle {}; report and plots -> {}",
         args.policy.display(),
         s.samples,
         s.final_divergence,
@@ -31,6 +31,7 @@ pub fn execute(args: &EvalArgs) -> Result<()> {
         round3(&s.final_std),
         round3(&s.max_abs_control),
         s.trajectories_leaving_free_space,
+        s.trajectories_hitting_obstacles,
         args.out.display()
     );
     Ok(())

@@ -127,6 +127,12 @@ pub struct ForwardConfig {
     pub horizon_s: f64,
     /// Integration step dt (s), shared by the forward and reverse processes.
     pub dt_s: f64,
+    /// Draw fresh p_target samples and a fresh forward process every this
+    /// many epochs (0, the default: once, as Algorithm 1 is written). Fresh
+    /// clouds keep the policy from fitting one set of M paths, so it
+    /// generalises better to new test states.
+    #[serde(default)]
+    pub resample_every: usize,
 }
 
 /// Which divergence the cost uses.
@@ -165,6 +171,12 @@ pub struct CostConfig {
     /// Coordinates the divergence compares (default: all but `target.uniform_dims`).
     #[serde(default)]
     pub dims: Option<Vec<usize>>,
+    /// Weight of the intrusion term: Σ_k dt × mean depth (state units × s) by
+    /// which the policy tries to move samples into obstacles. A blocked step
+    /// has no gradient, so without it the policy is never taught to steer
+    /// round an obstacle, only stopped at it. 0 (default) leaves it out.
+    #[serde(default)]
+    pub obstacle_weight: f64,
 }
 
 fn default_bandwidth() -> f64 {
@@ -204,14 +216,34 @@ pub enum InputScaling {
 pub struct OptimConfig {
     /// Number of epochs E (one full rollout and update each).
     pub epochs: usize,
-    /// Learning rate.
+    /// Learning rate (of the first epoch, with `final_learning_rate`).
     pub learning_rate: f64,
+    /// If set, the learning rate decays from `learning_rate` to this value
+    /// along a half cosine over the epochs: large steps early, fine ones at
+    /// the end of a fixed epoch budget.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_learning_rate: Option<f64>,
     /// L2 weight decay (0 = none).
     #[serde(default)]
     pub weight_decay: f64,
     /// Clip the gradient norm to this value (0 = no clipping).
     #[serde(default)]
     pub grad_clip_norm: f64,
+}
+
+impl OptimConfig {
+    /// The learning rate at `epoch` (1-based): constant, or the cosine decay
+    /// to `final_learning_rate`.
+    pub fn learning_rate_at(&self, epoch: usize) -> f64 {
+        match self.final_learning_rate {
+            None => self.learning_rate,
+            Some(end) => {
+                let span = self.epochs.saturating_sub(1).max(1) as f64;
+                let x = (epoch.saturating_sub(1) as f64 / span).min(1.0);
+                end + (self.learning_rate - end) * 0.5 * (1.0 + (std::f64::consts::PI * x).cos())
+            }
+        }
+    }
 }
 
 /// Output paths (relative to the current directory).
@@ -288,6 +320,11 @@ impl TrainConfig {
     /// State dimension implied by the domain.
     pub fn state_dim(&self) -> usize {
         self.domain.low.len()
+    }
+
+    /// Adam's learning rate at `epoch` (1-based).
+    pub fn learning_rate_at(&self, epoch: usize) -> f64 {
+        self.optim.learning_rate_at(epoch)
     }
 
     /// The coordinates the cost compares.
@@ -443,6 +480,7 @@ impl TrainConfig {
             ));
         }
         v.positive("cost.bandwidth", c.bandwidth)?;
+        v.non_negative("cost.obstacle_weight", c.obstacle_weight)?;
         if let Some(w) = &c.instance_weights {
             v.len("cost.instance_weights", w.len(), c.instances)?;
             for (i, x) in w.iter().enumerate() {
@@ -463,6 +501,9 @@ impl TrainConfig {
         }
         v.at_least("optim.epochs", self.optim.epochs, 1)?;
         v.positive("optim.learning_rate", self.optim.learning_rate)?;
+        if let Some(end) = self.optim.final_learning_rate {
+            v.positive("optim.final_learning_rate", end)?;
+        }
         v.non_negative("optim.weight_decay", self.optim.weight_decay)?;
         v.non_negative("optim.grad_clip_norm", self.optim.grad_clip_norm)?;
         Ok(())

@@ -39,6 +39,10 @@ pub struct EvalSummary {
     pub max_abs_control: Vec<f64>,
     /// Test trajectories that were ever inside an obstacle or outside the domain.
     pub trajectories_leaving_free_space: usize,
+    /// Test trajectories the policy steered into an obstacle at least once (the
+    /// step was blocked): a robot under this policy would have hit it.
+    #[serde(default)]
+    pub trajectories_hitting_obstacles: usize,
 }
 
 /// An evaluation with its sample clouds (for plots).
@@ -81,7 +85,8 @@ pub fn evaluate(
     let target = sample_target(config, &mut rng, samples);
     let target_b = sample_target(config, &mut rng, samples);
     let keep: Vec<usize> = (0..=config.steps()).collect();
-    let states = rollout.run(&net, samples_tensor(&initial, &device), &keep);
+    let run = rollout.run_full(&net, samples_tensor(&initial, &device), &keep);
+    let states = run.states;
     let d = initial.dim;
     let to_samples = |t: &burn::tensor::Tensor<2>| Samples {
         dim: d,
@@ -149,6 +154,7 @@ pub fn evaluate(
             median_xy_distance,
             max_abs_control,
             trajectories_leaving_free_space: leaving.iter().filter(|&&b| b).count(),
+            trajectories_hitting_obstacles: run.blocked.iter().filter(|&&b| b).count(),
         },
         initial,
         final_states,

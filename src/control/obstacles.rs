@@ -1,6 +1,6 @@
 //! Obstacles in the x–y plane, built as parry3d shapes. The forward process
-//! never moves a sample into one, and the reverse rollout is blocked the same
-//! way (a step that would end inside is not taken).
+//! never moves a sample into one (such a move is not taken); in the reverse
+//! rollout such a step slides along the boundary, see `rollout.rs`.
 
 use crate::config::scenario::{ObstacleConfig, ObstacleShape};
 use crate::config::Validator;
@@ -8,6 +8,10 @@ use crate::error::Result;
 use parry3d::math::{Pose, Vector};
 use parry3d::shape::{Ball, Cuboid, SharedShape};
 use serde::{Deserialize, Serialize};
+
+/// Half height of the prisms that stand for planar footprints: taller than
+/// any footprint is wide, so the nearest boundary point is on a side.
+const Z_EXTENT: f32 = 1.0e3;
 
 /// An obstacle's footprint in the plane (m, or state units).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -107,13 +111,16 @@ impl ObstacleSpec {
                         })
                     })
                     .collect();
-                ObstacleSpec::ConvexPolygon { points }
+                ObstacleSpec::ConvexPolygon {
+                    points: convex_hull(points),
+                }
             }
         }
     }
 
     /// The parry3d shape and its pose. The plane is z = 0; shapes extend
-    /// ±1 along z so a point at z = 0 is inside exactly when its (x, y) is.
+    /// ±[`Z_EXTENT`] along z so a point at z = 0 is inside exactly when its
+    /// (x, y) is, and its nearest boundary point lies on a side, not a cap.
     pub fn shape(&self) -> Option<(SharedShape, Pose)> {
         match self {
             ObstacleSpec::Ball { center, radius } => Some((
@@ -128,7 +135,7 @@ impl ObstacleSpec {
                 SharedShape::new(Cuboid::new(Vector::new(
                     half_extents[0] as f32,
                     half_extents[1] as f32,
-                    1.0,
+                    Z_EXTENT,
                 ))),
                 Pose::from_parts(
                     Vector::new(center[0] as f32, center[1] as f32, 0.0),
@@ -143,8 +150,8 @@ impl ObstacleSpec {
                     .iter()
                     .flat_map(|p| {
                         [
-                            Vector::new(p[0] as f32, p[1] as f32, -1.0),
-                            Vector::new(p[0] as f32, p[1] as f32, 1.0),
+                            Vector::new(p[0] as f32, p[1] as f32, -Z_EXTENT),
+                            Vector::new(p[0] as f32, p[1] as f32, Z_EXTENT),
                         ]
                     })
                     .collect();
@@ -164,6 +171,38 @@ impl ObstacleSpec {
     }
 }
 
+/// The convex hull of planar points, counter-clockwise (Andrew's monotone
+/// chain), so a stored polygon lists only its corners, in order.
+fn convex_hull(mut points: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
+    points.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    points.dedup();
+    if points.len() < 3 {
+        return points;
+    }
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(points.len() + 1);
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 {
+            Box::new(points.iter())
+        } else {
+            Box::new(points.iter().rev())
+        };
+        for &p in iter {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
 /// A set of obstacles with their shapes built once.
 pub struct ObstacleField {
     shapes: Vec<(SharedShape, Pose)>,
@@ -180,6 +219,19 @@ impl ObstacleField {
     /// No obstacles at all.
     pub fn is_empty(&self) -> bool {
         self.shapes.is_empty()
+    }
+
+    /// For a point (x, y) inside an obstacle, the nearest point of that
+    /// obstacle's boundary (the way out); `None` in the free space. Where
+    /// obstacles overlap, the nearest exit of those that contain the point.
+    pub fn exit_point(&self, x: f64, y: f64) -> Option<[f64; 2]> {
+        let p = Vector::new(x as f32, y as f32, 0.0);
+        self.shapes
+            .iter()
+            .filter(|(s, pose)| s.contains_point(pose, p))
+            .map(|(s, pose)| s.project_point(pose, p, false).point)
+            .min_by(|a, b| a.distance(p).total_cmp(&b.distance(p)))
+            .map(|b| [b.x as f64, b.y as f64])
     }
 
     /// Whether (x, y) is inside any obstacle.

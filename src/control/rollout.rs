@@ -3,14 +3,15 @@
 //!
 //! The same function serves training (on an autodiff device) and evaluation
 //! (on a plain device), so test rollouts are exactly the trained dynamics:
-//! explicit Euler steps, non-angle coordinates clamped to the domain, angles
-//! wrapped, and a step that would end inside an obstacle not taken.
+//! explicit Euler steps, a step that would end inside an obstacle slid along
+//! its boundary instead, non-angle coordinates clamped to the domain, angles
+//! wrapped.
 
 use super::network::Mlp;
 use super::obstacles::ObstacleField;
 use super::policy::PolicyMeta;
 use super::system::ControlAffine;
-use burn::tensor::{Bool, Device, Tensor, TensorData};
+use burn::tensor::{Device, Tensor, TensorData};
 
 /// Everything the rollout needs besides the network and the start states.
 pub struct Rollout<'a> {
@@ -25,6 +26,10 @@ pub struct Rollout<'a> {
     /// Step (s).
     pub dt_s: f64,
 }
+
+/// How far outside an obstacle's boundary a sliding sample is put (state
+/// units), so the next step starts in the free space.
+const EXIT_CLEARANCE: f64 = 1e-3;
 
 /// Row tensor `[1, n]` from values.
 fn row(values: &[f64], device: &Device) -> Tensor<2> {
@@ -75,9 +80,13 @@ impl Rollout<'_> {
     /// Roll `x0: [M, d]` forward and return the states after each step index
     /// in `keep` (0 = `x0`), in the order of `keep`.
     pub fn run(&self, net: &Mlp, x0: Tensor<2>, keep: &[usize]) -> Vec<Tensor<2>> {
+        self.run_full(net, x0, keep).states
+    }
+
+    /// [`Rollout::run`] plus what the obstacles did to the trajectories.
+    pub fn run_full(&self, net: &Mlp, x0: Tensor<2>, keep: &[usize]) -> Trajectories {
         let device = x0.device();
         let m = self.meta;
-        let d = m.state_dim;
         let mut low = m.domain_low.clone();
         let mut high = m.domain_high.clone();
         for &i in &m.angle_dims {
@@ -86,7 +95,10 @@ impl Rollout<'_> {
         }
         let low = row(&low, &device);
         let high = row(&high, &device);
+        let [n, d] = x0.dims();
         let mut out: Vec<Option<Tensor<2>>> = vec![None; keep.len()];
+        let mut intrusion = Tensor::<1>::zeros([1], &device);
+        let mut blocked_ever = vec![false; n];
         let mut x = x0;
         let mut store = |step: usize, x: &Tensor<2>| {
             for (slot, &k) in out.iter_mut().zip(keep) {
@@ -100,37 +112,102 @@ impl Rollout<'_> {
             let t = step as f64 * self.dt_s;
             let u = self.controls(net, x.clone(), t, &device);
             let xdot = self.system.velocity(x.clone(), u);
-            let mut next = (x.clone() + xdot.mul_scalar(self.dt_s))
+            let mut next = x.clone() + xdot.mul_scalar(self.dt_s);
+            if !self.obstacles.is_empty() {
+                let hits = self.intrusions(&next);
+                if hits.any {
+                    let xy = next.clone().narrow(1, 0, 2);
+                    let exit = Tensor::<2>::from_data(TensorData::new(hits.exit, [n, 2]), &device);
+                    let dir = Tensor::<2>::from_data(TensorData::new(hits.dir, [n, 2]), &device);
+                    // depth ≈ dir · (exit − p): exact at the proposed point,
+                    // and its gradient points the control out of the obstacle.
+                    let depth = ((exit - xy.clone()) * dir.clone()).sum_dim(1);
+                    intrusion = intrusion
+                        + depth
+                            .clone()
+                            .reshape([n])
+                            .mean()
+                            .mul_scalar(self.dt_s)
+                            .reshape([1]);
+                    for (flag, &b) in blocked_ever.iter_mut().zip(&hits.mask) {
+                        *flag |= b;
+                    }
+                    // Slide: drop the move's component into the obstacle (to
+                    // just outside its boundary) and keep the tangential one,
+                    // so a sample goes round the obstacle and the gradient of
+                    // the later cost still reaches the controls.
+                    let slid = xy + dir * depth.add_scalar(EXIT_CLEARANCE);
+                    next = if d > 2 {
+                        Tensor::cat(vec![slid, next.narrow(1, 2, d - 2)], 1)
+                    } else {
+                        slid
+                    };
+                }
+            }
+            x = next
                 .max_pair(low.clone().expand(x.dims()))
                 .min_pair(high.clone().expand(x.dims()));
-            if !self.obstacles.is_empty() {
-                let blocked = self.blocked_mask(&next, d);
-                next = next.mask_where(blocked, x.clone());
-            }
-            x = next;
             store(step + 1, &x);
         }
-        out.into_iter()
-            .map(|s| s.expect("every kept step is within 0..=steps"))
-            .collect()
+        Trajectories {
+            states: out
+                .into_iter()
+                .map(|s| s.expect("every kept step is within 0..=steps"))
+                .collect(),
+            intrusion,
+            blocked: blocked_ever,
+        }
     }
 
-    /// `[M, d]` mask of the samples whose (x, y) lies inside an obstacle.
-    fn blocked_mask(&self, x: &Tensor<2>, d: usize) -> Tensor<2, Bool> {
+    /// Which proposed states `x: [M, d]` lie inside an obstacle, with the
+    /// way out of each.
+    fn intrusions(&self, x: &Tensor<2>) -> Intrusions {
+        let [n, d] = x.dims();
         let values = x
             .clone()
             .detach()
             .into_data()
             .try_into_vec::<f32>()
             .expect("f32 states");
-        let n = values.len() / d;
-        let mut mask = Vec::with_capacity(n * d);
+        let mut hits = Intrusions {
+            any: false,
+            mask: vec![false; n],
+            exit: vec![0.0; n * 2],
+            dir: vec![0.0; n * 2],
+        };
         for s in 0..n {
-            let b = self
-                .obstacles
-                .blocked(values[s * d] as f64, values[s * d + 1] as f64);
-            mask.extend(std::iter::repeat_n(b, d));
+            let (px, py) = (values[s * d] as f64, values[s * d + 1] as f64);
+            if let Some(b) = self.obstacles.exit_point(px, py) {
+                hits.any = true;
+                hits.mask[s] = true;
+                let (ex, ey) = (b[0] - px, b[1] - py);
+                let len = ex.hypot(ey).max(1e-9);
+                hits.exit[2 * s] = b[0] as f32;
+                hits.exit[2 * s + 1] = b[1] as f32;
+                hits.dir[2 * s] = (ex / len) as f32;
+                hits.dir[2 * s + 1] = (ey / len) as f32;
+            }
         }
-        Tensor::from_data(TensorData::new(mask, [n, d]), &x.device())
+        hits
     }
+}
+
+/// The kept states of a rollout and its encounters with obstacles.
+pub struct Trajectories {
+    /// States at the kept step indices.
+    pub states: Vec<Tensor<2>>,
+    /// Σ over steps of dt × the mean depth (state units × s) by which the
+    /// policy tried to move samples into obstacles; differentiable, so a cost
+    /// can teach the policy to steer clear instead of being stopped.
+    pub intrusion: Tensor<1>,
+    /// Per sample: whether any of its steps ran into an obstacle (and slid).
+    pub blocked: Vec<bool>,
+}
+
+/// Proposed states inside obstacles, for one step.
+struct Intrusions {
+    any: bool,
+    mask: Vec<bool>,
+    exit: Vec<f32>,
+    dir: Vec<f32>,
 }

@@ -187,27 +187,46 @@ impl<'a> Problem<'a> {
         let system = system::by_name(&config.system)
             .ok_or_else(|| Error::Runtime(format!("unknown system {:?}", config.system)))?;
         let meta = policy_meta(config, system.as_ref())?;
-        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-        let target = sample_target(config, &mut rng, config.forward.samples);
-        let k = config.steps();
-        let instance_steps = config.instance_steps();
-        let mut keep: Vec<usize> = instance_steps.iter().map(|&s| k - s).collect();
-        keep.push(k);
-        let mut snaps = run_forward(config, &mut rng, &target, &keep);
-        let forward_final = snaps.pop().expect("final snapshot");
-        let bandwidths = snaps.iter().map(|s| bandwidth_for(config, s)).collect();
-        Ok(Self {
-            bandwidths,
+        let mut problem = Self {
+            bandwidths: Vec::new(),
             config,
             system,
             meta,
             obstacles: ObstacleField::new(&config.obstacles),
-            instance_steps,
+            instance_steps: config.instance_steps(),
             weights: config.instance_weights(),
-            target,
-            forward_at_instances: snaps,
-            forward_final,
-        })
+            target: Samples::default(),
+            forward_at_instances: Vec::new(),
+            forward_final: Samples::default(),
+        };
+        problem.draw_forward(&mut ChaCha8Rng::seed_from_u64(config.seed));
+        Ok(problem)
+    }
+
+    /// Draw p_target samples and run the forward process from them.
+    pub fn draw_forward(&mut self, rng: &mut ChaCha8Rng) {
+        let config = self.config;
+        self.target = sample_target(config, rng, config.forward.samples);
+        let k = config.steps();
+        let mut keep: Vec<usize> = self.instance_steps.iter().map(|&s| k - s).collect();
+        keep.push(k);
+        let mut snaps = run_forward(config, rng, &self.target, &keep);
+        self.forward_final = snaps.pop().expect("final snapshot");
+        self.bandwidths = snaps.iter().map(|s| bandwidth_for(config, s)).collect();
+        self.forward_at_instances = snaps;
+    }
+
+    /// The forward clouds as tensors: the reverse start and, per instance,
+    /// the cost coordinates of the cloud it is compared with.
+    fn forward_tensors(&self, device: &Device) -> (Tensor<2>, Vec<Tensor<2>>) {
+        let dims = self.config.cost_dims();
+        let start = samples_tensor(&self.forward_final, device);
+        let forward = self
+            .forward_at_instances
+            .iter()
+            .map(|s| select_dims(samples_tensor(s, device), &dims))
+            .collect();
+        (start, forward)
     }
 
     /// The rollout of this problem.
@@ -230,7 +249,8 @@ impl<'a> Problem<'a> {
         forward: &[Tensor<2>],
     ) -> (Tensor<1>, Vec<Tensor<1>>, Vec<Tensor<2>>) {
         let dims = self.config.cost_dims();
-        let states = self.rollout().run(net, start, &self.instance_steps);
+        let run = self.rollout().run_full(net, start, &self.instance_steps);
+        let states = run.states;
         let terms: Vec<Tensor<1>> = states
             .iter()
             .zip(forward)
@@ -245,6 +265,12 @@ impl<'a> Problem<'a> {
             .map(|(t, &w)| t.clone().mul_scalar(w))
             .reduce(|a, b| a + b)
             .expect("at least one instance");
+        let w = self.config.cost.obstacle_weight;
+        let cost = if w > 0.0 {
+            cost + run.intrusion.mul_scalar(w)
+        } else {
+            cost
+        };
         (cost, terms, states)
     }
 }
@@ -254,8 +280,7 @@ impl<'a> Problem<'a> {
 pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<TrainOutcome> {
     let started = Instant::now();
     let device = Device::flex().autodiff();
-    let problem = Problem::new(config)?;
-    let dims = config.cost_dims();
+    let mut problem = Problem::new(config)?;
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed_0001);
     let mut widths = vec![problem.meta.state_dim + 1];
     widths.extend(&config.policy.hidden);
@@ -273,15 +298,16 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         )));
     }
     let mut optim = adam.init();
-    let start = samples_tensor(&problem.forward_final, &device);
-    let forward: Vec<Tensor<2>> = problem
-        .forward_at_instances
-        .iter()
-        .map(|s| select_dims(samples_tensor(s, &device), &dims))
-        .collect();
+    let (mut start, mut forward) = problem.forward_tensors(&device);
+    let mut redraw_rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed_0002);
+    let every = config.forward.resample_every;
     let mut log = Vec::with_capacity(config.optim.epochs);
     let mut best: Option<(f64, usize, Mlp)> = None;
     for epoch in 1..=config.optim.epochs {
+        if every > 0 && epoch > 1 && (epoch - 1) % every == 0 {
+            problem.draw_forward(&mut redraw_rng);
+            (start, forward) = problem.forward_tensors(&device);
+        }
         let (cost, terms, states) = problem.cost(&net, start.clone(), &forward);
         let cost_value = scalar(&cost);
         if !cost_value.is_finite() {
@@ -309,7 +335,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
             best = Some((cost_value, epoch, net.clone()));
         }
         let grads = GradientsParams::from_grads(cost.backward(), &net);
-        net = optim.step(config.optim.learning_rate, net, grads);
+        net = optim.step(config.optim.learning_rate_at(epoch), net, grads);
         let entry = EpochLog {
             epoch,
             cost: cost_value,
