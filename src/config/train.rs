@@ -177,6 +177,11 @@ pub struct CostConfig {
     /// round an obstacle, only stopped at it. 0 (default) leaves it out.
     #[serde(default)]
     pub obstacle_weight: f64,
+    /// Bandwidth δ (state units) of the kernel KL that `eval` reports
+    /// (default: the training kernel at the target). Fixing it keeps reported
+    /// figures comparable when the training kernel changes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eval_bandwidth: Option<f64>,
 }
 
 fn default_bandwidth() -> f64 {
@@ -481,6 +486,9 @@ impl TrainConfig {
         }
         v.positive("cost.bandwidth", c.bandwidth)?;
         v.non_negative("cost.obstacle_weight", c.obstacle_weight)?;
+        if let Some(h) = c.eval_bandwidth {
+            v.positive("cost.eval_bandwidth", h)?;
+        }
         if let Some(w) = &c.instance_weights {
             v.len("cost.instance_weights", w.len(), c.instances)?;
             for (i, x) in w.iter().enumerate() {

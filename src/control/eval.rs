@@ -129,7 +129,10 @@ pub fn evaluate(
     let fin = select_dims(samples_tensor(&final_states, &device), &dims);
     let tgt = select_dims(samples_tensor(&target, &device), &dims);
     let tgt_b = select_dims(samples_tensor(&target_b, &device), &dims);
-    let h = bandwidth_for(config, &target);
+    let h = config
+        .cost
+        .eval_bandwidth
+        .unwrap_or_else(|| bandwidth_for(config, &target));
     let final_divergence = scalar(&divergence(config, fin, tgt.clone(), h));
     let target_floor_divergence = scalar(&divergence(config, tgt_b, tgt, h));
     let (final_mean, final_std) = mean_std(&final_states);
