@@ -11,7 +11,10 @@
 //! then review and commit the golden files (the bars are kept; only the
 //! recorded distances change).
 
-use husky_sim::sweep::{final_distances, scenario_with};
+use husky_sim::config::train::TrainConfig;
+use husky_sim::control::policy::PolicyFile;
+use husky_sim::control::train::{train, TrainObserver};
+use husky_sim::sweep::{final_distances, scenario_with, Assignment};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -43,16 +46,21 @@ struct GoldenRun {
     final_distance_m: Vec<f64>,
 }
 
+struct Quiet;
+impl TrainObserver for Quiet {}
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn check(golden_name: &str) {
+/// Run the golden file's scenario (with `assignment` applied, as `sweep
+/// --set` does) at its seeds; the list of everything that misses the bar or
+/// moved by more than the tolerance. With `update`, record the distances.
+fn compare(golden_name: &str, assignment: &Assignment, update: bool) -> Vec<String> {
     let golden_path = root().join("tests/golden").join(golden_name);
     let text = std::fs::read_to_string(&golden_path).unwrap();
     let mut golden: Golden = serde_json::from_str(&text).unwrap();
-    let scenario = scenario_with(&root().join(&golden.scenario), &Vec::new()).unwrap();
-    let update = std::env::var_os("HUSKY_SIM_UPDATE_GOLDEN").is_some();
+    let scenario = scenario_with(&root().join(&golden.scenario), assignment).unwrap();
     let mut all = Vec::new();
     let mut radius = 0.0;
     let mut failures = Vec::new();
@@ -105,11 +113,97 @@ fn check(golden_name: &str) {
         std::fs::write(&golden_path, json).unwrap();
         eprintln!("updated {}", golden_path.display());
     }
+    failures
+}
+
+fn check(golden_name: &str) {
+    let update = std::env::var_os("HUSKY_SIM_UPDATE_GOLDEN").is_some();
+    let failures = compare(golden_name, &Vec::new(), update);
     assert!(
         failures.is_empty(),
-        "{}:\n{}",
-        golden_path.display(),
+        "tests/golden/{golden_name}:\n{}",
         failures.join("\n")
+    );
+}
+
+/// A deliberate regression must miss the bar itself, not only move a
+/// robot by more than the tolerance.
+fn assert_misses_the_bar(what: &str, assignment: Assignment) {
+    let failures = compare("four_husky.json", &assignment, false);
+    let bar: Vec<&String> = failures.iter().filter(|f| f.contains("the bar")).collect();
+    assert!(
+        !bar.is_empty(),
+        "{what}: the regression suite should fail on the bar, it reported: {failures:#?}"
+    );
+    eprintln!("{what}: caught by {} bar failures, e.g. {}", bar.len(), bar[0]);
+}
+
+fn set(field: &str, value: toml::Value) -> Assignment {
+    vec![(field.to_string(), value)]
+}
+
+#[test]
+fn a_far_off_effective_track_fails_the_bar() {
+    // The URDF track without the skid-steer factor: turns come out too fast.
+    assert_misses_the_bar(
+        "effective_track_factor 1.0",
+        set("robot.effective_track_factor", toml::Value::Float(1.0)),
+    );
+}
+
+#[test]
+fn slippery_wheels_fail_the_bar() {
+    assert_misses_the_bar(
+        "wheel_friction 0.2",
+        set("robot.wheel_friction", toml::Value::Float(0.2)),
+    );
+}
+
+/// A copy of the shipped policy file with `edit` applied to it; returns the
+/// temporary directory (kept alive by the caller) and the file.
+fn edited_policy(edit: impl FnOnce(&mut PolicyFile)) -> (tempfile::TempDir, PathBuf) {
+    let path = root().join("assets/policies/husky.json");
+    let mut file: PolicyFile =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    edit(&mut file);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("policy.json");
+    std::fs::write(&out, serde_json::to_string(&file).unwrap()).unwrap();
+    (dir, out)
+}
+
+#[test]
+fn a_flipped_yaw_rate_sign_fails_the_bar() {
+    // Negate the network's ω output (last layer's second column and bias):
+    // with tanh bounds the commanded ω is exactly −ω, i.e. the unicycle
+    // mapping with the sign of ω flipped.
+    let (_dir, policy) = edited_policy(|file| {
+        let last = file.network.layers.last_mut().unwrap();
+        let outputs = last.outputs;
+        for (k, w) in last.weight.iter_mut().enumerate() {
+            if k % outputs == 1 {
+                *w = -*w;
+            }
+        }
+        last.bias[1] = -last.bias[1];
+    });
+    assert_misses_the_bar(
+        "ω sign flipped",
+        set("policy.file", toml::Value::String(policy.display().to_string())),
+    );
+}
+
+#[test]
+fn a_policy_trained_for_a_few_epochs_fails_the_bar() {
+    let mut config = TrainConfig::load(&root().join("scenarios/train_husky.toml")).unwrap();
+    config.optim.epochs = 5;
+    let outcome = train(&config, &mut Quiet).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let policy = dir.path().join("few_epochs.json");
+    std::fs::write(&policy, serde_json::to_string(&outcome.policy).unwrap()).unwrap();
+    assert_misses_the_bar(
+        "5-epoch policy",
+        set("policy.file", toml::Value::String(policy.display().to_string())),
     );
 }
 
