@@ -41,6 +41,8 @@ fn full_run_reads_back_with_expected_paths_positions_and_tick_count() {
     for needle in [
         "/viewport",
         "VisibleTimeRanges",
+        "EyeControls3D",
+        "TimeAxis",
         "/world/husky_3/rear_right_wheel",
     ] {
         assert!(stats.contains(needle), "rrd stats lacks {needle}:\n{stats}");

@@ -10,17 +10,27 @@
 //! `view/<id>/VisibleTimeRanges`, `viewport`, `time_panel`) into a blueprint
 //! store and sends it with an activation command. Ids are derived from names,
 //! so the same run gives the same blueprint.
+//!
+//! View properties go to `view/<id>/<archetype>` as the Python SDK writes
+//! them: the 3-D eye (`EyeControls3D`) and grid (`LineGrid3D`), a plot's time
+//! axis (`TimeAxis`) and legend (`PlotLegend`). The blueprint and selection
+//! panels start collapsed and the time panel simplified, so the views get the
+//! window; the time cursor follows the data (at the end of a finished run).
 
 use rerun::blueprint::components::{
-    AutoLayout, AutoViews, ColumnShare, ContainerKind, IncludedContent, PlayState, QueryExpression,
-    RootContainer, RowShare, TimelineName, ViewClass, VisibleTimeRange,
+    AutoLayout, AutoViews, ColumnShare, ContainerKind, Corner2D, IncludedContent, PanelState,
+    PlayState, QueryExpression, RootContainer, RowShare, TimelineName, ViewClass, VisibleTimeRange,
 };
 use rerun::external::re_log_types::{BlueprintActivationCommand, LogMsg};
 use rerun::external::re_sdk_types::blueprint::archetypes::{
-    ContainerBlueprint, TimePanelBlueprint, ViewBlueprint, ViewContents, ViewportBlueprint,
-    VisibleTimeRanges,
+    ContainerBlueprint, EyeControls3D, LineGrid3D, PanelBlueprint, PlotLegend, TimeAxis,
+    TimePanelBlueprint, ViewBlueprint, ViewContents, ViewportBlueprint, VisibleTimeRanges,
 };
-use rerun::{RecordingStream, RecordingStreamBuilder, RecordingStreamResult};
+use rerun::{AsComponents, RecordingStream, RecordingStreamBuilder, RecordingStreamResult};
+use std::sync::Arc;
+
+/// A view property: the archetype logged at `view/<id>/<name>`.
+pub(crate) type Property = (&'static str, Arc<dyn AsComponents + Send + Sync>);
 
 /// A node of the layout tree.
 #[derive(Clone)]
@@ -34,6 +44,8 @@ pub(crate) enum Node {
         origin: String,
         contents: Vec<String>,
         accumulate_on: Vec<&'static str>,
+        /// View properties (eye, axes, ...), by archetype name.
+        properties: Vec<Property>,
     },
     /// A container of `kind` with children and optional shares.
     Container {
@@ -53,7 +65,60 @@ impl Node {
             origin: origin.to_owned(),
             contents: vec!["$origin/**".into()],
             accumulate_on: Vec::new(),
+            properties: Vec::new(),
         }
+    }
+
+    /// A 3-D view whose eye starts at `position`, looking at `look_target`,
+    /// with +Z up (orbiting around the target).
+    pub(crate) fn with_eye(self, position: [f32; 3], look_target: [f32; 3]) -> Node {
+        let eye = EyeControls3D::new()
+            .with_position(position)
+            .with_look_target(look_target)
+            .with_eye_up([0.0, 0.0, 1.0]);
+        self.with_property("EyeControls3D", eye)
+    }
+
+    /// A 3-D view whose grid has lines every `spacing` m (every tenth when
+    /// zoomed out) at height `z` (just above a ground drawn at z = 0, which
+    /// would otherwise hide it), in `rgba`.
+    pub(crate) fn with_grid(self, spacing: f32, z: f32, rgba: [u8; 4]) -> Node {
+        let grid = LineGrid3D::new()
+            .with_spacing(spacing)
+            .with_plane(rerun::components::Plane3D::new([0.0, 0.0, 1.0], z))
+            .with_color(rerun::Color::from_unmultiplied_rgba(
+                rgba[0], rgba[1], rgba[2], rgba[3],
+            ));
+        self.with_property("LineGrid3D", grid)
+    }
+
+    /// A time-series view whose time axis spans all the data (instead of
+    /// the viewer's default, which may open on a window around the cursor).
+    pub(crate) fn with_whole_time_axis(self) -> Node {
+        let axis = TimeAxis::new().with_view_range(rerun::datatypes::TimeRange {
+            start: rerun::datatypes::TimeRangeBoundary::Infinite,
+            end: rerun::datatypes::TimeRangeBoundary::Infinite,
+        });
+        self.with_property("TimeAxis", axis)
+    }
+
+    /// A time-series view with its legend in the top-right corner, or none.
+    pub(crate) fn with_legend(self, visible: bool) -> Node {
+        let legend = PlotLegend::new()
+            .with_corner(Corner2D::RightTop)
+            .with_visible(visible);
+        self.with_property("PlotLegend", legend)
+    }
+
+    fn with_property(
+        mut self,
+        name: &'static str,
+        arch: impl AsComponents + Send + Sync + 'static,
+    ) -> Node {
+        if let Node::View { properties, .. } = &mut self {
+            properties.push((name, Arc::new(arch)));
+        }
+        self
     }
 
     /// Show everything from -∞ to the cursor on these timelines.
@@ -138,6 +203,7 @@ fn log_node(
             origin,
             contents,
             accumulate_on,
+            properties,
         } => {
             let id = id_of(&format!("view:{key}:{name}"));
             let path = format!("view/{}", uuid_string(&id));
@@ -165,6 +231,9 @@ fn log_node(
                     format!("{path}/VisibleTimeRanges"),
                     &VisibleTimeRanges::new(ranges),
                 )?;
+            }
+            for (prop, arch) in properties {
+                bp.log(format!("{path}/{prop}"), arch.as_ref())?;
             }
             Ok((path, id))
         }
@@ -236,8 +305,17 @@ pub(crate) fn send(
             .with_timeline(TimelineName(timeline.into()))
             // Open at the latest time: a finished run shows its whole
             // trajectories at once; a live one follows the data.
-            .with_play_state(PlayState::Following),
+            .with_play_state(PlayState::Following)
+            // The simplified panel: play controls and a time bar.
+            .with_state(PanelState::Collapsed),
     )?;
+    // The views get the whole window; the user can open the panels.
+    for panel in ["blueprint_panel", "selection_panel"] {
+        bp.log(
+            panel,
+            &PanelBlueprint::new().with_state(PanelState::Collapsed),
+        )?;
+    }
     bp.flush_blocking().ok();
     let msgs = storage.take();
     let Some(blueprint_id) = msgs.iter().find_map(|m| match m {

@@ -2,8 +2,9 @@
 //!
 //! - [`run::RunRecorder`] (via [`open_run_recorder`]) records `husky-sim run`:
 //!   the static scene, per-tick robot poses, trajectories, commands and
-//!   events, with a blueprint (3-D view beside time-series plots). Its module
-//!   docs list the entity paths.
+//!   events, with a blueprint (a 3-D view of the field and a close-up of the
+//!   target, the event log, time-series plots). Its module docs list the
+//!   entity paths.
 //! - [`train::TrainRecorder`] records `husky-sim train --rrd PATH`: cost and
 //!   per-instance KL per epoch, and the forward / reverse sample clouds.
 //!

@@ -79,6 +79,11 @@ const LIVE_FLUSH_INTERVAL: Duration = Duration::from_millis(100);
 
 /// Height above the ground at which trajectories are drawn (m).
 const TRAJ_Z: f32 = 0.02;
+/// Colour of the ground.
+const GROUND_RGB: [u8; 3] = [205, 205, 195];
+/// The 3-D views' grid (1 m, every 10 m when zoomed out): height and colour.
+const GRID_Z: f32 = 0.004;
+const GRID_RGBA: [u8; 4] = [110, 110, 100, 110];
 /// Height of the kinematic ghost (m).
 const GHOST_Z: f32 = 0.012;
 
@@ -100,6 +105,51 @@ pub fn open_run_recorder(target: &RecordTarget, scene_name: &str) -> Result<Opti
         }),
     )
 }
+
+/// Where the 3-D view's eye starts: above the field at an angle, from the
+/// south (−y), far enough to see the robots' start positions, the target and
+/// every obstacle. Returns (eye position, look target).
+fn field_eye(scene: &SceneInfo, initial: &TickFrame<'_>) -> ([f32; 3], [f32; 3]) {
+    let mut lo = [f64::INFINITY; 2];
+    let mut hi = [f64::NEG_INFINITY; 2];
+    let mut add = |x: f64, y: f64, r: f64| {
+        if x.is_finite() && y.is_finite() && r.is_finite() {
+            lo = [lo[0].min(x - r), lo[1].min(y - r)];
+            hi = [hi[0].max(x + r), hi[1].max(y + r)];
+        }
+    };
+    let [tx, ty] = scene.target_xy;
+    add(tx, ty, scene.success_radius.max(1.0));
+    for r in initial.robots {
+        add(r.base.translation[0], r.base.translation[1], 1.0);
+    }
+    for k in initial.kinematic {
+        add(k.x, k.y, 1.0);
+    }
+    for ob in &scene.obstacles {
+        let t = ob.placed.pose.translation;
+        add(t[0], t[1], shapes::bounding_radius(&ob.placed.shape));
+    }
+    if !(lo[0] <= hi[0] && lo[1] <= hi[1]) {
+        lo = [-5.0, -5.0];
+        hi = [5.0, 5.0];
+    }
+    let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+    let h = ((hi[0] - lo[0]).max(hi[1] - lo[1]) / 2.0).max(3.0);
+    let eye = [c[0], c[1] - EYE_BACK * h, EYE_UP * h];
+    (
+        [eye[0] as f32, eye[1] as f32, eye[2] as f32],
+        [c[0] as f32, c[1] as f32, 0.0],
+    )
+}
+
+/// The close-up's eye, behind (−y) and above the target (m).
+const CLOSE_UP_BACK_M: f32 = 3.2;
+const CLOSE_UP_UP_M: f32 = 2.6;
+
+/// The eye's offset behind (−y) and above the field centre, in field half-sizes.
+const EYE_BACK: f64 = 1.05;
+const EYE_UP: f64 = 1.5;
 
 /// Records a run (see the module docs for what goes where).
 pub struct RunRecorder {
@@ -214,7 +264,7 @@ impl RunRecorder {
             .ok_or_else(|| Error::Runtime("recording: used after on_finish".into()))
     }
 
-    fn log_scene(&self, scene: &SceneInfo, layout: &Layout) -> Result<()> {
+    fn log_scene(&self, scene: &SceneInfo, layout: &Layout, initial: &TickFrame<'_>) -> Result<()> {
         let sink = self.sink()?;
         let rec = &sink.rec;
         let e = |err| rec_err(sink.label(), err);
@@ -229,7 +279,7 @@ impl RunRecorder {
                     [[0.0, 0.0, -0.005]],
                     [[g as f32, g as f32, 0.005]],
                 )
-                .with_colors([Color::from_rgb(205, 205, 195)])
+                .with_colors([Color::from_rgb(GROUND_RGB[0], GROUND_RGB[1], GROUND_RGB[2])])
                 .with_fill_mode(FillMode::Solid),
             )
             .map_err(e)?;
@@ -341,11 +391,19 @@ impl RunRecorder {
                 .with_radii([Radius::new_ui_points(1.5)]),
         )
         .map_err(e)?;
+        // The ghost: each robot's colour halfway to the ground's, thinner.
+        let faint: Vec<Color> = (0..layout.n)
+            .map(|i| {
+                let c = robot_color(i);
+                let mix = |k: usize| ((u16::from(c[k]) + u16::from(GROUND_RGB[k])) / 2) as u8;
+                Color::from_rgb(mix(0), mix(1), mix(2))
+            })
+            .collect();
         rec.log_static(
             "world/kinematic",
             &LineStrips3D::update_fields()
-                .with_colors([Color::from_unmultiplied_rgba(90, 90, 90, 110)])
-                .with_radii([Radius::new_ui_points(1.5)]),
+                .with_colors(faint)
+                .with_radii([Radius::new_ui_points(1.25)]),
         )
         .map_err(e)?;
 
@@ -383,20 +441,52 @@ impl RunRecorder {
         )
         .map_err(e)?;
 
+        let (eye, look_at) = field_eye(scene, initial);
+        let [tx, ty] = [scene.target_xy[0] as f32, scene.target_xy[1] as f32];
+        let plot = |name: &str, entities: &[&str]| {
+            Node::view("TimeSeries", name, "plots")
+                .with_contents(entities)
+                .with_whole_time_axis()
+        };
+        // A legend for up to a palette's worth of robots; beyond that it
+        // would cover the plot (hovering a line names it).
+        let legend = layout.n <= shapes::PALETTE_LEN;
         let root = Node::horizontal(
             vec![
-                Node::view("3D", "world", "world").accumulating(&["sim_time", "tick"]),
                 Node::vertical(
                     vec![
-                        Node::view("TimeSeries", "distance to target (m)", "plots")
-                            .with_contents(&["+ $origin/distance", "+ $origin/distance_kinematic"]),
-                        Node::view("TimeSeries", "commands v (m/s), ω (rad/s)", "plots")
-                            .with_contents(&["+ $origin/cmd_v", "+ $origin/cmd_omega"]),
-                        Node::view("TimeSeries", "wheel speeds (rad/s)", "plots")
-                            .with_contents(&["+ $origin/wheel_speed"]),
-                        Node::view("TextLog", "events", "events"),
+                        Node::view("3D", "world", "world")
+                            .accumulating(&["sim_time", "tick"])
+                            .with_eye(eye, look_at)
+                            .with_grid(1.0, GRID_Z, GRID_RGBA),
+                        Node::horizontal(
+                            vec![
+                                Node::view("3D", "around the target", "world")
+                                    .accumulating(&["sim_time", "tick"])
+                                    .with_eye(
+                                        [tx, ty - CLOSE_UP_BACK_M, CLOSE_UP_UP_M],
+                                        [tx, ty, 0.2],
+                                    )
+                                    .with_grid(1.0, GRID_Z, GRID_RGBA),
+                                Node::view("TextLog", "events", "events"),
+                            ],
+                            vec![1.0, 1.0],
+                        ),
                     ],
-                    vec![3.0, 3.0, 2.0, 1.5],
+                    vec![5.0, 2.0],
+                ),
+                Node::vertical(
+                    vec![
+                        plot(
+                            "distance to target (m)",
+                            &["+ $origin/distance", "+ $origin/distance_kinematic"],
+                        )
+                        .with_legend(legend),
+                        plot("commanded v (m/s)", &["+ $origin/cmd_v"]).with_legend(false),
+                        plot("commanded ω (rad/s)", &["+ $origin/cmd_omega"]).with_legend(false),
+                        plot("wheel speeds (rad/s)", &["+ $origin/wheel_speed"]).with_legend(false),
+                    ],
+                    vec![3.0, 2.0, 2.0, 2.0],
                 ),
             ],
             vec![3.0, 2.0],
@@ -644,7 +734,7 @@ impl RunObserver for RunRecorder {
             prev,
             prev_kin,
         };
-        self.log_scene(scene, &layout)?;
+        self.log_scene(scene, &layout, initial)?;
         self.layout = Some(layout);
         self.push(initial)?;
         self.maybe_flush()
@@ -746,5 +836,91 @@ impl Drop for RunRecorder {
                 let _ = std::fs::remove_file(t);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::observe::{
+        ObstacleInfo, PlacedShape, Pose3, RobotFrame, RobotGeometry, VisualShape,
+    };
+
+    fn scene(obstacles: Vec<ObstacleInfo>) -> SceneInfo {
+        SceneInfo {
+            name: "t".into(),
+            robot_names: vec!["a".into(), "b".into()],
+            robot_geometry: RobotGeometry {
+                chassis: Vec::new(),
+                wheels: Vec::new(),
+            },
+            obstacles,
+            target_xy: [0.0, 0.0],
+            success_radius: 1.0,
+            ground_half_extent: 100.0,
+            control_rate_hz: 20.0,
+            ticks: 10,
+        }
+    }
+
+    fn robot(x: f64, y: f64) -> RobotFrame {
+        RobotFrame {
+            base: Pose3 {
+                translation: [x, y, 0.1],
+                rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            },
+            wheel_angles: [0.0; 4],
+            cmd_v: 0.0,
+            cmd_omega: 0.0,
+            wheel_speeds: [0.0; 4],
+            distance_to_target: x.hypot(y),
+        }
+    }
+
+    #[test]
+    fn the_eye_frames_robots_target_and_obstacles_from_above_the_south() {
+        let rock = ObstacleInfo {
+            name: "rock".into(),
+            placed: PlacedShape {
+                shape: VisualShape::Ball { radius: 2.0 },
+                pose: Pose3 {
+                    translation: [30.0, 0.0, 1.0],
+                    rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+                },
+            },
+        };
+        let robots = [robot(-20.0, -10.0), robot(10.0, 10.0)];
+        let frame = TickFrame {
+            tick: 0,
+            time_s: 0.0,
+            robots: &robots,
+            kinematic: &[],
+        };
+        let (eye, look) = field_eye(&scene(vec![rock]), &frame);
+        // x from -21 (robot) to 32 (rock), y from -11 to 11: centre (5.5, 0).
+        assert!(
+            (look[0] - 5.5).abs() < 1e-4 && look[1].abs() < 1e-4,
+            "{look:?}"
+        );
+        let h = 26.5_f32;
+        assert!(
+            (eye[1] - (look[1] - EYE_BACK as f32 * h)).abs() < 1e-3,
+            "{eye:?}"
+        );
+        assert!((eye[2] - EYE_UP as f32 * h).abs() < 1e-3, "{eye:?}");
+
+        // Nothing finite to frame: a default view, never NaN.
+        let robots = [robot(f64::NAN, 0.0)];
+        let frame = TickFrame {
+            tick: 0,
+            time_s: 0.0,
+            robots: &robots,
+            kinematic: &[],
+        };
+        let mut sc = scene(Vec::new());
+        sc.target_xy = [f64::NAN, 0.0];
+        let (eye, look) = field_eye(&sc, &frame);
+        assert!(eye.iter().chain(&look).all(|v| v.is_finite()));
+        assert!(eye[2] > 0.0);
     }
 }

@@ -217,6 +217,27 @@ pub(crate) fn log_shapes_static(
     Ok(())
 }
 
+/// The radius of a sphere around the shape's origin that holds the shape,
+/// for framing the view.
+pub(crate) fn bounding_radius(shape: &VisualShape) -> f64 {
+    match shape {
+        VisualShape::Cuboid { half_extents: h } => h.iter().map(|x| x * x).sum::<f64>().sqrt(),
+        VisualShape::Ball { radius } => *radius,
+        VisualShape::Cylinder {
+            radius,
+            half_height,
+        } => radius.hypot(*half_height),
+        VisualShape::ConvexPrism {
+            points,
+            half_height,
+        } => points
+            .iter()
+            .map(|p| p[0].hypot(p[1]))
+            .fold(0.0, f64::max)
+            .hypot(*half_height),
+    }
+}
+
 /// A thin bar across a wheel, in the wheel link's frame, so that its spin is
 /// visible (a spinning cylinder looks still): `(center, half size)`, or
 /// `None` for wheel shapes whose spin is visible anyway (boxes, prisms).
@@ -239,9 +260,12 @@ pub(crate) fn wheel_spoke(shape: &PlacedShape) -> Option<([f32; 3], [f32; 3])> {
     ))
 }
 
+/// The number of distinct robot colours.
+pub(crate) const PALETTE_LEN: usize = 10;
+
 /// A fixed palette of distinguishable robot colours (cycled).
 pub(crate) fn robot_color(i: usize) -> [u8; 3] {
-    const PALETTE: [[u8; 3]; 10] = [
+    const PALETTE: [[u8; 3]; PALETTE_LEN] = [
         [31, 119, 180],
         [255, 127, 14],
         [44, 160, 44],
