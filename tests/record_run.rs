@@ -44,6 +44,7 @@ fn full_run_reads_back_with_expected_paths_positions_and_tick_count() {
         "EyeControls3D",
         "TimeAxis",
         "/world/husky_3/rear_right_wheel",
+        "/world/husky_3/rear_right_wheel/spin",
     ] {
         assert!(stats.contains(needle), "rrd stats lacks {needle}:\n{stats}");
     }

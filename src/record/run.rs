@@ -16,7 +16,8 @@
 //! | `world/target/success_radius` | Cylinders3D + LineStrips3D | disc and rim of the success radius |
 //! | `world/obstacles/<obstacle>` | Transform3D + Boxes3D / Ellipsoids3D / Cylinders3D / Mesh3D | obstacle pose and real shape (convex prisms as meshes) |
 //! | `world/<robot>/chassis` | Boxes3D / … | chassis shapes from the URDF, relative to the base |
-//! | `world/<robot>/<wheel>` | Cylinders3D (or the wheel's shape) + Boxes3D | tyre and a spoke bar that makes the spin visible |
+//! | `world/<robot>/<wheel>` | Transform3D | the joint origin relative to the base |
+//! | `world/<robot>/<wheel>/spin` | Cylinders3D (or the wheel's shape) + Boxes3D | tyre and a spoke bar that makes the spin visible |
 //! | `world/trajectories`, `world/kinematic` | LineStrips3D colours and radii | one instance per robot |
 //! | `plots/*` | SeriesLines | series names (`husky_0`, `husky_0/<wheel>`) and colours |
 //!
@@ -26,7 +27,7 @@
 //! | entity | archetype | what |
 //! | --- | --- | --- |
 //! | `world/<robot>` | Transform3D (translation, quaternion) | base pose in the world |
-//! | `world/<robot>/<wheel>` | Transform3D (translation, quaternion) | joint origin ∘ spin about the axle (Y) |
+//! | `world/<robot>/<wheel>/spin` | Transform3D (rotation_axis_angle) | the spin about the axle (Y), wrapped to [-π, π) |
 //! | `world/trajectories` | LineStrips3D | per tick, one segment per robot (previous → current base x, y, on the ground) |
 //! | `world/kinematic` | LineStrips3D | the same for the kinematic-mode unicycles, a faint ghost |
 //! | `world/paths` | LineStrips3D (one per robot) | the whole path so far, re-sent at each flush (every 1024 ticks, at the end) |
@@ -56,15 +57,15 @@
 //! temporary file is removed and nothing appears under the final name.
 
 use super::blueprint::{self, Node};
-use super::shapes::{self, f32x3, f32x4, quat_about_y, quat_mul, quat_normalized, robot_color};
+use super::shapes::{self, f32x3, f32x4, quat_normalized, robot_color};
 use super::stream::{rec_err, Sink};
 use super::RecordTarget;
 use crate::error::{Error, Result};
 use crate::sim::observe::{RunEvent, RunObserver, SceneInfo, TickFrame};
 use rerun::components::{Color, FillMode, Radius, TextLogLevel};
 use rerun::{
-    Boxes3D, Cylinders3D, EntityPath, EntityPathPart, LineStrips3D, Quaternion, Scalars,
-    SeriesLines, TextLog, TimeColumn, Transform3D, ViewCoordinates,
+    Angle, Boxes3D, Cylinders3D, EntityPath, EntityPathPart, LineStrips3D, Quaternion,
+    RotationAxisAngle, Scalars, SeriesLines, TextLog, TimeColumn, Transform3D, ViewCoordinates,
 };
 use std::time::{Duration, Instant};
 
@@ -174,8 +175,10 @@ struct Layout {
     nw: usize,
     names: Vec<String>,
     robot_paths: Vec<EntityPath>,
-    /// `[robot * nw + wheel]`.
+    /// `[robot * nw + wheel]`: the wheel link (static joint origin).
     wheel_paths: Vec<EntityPath>,
+    /// `[robot * nw + wheel]`: its `spin` child (per-tick rotation, shapes).
+    spin_paths: Vec<EntityPath>,
     /// Per wheel: joint origin translation and rotation relative to the base.
     wheel_rest: Vec<([f32; 3], [f64; 4])>,
     control_rate_hz: f64,
@@ -199,7 +202,7 @@ struct Buffer {
     base_t: Vec<[f32; 3]>,
     base_q: Vec<[f32; 4]>,
     /// `[row * n * nw + robot * nw + wheel]`.
-    wheel_q: Vec<[f32; 4]>,
+    wheel_angle: Vec<f32>,
     /// Two points per robot per row.
     traj: Vec<[f32; 3]>,
     kin: Vec<[f32; 3]>,
@@ -221,7 +224,7 @@ impl Buffer {
             tick: Vec::with_capacity(self.tick.capacity()),
             base_t: Vec::with_capacity(self.base_t.capacity()),
             base_q: Vec::with_capacity(self.base_q.capacity()),
-            wheel_q: Vec::with_capacity(self.wheel_q.capacity()),
+            wheel_angle: Vec::with_capacity(self.wheel_angle.capacity()),
             traj: Vec::with_capacity(self.traj.capacity()),
             kin: Vec::with_capacity(self.kin.capacity()),
             dist: Vec::with_capacity(self.dist.capacity()),
@@ -349,7 +352,15 @@ impl RunRecorder {
             )
             .map_err(e)?;
             for (w, (_, shape, _)) in geo.wheels.iter().take(layout.nw).enumerate() {
-                let wp = &layout.wheel_paths[i * layout.nw + w];
+                // The joint origin, once, on the wheel; the spin about the
+                // axle, per tick, on its child, which holds the shapes.
+                let (t, rest) = layout.wheel_rest[w];
+                rec.log_static(
+                    layout.wheel_paths[i * layout.nw + w].clone(),
+                    &Transform3D::from_translation_rotation(t, shapes::rr_quat(rest)),
+                )
+                .map_err(e)?;
+                let wp = &layout.spin_paths[i * layout.nw + w];
                 shapes::log_shapes_static(
                     rec,
                     wp,
@@ -532,9 +543,8 @@ impl RunRecorder {
             b.cmd_v.push(r.cmd_v);
             b.cmd_w.push(r.cmd_omega);
             for w in 0..layout.nw {
-                let (_, rest) = layout.wheel_rest[w];
-                let q = quat_mul(rest, quat_about_y(r.wheel_angles[w]));
-                b.wheel_q.push(f32x4(quat_normalized(q)));
+                b.wheel_angle
+                    .push(shapes::wrap_pi(r.wheel_angles[w]) as f32);
                 b.wheel_speed.push(r.wheel_speeds[w]);
             }
         }
@@ -576,16 +586,16 @@ impl RunRecorder {
             rec.send_columns(layout.robot_paths[i].clone(), idx(), tr)
                 .map_err(|x| e(&x))?;
             for w in 0..nw {
-                let (t, _) = layout.wheel_rest[w];
                 let tr = Transform3D::update_fields()
-                    .with_many_translation(std::iter::repeat_n(t, rows))
-                    .with_many_quaternion(
-                        (0..rows)
-                            .map(|r| Quaternion::from_xyzw(b.wheel_q[r * n * nw + i * nw + w])),
-                    )
+                    .with_many_rotation_axis_angle((0..rows).map(|r| {
+                        RotationAxisAngle::new(
+                            [0.0, 1.0, 0.0],
+                            Angle::from_radians(b.wheel_angle[r * n * nw + i * nw + w]),
+                        )
+                    }))
                     .columns_of_unit_batches()
                     .map_err(|x| e(&x))?;
-                rec.send_columns(layout.wheel_paths[i * nw + w].clone(), idx(), tr)
+                rec.send_columns(layout.spin_paths[i * nw + w].clone(), idx(), tr)
                     .map_err(|x| e(&x))?;
             }
         }
@@ -698,6 +708,10 @@ impl RunObserver for RunRecorder {
                 wheel_paths.push(path(&["world", nm, wname]));
             }
         }
+        let spin_paths = wheel_paths
+            .iter()
+            .map(|p: &EntityPath| p.join(&EntityPath::new(vec![part("spin")])))
+            .collect();
         let wheel_rest = scene
             .robot_geometry
             .wheels
@@ -725,6 +739,7 @@ impl RunObserver for RunRecorder {
             names,
             robot_paths,
             wheel_paths,
+            spin_paths,
             wheel_rest,
             control_rate_hz: scene.control_rate_hz,
             planned_ticks: scene.ticks,

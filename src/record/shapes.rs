@@ -17,7 +17,19 @@ pub(crate) fn quat_mul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
     ]
 }
 
+/// An angle wrapped to [-π, π) (0 if not finite): the same rotation in
+/// fewer significant bits.
+pub(crate) fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if a.is_finite() {
+        (a + PI).rem_euclid(TAU) - PI
+    } else {
+        0.0
+    }
+}
+
 /// Rotation by `angle` (rad) about the local Y axis, `[x, y, z, w]`.
+#[cfg(test)]
 pub(crate) fn quat_about_y(angle: f64) -> [f64; 4] {
     let (s, c) = (0.5 * angle).sin_cos();
     [0.0, s, 0.0, c]
@@ -295,6 +307,19 @@ mod tests {
         // Composition: two quarter turns are a half turn.
         let q2 = quat_mul(q, q);
         assert!(close(rotate(q2, [1.0, 0.0, 0.0]), [-1.0, 0.0, 0.0]));
+    }
+
+    #[test]
+    fn wrapped_angles_are_the_same_rotation() {
+        for a in [0.0, 3.0, -3.0, 7.0, -7.0, 1000.5, -1000.5] {
+            let w = wrap_pi(a);
+            assert!((-std::f64::consts::PI..std::f64::consts::PI).contains(&w));
+            let (q, qw) = (quat_about_y(a), quat_about_y(w));
+            // q and -q are the same rotation.
+            let dot: f64 = q.iter().zip(&qw).map(|(x, y)| x * y).sum();
+            assert!((dot.abs() - 1.0).abs() < 1e-9, "{a} -> {w}");
+        }
+        assert_eq!(wrap_pi(f64::NAN), 0.0);
     }
 
     #[test]

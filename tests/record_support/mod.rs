@@ -317,6 +317,7 @@ pub fn expected_json(scene: &SceneInfo, fed: &Fed, out: &Path) -> PathBuf {
         entities.push(format!("/world/{n}/chassis"));
         for (w, _, _) in &scene.robot_geometry.wheels {
             entities.push(format!("/world/{n}/{w}"));
+            entities.push(format!("/world/{n}/{w}/spin"));
         }
     }
     let pos: serde_json::Map<String, serde_json::Value> = names
