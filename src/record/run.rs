@@ -16,7 +16,8 @@
 //! | `world/target/success_radius` | Cylinders3D + LineStrips3D | disc and rim of the success radius |
 //! | `world/obstacles/<obstacle>` | Transform3D + Boxes3D / Ellipsoids3D / Cylinders3D / Mesh3D | obstacle pose and real shape (convex prisms as meshes) |
 //! | `world/<robot>/chassis` | Boxes3D / … | chassis shapes from the URDF, relative to the base |
-//! | `world/<robot>/<wheel>` | Cylinders3D (or the wheel's shape) + Boxes3D | tyre and a spoke bar that makes the spin visible |
+//! | `world/<robot>/<wheel>` | Transform3D | the joint origin relative to the base |
+//! | `world/<robot>/<wheel>/spin` | Cylinders3D (or the wheel's shape) + Boxes3D | tyre and a spoke bar that makes the spin visible |
 //! | `world/trajectories`, `world/kinematic` | LineStrips3D colours and radii | one instance per robot |
 //! | `plots/*` | SeriesLines | series names (`husky_0`, `husky_0/<wheel>`) and colours |
 //!
@@ -26,7 +27,7 @@
 //! | entity | archetype | what |
 //! | --- | --- | --- |
 //! | `world/<robot>` | Transform3D (translation, quaternion) | base pose in the world |
-//! | `world/<robot>/<wheel>` | Transform3D (translation, quaternion) | joint origin ∘ spin about the axle (Y) |
+//! | `world/<robot>/<wheel>/spin` | Transform3D (rotation_axis_angle) | the spin about the axle (Y), wrapped to [-π, π) |
 //! | `world/trajectories` | LineStrips3D | per tick, one segment per robot (previous → current base x, y, on the ground) |
 //! | `world/kinematic` | LineStrips3D | the same for the kinematic-mode unicycles, a faint ghost |
 //! | `world/paths` | LineStrips3D (one per robot) | the whole path so far, re-sent at each flush (every 1024 ticks, at the end) |
@@ -56,15 +57,15 @@
 //! temporary file is removed and nothing appears under the final name.
 
 use super::blueprint::{self, Node};
-use super::shapes::{self, f32x3, f32x4, quat_about_y, quat_mul, quat_normalized, robot_color};
+use super::shapes::{self, f32x3, f32x4, quat_normalized, robot_color};
 use super::stream::{rec_err, Sink};
 use super::RecordTarget;
 use crate::error::{Error, Result};
 use crate::sim::observe::{RunEvent, RunObserver, SceneInfo, TickFrame};
 use rerun::components::{Color, FillMode, Radius, TextLogLevel};
 use rerun::{
-    Boxes3D, Cylinders3D, EntityPath, EntityPathPart, LineStrips3D, Quaternion, Scalars,
-    SeriesLines, TextLog, TimeColumn, Transform3D, ViewCoordinates,
+    Angle, Boxes3D, Cylinders3D, EntityPath, EntityPathPart, LineStrips3D, Quaternion,
+    RotationAxisAngle, Scalars, SeriesLines, TextLog, TimeColumn, Transform3D, ViewCoordinates,
 };
 use std::time::{Duration, Instant};
 
@@ -79,6 +80,11 @@ const LIVE_FLUSH_INTERVAL: Duration = Duration::from_millis(100);
 
 /// Height above the ground at which trajectories are drawn (m).
 const TRAJ_Z: f32 = 0.02;
+/// Colour of the ground.
+const GROUND_RGB: [u8; 3] = [205, 205, 195];
+/// The 3-D views' grid (1 m, every 10 m when zoomed out): height and colour.
+const GRID_Z: f32 = 0.004;
+const GRID_RGBA: [u8; 4] = [110, 110, 100, 110];
 /// Height of the kinematic ghost (m).
 const GHOST_Z: f32 = 0.012;
 
@@ -100,6 +106,51 @@ pub fn open_run_recorder(target: &RecordTarget, scene_name: &str) -> Result<Opti
         }),
     )
 }
+
+/// Where the 3-D view's eye starts: above the field at an angle, from the
+/// south (−y), far enough to see the robots' start positions, the target and
+/// every obstacle. Returns (eye position, look target).
+fn field_eye(scene: &SceneInfo, initial: &TickFrame<'_>) -> ([f32; 3], [f32; 3]) {
+    let mut lo = [f64::INFINITY; 2];
+    let mut hi = [f64::NEG_INFINITY; 2];
+    let mut add = |x: f64, y: f64, r: f64| {
+        if x.is_finite() && y.is_finite() && r.is_finite() {
+            lo = [lo[0].min(x - r), lo[1].min(y - r)];
+            hi = [hi[0].max(x + r), hi[1].max(y + r)];
+        }
+    };
+    let [tx, ty] = scene.target_xy;
+    add(tx, ty, scene.success_radius.max(1.0));
+    for r in initial.robots {
+        add(r.base.translation[0], r.base.translation[1], 1.0);
+    }
+    for k in initial.kinematic {
+        add(k.x, k.y, 1.0);
+    }
+    for ob in &scene.obstacles {
+        let t = ob.placed.pose.translation;
+        add(t[0], t[1], shapes::bounding_radius(&ob.placed.shape));
+    }
+    if !(lo[0] <= hi[0] && lo[1] <= hi[1]) {
+        lo = [-5.0, -5.0];
+        hi = [5.0, 5.0];
+    }
+    let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+    let h = ((hi[0] - lo[0]).max(hi[1] - lo[1]) / 2.0).max(3.0);
+    let eye = [c[0], c[1] - EYE_BACK * h, EYE_UP * h];
+    (
+        [eye[0] as f32, eye[1] as f32, eye[2] as f32],
+        [c[0] as f32, c[1] as f32, 0.0],
+    )
+}
+
+/// The close-up's eye, behind (−y) and above the target (m).
+const CLOSE_UP_BACK_M: f32 = 3.2;
+const CLOSE_UP_UP_M: f32 = 2.6;
+
+/// The eye's offset behind (−y) and above the field centre, in field half-sizes.
+const EYE_BACK: f64 = 1.05;
+const EYE_UP: f64 = 1.5;
 
 /// Records a run (see the module docs for what goes where).
 pub struct RunRecorder {
@@ -124,8 +175,10 @@ struct Layout {
     nw: usize,
     names: Vec<String>,
     robot_paths: Vec<EntityPath>,
-    /// `[robot * nw + wheel]`.
+    /// `[robot * nw + wheel]`: the wheel link (static joint origin).
     wheel_paths: Vec<EntityPath>,
+    /// `[robot * nw + wheel]`: its `spin` child (per-tick rotation, shapes).
+    spin_paths: Vec<EntityPath>,
     /// Per wheel: joint origin translation and rotation relative to the base.
     wheel_rest: Vec<([f32; 3], [f64; 4])>,
     control_rate_hz: f64,
@@ -149,7 +202,7 @@ struct Buffer {
     base_t: Vec<[f32; 3]>,
     base_q: Vec<[f32; 4]>,
     /// `[row * n * nw + robot * nw + wheel]`.
-    wheel_q: Vec<[f32; 4]>,
+    wheel_angle: Vec<f32>,
     /// Two points per robot per row.
     traj: Vec<[f32; 3]>,
     kin: Vec<[f32; 3]>,
@@ -171,7 +224,7 @@ impl Buffer {
             tick: Vec::with_capacity(self.tick.capacity()),
             base_t: Vec::with_capacity(self.base_t.capacity()),
             base_q: Vec::with_capacity(self.base_q.capacity()),
-            wheel_q: Vec::with_capacity(self.wheel_q.capacity()),
+            wheel_angle: Vec::with_capacity(self.wheel_angle.capacity()),
             traj: Vec::with_capacity(self.traj.capacity()),
             kin: Vec::with_capacity(self.kin.capacity()),
             dist: Vec::with_capacity(self.dist.capacity()),
@@ -214,7 +267,7 @@ impl RunRecorder {
             .ok_or_else(|| Error::Runtime("recording: used after on_finish".into()))
     }
 
-    fn log_scene(&self, scene: &SceneInfo, layout: &Layout) -> Result<()> {
+    fn log_scene(&self, scene: &SceneInfo, layout: &Layout, initial: &TickFrame<'_>) -> Result<()> {
         let sink = self.sink()?;
         let rec = &sink.rec;
         let e = |err| rec_err(sink.label(), err);
@@ -229,7 +282,7 @@ impl RunRecorder {
                     [[0.0, 0.0, -0.005]],
                     [[g as f32, g as f32, 0.005]],
                 )
-                .with_colors([Color::from_rgb(205, 205, 195)])
+                .with_colors([Color::from_rgb(GROUND_RGB[0], GROUND_RGB[1], GROUND_RGB[2])])
                 .with_fill_mode(FillMode::Solid),
             )
             .map_err(e)?;
@@ -299,7 +352,15 @@ impl RunRecorder {
             )
             .map_err(e)?;
             for (w, (_, shape, _)) in geo.wheels.iter().take(layout.nw).enumerate() {
-                let wp = &layout.wheel_paths[i * layout.nw + w];
+                // The joint origin, once, on the wheel; the spin about the
+                // axle, per tick, on its child, which holds the shapes.
+                let (t, rest) = layout.wheel_rest[w];
+                rec.log_static(
+                    layout.wheel_paths[i * layout.nw + w].clone(),
+                    &Transform3D::from_translation_rotation(t, shapes::rr_quat(rest)),
+                )
+                .map_err(e)?;
+                let wp = &layout.spin_paths[i * layout.nw + w];
                 shapes::log_shapes_static(
                     rec,
                     wp,
@@ -341,11 +402,19 @@ impl RunRecorder {
                 .with_radii([Radius::new_ui_points(1.5)]),
         )
         .map_err(e)?;
+        // The ghost: each robot's colour halfway to the ground's, thinner.
+        let faint: Vec<Color> = (0..layout.n)
+            .map(|i| {
+                let c = robot_color(i);
+                let mix = |k: usize| ((u16::from(c[k]) + u16::from(GROUND_RGB[k])) / 2) as u8;
+                Color::from_rgb(mix(0), mix(1), mix(2))
+            })
+            .collect();
         rec.log_static(
             "world/kinematic",
             &LineStrips3D::update_fields()
-                .with_colors([Color::from_unmultiplied_rgba(90, 90, 90, 110)])
-                .with_radii([Radius::new_ui_points(1.5)]),
+                .with_colors(faint)
+                .with_radii([Radius::new_ui_points(1.25)]),
         )
         .map_err(e)?;
 
@@ -383,20 +452,52 @@ impl RunRecorder {
         )
         .map_err(e)?;
 
+        let (eye, look_at) = field_eye(scene, initial);
+        let [tx, ty] = [scene.target_xy[0] as f32, scene.target_xy[1] as f32];
+        let plot = |name: &str, entities: &[&str]| {
+            Node::view("TimeSeries", name, "plots")
+                .with_contents(entities)
+                .with_whole_time_axis()
+        };
+        // A legend for up to a palette's worth of robots; beyond that it
+        // would cover the plot (hovering a line names it).
+        let legend = layout.n <= shapes::PALETTE_LEN;
         let root = Node::horizontal(
             vec![
-                Node::view("3D", "world", "world").accumulating(&["sim_time", "tick"]),
                 Node::vertical(
                     vec![
-                        Node::view("TimeSeries", "distance to target (m)", "plots")
-                            .with_contents(&["+ $origin/distance", "+ $origin/distance_kinematic"]),
-                        Node::view("TimeSeries", "commands v (m/s), ω (rad/s)", "plots")
-                            .with_contents(&["+ $origin/cmd_v", "+ $origin/cmd_omega"]),
-                        Node::view("TimeSeries", "wheel speeds (rad/s)", "plots")
-                            .with_contents(&["+ $origin/wheel_speed"]),
-                        Node::view("TextLog", "events", "events"),
+                        Node::view("3D", "world", "world")
+                            .accumulating(&["sim_time", "tick"])
+                            .with_eye(eye, look_at)
+                            .with_grid(1.0, GRID_Z, GRID_RGBA),
+                        Node::horizontal(
+                            vec![
+                                Node::view("3D", "around the target", "world")
+                                    .accumulating(&["sim_time", "tick"])
+                                    .with_eye(
+                                        [tx, ty - CLOSE_UP_BACK_M, CLOSE_UP_UP_M],
+                                        [tx, ty, 0.2],
+                                    )
+                                    .with_grid(1.0, GRID_Z, GRID_RGBA),
+                                Node::view("TextLog", "events", "events"),
+                            ],
+                            vec![1.0, 1.0],
+                        ),
                     ],
-                    vec![3.0, 3.0, 2.0, 1.5],
+                    vec![5.0, 2.0],
+                ),
+                Node::vertical(
+                    vec![
+                        plot(
+                            "distance to target (m)",
+                            &["+ $origin/distance", "+ $origin/distance_kinematic"],
+                        )
+                        .with_legend(legend),
+                        plot("commanded v (m/s)", &["+ $origin/cmd_v"]).with_legend(false),
+                        plot("commanded ω (rad/s)", &["+ $origin/cmd_omega"]).with_legend(false),
+                        plot("wheel speeds (rad/s)", &["+ $origin/wheel_speed"]).with_legend(false),
+                    ],
+                    vec![3.0, 2.0, 2.0, 2.0],
                 ),
             ],
             vec![3.0, 2.0],
@@ -442,9 +543,8 @@ impl RunRecorder {
             b.cmd_v.push(r.cmd_v);
             b.cmd_w.push(r.cmd_omega);
             for w in 0..layout.nw {
-                let (_, rest) = layout.wheel_rest[w];
-                let q = quat_mul(rest, quat_about_y(r.wheel_angles[w]));
-                b.wheel_q.push(f32x4(quat_normalized(q)));
+                b.wheel_angle
+                    .push(shapes::wrap_pi(r.wheel_angles[w]) as f32);
                 b.wheel_speed.push(r.wheel_speeds[w]);
             }
         }
@@ -486,16 +586,16 @@ impl RunRecorder {
             rec.send_columns(layout.robot_paths[i].clone(), idx(), tr)
                 .map_err(|x| e(&x))?;
             for w in 0..nw {
-                let (t, _) = layout.wheel_rest[w];
                 let tr = Transform3D::update_fields()
-                    .with_many_translation(std::iter::repeat_n(t, rows))
-                    .with_many_quaternion(
-                        (0..rows)
-                            .map(|r| Quaternion::from_xyzw(b.wheel_q[r * n * nw + i * nw + w])),
-                    )
+                    .with_many_rotation_axis_angle((0..rows).map(|r| {
+                        RotationAxisAngle::new(
+                            [0.0, 1.0, 0.0],
+                            Angle::from_radians(b.wheel_angle[r * n * nw + i * nw + w]),
+                        )
+                    }))
                     .columns_of_unit_batches()
                     .map_err(|x| e(&x))?;
-                rec.send_columns(layout.wheel_paths[i * nw + w].clone(), idx(), tr)
+                rec.send_columns(layout.spin_paths[i * nw + w].clone(), idx(), tr)
                     .map_err(|x| e(&x))?;
             }
         }
@@ -608,6 +708,10 @@ impl RunObserver for RunRecorder {
                 wheel_paths.push(path(&["world", nm, wname]));
             }
         }
+        let spin_paths = wheel_paths
+            .iter()
+            .map(|p: &EntityPath| p.join(&EntityPath::new(vec![part("spin")])))
+            .collect();
         let wheel_rest = scene
             .robot_geometry
             .wheels
@@ -635,6 +739,7 @@ impl RunObserver for RunRecorder {
             names,
             robot_paths,
             wheel_paths,
+            spin_paths,
             wheel_rest,
             control_rate_hz: scene.control_rate_hz,
             planned_ticks: scene.ticks,
@@ -644,7 +749,7 @@ impl RunObserver for RunRecorder {
             prev,
             prev_kin,
         };
-        self.log_scene(scene, &layout)?;
+        self.log_scene(scene, &layout, initial)?;
         self.layout = Some(layout);
         self.push(initial)?;
         self.maybe_flush()
@@ -746,5 +851,91 @@ impl Drop for RunRecorder {
                 let _ = std::fs::remove_file(t);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::observe::{
+        ObstacleInfo, PlacedShape, Pose3, RobotFrame, RobotGeometry, VisualShape,
+    };
+
+    fn scene(obstacles: Vec<ObstacleInfo>) -> SceneInfo {
+        SceneInfo {
+            name: "t".into(),
+            robot_names: vec!["a".into(), "b".into()],
+            robot_geometry: RobotGeometry {
+                chassis: Vec::new(),
+                wheels: Vec::new(),
+            },
+            obstacles,
+            target_xy: [0.0, 0.0],
+            success_radius: 1.0,
+            ground_half_extent: 100.0,
+            control_rate_hz: 20.0,
+            ticks: 10,
+        }
+    }
+
+    fn robot(x: f64, y: f64) -> RobotFrame {
+        RobotFrame {
+            base: Pose3 {
+                translation: [x, y, 0.1],
+                rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            },
+            wheel_angles: [0.0; 4],
+            cmd_v: 0.0,
+            cmd_omega: 0.0,
+            wheel_speeds: [0.0; 4],
+            distance_to_target: x.hypot(y),
+        }
+    }
+
+    #[test]
+    fn the_eye_frames_robots_target_and_obstacles_from_above_the_south() {
+        let rock = ObstacleInfo {
+            name: "rock".into(),
+            placed: PlacedShape {
+                shape: VisualShape::Ball { radius: 2.0 },
+                pose: Pose3 {
+                    translation: [30.0, 0.0, 1.0],
+                    rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+                },
+            },
+        };
+        let robots = [robot(-20.0, -10.0), robot(10.0, 10.0)];
+        let frame = TickFrame {
+            tick: 0,
+            time_s: 0.0,
+            robots: &robots,
+            kinematic: &[],
+        };
+        let (eye, look) = field_eye(&scene(vec![rock]), &frame);
+        // x from -21 (robot) to 32 (rock), y from -11 to 11: centre (5.5, 0).
+        assert!(
+            (look[0] - 5.5).abs() < 1e-4 && look[1].abs() < 1e-4,
+            "{look:?}"
+        );
+        let h = 26.5_f32;
+        assert!(
+            (eye[1] - (look[1] - EYE_BACK as f32 * h)).abs() < 1e-3,
+            "{eye:?}"
+        );
+        assert!((eye[2] - EYE_UP as f32 * h).abs() < 1e-3, "{eye:?}");
+
+        // Nothing finite to frame: a default view, never NaN.
+        let robots = [robot(f64::NAN, 0.0)];
+        let frame = TickFrame {
+            tick: 0,
+            time_s: 0.0,
+            robots: &robots,
+            kinematic: &[],
+        };
+        let mut sc = scene(Vec::new());
+        sc.target_xy = [f64::NAN, 0.0];
+        let (eye, look) = field_eye(&sc, &frame);
+        assert!(eye.iter().chain(&look).all(|v| v.is_finite()));
+        assert!(eye[2] > 0.0);
     }
 }

@@ -17,7 +17,19 @@ pub(crate) fn quat_mul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
     ]
 }
 
+/// An angle wrapped to [-π, π) (0 if not finite): the same rotation in
+/// fewer significant bits.
+pub(crate) fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if a.is_finite() {
+        (a + PI).rem_euclid(TAU) - PI
+    } else {
+        0.0
+    }
+}
+
 /// Rotation by `angle` (rad) about the local Y axis, `[x, y, z, w]`.
+#[cfg(test)]
 pub(crate) fn quat_about_y(angle: f64) -> [f64; 4] {
     let (s, c) = (0.5 * angle).sin_cos();
     [0.0, s, 0.0, c]
@@ -217,6 +229,27 @@ pub(crate) fn log_shapes_static(
     Ok(())
 }
 
+/// The radius of a sphere around the shape's origin that holds the shape,
+/// for framing the view.
+pub(crate) fn bounding_radius(shape: &VisualShape) -> f64 {
+    match shape {
+        VisualShape::Cuboid { half_extents: h } => h.iter().map(|x| x * x).sum::<f64>().sqrt(),
+        VisualShape::Ball { radius } => *radius,
+        VisualShape::Cylinder {
+            radius,
+            half_height,
+        } => radius.hypot(*half_height),
+        VisualShape::ConvexPrism {
+            points,
+            half_height,
+        } => points
+            .iter()
+            .map(|p| p[0].hypot(p[1]))
+            .fold(0.0, f64::max)
+            .hypot(*half_height),
+    }
+}
+
 /// A thin bar across a wheel, in the wheel link's frame, so that its spin is
 /// visible (a spinning cylinder looks still): `(center, half size)`, or
 /// `None` for wheel shapes whose spin is visible anyway (boxes, prisms).
@@ -239,9 +272,12 @@ pub(crate) fn wheel_spoke(shape: &PlacedShape) -> Option<([f32; 3], [f32; 3])> {
     ))
 }
 
+/// The number of distinct robot colours.
+pub(crate) const PALETTE_LEN: usize = 10;
+
 /// A fixed palette of distinguishable robot colours (cycled).
 pub(crate) fn robot_color(i: usize) -> [u8; 3] {
-    const PALETTE: [[u8; 3]; 10] = [
+    const PALETTE: [[u8; 3]; PALETTE_LEN] = [
         [31, 119, 180],
         [255, 127, 14],
         [44, 160, 44],
@@ -271,6 +307,19 @@ mod tests {
         // Composition: two quarter turns are a half turn.
         let q2 = quat_mul(q, q);
         assert!(close(rotate(q2, [1.0, 0.0, 0.0]), [-1.0, 0.0, 0.0]));
+    }
+
+    #[test]
+    fn wrapped_angles_are_the_same_rotation() {
+        for a in [0.0, 3.0, -3.0, 7.0, -7.0, 1000.5, -1000.5] {
+            let w = wrap_pi(a);
+            assert!((-std::f64::consts::PI..std::f64::consts::PI).contains(&w));
+            let (q, qw) = (quat_about_y(a), quat_about_y(w));
+            // q and -q are the same rotation.
+            let dot: f64 = q.iter().zip(&qw).map(|(x, y)| x * y).sum();
+            assert!((dot.abs() - 1.0).abs() < 1e-9, "{a} -> {w}");
+        }
+        assert_eq!(wrap_pi(f64::NAN), 0.0);
     }
 
     #[test]
