@@ -146,6 +146,9 @@ pub struct SweepRun {
     pub physics_m: Vec<f64>,
     /// The same for the kinematic (ideal unicycle) mode.
     pub kinematic_m: Vec<f64>,
+    /// Obstacle contacts of every robot (physics).
+    #[serde(default)]
+    pub obstacle_contacts: Vec<u32>,
     /// Success radius (m).
     pub success_radius_m: f64,
 }
@@ -220,6 +223,9 @@ pub struct VariantRow {
     pub physics: DistanceStats,
     /// Kinematic-mode final distances.
     pub kinematic: DistanceStats,
+    /// Fraction of robots that touched an obstacle (physics).
+    #[serde(default)]
+    pub touched_fraction: f64,
 }
 
 /// The per-variant table of a run list.
@@ -237,7 +243,13 @@ pub fn table(runs: &SweepRuns) -> Vec<VariantRow> {
             .iter()
             .flat_map(|r| r.kinematic_m.iter().copied())
             .collect();
+        let touched = of
+            .iter()
+            .flat_map(|r| r.obstacle_contacts.iter())
+            .filter(|&&c| c > 0)
+            .count();
         rows.push(VariantRow {
+            touched_fraction: touched as f64 / phys.len().max(1) as f64,
             assignment: first.assignment.clone(),
             runs: of.len(),
             robots: phys.len(),
@@ -308,17 +320,16 @@ pub fn run_sweep(
                 }
                 let variant = index / seeds.len();
                 let seed = seeds[index % seeds.len()];
-                let run = final_distances(&scenarios[variant], seed).map(
-                    |(physics_m, kinematic_m, r)| SweepRun {
-                        index,
-                        variant,
-                        assignment: variants[variant].clone(),
-                        seed,
-                        physics_m,
-                        kinematic_m,
-                        success_radius_m: r,
-                    },
-                );
+                let run = final_distances(&scenarios[variant], seed).map(|f| SweepRun {
+                    index,
+                    variant,
+                    assignment: variants[variant].clone(),
+                    seed,
+                    physics_m: f.physics_m,
+                    kinematic_m: f.kinematic_m,
+                    obstacle_contacts: f.obstacle_contacts,
+                    success_radius_m: f.success_radius_m,
+                });
                 results
                     .lock()
                     .expect("no panics while holding the lock")
@@ -347,8 +358,19 @@ pub fn run_sweep(
     })
 }
 
-/// Final distances of every robot (physics, kinematic) and the success radius.
-pub type FinalDistances = (Vec<f64>, Vec<f64>, f64);
+/// What a sweep keeps of one run: per robot, its final distances (physics,
+/// kinematic) and obstacle contacts, and the success radius.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FinalDistances {
+    /// Final distance of every robot to the target mean (m), physics.
+    pub physics_m: Vec<f64>,
+    /// The same in the kinematic (ideal unicycle) mode.
+    pub kinematic_m: Vec<f64>,
+    /// Obstacle contacts of every robot (physics).
+    pub obstacle_contacts: Vec<u32>,
+    /// Success radius (m).
+    pub success_radius_m: f64,
+}
 
 /// Run `scenario` at `seed` without recording.
 pub fn final_distances(scenario: &Scenario, seed: u64) -> Result<FinalDistances> {
@@ -363,11 +385,12 @@ pub fn final_distances(scenario: &Scenario, seed: u64) -> Result<FinalDistances>
         },
     )?;
     let r = &outcome.report;
-    Ok((
-        r.robots.iter().map(|x| x.final_distance_m).collect(),
-        r.kinematic.iter().map(|x| x.final_distance_m).collect(),
-        r.target.success_radius_m,
-    ))
+    Ok(FinalDistances {
+        physics_m: r.robots.iter().map(|x| x.final_distance_m).collect(),
+        kinematic_m: r.kinematic.iter().map(|x| x.final_distance_m).collect(),
+        obstacle_contacts: r.robots.iter().map(|x| x.obstacle_contacts).collect(),
+        success_radius_m: r.target.success_radius_m,
+    })
 }
 
 /// Join the run lists of the shards of one sweep. They must describe the same
@@ -410,11 +433,11 @@ pub fn describe(a: &Assignment) -> String {
 
 /// The table as CSV.
 pub fn table_csv(rows: &[VariantRow]) -> String {
-    let mut s = String::from("variant,runs,robots,mean_m,median_m,p95_m,max_m,success_fraction,kin_mean_m,kin_median_m,kin_p95_m,kin_max_m,kin_success_fraction\n");
+    let mut s = String::from("variant,runs,robots,mean_m,median_m,p95_m,max_m,success_fraction,kin_mean_m,kin_median_m,kin_p95_m,kin_max_m,kin_success_fraction,touched_fraction\n");
     for r in rows {
         let (p, k) = (&r.physics, &r.kinematic);
         s.push_str(&format!(
-            "\"{}\",{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}\n",
+            "\"{}\",{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}\n",
             describe(&r.assignment),
             r.runs,
             r.robots,
@@ -427,7 +450,8 @@ pub fn table_csv(rows: &[VariantRow]) -> String {
             k.median_m,
             k.p95_m,
             k.max_m,
-            k.success_fraction
+            k.success_fraction,
+            r.touched_fraction
         ));
     }
     s
@@ -436,13 +460,23 @@ pub fn table_csv(rows: &[VariantRow]) -> String {
 /// The table for a terminal.
 pub fn table_text(rows: &[VariantRow]) -> String {
     let mut s = format!(
-        "{:<40} {:>6} {:>7} {:>7} {:>7} {:>7} {:>6} | {:>7} {:>7} {:>6}\n",
-        "variant", "robots", "mean", "median", "p95", "max", "succ", "k.mean", "k.med", "k.succ"
+        "{:<40} {:>6} {:>7} {:>7} {:>7} {:>7} {:>6} {:>7} | {:>7} {:>7} {:>6}\n",
+        "variant",
+        "robots",
+        "mean",
+        "median",
+        "p95",
+        "max",
+        "succ",
+        "touched",
+        "k.mean",
+        "k.med",
+        "k.succ"
     );
     for r in rows {
         let (p, k) = (&r.physics, &r.kinematic);
         s.push_str(&format!(
-            "{:<40} {:>6} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>6.3} | {:>7.3} {:>7.3} {:>6.3}\n",
+            "{:<40} {:>6} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>6.3} {:>7.3} | {:>7.3} {:>7.3} {:>6.3}\n",
             describe(&r.assignment),
             r.robots,
             p.mean_m,
@@ -450,6 +484,7 @@ pub fn table_text(rows: &[VariantRow]) -> String {
             p.p95_m,
             p.max_m,
             p.success_fraction,
+            r.touched_fraction,
             k.mean_m,
             k.median_m,
             k.success_fraction

@@ -38,6 +38,9 @@ struct Bar {
     mean_final_distance_m: f64,
     /// Fraction of robots within the success radius, over all seeds.
     min_success_fraction: f64,
+    /// Robots that may touch an obstacle, over all seeds.
+    #[serde(default)]
+    max_robots_touching_obstacles: usize,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -64,9 +67,16 @@ fn compare(golden_name: &str, assignment: &Assignment, update: bool) -> Vec<Stri
     let mut all = Vec::new();
     let mut radius = 0.0;
     let mut failures = Vec::new();
+    let mut touching = Vec::new();
     for run in &mut golden.runs {
-        let (physics, _kinematic, r) = final_distances(&scenario, run.seed).unwrap();
-        radius = r;
+        let run_result = final_distances(&scenario, run.seed).unwrap();
+        radius = run_result.success_radius_m;
+        for (i, &c) in run_result.obstacle_contacts.iter().enumerate() {
+            if c > 0 {
+                touching.push(format!("seed {} robot {i} ({c} contacts)", run.seed));
+            }
+        }
+        let physics = run_result.physics_m;
         if !update {
             assert_eq!(
                 physics.len(),
@@ -108,6 +118,14 @@ fn compare(golden_name: &str, assignment: &Assignment, update: bool) -> Vec<Stri
             golden.bar.min_success_fraction
         ));
     }
+    if touching.len() > golden.bar.max_robots_touching_obstacles {
+        failures.push(format!(
+            "{} robots touched an obstacle, the bar allows {}: {}",
+            touching.len(),
+            golden.bar.max_robots_touching_obstacles,
+            touching.join(", ")
+        ));
+    }
     if update {
         let json = serde_json::to_string_pretty(&golden).unwrap() + "\n";
         std::fs::write(&golden_path, json).unwrap();
@@ -135,7 +153,11 @@ fn assert_misses_the_bar(what: &str, assignment: Assignment) {
         !bar.is_empty(),
         "{what}: the regression suite should fail on the bar, it reported: {failures:#?}"
     );
-    eprintln!("{what}: caught by {} bar failures, e.g. {}", bar.len(), bar[0]);
+    eprintln!(
+        "{what}: caught by {} bar failures, e.g. {}",
+        bar.len(),
+        bar[0]
+    );
 }
 
 fn set(field: &str, value: toml::Value) -> Assignment {
@@ -189,7 +211,10 @@ fn a_flipped_yaw_rate_sign_fails_the_bar() {
     });
     assert_misses_the_bar(
         "ω sign flipped",
-        set("policy.file", toml::Value::String(policy.display().to_string())),
+        set(
+            "policy.file",
+            toml::Value::String(policy.display().to_string()),
+        ),
     );
 }
 
@@ -203,7 +228,10 @@ fn a_policy_trained_for_a_few_epochs_fails_the_bar() {
     std::fs::write(&policy, serde_json::to_string(&outcome.policy).unwrap()).unwrap();
     assert_misses_the_bar(
         "5-epoch policy",
-        set("policy.file", toml::Value::String(policy.display().to_string())),
+        set(
+            "policy.file",
+            toml::Value::String(policy.display().to_string()),
+        ),
     );
 }
 
