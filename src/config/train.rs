@@ -202,6 +202,12 @@ pub struct PolicyConfig {
     /// notebooks).
     #[serde(default)]
     pub input_scaling: InputScaling,
+    /// Start from the weights of this policy file (relative to the config's
+    /// directory; resolved on load) instead of a random initialisation, e.g.
+    /// to teach an obstacle-free policy to go round obstacles. Its layer
+    /// widths must match `hidden`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<PathBuf>,
 }
 
 /// See [`PolicyConfig::input_scaling`].
@@ -268,6 +274,10 @@ impl TrainConfig {
     pub fn load(path: &Path) -> Result<Self> {
         let mut config: TrainConfig = super::load_toml(path)?;
         config.resolve_obstacles_from(path)?;
+        if let Some(init) = &config.policy.init_from {
+            let dir = path.parent().unwrap_or_else(|| Path::new("."));
+            config.policy.init_from = Some(dir.join(init));
+        }
         config.validate(path)?;
         Ok(config)
     }

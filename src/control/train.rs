@@ -285,7 +285,23 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
     let mut widths = vec![problem.meta.state_dim + 1];
     widths.extend(&config.policy.hidden);
     widths.push(problem.meta.control_dim);
-    let mut net = Mlp::init(&widths, &mut rng, &device);
+    let mut net = match &config.policy.init_from {
+        None => Mlp::init(&widths, &mut rng, &device),
+        Some(path) => {
+            let init = super::policy::Policy::load(path)?;
+            let have: Vec<usize> = std::iter::once(init.network().layers[0].inputs)
+                .chain(init.network().layers.iter().map(|l| l.outputs))
+                .collect();
+            if have != widths {
+                return Err(Error::Invalid {
+                    path: path.clone(),
+                    field: "policy.init_from".into(),
+                    expected: format!("a network of widths {widths:?}, found {have:?}"),
+                });
+            }
+            Mlp::from_weights(init.network(), &device)
+        }
+    };
     let mut adam = AdamConfig::new();
     if config.optim.weight_decay > 0.0 {
         adam = adam.with_weight_decay(Some(WeightDecayConfig::new(
