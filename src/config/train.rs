@@ -177,6 +177,11 @@ pub struct CostConfig {
     /// round an obstacle, only stopped at it. 0 (default) leaves it out.
     #[serde(default)]
     pub obstacle_weight: f64,
+    /// The intrusion term counts depth into the obstacles grown by this
+    /// clearance (state units), so the policy learns to keep that far away
+    /// from them, not only out of them. 0 (default): the obstacles as given.
+    #[serde(default)]
+    pub obstacle_clearance: f64,
     /// Bandwidth δ (state units) of the kernel KL that `eval` reports
     /// (default: the training kernel at the target). Fixing it keeps reported
     /// figures comparable when the training kernel changes.
@@ -496,6 +501,7 @@ impl TrainConfig {
         }
         v.positive("cost.bandwidth", c.bandwidth)?;
         v.non_negative("cost.obstacle_weight", c.obstacle_weight)?;
+        v.non_negative("cost.obstacle_clearance", c.obstacle_clearance)?;
         if let Some(h) = c.eval_bandwidth {
             v.positive("cost.eval_bandwidth", h)?;
         }

@@ -73,10 +73,12 @@ pub fn evaluate(
         .ok_or_else(|| Error::Runtime(format!("unknown system {:?}", policy.meta.system)))?;
     let net = Mlp::from_weights(policy.network(), &device);
     let obstacles = ObstacleField::new(&config.obstacles);
+    let clearance = ObstacleField::grown(&config.obstacles, config.cost.obstacle_clearance);
     let rollout = Rollout {
         system: system.as_ref(),
         meta: &policy.meta,
         obstacles: &obstacles,
+        clearance: &clearance,
         steps: config.steps(),
         dt_s: config.forward.dt_s,
     };

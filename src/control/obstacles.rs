@@ -10,8 +10,9 @@ use parry3d::shape::{Ball, Cuboid, SharedShape};
 use serde::{Deserialize, Serialize};
 
 /// Half height of the prisms that stand for planar footprints: taller than
-/// any footprint is wide, so the nearest boundary point is on a side.
-const Z_EXTENT: f32 = 1.0e3;
+/// any footprint's inradius, so the nearest boundary point is on a side
+/// (parry's hull of a much taller prism drops corners).
+const Z_EXTENT: f32 = 20.0;
 
 /// An obstacle's footprint in the plane (m, or state units).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -75,44 +76,85 @@ impl ObstacleSpec {
     }
 
     /// The ground footprint of a scenario obstacle grown by `margin` (m) on
-    /// every side: discs and rectangles exactly (a rectangle keeps square
-    /// corners, which covers the rounded ones), a prism as the hull of its
-    /// vertices each ringed by a 16-gon that circumscribes the margin circle.
+    /// every side; see [`ObstacleSpec::grown`].
     pub fn grown_footprint(o: &ObstacleConfig, margin: f64) -> Self {
+        Self::footprint(o).grown(margin)
+    }
+
+    /// The exact ground footprint of a scenario obstacle (a ball counts with
+    /// its full radius).
+    pub fn footprint(o: &ObstacleConfig) -> Self {
         let center = [o.position_m[0], o.position_m[1]];
         match o.shape {
             ObstacleShape::Ball | ObstacleShape::Cylinder => ObstacleSpec::Ball {
                 center,
-                radius: o.radius_m.unwrap_or(0.0) + margin,
+                radius: o.radius_m.unwrap_or(0.0),
             },
             ObstacleShape::Cuboid => {
                 let h = o.half_extents_m.unwrap_or([0.0; 3]);
                 ObstacleSpec::Cuboid {
                     center,
-                    half_extents: [h[0] + margin, h[1] + margin],
+                    half_extents: [h[0], h[1]],
                     yaw: o.yaw_rad,
                 }
             }
             ObstacleShape::Prism => {
-                const RING: usize = 16;
                 let (c, s) = (o.yaw_rad.cos(), o.yaw_rad.sin());
-                let r = margin / (std::f64::consts::PI / RING as f64).cos();
                 let points = o
                     .points_m
                     .as_deref()
                     .unwrap_or(&[])
                     .iter()
-                    .flat_map(|p| {
-                        let x = center[0] + c * p[0] - s * p[1];
-                        let y = center[1] + s * p[0] + c * p[1];
-                        (0..if margin > 0.0 { RING } else { 1 }).map(move |k| {
-                            let a = std::f64::consts::TAU * k as f64 / RING as f64;
-                            [x + r * a.cos(), y + r * a.sin()]
-                        })
+                    .map(|p| {
+                        [
+                            center[0] + c * p[0] - s * p[1],
+                            center[1] + s * p[0] + c * p[1],
+                        ]
                     })
                     .collect();
                 ObstacleSpec::ConvexPolygon {
                     points: convex_hull(points),
+                }
+            }
+        }
+    }
+
+    /// This shape grown by `margin` on every side: discs and rectangles
+    /// exactly (a rectangle keeps square corners, which covers the rounded
+    /// ones), a polygon as the hull of its corners each ringed by a 16-gon
+    /// that circumscribes the margin circle.
+    pub fn grown(&self, margin: f64) -> Self {
+        if margin <= 0.0 {
+            return self.clone();
+        }
+        match self {
+            ObstacleSpec::Ball { center, radius } => ObstacleSpec::Ball {
+                center: *center,
+                radius: radius + margin,
+            },
+            ObstacleSpec::Cuboid {
+                center,
+                half_extents,
+                yaw,
+            } => ObstacleSpec::Cuboid {
+                center: *center,
+                half_extents: [half_extents[0] + margin, half_extents[1] + margin],
+                yaw: *yaw,
+            },
+            ObstacleSpec::ConvexPolygon { points } => {
+                const RING: usize = 16;
+                let r = margin / (std::f64::consts::PI / RING as f64).cos();
+                let ringed = points
+                    .iter()
+                    .flat_map(|p| {
+                        (0..RING).map(move |k| {
+                            let a = std::f64::consts::TAU * k as f64 / RING as f64;
+                            [p[0] + r * a.cos(), p[1] + r * a.sin()]
+                        })
+                    })
+                    .collect();
+                ObstacleSpec::ConvexPolygon {
+                    points: convex_hull(ringed),
                 }
             }
         }
@@ -214,6 +256,12 @@ impl ObstacleField {
         Self {
             shapes: specs.iter().filter_map(|s| s.shape()).collect(),
         }
+    }
+
+    /// The shapes of `specs`, each grown by `margin` (see [`ObstacleSpec::grown`]).
+    pub fn grown(specs: &[ObstacleSpec], margin: f64) -> Self {
+        let grown: Vec<ObstacleSpec> = specs.iter().map(|s| s.grown(margin)).collect();
+        Self::new(&grown)
     }
 
     /// No obstacles at all.

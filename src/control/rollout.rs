@@ -21,6 +21,9 @@ pub struct Rollout<'a> {
     pub meta: &'a PolicyMeta,
     /// Obstacles in the x–y plane.
     pub obstacles: &'a ObstacleField,
+    /// The obstacles grown by the intrusion cost's clearance (the same field
+    /// when the clearance is 0).
+    pub clearance: &'a ObstacleField,
     /// Number of steps of dt.
     pub steps: usize,
     /// Step (s).
@@ -114,21 +117,18 @@ impl Rollout<'_> {
             let xdot = self.system.velocity(x.clone(), u);
             let mut next = x.clone() + xdot.mul_scalar(self.dt_s);
             if !self.obstacles.is_empty() {
-                let hits = self.intrusions(&next);
+                let xy = next.clone().narrow(1, 0, 2);
+                // The intrusion cost: depth into the obstacles grown by the
+                // clearance, ≈ dir · (exit − p), exact at the proposed point;
+                // its gradient points the control away from the obstacle.
+                let near = Intrusions::of(self.clearance, &next);
+                if near.any {
+                    let depth = near.depth(xy.clone(), &device);
+                    intrusion =
+                        intrusion + depth.reshape([n]).mean().mul_scalar(self.dt_s).reshape([1]);
+                }
+                let hits = Intrusions::of(self.obstacles, &next);
                 if hits.any {
-                    let xy = next.clone().narrow(1, 0, 2);
-                    let exit = Tensor::<2>::from_data(TensorData::new(hits.exit, [n, 2]), &device);
-                    let dir = Tensor::<2>::from_data(TensorData::new(hits.dir, [n, 2]), &device);
-                    // depth ≈ dir · (exit − p): exact at the proposed point,
-                    // and its gradient points the control out of the obstacle.
-                    let depth = ((exit - xy.clone()) * dir.clone()).sum_dim(1);
-                    intrusion = intrusion
-                        + depth
-                            .clone()
-                            .reshape([n])
-                            .mean()
-                            .mul_scalar(self.dt_s)
-                            .reshape([1]);
                     for (flag, &b) in blocked_ever.iter_mut().zip(&hits.mask) {
                         *flag |= b;
                     }
@@ -136,6 +136,8 @@ impl Rollout<'_> {
                     // just outside its boundary) and keep the tangential one,
                     // so a sample goes round the obstacle and the gradient of
                     // the later cost still reaches the controls.
+                    let depth = hits.depth(xy.clone(), &device);
+                    let dir = Tensor::<2>::from_data(TensorData::new(hits.dir, [n, 2]), &device);
                     let slid = xy + dir * depth.add_scalar(EXIT_CLEARANCE);
                     next = if d > 2 {
                         Tensor::cat(vec![slid, next.narrow(1, 2, d - 2)], 1)
@@ -158,38 +160,6 @@ impl Rollout<'_> {
             blocked: blocked_ever,
         }
     }
-
-    /// Which proposed states `x: [M, d]` lie inside an obstacle, with the
-    /// way out of each.
-    fn intrusions(&self, x: &Tensor<2>) -> Intrusions {
-        let [n, d] = x.dims();
-        let values = x
-            .clone()
-            .detach()
-            .into_data()
-            .try_into_vec::<f32>()
-            .expect("f32 states");
-        let mut hits = Intrusions {
-            any: false,
-            mask: vec![false; n],
-            exit: vec![0.0; n * 2],
-            dir: vec![0.0; n * 2],
-        };
-        for s in 0..n {
-            let (px, py) = (values[s * d] as f64, values[s * d + 1] as f64);
-            if let Some(b) = self.obstacles.exit_point(px, py) {
-                hits.any = true;
-                hits.mask[s] = true;
-                let (ex, ey) = (b[0] - px, b[1] - py);
-                let len = ex.hypot(ey).max(1e-9);
-                hits.exit[2 * s] = b[0] as f32;
-                hits.exit[2 * s + 1] = b[1] as f32;
-                hits.dir[2 * s] = (ex / len) as f32;
-                hits.dir[2 * s + 1] = (ey / len) as f32;
-            }
-        }
-        hits
-    }
 }
 
 /// The kept states of a rollout and its encounters with obstacles.
@@ -210,4 +180,47 @@ struct Intrusions {
     mask: Vec<bool>,
     exit: Vec<f32>,
     dir: Vec<f32>,
+}
+
+impl Intrusions {
+    /// Which proposed states `x: [M, d]` lie inside an obstacle of `field`,
+    /// with the way out of each.
+    fn of(field: &ObstacleField, x: &Tensor<2>) -> Self {
+        let [n, d] = x.dims();
+        let values = x
+            .clone()
+            .detach()
+            .into_data()
+            .try_into_vec::<f32>()
+            .expect("f32 states");
+        let mut hits = Intrusions {
+            any: false,
+            mask: vec![false; n],
+            exit: vec![0.0; n * 2],
+            dir: vec![0.0; n * 2],
+        };
+        for s in 0..n {
+            let (px, py) = (values[s * d] as f64, values[s * d + 1] as f64);
+            if let Some(b) = field.exit_point(px, py) {
+                hits.any = true;
+                hits.mask[s] = true;
+                let (ex, ey) = (b[0] - px, b[1] - py);
+                let len = ex.hypot(ey).max(1e-9);
+                hits.exit[2 * s] = b[0] as f32;
+                hits.exit[2 * s + 1] = b[1] as f32;
+                hits.dir[2 * s] = (ex / len) as f32;
+                hits.dir[2 * s + 1] = (ey / len) as f32;
+            }
+        }
+        hits
+    }
+
+    /// `[M, 1]` depth of the proposed planar points `xy` along the way out
+    /// (0 for the states outside), differentiable in `xy`.
+    fn depth(&self, xy: Tensor<2>, device: &Device) -> Tensor<2> {
+        let [n, _] = xy.dims();
+        let exit = Tensor::<2>::from_data(TensorData::new(self.exit.clone(), [n, 2]), device);
+        let dir = Tensor::<2>::from_data(TensorData::new(self.dir.clone(), [n, 2]), device);
+        ((exit - xy) * dir).sum_dim(1)
+    }
 }

@@ -167,6 +167,8 @@ pub struct Problem<'a> {
     pub meta: PolicyMeta,
     /// Obstacles.
     pub obstacles: ObstacleField,
+    /// Obstacles grown by `cost.obstacle_clearance`, for the intrusion cost.
+    pub clearance: ObstacleField,
     /// Reverse step index of each instance.
     pub instance_steps: Vec<usize>,
     /// Normalised instance weights.
@@ -193,6 +195,7 @@ impl<'a> Problem<'a> {
             system,
             meta,
             obstacles: ObstacleField::new(&config.obstacles),
+            clearance: ObstacleField::grown(&config.obstacles, config.cost.obstacle_clearance),
             instance_steps: config.instance_steps(),
             weights: config.instance_weights(),
             target: Samples::default(),
@@ -235,6 +238,7 @@ impl<'a> Problem<'a> {
             system: self.system.as_ref(),
             meta: &self.meta,
             obstacles: &self.obstacles,
+            clearance: &self.clearance,
             steps: self.config.steps(),
             dt_s: self.config.forward.dt_s,
         }
