@@ -182,11 +182,27 @@ pub struct CostConfig {
     /// from them, not only out of them. 0 (default): the obstacles as given.
     #[serde(default)]
     pub obstacle_clearance: f64,
+    /// What a reverse step into an obstacle does: `slide` along its boundary
+    /// (the default; the rest of the cost still has a gradient) or `stop`
+    /// (the step is not taken, as a robot would be stopped).
+    #[serde(default)]
+    pub obstacle_contact: ObstacleContact,
     /// Bandwidth δ (state units) of the kernel KL that `eval` reports
     /// (default: the training kernel at the target). Fixing it keeps reported
     /// figures comparable when the training kernel changes.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub eval_bandwidth: Option<f64>,
+}
+
+/// See [`CostConfig::obstacle_contact`].
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ObstacleContact {
+    /// Slide along the boundary.
+    #[default]
+    Slide,
+    /// Stay where the step started.
+    Stop,
 }
 
 fn default_bandwidth() -> f64 {

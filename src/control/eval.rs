@@ -79,6 +79,7 @@ pub fn evaluate(
         meta: &policy.meta,
         obstacles: &obstacles,
         clearance: &clearance,
+        contact: config.cost.obstacle_contact,
         steps: config.steps(),
         dt_s: config.forward.dt_s,
     };

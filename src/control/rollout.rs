@@ -11,7 +11,8 @@ use super::network::Mlp;
 use super::obstacles::ObstacleField;
 use super::policy::PolicyMeta;
 use super::system::ControlAffine;
-use burn::tensor::{Device, Tensor, TensorData};
+use crate::config::train::ObstacleContact;
+use burn::tensor::{Bool, Device, Tensor, TensorData};
 
 /// Everything the rollout needs besides the network and the start states.
 pub struct Rollout<'a> {
@@ -24,6 +25,8 @@ pub struct Rollout<'a> {
     /// The obstacles grown by the intrusion cost's clearance (the same field
     /// when the clearance is 0).
     pub clearance: &'a ObstacleField,
+    /// What a step into an obstacle does.
+    pub contact: ObstacleContact,
     /// Number of steps of dt.
     pub steps: usize,
     /// Step (s).
@@ -136,13 +139,30 @@ impl Rollout<'_> {
                     // just outside its boundary) and keep the tangential one,
                     // so a sample goes round the obstacle and the gradient of
                     // the later cost still reaches the controls.
-                    let depth = hits.depth(xy.clone(), &device);
-                    let dir = Tensor::<2>::from_data(TensorData::new(hits.dir, [n, 2]), &device);
-                    let slid = xy + dir * depth.add_scalar(EXIT_CLEARANCE);
-                    next = if d > 2 {
-                        Tensor::cat(vec![slid, next.narrow(1, 2, d - 2)], 1)
-                    } else {
-                        slid
+                    next = match self.contact {
+                        ObstacleContact::Slide => {
+                            let depth = hits.depth(xy.clone(), &device);
+                            let dir =
+                                Tensor::<2>::from_data(TensorData::new(hits.dir, [n, 2]), &device);
+                            let slid = xy + dir * depth.add_scalar(EXIT_CLEARANCE);
+                            if d > 2 {
+                                Tensor::cat(vec![slid, next.narrow(1, 2, d - 2)], 1)
+                            } else {
+                                slid
+                            }
+                        }
+                        ObstacleContact::Stop => {
+                            let mask: Vec<bool> = hits
+                                .mask
+                                .iter()
+                                .flat_map(|&b| std::iter::repeat_n(b, d))
+                                .collect();
+                            let mask = Tensor::<2, Bool>::from_data(
+                                TensorData::new(mask, [n, d]),
+                                &device,
+                            );
+                            next.mask_where(mask, x.clone())
+                        }
                     };
                 }
             }

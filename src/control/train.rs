@@ -239,6 +239,7 @@ impl<'a> Problem<'a> {
             meta: &self.meta,
             obstacles: &self.obstacles,
             clearance: &self.clearance,
+            contact: self.config.cost.obstacle_contact,
             steps: self.config.steps(),
             dt_s: self.config.forward.dt_s,
         }
