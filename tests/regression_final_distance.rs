@@ -240,6 +240,14 @@ fn four_husky_final_distances_match_golden() {
     check("four_husky.json");
 }
 
+/// obstacles.toml's bar is the level the shipped obstacle policy reaches, not
+/// yet the (success >= 0.9, no robot touching an obstacle): it
+/// guards that level until a better policy raises it. See README.
+#[test]
+fn obstacles_final_distances_match_golden() {
+    check("obstacles.json");
+}
+
 #[test]
 fn same_inputs_give_identical_reports() {
     let path = root().join("scenarios/four_husky.toml");
