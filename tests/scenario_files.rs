@@ -95,8 +95,8 @@ fn convexity_check() {
 #[test]
 fn footprint_distances() {
     let sc = Scenario::load(&path("obstacles.toml")).unwrap();
-    let wall = &sc.file.obstacles[0]; // cuboid, half (6, 0.5), at (-8, 6)
-    assert!((footprint_distance(wall, -8.0, 8.0) - 1.5).abs() < 1e-12);
-    assert!((footprint_distance(wall, -8.0, 6.0) + 0.5).abs() < 1e-12);
-    assert!((footprint_distance(wall, -16.0, 6.0) - 2.0).abs() < 1e-12);
+    let wall = &sc.file.obstacles[0]; // cuboid, half (3.5, 0.5), at (-10, 13.5)
+    assert!((footprint_distance(wall, -10.0, 15.5) - 1.5).abs() < 1e-12);
+    assert!((footprint_distance(wall, -10.0, 13.5) + 0.5).abs() < 1e-12);
+    assert!((footprint_distance(wall, -15.5, 13.5) - 2.0).abs() < 1e-12);
 }
