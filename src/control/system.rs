@@ -22,6 +22,13 @@ pub trait ControlAffine: Send + Sync {
     fn velocity(&self, x: Tensor<2>, u: Tensor<2>) -> Tensor<2>;
     /// ẋ for one state, in f64.
     fn velocity_one(&self, x: &[f64], u: &[f64], xdot: &mut [f64]);
+    /// The Jacobians of ẋ at one state, in f64: `dfdx[i * d + k] = ∂ẋ_i/∂x_k`
+    /// and `dfdu[i * m + j] = ∂ẋ_i/∂u_j`. The fused training epoch
+    /// (`control::fused`) needs them; a system that returns `false` (the
+    /// default) is trained by burn's autodiff instead.
+    fn jacobians_one(&self, _x: &[f64], _u: &[f64], _dfdx: &mut [f64], _dfdu: &mut [f64]) -> bool {
+        false
+    }
 }
 
 /// Names accepted by [`by_name`].
@@ -74,6 +81,14 @@ impl ControlAffine for Unicycle {
         xdot[1] = u[0] * x[2].sin();
         xdot[2] = u[1];
     }
+    fn jacobians_one(&self, x: &[f64], u: &[f64], dfdx: &mut [f64], dfdu: &mut [f64]) -> bool {
+        let (s, c) = x[2].sin_cos();
+        dfdx.fill(0.0);
+        dfdx[2] = -u[0] * s;
+        dfdx[3 + 2] = u[0] * c;
+        dfdu.copy_from_slice(&[c, 0.0, s, 0.0, 0.0, 1.0]);
+        true
+    }
 }
 
 /// The paper's 5-D bilinear system: ẋ1 = u1, ẋ2 = u2, ẋ3 = x2 u1, ẋ4 = x3 u1, ẋ5 = x4 u1.
@@ -108,6 +123,14 @@ impl ControlAffine for FiveD {
         xdot[3] = x[2] * u[0];
         xdot[4] = x[3] * u[0];
     }
+    fn jacobians_one(&self, x: &[f64], u: &[f64], dfdx: &mut [f64], dfdu: &mut [f64]) -> bool {
+        dfdx.fill(0.0);
+        dfdx[2 * 5 + 1] = u[0];
+        dfdx[3 * 5 + 2] = u[0];
+        dfdx[4 * 5 + 3] = u[0];
+        dfdu.copy_from_slice(&[1.0, 0.0, 0.0, 1.0, x[1], 0.0, x[2], 0.0, x[3], 0.0]);
+        true
+    }
 }
 
 /// The Brockett (nonholonomic) integrator: ẋ1 = u1, ẋ2 = u2, ẋ3 = x1 u2 − x2 u1.
@@ -139,5 +162,12 @@ impl ControlAffine for Brockett {
         xdot[0] = u[0];
         xdot[1] = u[1];
         xdot[2] = x[0] * u[1] - x[1] * u[0];
+    }
+    fn jacobians_one(&self, x: &[f64], u: &[f64], dfdx: &mut [f64], dfdu: &mut [f64]) -> bool {
+        dfdx.fill(0.0);
+        dfdx[2 * 3] = u[1];
+        dfdx[2 * 3 + 1] = -u[0];
+        dfdu.copy_from_slice(&[1.0, 0.0, 0.0, 1.0, -x[1], x[0]]);
+        true
     }
 }
