@@ -5,6 +5,7 @@ pub mod bench;
 pub mod diffusion;
 pub mod divergence;
 pub mod eval;
+pub mod fused;
 pub mod network;
 pub mod obstacles;
 pub mod policy;

@@ -8,6 +8,7 @@
 use super::policy::{DenseLayer, MlpWeights};
 use burn::module::{Module, Param};
 use burn::nn::Linear;
+use burn::optim::GradientsParams;
 use burn::tensor::{activation::relu, Device, Tensor, TensorData};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -97,6 +98,36 @@ impl Mlp {
             })
             .collect();
         MlpWeights::from_layers(layers)
+    }
+
+    /// Adam's input from plain gradients, one `(weight [inputs × outputs],
+    /// bias)` pair per layer as the fused epoch computes them, on `device`
+    /// (the device burn's own gradients live on).
+    pub fn gradients_from(
+        &self,
+        grads: &[(Vec<f32>, Vec<f32>)],
+        device: &Device,
+    ) -> GradientsParams {
+        assert_eq!(
+            grads.len(),
+            self.layers.len(),
+            "one gradient pair per layer"
+        );
+        let mut out = GradientsParams::new();
+        for (layer, (w, b)) in self.layers.iter().zip(grads) {
+            let [inputs, outputs] = layer.weight.dims();
+            out.register(
+                layer.weight.id,
+                Tensor::<2>::from_data(TensorData::new(w.clone(), [inputs, outputs]), device),
+            );
+            if let Some(bias) = &layer.bias {
+                out.register(
+                    bias.id,
+                    Tensor::<1>::from_data(TensorData::new(b.clone(), [outputs]), device),
+                );
+            }
+        }
+        out
     }
 
     /// Raw outputs for a batch of normalised inputs `[M, d + 1]`.
