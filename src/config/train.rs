@@ -234,9 +234,45 @@ pub struct OptimConfig {
     /// Clip the gradient norm to this value (0 = no clipping).
     #[serde(default)]
     pub grad_clip_norm: f64,
+    /// How an epoch's cost and gradient are computed: `fused` (a hand-written
+    /// rollout and reverse pass, several times faster), `burn` (burn's
+    /// autodiff) or `auto` (default: fused where it supports the config,
+    /// i.e. without obstacles and with the KL cost, else burn). Both give the
+    /// same cost and gradient up to f32 rounding; Adam is burn's either way.
+    #[serde(default, skip_serializing_if = "Engine::is_auto")]
+    pub engine: Engine,
+}
+
+/// See [`OptimConfig::engine`].
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Engine {
+    /// Fused where supported, else burn.
+    #[default]
+    Auto,
+    /// burn autodiff.
+    Burn,
+    /// The fused epoch (`control::fused`); an error where unsupported.
+    Fused,
+}
+
+impl Engine {
+    /// Whether this is the default.
+    pub fn is_auto(&self) -> bool {
+        *self == Engine::Auto
+    }
 }
 
 impl OptimConfig {
+    /// Whether epochs run on the fused engine (`engine`, resolved for `config`).
+    pub fn uses_fused(config: &TrainConfig) -> bool {
+        match config.optim.engine {
+            Engine::Burn => false,
+            Engine::Fused => true,
+            Engine::Auto => crate::control::fused::unsupported(config).is_none(),
+        }
+    }
+
     /// The learning rate at `epoch` (1-based): constant, or the cosine decay
     /// to `final_learning_rate`.
     pub fn learning_rate_at(&self, epoch: usize) -> f64 {
@@ -514,6 +550,16 @@ impl TrainConfig {
         }
         v.non_negative("optim.weight_decay", self.optim.weight_decay)?;
         v.non_negative("optim.grad_clip_norm", self.optim.grad_clip_norm)?;
+        if self.optim.engine == Engine::Fused {
+            if let Some(reason) = crate::control::fused::unsupported(self) {
+                return Err(v.fail(
+                    "optim.engine",
+                    format!(
+                        "\"burn\" or \"auto\" here: the fused engine does not support {reason}"
+                    ),
+                ));
+            }
+        }
         Ok(())
     }
 }

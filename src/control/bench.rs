@@ -3,6 +3,7 @@
 //! issue's reference set-up: unicycle, 100 steps of dt = 0.05, N = 10
 //! instances, MLP 4 → 100 → 50 → 2, M = 500 and M = 2000.
 
+use super::fused::FusedEngine;
 use super::network::Mlp;
 use super::train::{samples_tensor, select_dims, Problem};
 use crate::config::train::TrainConfig;
@@ -46,44 +47,71 @@ learning_rate = 0.005
     TrainConfig::from_toml_str(&text, Path::new("<bench>")).expect("valid bench config")
 }
 
-/// Median seconds per epoch over `reps` epochs (after one warm-up epoch), per M.
-pub fn bench_train_epoch(reps: usize) -> Result<Vec<(usize, f64)>> {
+/// One benchmark figure: median seconds per epoch of each engine at M samples.
+#[derive(Debug, Clone, Copy)]
+pub struct EpochTimes {
+    /// Samples M.
+    pub m: usize,
+    /// burn autodiff (s/epoch).
+    pub burn: f64,
+    /// The fused epoch (s/epoch).
+    pub fused: f64,
+}
+
+/// Median seconds per epoch over `reps` epochs (after one warm-up epoch) of
+/// both engines, per M. Each epoch is the whole training step: rollout, KL
+/// at every instance, gradient, burn's Adam update.
+pub fn bench_train_epoch(reps: usize) -> Result<Vec<EpochTimes>> {
     let mut results = Vec::new();
     for m in [500, 2000] {
         let config = bench_config(m);
         let problem = Problem::new(&config)?;
-        let device = Device::flex().autodiff();
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let mut net = Mlp::init(&[4, 100, 50, 2], &mut rng, &device);
-        let mut optim = AdamConfig::new().init();
-        let start = samples_tensor(&problem.forward_final, &device);
-        let dims = config.cost_dims();
-        let forward: Vec<Tensor<2>> = problem
-            .forward_at_instances
-            .iter()
-            .map(|s| select_dims(samples_tensor(s, &device), &dims))
-            .collect();
-        let mut times = Vec::new();
-        for rep in 0..=reps.max(1) {
-            let t0 = Instant::now();
-            let (cost, _, _) = problem.cost(&net, start.clone(), &forward);
-            let _ = super::train::scalar(&cost);
-            let grads = GradientsParams::from_grads(cost.backward(), &net);
-            net = optim.step(0.005, net, grads);
-            // Force the update to finish before stopping the clock.
-            let _ = net.to_weights();
-            if rep > 0 {
-                times.push(t0.elapsed().as_secs_f64());
-            }
-        }
-        times.sort_by(|a, b| a.total_cmp(b));
-        let median = times[times.len() / 2];
+        let burn = time_epochs(&problem, reps, false);
+        let fused = time_epochs(&problem, reps, true);
         println!(
-            "train epoch: unicycle, M = {m}, 100 steps, N = 10, MLP 4-100-50-2, kernel KL: {:.3} s/epoch (median of {})",
-            median,
-            times.len()
+            "train epoch: unicycle, M = {m}, 100 steps, N = 10, MLP 4-100-50-2, kernel KL: burn {burn:.3} s/epoch, fused {fused:.4} s/epoch ({:.1}x; median of {})",
+            burn / fused,
+            reps.max(1)
         );
-        results.push((m, median));
+        results.push(EpochTimes { m, burn, fused });
     }
     Ok(results)
+}
+
+/// Median wall time of `reps` training epochs after a warm-up.
+fn time_epochs(problem: &Problem, reps: usize, fused: bool) -> f64 {
+    let config = problem.config;
+    let device = Device::flex().autodiff();
+    let grad_device = device.clone().inner();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut net = Mlp::init(&[4, 100, 50, 2], &mut rng, &device);
+    let mut optim = AdamConfig::new().init();
+    let start = samples_tensor(&problem.forward_final, &device);
+    let dims = config.cost_dims();
+    let forward: Vec<Tensor<2>> = problem
+        .forward_at_instances
+        .iter()
+        .map(|s| select_dims(samples_tensor(s, &device), &dims))
+        .collect();
+    let mut engine = FusedEngine::new();
+    let mut times = Vec::new();
+    for rep in 0..=reps.max(1) {
+        let t0 = Instant::now();
+        let grads = if fused {
+            let epoch = engine.epoch(problem, &net.to_weights(), false);
+            net.gradients_from(&epoch.grads, &grad_device)
+        } else {
+            let (cost, _, _) = problem.cost(&net, start.clone(), &forward);
+            let _ = super::train::scalar(&cost);
+            GradientsParams::from_grads(cost.backward(), &net)
+        };
+        net = optim.step(0.005, net, grads);
+        // Force the update to finish before stopping the clock.
+        let _ = net.to_weights();
+        if rep > 0 {
+            times.push(t0.elapsed().as_secs_f64());
+        }
+    }
+    times.sort_by(|a, b| a.total_cmp(b));
+    times[times.len() / 2]
 }

@@ -298,7 +298,14 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         )));
     }
     let mut optim = adam.init();
-    let (mut start, mut forward) = problem.forward_tensors(&device);
+    let fused = crate::config::train::OptimConfig::uses_fused(config);
+    let mut engine = super::fused::FusedEngine::new();
+    let grad_device = device.clone().inner();
+    let (mut start, mut forward) = if fused {
+        (Tensor::<2>::zeros([1, 1], &device), Vec::new())
+    } else {
+        problem.forward_tensors(&device)
+    };
     let mut redraw_rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed_0002);
     let every = config.forward.resample_every;
     let mut log = Vec::with_capacity(config.optim.epochs);
@@ -306,24 +313,43 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
     for epoch in 1..=config.optim.epochs {
         if every > 0 && epoch > 1 && (epoch - 1) % every == 0 {
             problem.draw_forward(&mut redraw_rng);
-            (start, forward) = problem.forward_tensors(&device);
+            if !fused {
+                (start, forward) = problem.forward_tensors(&device);
+            }
         }
-        let (cost, terms, states) = problem.cost(&net, start.clone(), &forward);
-        let cost_value = scalar(&cost);
+        let step = if fused {
+            EpochStep::Fused(engine.epoch(
+                &problem,
+                &net.to_weights(),
+                observer.wants_clouds(epoch),
+            ))
+        } else {
+            EpochStep::Burn(problem.cost(&net, start.clone(), &forward))
+        };
+        let cost_value = match &step {
+            EpochStep::Fused(e) => e.cost,
+            EpochStep::Burn((cost, _, _)) => scalar(cost),
+        };
         if !cost_value.is_finite() {
             return Err(Error::Runtime(format!(
                 "training diverged at epoch {epoch}: cost is {cost_value}; lower optim.learning_rate or cost.bandwidth"
             )));
         }
-        let per_instance: Vec<f64> = terms.iter().map(scalar).collect();
+        let per_instance: Vec<f64> = match &step {
+            EpochStep::Fused(e) => e.per_instance.clone(),
+            EpochStep::Burn((_, terms, _)) => terms.iter().map(scalar).collect(),
+        };
         if observer.wants_clouds(epoch) {
-            for (i, x) in states.iter().enumerate() {
-                let reverse = x
-                    .clone()
-                    .detach()
-                    .into_data()
-                    .try_into_vec::<f32>()
-                    .expect("f32");
+            for i in 0..problem.instance_steps.len() {
+                let reverse = match &step {
+                    EpochStep::Fused(e) => e.states[i].clone(),
+                    EpochStep::Burn((_, _, states)) => states[i]
+                        .clone()
+                        .detach()
+                        .into_data()
+                        .try_into_vec::<f32>()
+                        .expect("f32"),
+                };
                 let fwd = problem.forward_at_instances[i].to_f32();
                 let t = problem.instance_steps[i] as f64 * config.forward.dt_s;
                 observer.on_clouds(epoch, i, t, &fwd, &reverse, problem.meta.state_dim)?;
@@ -334,7 +360,10 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         if best.as_ref().is_none_or(|(c, _, _)| cost_value < *c) {
             best = Some((cost_value, epoch, net.clone()));
         }
-        let grads = GradientsParams::from_grads(cost.backward(), &net);
+        let grads = match step {
+            EpochStep::Fused(e) => net.gradients_from(&e.grads, &grad_device),
+            EpochStep::Burn((cost, _, _)) => GradientsParams::from_grads(cost.backward(), &net),
+        };
         net = optim.step(config.optim.learning_rate_at(epoch), net, grads);
         let entry = EpochLog {
             epoch,
@@ -376,6 +405,13 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         forward_final: problem.forward_final,
         target: problem.target,
     })
+}
+
+/// One epoch's cost, by either engine (one lives per epoch: size is no concern).
+#[allow(clippy::large_enum_variant)]
+enum EpochStep {
+    Fused(super::fused::Epoch),
+    Burn((Tensor<1>, Vec<Tensor<1>>, Vec<Tensor<2>>)),
 }
 
 /// The value of a 1-element tensor.

@@ -1,0 +1,343 @@
+//! The fused epoch (`control::fused`) against burn's autodiff: the same cost
+//! and the same gradient of every weight and bias, on the benchmark set-up
+//! and on a shrunk Husky task (control bounds, an angle coordinate, cost on
+//! x–y only), plus the engine switch and a short training with each engine.
+
+use burn::tensor::{Device, Tensor};
+use husky_sim::config::train::{Engine, TrainConfig};
+use husky_sim::control::bench::bench_config;
+use husky_sim::control::fused::{self, FusedEngine};
+use husky_sim::control::network::Mlp;
+use husky_sim::control::policy::MlpWeights;
+use husky_sim::control::train::{
+    samples_tensor, scalar, select_dims, train, Problem, TrainObserver,
+};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::path::Path;
+
+struct Quiet;
+impl TrainObserver for Quiet {}
+
+/// Collects the gradient of every float parameter, in visit order (weight, bias per layer).
+struct GradGrab<'a> {
+    grads: &'a burn::tensor::Gradients,
+    out: &'a mut Vec<Vec<f32>>,
+}
+
+impl burn::module::ModuleVisitor for GradGrab<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+        let g = param
+            .val()
+            .grad(self.grads)
+            .expect("a gradient for every parameter");
+        self.out.push(g.into_data().try_into_vec::<f32>().unwrap());
+    }
+}
+
+struct Reference {
+    cost: f64,
+    per_instance: Vec<f64>,
+    /// weight, bias, weight, bias, ...
+    grads: Vec<Vec<f32>>,
+}
+
+/// Cost and gradients by burn autodiff (the burn engine's epoch).
+fn burn_epoch(problem: &Problem, weights: &MlpWeights) -> Reference {
+    let device = Device::flex().autodiff();
+    let net = Mlp::from_weights(weights, &device);
+    let dims = problem.config.cost_dims();
+    let start = samples_tensor(&problem.forward_final, &device);
+    let forward: Vec<Tensor<2>> = problem
+        .forward_at_instances
+        .iter()
+        .map(|s| select_dims(samples_tensor(s, &device), &dims))
+        .collect();
+    let (cost, terms, _) = problem.cost(&net, start, &forward);
+    let value = scalar(&cost);
+    let per_instance = terms.iter().map(scalar).collect();
+    let grads = cost.backward();
+    let mut out = Vec::new();
+    {
+        use burn::module::Module;
+        net.visit(&mut GradGrab {
+            grads: &grads,
+            out: &mut out,
+        });
+    }
+    Reference {
+        cost: value,
+        per_instance,
+        grads: out,
+    }
+}
+
+fn norm(v: &[f32]) -> f64 {
+    v.iter().map(|&x| (x as f64).powi(2)).sum::<f64>().sqrt()
+}
+
+/// Compare the fused epoch with burn on `config`'s problem for a freshly
+/// initialised network; returns the worst relative errors (cost, gradient).
+fn compare(config: &TrainConfig, engine: &mut FusedEngine, seed: u64) -> (f64, f64) {
+    assert!(fused::unsupported(config).is_none());
+    let problem = Problem::new(config).unwrap();
+    let mut widths = vec![problem.meta.state_dim + 1];
+    widths.extend(&config.policy.hidden);
+    widths.push(problem.meta.control_dim);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let weights = Mlp::init(&widths, &mut rng, &Device::flex()).to_weights();
+    let reference = burn_epoch(&problem, &weights);
+    let mine = engine.epoch(&problem, &weights, true);
+    let cost_err = (mine.cost - reference.cost).abs() / reference.cost.abs();
+    assert!(
+        cost_err < 1e-4,
+        "cost: fused {} vs burn {} (relative {cost_err:.2e})",
+        mine.cost,
+        reference.cost
+    );
+    for (k, (a, b)) in mine
+        .per_instance
+        .iter()
+        .zip(&reference.per_instance)
+        .enumerate()
+    {
+        assert!(
+            (a - b).abs() <= 1e-4 * b.abs().max(1e-2),
+            "instance {k}: fused {a} vs burn {b}"
+        );
+    }
+    let mut worst: f64 = 0.0;
+    for (l, (w, b)) in mine.grads.iter().enumerate() {
+        for (what, fused, burn) in [
+            ("weight", w, &reference.grads[2 * l]),
+            ("bias", b, &reference.grads[2 * l + 1]),
+        ] {
+            assert_eq!(fused.len(), burn.len());
+            let diff: Vec<f32> = fused.iter().zip(burn).map(|(a, b)| a - b).collect();
+            let rel = norm(&diff) / norm(burn);
+            let max_abs = diff.iter().fold(0.0f32, |m, d| m.max(d.abs())) as f64;
+            let max_ref = burn.iter().fold(0.0f32, |m, d| m.max(d.abs())) as f64;
+            eprintln!(
+                "layer {l} {what}: |g| = {:.3e}, relative error {rel:.2e}, max abs error {max_abs:.2e} (max |g| {max_ref:.2e})",
+                norm(burn)
+            );
+            assert!(rel < 1e-3, "layer {l} {what}: relative error {rel:.2e}");
+            assert!(
+                max_abs < 1e-3 * max_ref,
+                "layer {l} {what}: max abs error {max_abs:.2e} of {max_ref:.2e}"
+            );
+            worst = worst.max(rel);
+        }
+    }
+    (cost_err, worst)
+}
+
+/// The Husky task (scenarios/train_husky.toml) shrunk: fewer samples, a
+/// shorter horizon, smaller network.
+fn husky_small(samples: usize) -> TrainConfig {
+    let text = format!(
+        r#"
+name = "husky_small"
+seed = 3
+system = "unicycle"
+[domain]
+low = [-20.0, -20.0, -3.141592653589793]
+high = [20.0, 20.0, 3.141592653589793]
+angle_dims = [2]
+[target]
+mean = [0.0, 0.0, 0.0]
+std = [0.4472, 0.4472, 1.0]
+uniform_dims = [2]
+[forward]
+samples = {samples}
+sigma = 0.1414
+schedule = "geometric"
+alpha = 0.1
+sigma_min = 0.3
+horizon_s = 16.0
+dt_s = 0.25
+[cost]
+kind = "kl"
+instances = 8
+bandwidth = 0.3
+relative_bandwidth = true
+instance_weights = [1.0, 1.0, 1.0, 1.0, 1.0, 2.0, 3.0, 4.0]
+[policy]
+hidden = [40, 24]
+control_bounds = [1.0, 2.0]
+[optim]
+epochs = 30
+learning_rate = 0.003
+grad_clip_norm = 1.0
+"#
+    );
+    TrainConfig::from_toml_str(&text, Path::new("husky_small.toml")).unwrap()
+}
+
+#[test]
+fn fused_epoch_matches_burn_on_the_bench_setup() {
+    let config = bench_config(120);
+    let mut engine = FusedEngine::new();
+    let (c, g) = compare(&config, &mut engine, 1);
+    eprintln!(
+        "bench, simd = {}: cost {c:.1e}, gradient {g:.1e}",
+        engine.is_simd()
+    );
+    let mut portable = FusedEngine::portable();
+    let (c, g) = compare(&config, &mut portable, 1);
+    eprintln!("bench, portable: cost {c:.1e}, gradient {g:.1e}");
+}
+
+#[test]
+fn fused_epoch_matches_burn_with_bounds_and_angles() {
+    let config = husky_small(100);
+    let mut engine = FusedEngine::new();
+    let (c, g) = compare(&config, &mut engine, 2);
+    eprintln!(
+        "husky, simd = {}: cost {c:.1e}, gradient {g:.1e}",
+        engine.is_simd()
+    );
+    let mut portable = FusedEngine::portable();
+    let (c, g) = compare(&config, &mut portable, 2);
+    eprintln!("husky, portable: cost {c:.1e}, gradient {g:.1e}");
+}
+
+#[test]
+fn fused_epoch_matches_burn_for_a_system_through_its_jacobians() {
+    // The Brockett integrator goes through the generic (per-sample f64) path.
+    let text = r#"
+name = "brockett_small"
+seed = 4
+system = "brockett"
+[domain]
+low = [-3.0, -3.0, -3.0]
+high = [3.0, 3.0, 3.0]
+[target]
+mean = [0.0, 0.0, 0.0]
+std = [0.3, 0.3, 0.3]
+[forward]
+samples = 90
+sigma = 1.0
+horizon_s = 2.0
+dt_s = 0.05
+[cost]
+instances = 4
+bandwidth = 0.3
+dims = [0, 2]
+[policy]
+hidden = [24, 12, 8]
+control_bounds = [2.0, 2.0]
+input_scaling = "none"
+[optim]
+epochs = 1
+learning_rate = 0.01
+"#;
+    let config = TrainConfig::from_toml_str(text, Path::new("brockett.toml")).unwrap();
+    let (c, g) = compare(&config, &mut FusedEngine::new(), 5);
+    eprintln!("brockett: cost {c:.1e}, gradient {g:.1e}");
+}
+
+const SHORT: &str = r#"
+name = "short"
+seed = 5
+system = "unicycle"
+[domain]
+low = [-3.0, -3.0, -3.0]
+high = [3.0, 3.0, 3.0]
+[target]
+mean = [0.0, 0.0, 0.0]
+std = [0.3, 0.3, 0.3]
+[forward]
+samples = 200
+sigma = 1.0
+horizon_s = 5.0
+dt_s = 0.05
+[cost]
+instances = 10
+bandwidth = 0.3
+[policy]
+hidden = [32, 16]
+control_bounds = [3.0, 3.0]
+[optim]
+epochs = 40
+learning_rate = 0.01
+"#;
+
+#[test]
+fn engine_auto_picks_fused_where_supported_and_fused_is_refused_elsewhere() {
+    let config = TrainConfig::from_toml_str(SHORT, Path::new("short.toml")).unwrap();
+    assert_eq!(config.optim.engine, Engine::Auto);
+    assert!(husky_sim::config::train::OptimConfig::uses_fused(&config));
+    // The default is not written into a policy's stored config.
+    assert!(!toml::to_string(&config).unwrap().contains("engine"));
+    let burn = SHORT.replace(
+        "learning_rate = 0.01",
+        "learning_rate = 0.01\nengine = \"burn\"",
+    );
+    let config = TrainConfig::from_toml_str(&burn, Path::new("short.toml")).unwrap();
+    assert!(!husky_sim::config::train::OptimConfig::uses_fused(&config));
+    let obstacle = "\n[[obstacles]]\nshape = \"ball\"\ncenter = [-1.5, -1.5]\nradius = 0.5\n";
+    let with_obstacle = format!("{SHORT}{obstacle}");
+    let config = TrainConfig::from_toml_str(&with_obstacle, Path::new("obs.toml")).unwrap();
+    assert!(!husky_sim::config::train::OptimConfig::uses_fused(&config));
+    for (name, text) in [
+        ("obstacles", with_obstacle.clone()),
+        (
+            "moments",
+            SHORT.replace("instances = 10", "instances = 10\nkind = \"moments\""),
+        ),
+    ] {
+        let text = text.replace(
+            "learning_rate = 0.01",
+            "learning_rate = 0.01\nengine = \"fused\"",
+        );
+        let err = TrainConfig::from_toml_str(&text, Path::new("bad.toml"))
+            .expect_err(name)
+            .to_string();
+        assert!(err.contains("optim.engine"), "{name}: {err}");
+    }
+}
+
+#[test]
+fn short_training_with_the_fused_engine_cuts_the_cost_like_burn() {
+    let run = |engine: &str| {
+        let text = SHORT.replace(
+            "learning_rate = 0.01",
+            &format!("learning_rate = 0.01\nengine = \"{engine}\""),
+        );
+        let config = TrainConfig::from_toml_str(&text, Path::new("short.toml")).unwrap();
+        train(&config, &mut Quiet).unwrap()
+    };
+    let burn = run("burn");
+    let fused = run("fused");
+    let (b0, b1) = (burn.log[0].cost, burn.log.last().unwrap().cost);
+    let (f0, f1) = (fused.log[0].cost, fused.log.last().unwrap().cost);
+    eprintln!("burn {b0} -> {b1}, fused {f0} -> {f1}");
+    assert!(
+        (f0 - b0).abs() < 1e-4 * b0,
+        "first epoch: fused {f0} vs burn {b0}"
+    );
+    assert!(
+        f1 < 0.67 * f0,
+        "fused: 40 epochs should cut the cost by a third: {f0} -> {f1}"
+    );
+    let (cut_b, cut_f) = (b1 / b0, f1 / f0);
+    assert!(
+        (cut_f - cut_b).abs() < 0.05,
+        "the same cost cut: burn {cut_b:.3}, fused {cut_f:.3}"
+    );
+    let (db, df) = (
+        burn.eval.summary.mean_xy_distance,
+        fused.eval.summary.mean_xy_distance,
+    );
+    assert!(
+        (db - df).abs() < 0.1,
+        "final distance: burn {db}, fused {df}"
+    );
+    // Repeatable bit for bit.
+    let again = run("fused");
+    assert_eq!(
+        serde_json::to_string(&fused.policy).unwrap(),
+        serde_json::to_string(&again.policy).unwrap()
+    );
+}
