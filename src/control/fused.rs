@@ -255,8 +255,8 @@ impl FusedEngine {
     }
 }
 
+/// Size a buffer (its old contents stay: every buffer is written before it is read).
 fn resize(v: &mut Vec<f32>, n: usize) {
-    v.clear();
     v.resize(n, 0.0);
 }
 
@@ -266,6 +266,8 @@ struct LayerRef<'a> {
     no: usize,
     w: &'a [f32],
     b: &'a [f32],
+    /// The weights transposed, `[no][ni]`, for the reverse pass.
+    wt: Vec<f32>,
 }
 
 /// How the system's velocity is computed.
@@ -325,11 +327,21 @@ impl<'a> Setup<'a> {
         let layers: Vec<LayerRef<'a>> = net
             .layers
             .iter()
-            .map(|l| LayerRef {
-                ni: l.inputs,
-                no: l.outputs,
-                w: &l.weight,
-                b: &l.bias,
+            .map(|l| {
+                let (ni, no) = (l.inputs, l.outputs);
+                let mut wt = vec![0.0; ni * no];
+                for i in 0..ni {
+                    for o in 0..no {
+                        wt[o * ni + i] = l.weight[i * no + o];
+                    }
+                }
+                LayerRef {
+                    ni,
+                    no,
+                    w: &l.weight,
+                    b: &l.bias,
+                    wt,
+                }
             })
             .collect();
         assert!(layers.len() >= 2, "the fused epoch needs a hidden layer");
@@ -466,19 +478,33 @@ unsafe fn matmul_pass<S: Simd, const EPI: u8>(
 ) {
     // SAFETY (whole function): offsets stay within the ranges the caller guarantees.
     unsafe {
-        let mut r0 = 0;
-        while r0 + 4 <= rows {
-            rows_pass::<S, 4, EPI>(w, sr, sk, kn, bias, r0, inp, out, mask, cw);
-            r0 += 4;
-        }
-        match rows - r0 {
-            3 => rows_pass::<S, 3, EPI>(w, sr, sk, kn, bias, r0, inp, out, mask, cw),
-            2 => rows_pass::<S, 2, EPI>(w, sr, sk, kn, bias, r0, inp, out, mask, cw),
-            1 => rows_pass::<S, 1, EPI>(w, sr, sk, kn, bias, r0, inp, out, mask, cw),
-            _ => {}
+        // Blocks of SBLOCK vectors of lanes: the input block stays in L1
+        // while every row tile passes over it.
+        let nv = cw / LANES;
+        let mut b0 = 0;
+        while b0 < nv {
+            let b1 = (b0 + SBLOCK).min(nv);
+            // 5 rows × 2 vectors: 10 accumulators, 2 loads and 5 broadcasts
+            // per 10 FMAs, 13 registers (no spills).
+            let mut r0 = 0;
+            while r0 + 5 <= rows {
+                rows_pass::<S, 5, EPI>(w, sr, sk, kn, bias, r0, inp, out, mask, cw, b0, b1);
+                r0 += 5;
+            }
+            match rows - r0 {
+                4 => rows_pass::<S, 4, EPI>(w, sr, sk, kn, bias, r0, inp, out, mask, cw, b0, b1),
+                3 => rows_pass::<S, 3, EPI>(w, sr, sk, kn, bias, r0, inp, out, mask, cw, b0, b1),
+                2 => rows_pass::<S, 2, EPI>(w, sr, sk, kn, bias, r0, inp, out, mask, cw, b0, b1),
+                1 => rows_pass::<S, 1, EPI>(w, sr, sk, kn, bias, r0, inp, out, mask, cw, b0, b1),
+                _ => {}
+            }
+            b0 = b1;
         }
     }
 }
+
+/// Vectors of lanes per cache block of [`matmul_pass`].
+const SBLOCK: usize = 8;
 
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
@@ -493,6 +519,8 @@ unsafe fn rows_pass<S: Simd, const R: usize, const EPI: u8>(
     out: *mut f32,
     mask: *const f32,
     cw: usize,
+    b0: usize,
+    b1: usize,
 ) {
     // SAFETY: as matmul_pass.
     unsafe {
@@ -504,16 +532,13 @@ unsafe fn rows_pass<S: Simd, const R: usize, const EPI: u8>(
         } else {
             mask
         };
-        let nv = cw / LANES;
-        let mut v0 = 0;
-        while v0 + 3 <= nv {
-            tile::<S, R, 3, EPI>(w, sr, sk, kn, bias, inp, out, mask, cw, v0);
-            v0 += 3;
+        let mut v0 = b0;
+        while v0 + 2 <= b1 {
+            tile::<S, R, 2, EPI>(w, sr, sk, kn, bias, inp, out, mask, cw, v0);
+            v0 += 2;
         }
-        match nv - v0 {
-            2 => tile::<S, R, 2, EPI>(w, sr, sk, kn, bias, inp, out, mask, cw, v0),
-            1 => tile::<S, R, 1, EPI>(w, sr, sk, kn, bias, inp, out, mask, cw, v0),
-            _ => {}
+        if v0 < b1 {
+            tile::<S, R, 1, EPI>(w, sr, sk, kn, bias, inp, out, mask, cw, v0);
         }
     }
 }
@@ -584,14 +609,16 @@ unsafe fn weight_grad<S: Simd>(
 ) {
     // SAFETY: offsets stay within the ranges the caller guarantees.
     unsafe {
+        // 4 × 2 accumulators, 4 + 2 loads per 8 FMAs: no register spills.
+        // Gradient rows outer: their 2 rows stay in L1 while the input
+        // rows stream past.
         let mut o0 = 0;
         while o0 < no {
             match no - o0 {
                 1 => wgrad_cols::<S, 1>(inp, ni, g, no, cw, dw, o0),
-                2 => wgrad_cols::<S, 2>(inp, ni, g, no, cw, dw, o0),
-                _ => wgrad_cols::<S, 3>(inp, ni, g, no, cw, dw, o0),
+                _ => wgrad_cols::<S, 2>(inp, ni, g, no, cw, dw, o0),
             }
-            o0 += 3;
+            o0 += 2;
         }
         let nv = cw / LANES;
         for o in 0..no {
@@ -656,9 +683,26 @@ unsafe fn wgrad_tile<S: Simd, const R: usize, const C: usize>(
                 }
             }
         }
-        for (r, row) in acc.iter().enumerate() {
-            for (c, &a) in row.iter().enumerate() {
-                *dw.add(r * no + c) += S::hsum(a);
+        if R * C == LANES {
+            // One transposing reduction for all eight sums.
+            let mut all = [zero; LANES];
+            for r in 0..R {
+                for c in 0..C {
+                    all[r * C + c] = acc[r][c];
+                }
+            }
+            let mut sums = [0.0f32; LANES];
+            S::store(sums.as_mut_ptr(), S::reduce8(all));
+            for r in 0..R {
+                for c in 0..C {
+                    *dw.add(r * no + c) += sums[r * C + c];
+                }
+            }
+        } else {
+            for (r, row) in acc.iter().enumerate() {
+                for (c, &a) in row.iter().enumerate() {
+                    *dw.add(r * no + c) += S::hsum(a);
+                }
             }
         }
     }
@@ -924,12 +968,12 @@ fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>], m8: usiz
                     dw.as_mut_ptr(),
                     db.as_mut_ptr(),
                 );
-                let w = layer.w.as_ptr();
+                let w = layer.wt.as_ptr();
                 if l > 0 {
                     matmul_pass::<S, EPI_MASK>(
                         w,
-                        layer.no,
                         1,
+                        layer.ni,
                         layer.no,
                         std::ptr::null(),
                         layer.ni,
@@ -942,8 +986,8 @@ fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>], m8: usiz
                 } else if k > 0 {
                     matmul_pass::<S, EPI_NONE>(
                         w,
-                        layer.no,
                         1,
+                        layer.ni,
                         layer.no,
                         std::ptr::null(),
                         d,
@@ -1113,27 +1157,35 @@ fn generic_backward(
 // ---------------------------------------------------------------------------
 // The kernel KL at every instance and its gradient.
 
-/// The samples of every instance, feature-major with `m8` lanes per coordinate.
+/// Row blocks of the symmetric self-term passes per instance (fixed, so the
+/// partial sums always add up in the same order).
+const SELF_BLOCKS: usize = 8;
+
+/// The samples of every instance, feature-major with `m8` lanes per
+/// coordinate, scaled by `s = √(log2(e) / (2 δ²))` so that the kernel is
+/// `2^−|x̃_i − x̃_j|²`.
 struct Kl {
     m: usize,
     m8: usize,
     dc: usize,
-    /// Per instance: reverse states `q` and forward samples `r` (cost coordinates).
+    /// Per instance: scaled reverse states `q̃` and forward samples `r̃` (cost coordinates).
     q: Vec<Vec<f32>>,
     r: Vec<Vec<f32>>,
-    /// Per instance: −1 / (2 δ²).
-    scale: Vec<f32>,
+    /// Per instance: the scale s.
+    s: Vec<f64>,
     /// Per instance: ∂cost/∂KL · 1/(M δ²).
     coef: Vec<f64>,
     /// ln(M_r / M_q).
     size_correction: f64,
+    /// Row ranges of the self-term blocks (even starts).
+    blocks: Vec<(usize, usize)>,
 }
 
-/// Pass A of one row: the self and cross log-sum-exps and the cross term's gradient.
+/// The cross term of one row: `−ln Σ_j K(q_i − r_j)` and the softmax-weighted
+/// offset `Σ_j F_ij (r̃_j − q̃_i) / Y_i` (scaled coordinates).
 #[derive(Clone, Copy, Default)]
-struct RowA {
+struct CrossRow {
     value: f64,
-    z: f32,
     gc: [f32; MAX_COST_DIMS],
 }
 
@@ -1142,15 +1194,22 @@ impl Kl {
         let m8 = m.div_ceil(LANES) * LANES;
         let dc = s.cost_dims.len();
         let n = s.instance_steps.len();
+        let scales: Vec<f64> = problem
+            .bandwidths
+            .iter()
+            .map(|&h| (std::f64::consts::LOG2_E * 0.5 / (h * h)).sqrt())
+            .collect();
         let mut q = Vec::with_capacity(n);
         let mut r = Vec::with_capacity(n);
         for (k, &step) in s.instance_steps.iter().enumerate() {
+            let sk = scales[k] as f32;
             let mut qk = vec![SENTINEL; dc * m8];
             for c in chunks {
                 let xs = &c.xs[step * s.d * c.cw..];
                 for (dd, &dim) in s.cost_dims.iter().enumerate() {
-                    qk[dd * m8 + c.offset..dd * m8 + c.offset + c.n]
-                        .copy_from_slice(&xs[dim * c.cw..dim * c.cw + c.n]);
+                    for lane in 0..c.n {
+                        qk[dd * m8 + c.offset + lane] = xs[dim * c.cw + lane] * sk;
+                    }
                 }
             }
             q.push(qk);
@@ -1158,70 +1217,98 @@ impl Kl {
             let mut rk = vec![SENTINEL; dc * m8];
             for j in 0..f.len() {
                 for (dd, &dim) in s.cost_dims.iter().enumerate() {
-                    rk[dd * m8 + j] = f.data[j * f.dim + dim] as f32;
+                    rk[dd * m8 + j] = f.data[j * f.dim + dim] as f32 * sk;
                 }
             }
             r.push(rk);
         }
         let mr = problem.forward_at_instances[0].len();
         assert_eq!(mr, m, "forward and reverse clouds of equal size");
-        let scale = problem
-            .bandwidths
-            .iter()
-            .map(|&h| (-0.5 / (h * h)) as f32)
-            .collect();
         let coef = problem
             .bandwidths
             .iter()
             .zip(&problem.weights)
             .map(|(&h, &w)| w / (m as f64 * h * h))
             .collect();
+        // Row i of the upper triangle holds m − i pairs: cut it into blocks
+        // of equal work, starting at even rows (rows go in pairs).
+        let mut bounds = vec![0usize];
+        for b in 1..SELF_BLOCKS {
+            let x = m as f64 * (1.0 - (1.0 - b as f64 / SELF_BLOCKS as f64).sqrt());
+            let i = ((x as usize) & !1).max(*bounds.last().unwrap()).min(m);
+            bounds.push(i);
+        }
+        bounds.push(m);
+        let blocks = bounds.windows(2).map(|w| (w[0], w[1])).collect();
         Self {
             m,
             m8,
             dc,
             q,
             r,
-            scale,
+            s: scales,
             coef,
             size_correction: (mr as f64 / m as f64).ln(),
+            blocks,
         }
     }
 
     /// The divergence per instance and its gradient with respect to the
     /// reverse states, per instance `[dc][m8]`, already weighted.
     fn run(&self, isa: Isa) -> (Vec<f64>, Vec<Vec<f32>>) {
-        let (m, n) = (self.m, self.q.len());
+        let (m, m8, n, dc) = (self.m, self.m8, self.q.len(), self.dc);
         let block = 8;
-        let mut rows_a = vec![RowA::default(); n * m];
-        rows_a
+        let mut cross = vec![CrossRow::default(); n * m];
+        cross
             .par_chunks_mut(block)
             .enumerate()
-            .for_each(|(b, out)| kl_pass_a(self, isa, b * block, out));
-        let mut invz = vec![vec![0.0f32; self.m8]; n];
+            .for_each(|(b, out)| kl_cross(isa, self, b * block, out));
+        let tasks: Vec<(usize, usize, usize)> = (0..n)
+            .flat_map(|k| self.blocks.iter().map(move |&(lo, hi)| (k, lo, hi)))
+            .collect();
+        let zparts: Vec<Vec<f32>> = tasks
+            .par_iter()
+            .map(|&(k, lo, hi)| {
+                let mut part = vec![0.0f32; m8];
+                kl_self_z(isa, self, k, lo, hi, &mut part);
+                part
+            })
+            .collect();
+        let nb = self.blocks.len();
+        let mut invz = vec![vec![0.0f32; m8]; n];
         let mut values = vec![self.size_correction; n];
         for k in 0..n {
             let mut sum = 0.0;
             for i in 0..m {
-                let a = &rows_a[k * m + i];
-                invz[k][i] = 1.0 / a.z;
-                sum += a.value;
+                // The diagonal term exp(0) = 1, then the off-diagonal sums.
+                let mut z = 1.0f32;
+                for b in 0..nb {
+                    z += zparts[k * nb + b][i];
+                }
+                invz[k][i] = 1.0 / z;
+                sum += (z as f64).ln() + cross[k * m + i].value;
             }
             values[k] += sum / m as f64;
         }
-        let mut rows_b = vec![[0.0f32; MAX_COST_DIMS]; n * m];
-        rows_b
-            .par_chunks_mut(block)
-            .enumerate()
-            .for_each(|(b, out)| kl_pass_b(self, isa, &invz, b * block, out));
-        let mut grad = vec![vec![0.0f32; self.dc * self.m8]; n];
+        let gparts: Vec<Vec<f32>> = tasks
+            .par_iter()
+            .map(|&(k, lo, hi)| {
+                let mut part = vec![0.0f32; dc * m8];
+                kl_self_grad(isa, self, k, lo, hi, &invz[k], &mut part);
+                part
+            })
+            .collect();
+        let mut grad = vec![vec![0.0f32; dc * m8]; n];
         for (k, g) in grad.iter_mut().enumerate() {
-            let coef = self.coef[k];
-            for i in 0..m {
-                let a = &rows_a[k * m + i];
-                let b = &rows_b[k * m + i];
-                for dd in 0..self.dc {
-                    g[dd * self.m8 + i] = (coef * (b[dd] as f64 - a.gc[dd] as f64)) as f32;
+            let coef = self.coef[k] / self.s[k];
+            for dd in 0..dc {
+                for i in 0..m {
+                    let mut gs = 0.0f32;
+                    for b in 0..nb {
+                        gs += gparts[k * nb + b][dd * m8 + i];
+                    }
+                    let gc = cross[k * m + i].gc[dd];
+                    g[dd * m8 + i] = (coef * (gs as f64 - gc as f64)) as f32;
                 }
             }
         }
@@ -1229,193 +1316,394 @@ impl Kl {
     }
 }
 
-fn kl_pass_a(kl: &Kl, isa: Isa, idx0: usize, out: &mut [RowA]) {
-    match isa {
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => {
-            #[target_feature(enable = "avx2,fma")]
-            unsafe fn avx2(kl: &Kl, idx0: usize, out: &mut [RowA]) {
-                kl_rows_a::<simd::Avx2>(kl, idx0, out)
+/// `fn $name(isa, args…)` calling `$generic::<S>(args…)` with the kernels of `isa`.
+macro_rules! dispatch {
+    (fn $name:ident => $generic:ident ( $($arg:ident : $ty:ty),* )) => {
+        #[allow(clippy::too_many_arguments)]
+        fn $name(isa: Isa, $($arg: $ty),*) {
+            match isa {
+                #[cfg(target_arch = "x86_64")]
+                Isa::Avx2 => {
+                    #[allow(clippy::too_many_arguments)]
+                    #[target_feature(enable = "avx2,fma")]
+                    unsafe fn avx2($($arg: $ty),*) {
+                        $generic::<simd::Avx2>($($arg),*)
+                    }
+                    // SAFETY: Isa::Avx2 is only chosen after detecting avx2 and fma.
+                    unsafe { avx2($($arg),*) }
+                }
+                Isa::Portable => $generic::<Portable>($($arg),*),
             }
-            // SAFETY: Isa::Avx2 is only chosen after detecting avx2 and fma.
-            unsafe { avx2(kl, idx0, out) }
         }
-        Isa::Portable => kl_rows_a::<Portable>(kl, idx0, out),
-    }
+    };
 }
 
-fn kl_pass_b(kl: &Kl, isa: Isa, invz: &[Vec<f32>], idx0: usize, out: &mut [[f32; MAX_COST_DIMS]]) {
-    match isa {
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => {
-            #[target_feature(enable = "avx2,fma")]
-            unsafe fn avx2(
-                kl: &Kl,
-                invz: &[Vec<f32>],
-                idx0: usize,
-                out: &mut [[f32; MAX_COST_DIMS]],
-            ) {
-                kl_rows_b::<simd::Avx2>(kl, invz, idx0, out)
+dispatch!(fn kl_cross => kl_cross_rows(kl: &Kl, idx0: usize, out: &mut [CrossRow]));
+dispatch!(fn kl_self_z => kl_self_z_rows(kl: &Kl, k: usize, lo: usize, hi: usize, part: &mut [f32]));
+dispatch!(fn kl_self_grad => kl_self_grad_rows(kl: &Kl, k: usize, lo: usize, hi: usize, invz: &[f32], part: &mut [f32]));
+
+/// Expands `$body` with the const `$dc` equal to the runtime `dc` (1 ..= 6).
+macro_rules! with_dc {
+    ($dc_val:expr, $dc:ident => $body:expr) => {
+        match $dc_val {
+            1 => {
+                const $dc: usize = 1;
+                $body
             }
-            // SAFETY: Isa::Avx2 is only chosen after detecting avx2 and fma.
-            unsafe { avx2(kl, invz, idx0, out) }
+            2 => {
+                const $dc: usize = 2;
+                $body
+            }
+            3 => {
+                const $dc: usize = 3;
+                $body
+            }
+            4 => {
+                const $dc: usize = 4;
+                $body
+            }
+            5 => {
+                const $dc: usize = 5;
+                $body
+            }
+            _ => {
+                const $dc: usize = 6;
+                $body
+            }
         }
-        Isa::Portable => kl_rows_b::<Portable>(kl, invz, idx0, out),
-    }
+    };
 }
 
 #[inline(always)]
-fn kl_rows_a<S: Simd>(kl: &Kl, idx0: usize, out: &mut [RowA]) {
+fn kl_cross_rows<S: Simd>(kl: &Kl, idx0: usize, out: &mut [CrossRow]) {
     for (e, o) in out.iter_mut().enumerate() {
         let idx = idx0 + e;
         let (k, i) = (idx / kl.m, idx % kl.m);
-        let (q, r, sc) = (&kl.q[k], &kl.r[k], kl.scale[k]);
-        *o = match kl.dc {
-            1 => row_a::<S, 1>(q, r, kl.m, kl.m8, i, sc),
-            2 => row_a::<S, 2>(q, r, kl.m, kl.m8, i, sc),
-            3 => row_a::<S, 3>(q, r, kl.m, kl.m8, i, sc),
-            4 => row_a::<S, 4>(q, r, kl.m, kl.m8, i, sc),
-            5 => row_a::<S, 5>(q, r, kl.m, kl.m8, i, sc),
-            _ => row_a::<S, 6>(q, r, kl.m, kl.m8, i, sc),
-        };
+        *o = with_dc!(kl.dc, DC => cross_row::<S, DC>(&kl.q[k], &kl.r[k], kl.m, kl.m8, i));
     }
 }
 
 #[inline(always)]
-fn kl_rows_b<S: Simd>(kl: &Kl, invz: &[Vec<f32>], idx0: usize, out: &mut [[f32; MAX_COST_DIMS]]) {
-    for (e, o) in out.iter_mut().enumerate() {
-        let idx = idx0 + e;
-        let (k, i) = (idx / kl.m, idx % kl.m);
-        let (q, z, sc) = (&kl.q[k], &invz[k], kl.scale[k]);
-        *o = match kl.dc {
-            1 => row_b::<S, 1>(q, z, kl.m, kl.m8, i, sc),
-            2 => row_b::<S, 2>(q, z, kl.m, kl.m8, i, sc),
-            3 => row_b::<S, 3>(q, z, kl.m, kl.m8, i, sc),
-            4 => row_b::<S, 4>(q, z, kl.m, kl.m8, i, sc),
-            5 => row_b::<S, 5>(q, z, kl.m, kl.m8, i, sc),
-            _ => row_b::<S, 6>(q, z, kl.m, kl.m8, i, sc),
-        };
+fn kl_self_z_rows<S: Simd>(kl: &Kl, k: usize, lo: usize, hi: usize, part: &mut [f32]) {
+    for i in lo..hi {
+        with_dc!(kl.dc, DC => self_z_row::<S, DC>(&kl.q[k], kl.m, kl.m8, i, part));
     }
 }
 
-/// 1 in the first `valid` lanes of the last vector, 0 after.
-const TAIL: [f32; 16] = [
-    1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-];
-
-/// Lane weights of vector `v` of `m` samples: 1 for real samples, 0 for padding.
 #[inline(always)]
-fn lane_weights<S: Simd>(v: usize, m: usize) -> S::V {
-    let valid = (m - v * LANES).min(LANES);
-    // SAFETY: 8 − valid + 8 <= 16.
-    unsafe { S::load(TAIL.as_ptr().add(LANES - valid)) }
+fn kl_self_grad_rows<S: Simd>(
+    kl: &Kl,
+    k: usize,
+    lo: usize,
+    hi: usize,
+    invz: &[f32],
+    part: &mut [f32],
+) {
+    for i in lo..hi {
+        with_dc!(kl.dc, DC => self_grad_row::<S, DC>(&kl.q[k], invz, kl.m, kl.m8, i, part));
+    }
 }
 
-/// Squared distance from `qi` of the samples in vector `v` of `x` (`[DC][m8]`),
-/// and their differences `x − qi`.
+/// Lane weights of vector `v`: 1 for samples `after < j < m`, else 0.
 #[inline(always)]
-fn dist<S: Simd, const DC: usize>(
+fn lane_weights<S: Simd>(v: usize, after: Option<usize>, m: usize) -> S::V {
+    let mut w = [0.0f32; LANES];
+    for (l, x) in w.iter_mut().enumerate() {
+        let j = v * LANES + l;
+        *x = if j < m && after.is_none_or(|a| j > a) {
+            1.0
+        } else {
+            0.0
+        };
+    }
+    // SAFETY: 8 values.
+    unsafe { S::load(w.as_ptr()) }
+}
+
+#[inline(always)]
+fn splat_row<S: Simd, const DC: usize>(q: &[f32], m8: usize, i: usize) -> [S::V; DC] {
+    let mut qi = [S::splat(0.0); DC];
+    for (dd, v) in qi.iter_mut().enumerate() {
+        *v = S::splat(q[dd * m8 + i]);
+    }
+    qi
+}
+
+/// Interleave this many independent vectors per loop iteration: the exp
+/// chains are long and the FP scheduler small, so one chain per iteration
+/// leaves the FMA pipes idle.
+const UNROLL: usize = 2;
+
+/// `f(v, u)` for the vectors `from .. to`, `UNROLL` at a time, then singly.
+macro_rules! unrolled {
+    ($from:expr, $to:expr, $u:ident, $v:ident => $body:expr) => {{
+        let (from, to) = ($from, $to);
+        let mut $v = from;
+        while $v + UNROLL <= to {
+            const $u: usize = UNROLL;
+            $body;
+            $v += UNROLL;
+        }
+        while $v < to {
+            const $u: usize = 1;
+            $body;
+            $v += 1;
+        }
+    }};
+}
+
+/// Squared distances from `qi` of the samples in vectors `v .. v + U` of `x`.
+#[inline(always)]
+fn dist_n<S: Simd, const DC: usize, const U: usize>(
     x: &[f32],
     m8: usize,
     v: usize,
     qi: &[S::V; DC],
-) -> (S::V, [S::V; DC]) {
-    let mut diff = [S::splat(0.0); DC];
-    let mut d2 = S::splat(0.0);
+) -> ([S::V; U], [[S::V; DC]; U]) {
+    let mut diff = [[S::splat(0.0); DC]; U];
+    let mut d2 = [S::splat(0.0); U];
     for dd in 0..DC {
-        // SAFETY: dd * m8 + v * 8 + 8 <= DC * m8.
-        let xv = unsafe { S::load(x.as_ptr().add(dd * m8 + v * LANES)) };
-        diff[dd] = S::sub(xv, qi[dd]);
-        d2 = S::fma(diff[dd], diff[dd], d2);
+        for u in 0..U {
+            // SAFETY: (v + u) < nv, within DC × m8.
+            let xv = unsafe { S::load(x.as_ptr().add(dd * m8 + (v + u) * LANES)) };
+            diff[u][dd] = S::sub(xv, qi[dd]);
+            d2[u] = S::fma(diff[u][dd], diff[u][dd], d2[u]);
+        }
     }
     (d2, diff)
 }
 
+/// The vector ranges of a row sweep over `from ..` of `nv` vectors: the
+/// first vector if it needs masking (`first_masked`), the unmasked middle,
+/// and the partial last vector of `m` samples.
 #[inline(always)]
-fn row_a<S: Simd, const DC: usize>(
+fn sweep_ranges(
+    from: usize,
+    nv: usize,
+    m: usize,
+    first_masked: bool,
+) -> (Option<usize>, usize, usize, Option<usize>) {
+    let nfull = m / LANES;
+    let head = (first_masked && from < nv).then_some(from);
+    let start = if first_masked { from + 1 } else { from };
+    let end = nfull.max(start);
+    let tail = (nfull < nv && nfull >= start).then_some(nfull);
+    (head, start, end, tail)
+}
+
+/// The cross term of row `i`: its largest kernel value, then the shifted
+/// sum and the weighted offset.
+#[inline(always)]
+fn cross_row<S: Simd, const DC: usize>(
     q: &[f32],
     r: &[f32],
     m: usize,
     m8: usize,
     i: usize,
-    sc: f32,
-) -> RowA {
+) -> CrossRow {
     let nv = m8 / LANES;
-    let scale = S::splat(sc);
-    let mut qi = [S::splat(0.0); DC];
-    for (dd, v) in qi.iter_mut().enumerate() {
-        *v = S::splat(q[dd * m8 + i]);
+    let qi = splat_row::<S, DC>(q, m8, i);
+    let mut dmin = [S::splat(f32::INFINITY); UNROLL];
+    unrolled!(0, nv, U, v => {
+        let (d2, _) = dist_n::<S, DC, U>(r, m8, v, &qi);
+        for u in 0..U {
+            dmin[u] = S::min(dmin[u], d2[u]);
+        }
+    });
+    let mut dmv = dmin[0];
+    for d in &dmin[1..] {
+        dmv = S::min(dmv, *d);
     }
-    // Self term: Z_i = Σ_j exp(scale |q_i − q_j|²).
-    let mut zacc = S::splat(0.0);
-    for v in 0..nv {
-        let (d2, _) = dist::<S, DC>(q, m8, v, &qi);
-        let e = S::mul(simd::exp::<S>(S::mul(scale, d2)), lane_weights::<S>(v, m));
-        zacc = S::add(zacc, e);
+    let dm = S::hmin(dmv);
+    let dm_v = S::splat(dm);
+    let mut yacc = [S::splat(0.0); UNROLL];
+    let mut gacc = [[S::splat(0.0); DC]; UNROLL];
+    let (_, start, end, tail) = sweep_ranges(0, nv, m, false);
+    unrolled!(start, end, U, v => {
+        cross_block::<S, DC, U, false>(r, m8, v, m, &qi, dm_v, &mut yacc, &mut gacc);
+    });
+    if let Some(v) = tail {
+        cross_block::<S, DC, 1, true>(r, m8, v, m, &qi, dm_v, &mut yacc, &mut gacc);
     }
-    // Cross term: its row maximum, then Y_i = Σ_j exp(a_ij − max) and the
-    // softmax-weighted mean offset Σ_j F_ij (r_j − q_i).
-    let mut dmin = S::splat(f32::INFINITY);
-    for v in 0..nv {
-        let (d2, _) = dist::<S, DC>(r, m8, v, &qi);
-        dmin = S::min(dmin, d2);
-    }
-    let amax = sc * S::hmin(dmin);
-    let amax_v = S::splat(amax);
-    let mut yacc = S::splat(0.0);
-    let mut gacc = [S::splat(0.0); DC];
-    for v in 0..nv {
-        let (d2, diff) = dist::<S, DC>(r, m8, v, &qi);
-        let f = simd::exp::<S>(S::sub(S::mul(scale, d2), amax_v));
-        let f = S::mul(f, lane_weights::<S>(v, m));
-        yacc = S::add(yacc, f);
+    for u in 1..UNROLL {
+        yacc[0] = S::add(yacc[0], yacc[u]);
         for dd in 0..DC {
-            gacc[dd] = S::fma(f, diff[dd], gacc[dd]);
+            gacc[0][dd] = S::add(gacc[0][dd], gacc[u][dd]);
         }
     }
-    let z = S::hsum(zacc);
-    let y = S::hsum(yacc);
+    let y = S::hsum(yacc[0]);
     let mut gc = [0.0; MAX_COST_DIMS];
     for dd in 0..DC {
-        gc[dd] = S::hsum(gacc[dd]) / y;
+        gc[dd] = S::hsum(gacc[0][dd]) / y;
     }
-    RowA {
-        value: (z as f64).ln() - ((y as f64).ln() + amax as f64),
-        z,
+    CrossRow {
+        // −(ln Y + max), max = −D̃_min ln 2 in natural units.
+        value: -(y as f64).ln() + dm as f64 * std::f64::consts::LN_2,
         gc,
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn row_b<S: Simd, const DC: usize>(
+fn cross_block<S: Simd, const DC: usize, const U: usize, const MASKED: bool>(
+    r: &[f32],
+    m8: usize,
+    v: usize,
+    m: usize,
+    qi: &[S::V; DC],
+    dm_v: S::V,
+    yacc: &mut [S::V; UNROLL],
+    gacc: &mut [[S::V; DC]; UNROLL],
+) {
+    let (d2, diff) = dist_n::<S, DC, U>(r, m8, v, qi);
+    let mut y = [S::splat(0.0); U];
+    for u in 0..U {
+        y[u] = S::sub(dm_v, d2[u]);
+    }
+    let mut f = simd::exp2_neg_n::<S, U>(y);
+    for u in 0..U {
+        if MASKED {
+            f[u] = S::mul(f[u], lane_weights::<S>(v + u, None, m));
+        }
+        yacc[u] = S::add(yacc[u], f[u]);
+        for dd in 0..DC {
+            gacc[u][dd] = S::fma(f[u], diff[u][dd], gacc[u][dd]);
+        }
+    }
+}
+
+/// Self term of row `i` over the columns after it: add `2^−D̃_ij` to
+/// `part[i]` and, by symmetry, to `part[j]`.
+#[inline(always)]
+fn self_z_row<S: Simd, const DC: usize>(
+    q: &[f32],
+    m: usize,
+    m8: usize,
+    i: usize,
+    part: &mut [f32],
+) {
+    let nv = m8 / LANES;
+    let vi = i / LANES;
+    let qi = splat_row::<S, DC>(q, m8, i);
+    let mut zi = [S::splat(0.0); UNROLL];
+    let (head, start, end, tail) = sweep_ranges(vi, nv, m, true);
+    if let Some(v) = head {
+        self_z_block::<S, DC, 1, true>(q, m8, v, m, i, &qi, &mut zi, part);
+    }
+    unrolled!(start, end, U, v => {
+        self_z_block::<S, DC, U, false>(q, m8, v, m, i, &qi, &mut zi, part);
+    });
+    if let Some(v) = tail {
+        self_z_block::<S, DC, 1, true>(q, m8, v, m, i, &qi, &mut zi, part);
+    }
+    for u in 1..UNROLL {
+        zi[0] = S::add(zi[0], zi[u]);
+    }
+    part[i] += S::hsum(zi[0]);
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn self_z_block<S: Simd, const DC: usize, const U: usize, const MASKED: bool>(
+    q: &[f32],
+    m8: usize,
+    v: usize,
+    m: usize,
+    i: usize,
+    qi: &[S::V; DC],
+    zi: &mut [S::V; UNROLL],
+    part: &mut [f32],
+) {
+    let (d2, _) = dist_n::<S, DC, U>(q, m8, v, qi);
+    let mut y = [S::splat(0.0); U];
+    for u in 0..U {
+        y[u] = S::sub(S::splat(0.0), d2[u]);
+    }
+    let mut e = simd::exp2_neg_n::<S, U>(y);
+    for u in 0..U {
+        if MASKED {
+            e[u] = S::mul(e[u], lane_weights::<S>(v + u, Some(i), m));
+        }
+        zi[u] = S::add(zi[u], e[u]);
+        // SAFETY: v + u < nv, within m8.
+        unsafe {
+            let pp = part.as_mut_ptr().add((v + u) * LANES);
+            S::store(pp, S::add(S::load(pp), e[u]));
+        }
+    }
+}
+
+/// Self-term gradient of row `i` over the columns after it:
+/// `c_ij = (1/Z_i + 1/Z_j) 2^−D̃_ij`, `g_i += c_ij (q̃_j − q̃_i)` and, by
+/// symmetry, `g_j −= c_ij (q̃_j − q̃_i)`, into `part` (`[DC][m8]`).
+#[inline(always)]
+fn self_grad_row<S: Simd, const DC: usize>(
     q: &[f32],
     invz: &[f32],
     m: usize,
     m8: usize,
     i: usize,
-    sc: f32,
-) -> [f32; MAX_COST_DIMS] {
+    part: &mut [f32],
+) {
     let nv = m8 / LANES;
-    let scale = S::splat(sc);
-    let mut qi = [S::splat(0.0); DC];
-    for (dd, v) in qi.iter_mut().enumerate() {
-        *v = S::splat(q[dd * m8 + i]);
-    }
+    let vi = i / LANES;
+    let qi = splat_row::<S, DC>(q, m8, i);
     let zi = S::splat(invz[i]);
-    let mut acc = [S::splat(0.0); DC];
-    for v in 0..nv {
-        let (d2, diff) = dist::<S, DC>(q, m8, v, &qi);
-        let e = simd::exp::<S>(S::mul(scale, d2));
-        // SAFETY: v * 8 + 8 <= m8.
-        let zj = unsafe { S::load(invz.as_ptr().add(v * LANES)) };
-        let c = S::mul(S::mul(e, S::add(zi, zj)), lane_weights::<S>(v, m));
+    let mut acc = [[S::splat(0.0); DC]; UNROLL];
+    let (head, start, end, tail) = sweep_ranges(vi, nv, m, true);
+    if let Some(v) = head {
+        self_grad_block::<S, DC, 1, true>(q, invz, m8, v, m, i, &qi, zi, &mut acc, part);
+    }
+    unrolled!(start, end, U, v => {
+        self_grad_block::<S, DC, U, false>(q, invz, m8, v, m, i, &qi, zi, &mut acc, part);
+    });
+    if let Some(v) = tail {
+        self_grad_block::<S, DC, 1, true>(q, invz, m8, v, m, i, &qi, zi, &mut acc, part);
+    }
+    for u in 1..UNROLL {
         for dd in 0..DC {
-            acc[dd] = S::fma(c, diff[dd], acc[dd]);
+            acc[0][dd] = S::add(acc[0][dd], acc[u][dd]);
         }
     }
-    let mut out = [0.0; MAX_COST_DIMS];
     for dd in 0..DC {
-        out[dd] = S::hsum(acc[dd]);
+        part[dd * m8 + i] += S::hsum(acc[0][dd]);
     }
-    out
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn self_grad_block<S: Simd, const DC: usize, const U: usize, const MASKED: bool>(
+    q: &[f32],
+    invz: &[f32],
+    m8: usize,
+    v: usize,
+    m: usize,
+    i: usize,
+    qi: &[S::V; DC],
+    zi: S::V,
+    acc: &mut [[S::V; DC]; UNROLL],
+    part: &mut [f32],
+) {
+    let (d2, diff) = dist_n::<S, DC, U>(q, m8, v, qi);
+    let mut y = [S::splat(0.0); U];
+    for u in 0..U {
+        y[u] = S::sub(S::splat(0.0), d2[u]);
+    }
+    let e = simd::exp2_neg_n::<S, U>(y);
+    for u in 0..U {
+        // SAFETY: v + u < nv, within m8 and DC × m8.
+        unsafe {
+            let zj = S::load(invz.as_ptr().add((v + u) * LANES));
+            let mut c = S::mul(e[u], S::add(zi, zj));
+            if MASKED {
+                c = S::mul(c, lane_weights::<S>(v + u, Some(i), m));
+            }
+            for dd in 0..DC {
+                let t = S::mul(c, diff[u][dd]);
+                acc[u][dd] = S::add(acc[u][dd], t);
+                let pp = part.as_mut_ptr().add(dd * m8 + (v + u) * LANES);
+                S::store(pp, S::sub(S::load(pp), t));
+            }
+        }
+    }
 }

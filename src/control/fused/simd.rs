@@ -66,6 +66,8 @@ pub trait Simd: Copy {
     fn hsum(a: Self::V) -> f32;
     /// Minimum of the lanes.
     fn hmin(a: Self::V) -> f32;
+    /// Lane l: the sum of the lanes of `a[l]`.
+    fn reduce8(a: [Self::V; 8]) -> Self::V;
     /// `2^k` for `t = k + MAGIC` (k an integer in −126 ..= 127).
     fn pow2_from_magic(t: Self::V) -> Self::V;
     /// For `t = q + MAGIC`: (mask of odd q, sign bit where q mod 4 ≥ 2, sign
@@ -76,7 +78,13 @@ pub trait Simd: Copy {
 /// e^x, lane-wise; inputs below −87 give e^−87 (callers only need it ≈ 0).
 #[inline(always)]
 pub fn exp<S: Simd>(x: S::V) -> S::V {
-    let x = S::min(S::max(x, S::splat(-87.0)), S::splat(88.0));
+    exp_neg::<S>(S::min(x, S::splat(88.0)))
+}
+
+/// e^x, lane-wise, for x ≤ 88; inputs below −87 give e^−87.
+#[inline(always)]
+pub fn exp_neg<S: Simd>(x: S::V) -> S::V {
+    let x = S::max(x, S::splat(-87.0));
     let t = S::fma(x, S::splat(std::f32::consts::LOG2_E), S::splat(MAGIC));
     let k = S::sub(t, S::splat(MAGIC));
     let r = S::fma(k, S::splat(-0.693_359_4), x);
@@ -89,6 +97,47 @@ pub fn exp<S: Simd>(x: S::V) -> S::V {
     p = S::fma(p, r, S::splat(5.000_000_1e-1));
     let y = S::fma(p, S::mul(r, r), S::add(r, S::splat(1.0)));
     S::mul(y, S::pow2_from_magic(t))
+}
+
+/// Below this exponent [`exp2_neg_n`] returns exactly 0: 2^−80 ≈ 8e−25 is
+/// far below f32 resolution next to the kernel sums (≥ 1), and zero keeps
+/// the products of such weights out of the (slow) subnormal range.
+pub const EXP2_CUT: f32 = -80.0;
+
+/// 2^y, lane-wise, for y ≤ 0, and 0 for y ≤ [`EXP2_CUT`], of `U`
+/// independent vectors, interleaved step by step so the chains overlap in
+/// the pipeline. Degree-7 Taylor polynomial of 2^r on |r| ≤ 1/2 (relative
+/// error < 1e-8 before rounding).
+#[inline(always)]
+pub fn exp2_neg_n<S: Simd, const U: usize>(y: [S::V; U]) -> [S::V; U] {
+    const C: [f32; 7] = [
+        1.540_353_1e-4,
+        1.333_355_8e-3,
+        9.618_129e-3,
+        5.550_410_9e-2,
+        2.402_265_1e-1,
+        std::f32::consts::LN_2,
+        1.0,
+    ];
+    let mut t = [S::splat(0.0); U];
+    let mut r = [S::splat(0.0); U];
+    let mut keep = [S::splat(0.0); U];
+    let mut p = [S::splat(1.525_273_4e-5); U];
+    for u in 0..U {
+        keep[u] = S::gt(y[u], S::splat(EXP2_CUT));
+        let yu = S::max(y[u], S::splat(EXP2_CUT));
+        t[u] = S::add(yu, S::splat(MAGIC));
+        r[u] = S::sub(yu, S::sub(t[u], S::splat(MAGIC)));
+    }
+    for c in C {
+        for u in 0..U {
+            p[u] = S::fma(p[u], r[u], S::splat(c));
+        }
+    }
+    for u in 0..U {
+        p[u] = S::and(keep[u], S::mul(p[u], S::pow2_from_magic(t[u])));
+    }
+    p
 }
 
 /// (sin x, cos x), lane-wise, for |x| < 10^4.
@@ -247,6 +296,14 @@ impl Simd for Portable {
         a.iter().copied().fold(f32::INFINITY, f32::min)
     }
     #[inline(always)]
+    fn reduce8(a: [Self::V; 8]) -> Self::V {
+        let mut r = [0.0; 8];
+        for l in 0..8 {
+            r[l] = Self::hsum(a[l]);
+        }
+        r
+    }
+    #[inline(always)]
     fn pow2_from_magic(t: Self::V) -> Self::V {
         t.map(|x| f32::from_bits(x.to_bits().wrapping_add(127) << 23))
     }
@@ -376,6 +433,20 @@ mod avx2 {
             }
         }
         #[inline(always)]
+        fn reduce8(a: [Self::V; 8]) -> Self::V {
+            unsafe {
+                let h01 = _mm256_hadd_ps(a[0], a[1]);
+                let h23 = _mm256_hadd_ps(a[2], a[3]);
+                let h45 = _mm256_hadd_ps(a[4], a[5]);
+                let h67 = _mm256_hadd_ps(a[6], a[7]);
+                let h0123 = _mm256_hadd_ps(h01, h23);
+                let h4567 = _mm256_hadd_ps(h45, h67);
+                let lo = _mm256_permute2f128_ps::<0x20>(h0123, h4567);
+                let hi = _mm256_permute2f128_ps::<0x31>(h0123, h4567);
+                _mm256_add_ps(lo, hi)
+            }
+        }
+        #[inline(always)]
         fn pow2_from_magic(t: Self::V) -> Self::V {
             unsafe {
                 let b = _mm256_add_epi32(_mm256_castps_si256(t), _mm256_set1_epi32(127));
@@ -397,6 +468,81 @@ mod avx2 {
                     _mm256_castsi256_ps(c),
                 )
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lanes<S: Simd>(f: impl Fn(S::V) -> S::V, x: [f32; 8]) -> [f32; 8] {
+        let mut out = [0.0; 8];
+        // SAFETY: 8 values each way.
+        unsafe { S::store(out.as_mut_ptr(), f(S::load(x.as_ptr()))) };
+        out
+    }
+
+    /// Worst relative error (absolute below `floor`) over a grid.
+    fn worst<S: Simd>(
+        f: impl Fn(S::V) -> S::V + Copy,
+        exact: impl Fn(f64) -> f64,
+        lo: f32,
+        hi: f32,
+        floor: f64,
+    ) -> f64 {
+        let mut err: f64 = 0.0;
+        for k in 0..4000 {
+            let x: [f32; 8] =
+                std::array::from_fn(|l| lo + (hi - lo) * ((k * 8 + l) as f32 / 32000.0));
+            let y = lanes::<S>(f, x);
+            for l in 0..8 {
+                let e = exact(x[l] as f64);
+                err = err.max((y[l] as f64 - e).abs() / e.abs().max(floor));
+            }
+        }
+        err
+    }
+
+    fn check<S: Simd>() {
+        let e = worst::<S>(exp::<S>, f64::exp, -80.0, 80.0, 1e-300);
+        assert!(e < 3e-7, "exp: {e:e}");
+        let e = worst::<S>(
+            |y| exp2_neg_n::<S, 1>([y])[0],
+            |y| if y > EXP2_CUT as f64 { y.exp2() } else { 0.0 },
+            -100.0,
+            0.0,
+            1e-300,
+        );
+        assert!(e < 3e-7, "exp2: {e:e}");
+        let e = worst::<S>(|x| sincos::<S>(x).0, f64::sin, -150.0, 150.0, 1.0);
+        assert!(e < 3e-7, "sin: {e:e}");
+        let e = worst::<S>(|x| sincos::<S>(x).1, f64::cos, -150.0, 150.0, 1.0);
+        assert!(e < 3e-7, "cos: {e:e}");
+        let e = worst::<S>(tanh::<S>, f64::tanh, -12.0, 12.0, 1e-30);
+        assert!(e < 3e-7, "tanh: {e:e}");
+    }
+
+    #[test]
+    fn transcendental_functions_are_accurate_to_a_few_ulp() {
+        check::<Portable>();
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            #[target_feature(enable = "avx2,fma")]
+            unsafe fn avx2() {
+                check::<Avx2>()
+            }
+            // SAFETY: the features were detected.
+            unsafe { avx2() }
+        }
+    }
+
+    #[test]
+    fn reduce8_sums_each_vector() {
+        let a: [[f32; 8]; 8] = std::array::from_fn(|i| std::array::from_fn(|l| (i * 8 + l) as f32));
+        let r = Portable::reduce8(a);
+        for i in 0..8 {
+            assert_eq!(r[i], a[i].iter().sum::<f32>());
         }
     }
 }
