@@ -398,6 +398,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         "epochs": config.optim.epochs,
         "eval": eval.summary,
     });
+    readable_back(&mut file.meta.metrics);
     Ok(TrainOutcome {
         policy: file,
         log,
@@ -405,6 +406,31 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         forward_final: problem.forward_final,
         target: problem.target,
     })
+}
+
+/// Replace every float of `v` by one that serde_json reads back bit for bit
+/// from its own output (its parser is not exact for every 17-digit string),
+/// so a saved policy file reloads identical.
+fn readable_back(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Number(n) if n.is_f64() => {
+            let mut x = n.as_f64().expect("f64");
+            for _ in 0..4 {
+                let text = serde_json::to_string(&x).unwrap_or_default();
+                let back: f64 = serde_json::from_str(&text).unwrap_or(x);
+                if back.to_bits() == x.to_bits() {
+                    break;
+                }
+                x = back;
+            }
+            if let Some(m) = serde_json::Number::from_f64(x) {
+                *n = m;
+            }
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(readable_back),
+        serde_json::Value::Object(o) => o.values_mut().for_each(readable_back),
+        _ => {}
+    }
 }
 
 /// One epoch's cost, by either engine (one lives per epoch: size is no concern).
