@@ -223,6 +223,7 @@ impl FusedEngine {
             resize(&mut c.ys, steps * s.m * cw);
             resize(&mut c.xin, (s.d + 1) * cw);
             resize(&mut c.h1, s.layers[0].no * cw);
+            resize(&mut c.bias0, s.layers[0].no);
             resize(&mut c.raw, s.m * cw);
             resize(&mut c.ga, s.maxw * cw);
             resize(&mut c.gb, s.maxw * cw);
@@ -405,6 +406,8 @@ struct Chunk {
     /// Per step: tanh(raw) with control bounds, else raw: `steps × m × cw`.
     ys: Vec<f32>,
     xin: Vec<f32>,
+    /// Layer 0's bias with the time input folded in, for the current step.
+    bias0: Vec<f32>,
     h1: Vec<f32>,
     raw: Vec<f32>,
     ga: Vec<f32>,
@@ -593,11 +596,13 @@ unsafe fn tile<S: Simd, const R: usize, const V: usize, const EPI: u8>(
     }
 }
 
-/// `dw[i][o] += Σ_s inp[i][s] · g[o][s]` and `db[o] += Σ_s g[o][s]`.
+/// `dw[i][o] += Σ_s inp[i][s] · g[o][s]` and `db[o] += Σ_s g[o][s]` (and,
+/// with `time_row = (row, t)`, `row[o] += t Σ_s g[o][s]`).
 ///
 /// # Safety
 /// `inp` must hold `ni × cw`, `g` `no × cw`, `dw` `ni × no` and `db` `no` values.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 unsafe fn weight_grad<S: Simd>(
     inp: *const f32,
     ni: usize,
@@ -606,6 +611,7 @@ unsafe fn weight_grad<S: Simd>(
     cw: usize,
     dw: *mut f32,
     db: *mut f32,
+    time_row: Option<(*mut f32, f32)>,
 ) {
     // SAFETY: offsets stay within the ranges the caller guarantees.
     unsafe {
@@ -622,12 +628,26 @@ unsafe fn weight_grad<S: Simd>(
         }
         let nv = cw / LANES;
         for o in 0..no {
-            let mut acc = S::splat(0.0);
+            // Four independent sums: one would wait on the add latency.
+            let mut acc = [S::splat(0.0); 4];
             let gp = g.add(o * cw);
-            for v in 0..nv {
-                acc = S::add(acc, S::load(gp.add(v * LANES)));
+            let mut v = 0;
+            while v + 4 <= nv {
+                for (a, acc) in acc.iter_mut().enumerate() {
+                    *acc = S::add(*acc, S::load(gp.add((v + a) * LANES)));
+                }
+                v += 4;
             }
-            *db.add(o) += S::hsum(acc);
+            while v < nv {
+                acc[0] = S::add(acc[0], S::load(gp.add(v * LANES)));
+                v += 1;
+            }
+            let sum = S::hsum(S::add(S::add(acc[0], acc[1]), S::add(acc[2], acc[3])));
+            *db.add(o) += sum;
+            if let Some((row, t)) = time_row {
+                // The time input t of every sample: Σ_s t g[o][s].
+                *row.add(o) += t * sum;
+            }
         }
     }
 }
@@ -711,9 +731,10 @@ unsafe fn wgrad_tile<S: Simd, const R: usize, const C: usize>(
 // ---------------------------------------------------------------------------
 // The rollout of one chunk.
 
-/// The network input of step `k` (wrapped, normalised state and the time).
+/// The network's state input (wrapped, normalised) of step `k`; the time
+/// input is folded into layer 0's bias.
 #[inline(always)]
-fn build_input<S: Simd>(xs: &[f32], xin: &mut [f32], s: &Setup, t: f32, cw: usize) {
+fn build_input<S: Simd>(xs: &[f32], xin: &mut [f32], s: &Setup, cw: usize) {
     let pi = S::splat(std::f64::consts::PI as f32);
     let tau = S::splat(std::f64::consts::TAU as f32);
     for i in 0..s.d {
@@ -736,7 +757,6 @@ fn build_input<S: Simd>(xs: &[f32], xin: &mut [f32], s: &Setup, t: f32, cw: usiz
             }
         }
     }
-    xin[s.d * cw..(s.d + 1) * cw].fill(t);
 }
 
 /// The network's hidden layers and output for the input in `c.xin`, at
@@ -765,14 +785,25 @@ fn network_forward<S: Simd>(c: &mut Chunk, s: &Setup, k: usize, only_first: bool
             // SAFETY: as above.
             unsafe { hs.add(s.hoff[l] * cw) }
         };
+        // The time input is the same for every sample: fold it into the bias.
+        let (b, kn) = if l == 0 {
+            let t = s.t_in[k];
+            let wt = &layer.w[s.d * layer.no..(s.d + 1) * layer.no];
+            for ((b0, &b), &w) in c.bias0.iter_mut().zip(layer.b).zip(wt) {
+                *b0 = b + t * w;
+            }
+            (c.bias0.as_ptr(), s.d)
+        } else {
+            (layer.b.as_ptr(), layer.ni)
+        };
         // SAFETY: the buffers were sized by `layout` for these widths.
         unsafe {
-            let (w, b) = (layer.w.as_ptr(), layer.b.as_ptr());
+            let w = layer.w.as_ptr();
             let np = std::ptr::null();
             if l == last {
-                matmul_pass::<S, EPI_NONE>(w, 1, layer.no, layer.ni, b, layer.no, inp, out, np, cw);
+                matmul_pass::<S, EPI_NONE>(w, 1, layer.no, kn, b, layer.no, inp, out, np, cw);
             } else {
-                matmul_pass::<S, EPI_RELU>(w, 1, layer.no, layer.ni, b, layer.no, inp, out, np, cw);
+                matmul_pass::<S, EPI_RELU>(w, 1, layer.no, kn, b, layer.no, inp, out, np, cw);
             }
         }
     }
@@ -791,7 +822,7 @@ fn chunk_forward<S: Simd>(c: &mut Chunk, s: &Setup, start: &[f64]) {
         }
     }
     for k in 0..s.steps {
-        build_input::<S>(&c.xs[k * d * cw..], &mut c.xin, s, s.t_in[k], cw);
+        build_input::<S>(&c.xs[k * d * cw..], &mut c.xin, s, cw);
         network_forward::<S>(c, s, k, false);
         let (before, after) = c.xs.split_at_mut((k + 1) * d * cw);
         let x = &before[k * d * cw..];
@@ -922,6 +953,13 @@ fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>], m8: usiz
     c.adj.fill(0.0);
     let last = s.layers.len() - 1;
     for k in (0..s.steps).rev() {
+        // What the next step back reads was stored long ago (DRAM by now):
+        // ask for it while this step computes.
+        if k > 0 {
+            prefetch_block::<S>(&c.hs[(k - 1) * s.hsz * cw..k * s.hsz * cw]);
+            prefetch_block::<S>(&c.xs[(k - 1) * d * cw..k * d * cw]);
+            prefetch_block::<S>(&c.ys[(k - 1) * s.m * cw..k * s.m * cw]);
+        }
         // The cost's gradient at the states after step k.
         for &inst in &s.inst_at[k + 1] {
             for (dd, &dim) in s.cost_dims.iter().enumerate() {
@@ -931,7 +969,7 @@ fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>], m8: usiz
                 }
             }
         }
-        build_input::<S>(&c.xs[k * d * cw..], &mut c.xin, s, s.t_in[k], cw);
+        build_input::<S>(&c.xs[k * d * cw..], &mut c.xin, s, cw);
         network_forward::<S>(c, s, k, true);
         let x = &c.xs[k * d * cw..(k + 1) * d * cw];
         let y = &c.ys[k * s.m * cw..(k + 1) * s.m * cw];
@@ -959,14 +997,21 @@ fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>], m8: usiz
             let (dw, db) = &mut c.grads[l];
             // SAFETY: buffers sized by `layout` for these widths.
             unsafe {
+                // Layer 0: the state rows, and the time row from the bias sums.
+                let (ni, time_row) = if l == 0 {
+                    (d, Some((dw.as_mut_ptr().add(d * layer.no), s.t_in[k])))
+                } else {
+                    (layer.ni, None)
+                };
                 weight_grad::<S>(
                     inp,
-                    layer.ni,
+                    ni,
                     c.ga.as_ptr(),
                     layer.no,
                     cw,
                     dw.as_mut_ptr(),
                     db.as_mut_ptr(),
+                    time_row,
                 );
                 let w = layer.wt.as_ptr();
                 if l > 0 {
@@ -1014,6 +1059,14 @@ fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>], m8: usiz
                 }
             }
         }
+    }
+}
+
+/// Prefetch every cache line of `block`.
+#[inline(always)]
+fn prefetch_block<S: Simd>(block: &[f32]) {
+    for i in (0..block.len()).step_by(16) {
+        S::prefetch(block[i..].as_ptr());
     }
 }
 
@@ -1432,7 +1485,7 @@ fn splat_row<S: Simd, const DC: usize>(q: &[f32], m8: usize, i: usize) -> [S::V;
 /// Interleave this many independent vectors per loop iteration: the exp
 /// chains are long and the FP scheduler small, so one chain per iteration
 /// leaves the FMA pipes idle.
-const UNROLL: usize = 2;
+const UNROLL: usize = 4;
 
 /// `f(v, u)` for the vectors `from .. to`, `UNROLL` at a time, then singly.
 macro_rules! unrolled {
@@ -1516,8 +1569,8 @@ fn cross_row<S: Simd, const DC: usize>(
     }
     let dm = S::hmin(dmv);
     let dm_v = S::splat(dm);
-    let mut yacc = [S::splat(0.0); UNROLL];
-    let mut gacc = [[S::splat(0.0); DC]; UNROLL];
+    let mut yacc = S::splat(0.0);
+    let mut gacc = [S::splat(0.0); DC];
     let (_, start, end, tail) = sweep_ranges(0, nv, m, false);
     unrolled!(start, end, U, v => {
         cross_block::<S, DC, U, false>(r, m8, v, m, &qi, dm_v, &mut yacc, &mut gacc);
@@ -1525,16 +1578,10 @@ fn cross_row<S: Simd, const DC: usize>(
     if let Some(v) = tail {
         cross_block::<S, DC, 1, true>(r, m8, v, m, &qi, dm_v, &mut yacc, &mut gacc);
     }
-    for u in 1..UNROLL {
-        yacc[0] = S::add(yacc[0], yacc[u]);
-        for dd in 0..DC {
-            gacc[0][dd] = S::add(gacc[0][dd], gacc[u][dd]);
-        }
-    }
-    let y = S::hsum(yacc[0]);
+    let y = S::hsum(yacc);
     let mut gc = [0.0; MAX_COST_DIMS];
     for dd in 0..DC {
-        gc[dd] = S::hsum(gacc[0][dd]) / y;
+        gc[dd] = S::hsum(gacc[dd]) / y - q[dd * m8 + i];
     }
     CrossRow {
         // −(ln Y + max), max = −D̃_min ln 2 in natural units.
@@ -1552,10 +1599,10 @@ fn cross_block<S: Simd, const DC: usize, const U: usize, const MASKED: bool>(
     m: usize,
     qi: &[S::V; DC],
     dm_v: S::V,
-    yacc: &mut [S::V; UNROLL],
-    gacc: &mut [[S::V; DC]; UNROLL],
+    yacc: &mut S::V,
+    gacc: &mut [S::V; DC],
 ) {
-    let (d2, diff) = dist_n::<S, DC, U>(r, m8, v, qi);
+    let (d2, _) = dist_n::<S, DC, U>(r, m8, v, qi);
     let mut y = [S::splat(0.0); U];
     for u in 0..U {
         y[u] = S::sub(dm_v, d2[u]);
@@ -1565,9 +1612,12 @@ fn cross_block<S: Simd, const DC: usize, const U: usize, const MASKED: bool>(
         if MASKED {
             f[u] = S::mul(f[u], lane_weights::<S>(v + u, None, m));
         }
-        yacc[u] = S::add(yacc[u], f[u]);
+        *yacc = S::add(*yacc, f[u]);
+        // Σ F r̃ (the offset Σ F (r̃ − q̃) follows from Y at the end).
         for dd in 0..DC {
-            gacc[u][dd] = S::fma(f[u], diff[u][dd], gacc[u][dd]);
+            // SAFETY: (v + u) < nv, within DC × m8.
+            let x = unsafe { S::load(r.as_ptr().add(dd * m8 + (v + u) * LANES)) };
+            gacc[dd] = S::fma(f[u], x, gacc[dd]);
         }
     }
 }
@@ -1585,7 +1635,7 @@ fn self_z_row<S: Simd, const DC: usize>(
     let nv = m8 / LANES;
     let vi = i / LANES;
     let qi = splat_row::<S, DC>(q, m8, i);
-    let mut zi = [S::splat(0.0); UNROLL];
+    let mut zi = S::splat(0.0);
     let (head, start, end, tail) = sweep_ranges(vi, nv, m, true);
     if let Some(v) = head {
         self_z_block::<S, DC, 1, true>(q, m8, v, m, i, &qi, &mut zi, part);
@@ -1596,10 +1646,7 @@ fn self_z_row<S: Simd, const DC: usize>(
     if let Some(v) = tail {
         self_z_block::<S, DC, 1, true>(q, m8, v, m, i, &qi, &mut zi, part);
     }
-    for u in 1..UNROLL {
-        zi[0] = S::add(zi[0], zi[u]);
-    }
-    part[i] += S::hsum(zi[0]);
+    part[i] += S::hsum(zi);
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -1611,7 +1658,7 @@ fn self_z_block<S: Simd, const DC: usize, const U: usize, const MASKED: bool>(
     m: usize,
     i: usize,
     qi: &[S::V; DC],
-    zi: &mut [S::V; UNROLL],
+    zi: &mut S::V,
     part: &mut [f32],
 ) {
     let (d2, _) = dist_n::<S, DC, U>(q, m8, v, qi);
@@ -1624,7 +1671,7 @@ fn self_z_block<S: Simd, const DC: usize, const U: usize, const MASKED: bool>(
         if MASKED {
             e[u] = S::mul(e[u], lane_weights::<S>(v + u, Some(i), m));
         }
-        zi[u] = S::add(zi[u], e[u]);
+        *zi = S::add(*zi, e[u]);
         // SAFETY: v + u < nv, within m8.
         unsafe {
             let pp = part.as_mut_ptr().add((v + u) * LANES);
@@ -1649,7 +1696,7 @@ fn self_grad_row<S: Simd, const DC: usize>(
     let vi = i / LANES;
     let qi = splat_row::<S, DC>(q, m8, i);
     let zi = S::splat(invz[i]);
-    let mut acc = [[S::splat(0.0); DC]; UNROLL];
+    let mut acc = [S::splat(0.0); DC];
     let (head, start, end, tail) = sweep_ranges(vi, nv, m, true);
     if let Some(v) = head {
         self_grad_block::<S, DC, 1, true>(q, invz, m8, v, m, i, &qi, zi, &mut acc, part);
@@ -1660,13 +1707,8 @@ fn self_grad_row<S: Simd, const DC: usize>(
     if let Some(v) = tail {
         self_grad_block::<S, DC, 1, true>(q, invz, m8, v, m, i, &qi, zi, &mut acc, part);
     }
-    for u in 1..UNROLL {
-        for dd in 0..DC {
-            acc[0][dd] = S::add(acc[0][dd], acc[u][dd]);
-        }
-    }
     for dd in 0..DC {
-        part[dd * m8 + i] += S::hsum(acc[0][dd]);
+        part[dd * m8 + i] += S::hsum(acc[dd]);
     }
 }
 
@@ -1681,10 +1723,10 @@ fn self_grad_block<S: Simd, const DC: usize, const U: usize, const MASKED: bool>
     i: usize,
     qi: &[S::V; DC],
     zi: S::V,
-    acc: &mut [[S::V; DC]; UNROLL],
+    acc: &mut [S::V; DC],
     part: &mut [f32],
 ) {
-    let (d2, diff) = dist_n::<S, DC, U>(q, m8, v, qi);
+    let (d2, _) = dist_n::<S, DC, U>(q, m8, v, qi);
     let mut y = [S::splat(0.0); U];
     for u in 0..U {
         y[u] = S::sub(S::splat(0.0), d2[u]);
@@ -1699,8 +1741,9 @@ fn self_grad_block<S: Simd, const DC: usize, const U: usize, const MASKED: bool>
                 c = S::mul(c, lane_weights::<S>(v + u, Some(i), m));
             }
             for dd in 0..DC {
-                let t = S::mul(c, diff[u][dd]);
-                acc[u][dd] = S::add(acc[u][dd], t);
+                let x = S::load(q.as_ptr().add(dd * m8 + (v + u) * LANES));
+                let t = S::mul(c, S::sub(x, qi[dd]));
+                acc[dd] = S::add(acc[dd], t);
                 let pp = part.as_mut_ptr().add(dd * m8 + (v + u) * LANES);
                 S::store(pp, S::sub(S::load(pp), t));
             }

@@ -34,6 +34,8 @@ pub trait Simd: Copy {
     /// # Safety
     /// `p .. p + 8` must be writable.
     unsafe fn store(p: *mut f32, v: Self::V);
+    /// Hint that the cache line at `p` will be read soon (into L2).
+    fn prefetch(_p: *const f32) {}
     /// a + b
     fn add(a: Self::V, b: Self::V) -> Self::V;
     /// a − b
@@ -106,23 +108,23 @@ pub const EXP2_CUT: f32 = -80.0;
 
 /// 2^y, lane-wise, for y ≤ 0, and 0 for y ≤ [`EXP2_CUT`], of `U`
 /// independent vectors, interleaved step by step so the chains overlap in
-/// the pipeline. Degree-7 Taylor polynomial of 2^r on |r| ≤ 1/2 (relative
-/// error < 1e-8 before rounding).
+/// the pipeline.
 #[inline(always)]
 pub fn exp2_neg_n<S: Simd, const U: usize>(y: [S::V; U]) -> [S::V; U] {
-    const C: [f32; 7] = [
-        1.540_353_1e-4,
-        1.333_355_8e-3,
-        9.618_129e-3,
-        5.550_410_9e-2,
-        2.402_265_1e-1,
-        std::f32::consts::LN_2,
+    // Minimax (relative error) polynomial of 2^r on |r| ≤ 1/2, degree 6:
+    // 1.9e-9 before rounding.
+    const C: [f32; 6] = [
+        1.339_993_1e-3,
+        9.618_489e-3,
+        5.550_328_6e-2,
+        2.402_264_6e-1,
+        6.931_472e-1,
         1.0,
     ];
     let mut t = [S::splat(0.0); U];
     let mut r = [S::splat(0.0); U];
     let mut keep = [S::splat(0.0); U];
-    let mut p = [S::splat(1.525_273_4e-5); U];
+    let mut p = [S::splat(1.534_581_2e-4); U];
     for u in 0..U {
         keep[u] = S::gt(y[u], S::splat(EXP2_CUT));
         let yu = S::max(y[u], S::splat(EXP2_CUT));
@@ -350,6 +352,11 @@ mod avx2 {
         #[inline(always)]
         unsafe fn store(p: *mut f32, v: Self::V) {
             unsafe { _mm256_storeu_ps(p, v) }
+        }
+        #[inline(always)]
+        fn prefetch(p: *const f32) {
+            // A hint: never faults, whatever the address.
+            unsafe { _mm_prefetch::<_MM_HINT_T1>(p as *const i8) }
         }
         #[inline(always)]
         fn add(a: Self::V, b: Self::V) -> Self::V {
