@@ -2,25 +2,11 @@
 //! finalises the observers and marks the report partial. Alone in its test
 //! binary because the stop flag is process-wide.
 
-use husky_sim::config::scenario::Scenario;
-use husky_sim::control::policy::Policy;
-use husky_sim::sim::bench::{constant_policy_file, flat_scenario};
 use husky_sim::sim::runner::{self, PolicyCommander, RunOptions};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-fn constant_policy(bv: f32, bw: f32) -> Policy {
-    Policy::from_file(constant_policy_file(bv, bw, 20.0), Path::new("<test>")).unwrap()
-}
-
-fn scenario(n: usize, duration: f64) -> Scenario {
-    let mut file = flat_scenario(n, duration).unwrap().file;
-    file.fleet.uniform = Some(husky_sim::config::scenario::UniformBox {
-        x_m: [-10.0, 10.0],
-        y_m: [-10.0, 10.0],
-        yaw_rad: [-3.0, 3.0],
-    });
-    Scenario::from_file(file, Path::new("<test>")).unwrap()
-}
+mod sim_support;
+use sim_support::{constant_policy, scenario};
 
 use husky_sim::interrupt;
 use husky_sim::sim::observe::{RunEvent, RunObserver, SceneInfo, TickFrame};

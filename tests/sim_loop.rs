@@ -5,23 +5,11 @@
 
 use husky_sim::config::scenario::Scenario;
 use husky_sim::control::policy::Policy;
-use husky_sim::sim::bench::{constant_policy_file, flat_scenario};
 use husky_sim::sim::runner::{self, PolicyCommander, RunOptions};
 use std::path::{Path, PathBuf};
 
-fn constant_policy(bv: f32, bw: f32) -> Policy {
-    Policy::from_file(constant_policy_file(bv, bw, 20.0), Path::new("<test>")).unwrap()
-}
-
-fn scenario(n: usize, duration: f64) -> Scenario {
-    let mut file = flat_scenario(n, duration).unwrap().file;
-    file.fleet.uniform = Some(husky_sim::config::scenario::UniformBox {
-        x_m: [-10.0, 10.0],
-        y_m: [-10.0, 10.0],
-        yaw_rad: [-3.0, 3.0],
-    });
-    Scenario::from_file(file, Path::new("<test>")).unwrap()
-}
+mod sim_support;
+use sim_support::{constant_policy, scenario};
 
 fn run(sc: &Scenario, policy: Policy, seed: u64) -> husky_sim::report::RunReport {
     let mut setup = runner::build(sc, seed).unwrap();
