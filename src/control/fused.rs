@@ -2,8 +2,8 @@
 //! with respect to every weight and bias, by a hand-written forward rollout
 //! and a manual reverse pass, with no tensor library in between.
 //!
-//! It computes exactly what burn's autodiff computes on the burn path
-//! (`optim.engine = "burn"`), in f32:
+//! It computes what burn's autodiff computes on the burn path
+//! (`optim.engine = "burn"`), in f32, up to rounding:
 //!
 //! - the reverse rollout of [`super::rollout::Rollout::run_full`]: input
 //!   `(wrap(x) − state_offset) / state_scale` and the time input, the ReLU
@@ -14,15 +14,22 @@
 //!   with the instance's bandwidth, over the cost coordinates, weighted.
 //!
 //! Samples are independent until the cost, so the rollout runs in chunks of
-//! ~256 samples on the rayon pool, each chunk keeping in memory what its
+//! up to 512 samples (at least two) on the rayon pool, each keeping what its
 //! reverse pass needs (states, hidden activations past the first layer,
 //! controls); the first hidden layer is recomputed on the way back. Inside
 //! a chunk every array is feature-major (`[feature][sample]`) so that one
 //! SIMD vector holds 8 samples: dense layers are register-tiled outer
-//! products, the dynamics and activations are lane-wise. The kernel KL
-//! streams each row (distance, exp, sums) without materialising the M × M
-//! kernel matrices, and its gradient comes in closed form from the softmax
-//! weights of the two log-sum-exps.
+//! products, the dynamics and activations are lane-wise, and the time input
+//! is folded into the first layer's bias.
+//!
+//! The kernel KL streams each row (distance, exp, sums) without
+//! materialising the M × M kernel matrices, and its gradient comes in closed
+//! form from the softmax weights of the two log-sum-exps. The samples are
+//! pre-scaled so the kernel is `2^−|x̃_i − x̃_j|²`; the self term is
+//! symmetric, so each pair is evaluated once per pass (rows in fixed blocks,
+//! partial sums added in order); kernel values below 2^−80 (≈ 1e−24, far
+//! below f32 resolution next to the sums, which are ≥ 1) are taken as 0,
+//! which keeps their products out of the slow subnormal range.
 //!
 //! Chunking does not depend on the number of threads and every reduction
 //! runs in a fixed order, so an epoch is bit-for-bit repeatable.
@@ -44,8 +51,8 @@ use simd::{Portable, Simd, LANES};
 /// Most cost coordinates the fused kernel KL handles.
 pub const MAX_COST_DIMS: usize = 6;
 
-/// Target chunk size (samples) of the rollout.
-const CHUNK: usize = 256;
+/// Target chunk size (samples) of the rollout (at least two chunks).
+const CHUNK: usize = 512;
 
 /// Padding value of the KL sample arrays: far from every real sample, so
 /// its kernel weight underflows.
@@ -622,9 +629,11 @@ unsafe fn weight_grad<S: Simd>(
         while o0 < no {
             match no - o0 {
                 1 => wgrad_cols::<S, 1>(inp, ni, g, no, cw, dw, o0),
-                _ => wgrad_cols::<S, 2>(inp, ni, g, no, cw, dw, o0),
+                2 => wgrad_cols::<S, 2>(inp, ni, g, no, cw, dw, o0),
+                3 => wgrad_cols::<S, 3>(inp, ni, g, no, cw, dw, o0),
+                _ => wgrad_cols::<S, 4>(inp, ni, g, no, cw, dw, o0),
             }
-            o0 += 2;
+            o0 += 4;
         }
         let nv = cw / LANES;
         for o in 0..no {
@@ -666,15 +675,12 @@ unsafe fn wgrad_cols<S: Simd, const C: usize>(
     unsafe {
         let g = g.add(o0 * cw);
         let mut i0 = 0;
-        while i0 + 4 <= ni {
-            wgrad_tile::<S, 4, C>(inp.add(i0 * cw), g, cw, dw.add(i0 * no + o0), no);
-            i0 += 4;
+        while i0 + 2 <= ni {
+            wgrad_tile::<S, 2, C>(inp.add(i0 * cw), g, cw, dw.add(i0 * no + o0), no);
+            i0 += 2;
         }
-        match ni - i0 {
-            3 => wgrad_tile::<S, 3, C>(inp.add(i0 * cw), g, cw, dw.add(i0 * no + o0), no),
-            2 => wgrad_tile::<S, 2, C>(inp.add(i0 * cw), g, cw, dw.add(i0 * no + o0), no),
-            1 => wgrad_tile::<S, 1, C>(inp.add(i0 * cw), g, cw, dw.add(i0 * no + o0), no),
-            _ => {}
+        if i0 < ni {
+            wgrad_tile::<S, 1, C>(inp.add(i0 * cw), g, cw, dw.add(i0 * no + o0), no);
         }
     }
 }
