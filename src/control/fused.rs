@@ -1435,17 +1435,19 @@ macro_rules! with_dc {
 
 #[inline(always)]
 fn kl_cross_rows<S: Simd>(kl: &Kl, idx0: usize, out: &mut [CrossRow]) {
+    let mut buf = vec![0.0f32; kl.m8];
     for (e, o) in out.iter_mut().enumerate() {
         let idx = idx0 + e;
         let (k, i) = (idx / kl.m, idx % kl.m);
-        *o = with_dc!(kl.dc, DC => cross_row::<S, DC>(&kl.q[k], &kl.r[k], kl.m, kl.m8, i));
+        *o = with_dc!(kl.dc, DC => cross_row::<S, DC>(&kl.q[k], &kl.r[k], kl.m8, i, &mut buf));
     }
 }
 
 #[inline(always)]
 fn kl_self_z_rows<S: Simd>(kl: &Kl, k: usize, lo: usize, hi: usize, part: &mut [f32]) {
+    let mut buf = vec![0.0f32; kl.m8];
     for i in lo..hi {
-        with_dc!(kl.dc, DC => self_z_row::<S, DC>(&kl.q[k], kl.m, kl.m8, i, part));
+        with_dc!(kl.dc, DC => self_z_row::<S, DC>(&kl.q[k], kl.m, kl.m8, i, part, &mut buf));
     }
 }
 
@@ -1458,8 +1460,9 @@ fn kl_self_grad_rows<S: Simd>(
     invz: &[f32],
     part: &mut [f32],
 ) {
+    let mut buf = vec![0.0f32; kl.m8];
     for i in lo..hi {
-        with_dc!(kl.dc, DC => self_grad_row::<S, DC>(&kl.q[k], invz, kl.m, kl.m8, i, part));
+        with_dc!(kl.dc, DC => self_grad_row::<S, DC>(&kl.q[k], invz, kl.m, kl.m8, i, part, &mut buf));
     }
 }
 
@@ -1532,41 +1535,29 @@ fn dist_n<S: Simd, const DC: usize, const U: usize>(
     (d2, diff)
 }
 
-/// The vector ranges of a row sweep over `from ..` of `nv` vectors: the
-/// first vector if it needs masking (`first_masked`), the unmasked middle,
-/// and the partial last vector of `m` samples.
-#[inline(always)]
-fn sweep_ranges(
-    from: usize,
-    nv: usize,
-    m: usize,
-    first_masked: bool,
-) -> (Option<usize>, usize, usize, Option<usize>) {
-    let nfull = m / LANES;
-    let head = (first_masked && from < nv).then_some(from);
-    let start = if first_masked { from + 1 } else { from };
-    let end = nfull.max(start);
-    let tail = (nfull < nv && nfull >= start).then_some(nfull);
-    (head, start, end, tail)
-}
-
 /// The cross term of row `i`: its largest kernel value, then the shifted
-/// sum and the weighted offset.
+/// sum and the weighted offset, in three sweeps over the row kept in `buf`
+/// (`m8` values): distances, then the kernel (a loop of exps alone, whose
+/// chains the CPU can overlap), then the weighted sums. Padding lanes hold
+/// far-away samples, so their kernel values are exactly 0.
 #[inline(always)]
 fn cross_row<S: Simd, const DC: usize>(
     q: &[f32],
     r: &[f32],
-    m: usize,
     m8: usize,
     i: usize,
+    buf: &mut [f32],
 ) -> CrossRow {
     let nv = m8 / LANES;
     let qi = splat_row::<S, DC>(q, m8, i);
+    let bp = buf.as_mut_ptr();
     let mut dmin = [S::splat(f32::INFINITY); UNROLL];
     unrolled!(0, nv, U, v => {
         let (d2, _) = dist_n::<S, DC, U>(r, m8, v, &qi);
         for u in 0..U {
             dmin[u] = S::min(dmin[u], d2[u]);
+            // SAFETY: v + u < nv, within m8.
+            unsafe { S::store(bp.add((v + u) * LANES), d2[u]) };
         }
     });
     let mut dmv = dmin[0];
@@ -1575,19 +1566,51 @@ fn cross_row<S: Simd, const DC: usize>(
     }
     let dm = S::hmin(dmv);
     let dm_v = S::splat(dm);
-    let mut yacc = S::splat(0.0);
-    let mut gacc = [S::splat(0.0); DC];
-    let (_, start, end, tail) = sweep_ranges(0, nv, m, false);
-    unrolled!(start, end, U, v => {
-        cross_block::<S, DC, U, false>(r, m8, v, m, &qi, dm_v, &mut yacc, &mut gacc);
+    let mut yacc = [S::splat(0.0); UNROLL];
+    unrolled!(0, nv, U, v => {
+        let mut y = [S::splat(0.0); U];
+        for u in 0..U {
+            // SAFETY: as above.
+            y[u] = S::sub(dm_v, unsafe { S::load(bp.add((v + u) * LANES)) });
+        }
+        let f = simd::exp2_neg_n::<S, U>(y);
+        for u in 0..U {
+            yacc[u] = S::add(yacc[u], f[u]);
+            // SAFETY: as above.
+            unsafe { S::store(bp.add((v + u) * LANES), f[u]) };
+        }
     });
-    if let Some(v) = tail {
-        cross_block::<S, DC, 1, true>(r, m8, v, m, &qi, dm_v, &mut yacc, &mut gacc);
+    // Σ_j F_ij r̃_j (the offset Σ F (r̃ − q̃) follows from Y), two sets of
+    // accumulators against the FMA latency.
+    let mut ga = [S::splat(0.0); DC];
+    let mut gb = [S::splat(0.0); DC];
+    let mut v = 0;
+    while v < nv {
+        // SAFETY: v, v + 1 < nv, within m8 and DC × m8.
+        unsafe {
+            let f = S::load(bp.add(v * LANES));
+            for dd in 0..DC {
+                let x = S::load(r.as_ptr().add(dd * m8 + v * LANES));
+                ga[dd] = S::fma(f, x, ga[dd]);
+            }
+            if v + 1 < nv {
+                let f = S::load(bp.add((v + 1) * LANES));
+                for dd in 0..DC {
+                    let x = S::load(r.as_ptr().add(dd * m8 + (v + 1) * LANES));
+                    gb[dd] = S::fma(f, x, gb[dd]);
+                }
+            }
+        }
+        v += 2;
     }
-    let y = S::hsum(yacc);
+    let mut ys = yacc[0];
+    for y in &yacc[1..] {
+        ys = S::add(ys, *y);
+    }
+    let y = S::hsum(ys);
     let mut gc = [0.0; MAX_COST_DIMS];
     for dd in 0..DC {
-        gc[dd] = S::hsum(gacc[dd]) / y - q[dd * m8 + i];
+        gc[dd] = S::hsum(S::add(ga[dd], gb[dd])) / y - q[dd * m8 + i];
     }
     CrossRow {
         // −(ln Y + max), max = −D̃_min ln 2 in natural units.
@@ -1596,40 +1619,8 @@ fn cross_row<S: Simd, const DC: usize>(
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn cross_block<S: Simd, const DC: usize, const U: usize, const MASKED: bool>(
-    r: &[f32],
-    m8: usize,
-    v: usize,
-    m: usize,
-    qi: &[S::V; DC],
-    dm_v: S::V,
-    yacc: &mut S::V,
-    gacc: &mut [S::V; DC],
-) {
-    let (d2, _) = dist_n::<S, DC, U>(r, m8, v, qi);
-    let mut y = [S::splat(0.0); U];
-    for u in 0..U {
-        y[u] = S::sub(dm_v, d2[u]);
-    }
-    let mut f = simd::exp2_neg_n::<S, U>(y);
-    for u in 0..U {
-        if MASKED {
-            f[u] = S::mul(f[u], lane_weights::<S>(v + u, None, m));
-        }
-        *yacc = S::add(*yacc, f[u]);
-        // Σ F r̃ (the offset Σ F (r̃ − q̃) follows from Y at the end).
-        for dd in 0..DC {
-            // SAFETY: (v + u) < nv, within DC × m8.
-            let x = unsafe { S::load(r.as_ptr().add(dd * m8 + (v + u) * LANES)) };
-            gacc[dd] = S::fma(f[u], x, gacc[dd]);
-        }
-    }
-}
-
 /// Self term of row `i` over the columns after it: add `2^−D̃_ij` to
-/// `part[i]` and, by symmetry, to `part[j]`.
+/// `part[i]` and, by symmetry, to `part[j]`. Sweeps as [`cross_row`].
 #[inline(always)]
 fn self_z_row<S: Simd, const DC: usize>(
     q: &[f32],
@@ -1637,58 +1628,64 @@ fn self_z_row<S: Simd, const DC: usize>(
     m8: usize,
     i: usize,
     part: &mut [f32],
+    buf: &mut [f32],
 ) {
     let nv = m8 / LANES;
     let vi = i / LANES;
     let qi = splat_row::<S, DC>(q, m8, i);
-    let mut zi = S::splat(0.0);
-    let (head, start, end, tail) = sweep_ranges(vi, nv, m, true);
-    if let Some(v) = head {
-        self_z_block::<S, DC, 1, true>(q, m8, v, m, i, &qi, &mut zi, part);
-    }
-    unrolled!(start, end, U, v => {
-        self_z_block::<S, DC, U, false>(q, m8, v, m, i, &qi, &mut zi, part);
+    let bp = buf.as_mut_ptr();
+    self_distances::<S, DC>(q, m8, vi, nv, &qi, bp);
+    let mut zi = [S::splat(0.0); UNROLL];
+    let pp = part.as_mut_ptr();
+    unrolled!(vi, nv, U, v => {
+        let mut y = [S::splat(0.0); U];
+        for u in 0..U {
+            // SAFETY: v + u < nv, within m8.
+            y[u] = S::sub(S::splat(0.0), unsafe { S::load(bp.add((v + u) * LANES)) });
+        }
+        let mut e = simd::exp2_neg_n::<S, U>(y);
+        for u in 0..U {
+            if v + u == vi {
+                e[u] = S::mul(e[u], lane_weights::<S>(v + u, Some(i), m));
+            }
+            zi[u] = S::add(zi[u], e[u]);
+            // SAFETY: as above.
+            unsafe {
+                let p = pp.add((v + u) * LANES);
+                S::store(p, S::add(S::load(p), e[u]));
+            }
+        }
     });
-    if let Some(v) = tail {
-        self_z_block::<S, DC, 1, true>(q, m8, v, m, i, &qi, &mut zi, part);
+    let mut z = zi[0];
+    for x in &zi[1..] {
+        z = S::add(z, *x);
     }
-    part[i] += S::hsum(zi);
+    part[i] += S::hsum(z);
 }
 
-#[allow(clippy::too_many_arguments)]
+/// `buf[v] = |q̃_j − q̃_i|²` for the vectors `vi .. nv`.
 #[inline(always)]
-fn self_z_block<S: Simd, const DC: usize, const U: usize, const MASKED: bool>(
+fn self_distances<S: Simd, const DC: usize>(
     q: &[f32],
     m8: usize,
-    v: usize,
-    m: usize,
-    i: usize,
+    vi: usize,
+    nv: usize,
     qi: &[S::V; DC],
-    zi: &mut S::V,
-    part: &mut [f32],
+    bp: *mut f32,
 ) {
-    let (d2, _) = dist_n::<S, DC, U>(q, m8, v, qi);
-    let mut y = [S::splat(0.0); U];
-    for u in 0..U {
-        y[u] = S::sub(S::splat(0.0), d2[u]);
-    }
-    let mut e = simd::exp2_neg_n::<S, U>(y);
-    for u in 0..U {
-        if MASKED {
-            e[u] = S::mul(e[u], lane_weights::<S>(v + u, Some(i), m));
+    unrolled!(vi, nv, U, v => {
+        let (d2, _) = dist_n::<S, DC, U>(q, m8, v, qi);
+        for u in 0..U {
+            // SAFETY: v + u < nv, within m8.
+            unsafe { S::store(bp.add((v + u) * LANES), d2[u]) };
         }
-        *zi = S::add(*zi, e[u]);
-        // SAFETY: v + u < nv, within m8.
-        unsafe {
-            let pp = part.as_mut_ptr().add((v + u) * LANES);
-            S::store(pp, S::add(S::load(pp), e[u]));
-        }
-    }
+    });
 }
 
 /// Self-term gradient of row `i` over the columns after it:
 /// `c_ij = (1/Z_i + 1/Z_j) 2^−D̃_ij`, `g_i += c_ij (q̃_j − q̃_i)` and, by
-/// symmetry, `g_j −= c_ij (q̃_j − q̃_i)`, into `part` (`[DC][m8]`).
+/// symmetry, `g_j −= c_ij (q̃_j − q̃_i)`, into `part` (`[DC][m8]`). Sweeps as
+/// [`cross_row`].
 #[inline(always)]
 fn self_grad_row<S: Simd, const DC: usize>(
     q: &[f32],
@@ -1697,62 +1694,49 @@ fn self_grad_row<S: Simd, const DC: usize>(
     m8: usize,
     i: usize,
     part: &mut [f32],
+    buf: &mut [f32],
 ) {
     let nv = m8 / LANES;
     let vi = i / LANES;
     let qi = splat_row::<S, DC>(q, m8, i);
     let zi = S::splat(invz[i]);
-    let mut acc = [S::splat(0.0); DC];
-    let (head, start, end, tail) = sweep_ranges(vi, nv, m, true);
-    if let Some(v) = head {
-        self_grad_block::<S, DC, 1, true>(q, invz, m8, v, m, i, &qi, zi, &mut acc, part);
-    }
-    unrolled!(start, end, U, v => {
-        self_grad_block::<S, DC, U, false>(q, invz, m8, v, m, i, &qi, zi, &mut acc, part);
+    let bp = buf.as_mut_ptr();
+    self_distances::<S, DC>(q, m8, vi, nv, &qi, bp);
+    unrolled!(vi, nv, U, v => {
+        let mut y = [S::splat(0.0); U];
+        for u in 0..U {
+            // SAFETY: v + u < nv, within m8.
+            y[u] = S::sub(S::splat(0.0), unsafe { S::load(bp.add((v + u) * LANES)) });
+        }
+        let e = simd::exp2_neg_n::<S, U>(y);
+        for u in 0..U {
+            // SAFETY: as above.
+            unsafe {
+                let zj = S::load(invz.as_ptr().add((v + u) * LANES));
+                let mut c = S::mul(e[u], S::add(zi, zj));
+                if v + u == vi {
+                    c = S::mul(c, lane_weights::<S>(v + u, Some(i), m));
+                }
+                S::store(bp.add((v + u) * LANES), c);
+            }
+        }
     });
-    if let Some(v) = tail {
-        self_grad_block::<S, DC, 1, true>(q, invz, m8, v, m, i, &qi, zi, &mut acc, part);
+    let mut acc = [S::splat(0.0); DC];
+    let pp = part.as_mut_ptr();
+    for v in vi..nv {
+        // SAFETY: v < nv, within m8 and DC × m8.
+        unsafe {
+            let c = S::load(bp.add(v * LANES));
+            for dd in 0..DC {
+                let x = S::load(q.as_ptr().add(dd * m8 + v * LANES));
+                let t = S::mul(c, S::sub(x, qi[dd]));
+                acc[dd] = S::add(acc[dd], t);
+                let p = pp.add(dd * m8 + v * LANES);
+                S::store(p, S::sub(S::load(p), t));
+            }
+        }
     }
     for dd in 0..DC {
         part[dd * m8 + i] += S::hsum(acc[dd]);
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn self_grad_block<S: Simd, const DC: usize, const U: usize, const MASKED: bool>(
-    q: &[f32],
-    invz: &[f32],
-    m8: usize,
-    v: usize,
-    m: usize,
-    i: usize,
-    qi: &[S::V; DC],
-    zi: S::V,
-    acc: &mut [S::V; DC],
-    part: &mut [f32],
-) {
-    let (d2, _) = dist_n::<S, DC, U>(q, m8, v, qi);
-    let mut y = [S::splat(0.0); U];
-    for u in 0..U {
-        y[u] = S::sub(S::splat(0.0), d2[u]);
-    }
-    let e = simd::exp2_neg_n::<S, U>(y);
-    for u in 0..U {
-        // SAFETY: v + u < nv, within m8 and DC × m8.
-        unsafe {
-            let zj = S::load(invz.as_ptr().add((v + u) * LANES));
-            let mut c = S::mul(e[u], S::add(zi, zj));
-            if MASKED {
-                c = S::mul(c, lane_weights::<S>(v + u, Some(i), m));
-            }
-            for dd in 0..DC {
-                let x = S::load(q.as_ptr().add(dd * m8 + (v + u) * LANES));
-                let t = S::mul(c, S::sub(x, qi[dd]));
-                acc[dd] = S::add(acc[dd], t);
-                let pp = part.as_mut_ptr().add(dd * m8 + (v + u) * LANES);
-                S::store(pp, S::sub(S::load(pp), t));
-            }
-        }
     }
 }
