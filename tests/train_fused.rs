@@ -79,18 +79,25 @@ fn norm(v: &[f32]) -> f64 {
 /// Compare the fused epoch with burn on `config`'s problem for a freshly
 /// initialised network; returns the worst relative errors (cost, gradient).
 fn compare(config: &TrainConfig, engine: &mut FusedEngine, seed: u64) -> (f64, f64) {
-    assert!(fused::unsupported(config).is_none());
     let problem = Problem::new(config).unwrap();
     let mut widths = vec![problem.meta.state_dim + 1];
     widths.extend(&config.policy.hidden);
     widths.push(problem.meta.control_dim);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let weights = Mlp::init(&widths, &mut rng, &Device::flex()).to_weights();
+    compare_at(config, engine, &weights)
+}
+
+/// As [`compare`], for the network `weights`.
+fn compare_at(config: &TrainConfig, engine: &mut FusedEngine, weights: &MlpWeights) -> (f64, f64) {
+    assert!(fused::unsupported(config).is_none());
+    let problem = Problem::new(config).unwrap();
+    let weights = weights.clone();
     let reference = burn_epoch(&problem, &weights);
     let mine = engine.epoch(&problem, &weights, true);
     let cost_err = (mine.cost - reference.cost).abs() / reference.cost.abs();
     assert!(
-        cost_err < 1e-4,
+        cost_err < 1e-5,
         "cost: fused {} vs burn {} (relative {cost_err:.2e})",
         mine.cost,
         reference.cost
@@ -102,7 +109,7 @@ fn compare(config: &TrainConfig, engine: &mut FusedEngine, seed: u64) -> (f64, f
         .enumerate()
     {
         assert!(
-            (a - b).abs() <= 1e-4 * b.abs().max(1e-2),
+            (a - b).abs() <= 1e-5 * b.abs().max(1e-2),
             "instance {k}: fused {a} vs burn {b}"
         );
     }
@@ -121,9 +128,9 @@ fn compare(config: &TrainConfig, engine: &mut FusedEngine, seed: u64) -> (f64, f
                 "layer {l} {what}: |g| = {:.3e}, relative error {rel:.2e}, max abs error {max_abs:.2e} (max |g| {max_ref:.2e})",
                 norm(burn)
             );
-            assert!(rel < 1e-3, "layer {l} {what}: relative error {rel:.2e}");
+            assert!(rel < 1e-4, "layer {l} {what}: relative error {rel:.2e}");
             assert!(
-                max_abs < 1e-3 * max_ref,
+                max_abs < 1e-4 * max_ref,
                 "layer {l} {what}: max abs error {max_abs:.2e} of {max_ref:.2e}"
             );
             worst = worst.max(rel);
@@ -200,6 +207,23 @@ fn fused_epoch_matches_burn_with_bounds_and_angles() {
     let mut portable = FusedEngine::portable();
     let (c, g) = compare(&config, &mut portable, 2);
     eprintln!("husky, portable: cost {c:.1e}, gradient {g:.1e}");
+}
+
+#[test]
+fn fused_epoch_matches_burn_at_a_trained_network() {
+    // Saturated controls, clamped and wrapped states, a cloud near its
+    // target: what a trained policy does, checked at one.
+    let mut config = husky_small(100);
+    config.optim.engine = Engine::Burn;
+    let trained = train(&config, &mut Quiet).unwrap();
+    let (c, g) = compare_at(&config, &mut FusedEngine::new(), &trained.policy.network);
+    eprintln!("husky, trained: cost {c:.1e}, gradient {g:.1e}");
+    let mut config = bench_config(120);
+    config.optim.epochs = 30;
+    config.optim.engine = Engine::Burn;
+    let trained = train(&config, &mut Quiet).unwrap();
+    let (c, g) = compare_at(&config, &mut FusedEngine::new(), &trained.policy.network);
+    eprintln!("bench, trained: cost {c:.1e}, gradient {g:.1e}");
 }
 
 #[test]
