@@ -78,7 +78,7 @@ pub fn evaluate(
         system: system.as_ref(),
         meta: &policy.meta,
         obstacles: &obstacles,
-        clearance: &clearance,
+        clearance: clearance.as_ref(),
         contact: config.cost.obstacle_contact,
         steps: config.steps(),
         dt_s: config.forward.dt_s,

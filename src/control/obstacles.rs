@@ -258,10 +258,15 @@ impl ObstacleField {
         }
     }
 
-    /// The shapes of `specs`, each grown by `margin` (see [`ObstacleSpec::grown`]).
-    pub fn grown(specs: &[ObstacleSpec], margin: f64) -> Self {
+    /// The shapes of `specs`, each grown by `margin` (see
+    /// [`ObstacleSpec::grown`]); `None` for a margin of 0 or no obstacles,
+    /// where the field would repeat the ungrown one.
+    pub fn grown(specs: &[ObstacleSpec], margin: f64) -> Option<Self> {
+        if margin <= 0.0 || specs.is_empty() {
+            return None;
+        }
         let grown: Vec<ObstacleSpec> = specs.iter().map(|s| s.grown(margin)).collect();
-        Self::new(&grown)
+        Some(Self::new(&grown))
     }
 
     /// No obstacles at all.

@@ -22,9 +22,10 @@ pub struct Rollout<'a> {
     pub meta: &'a PolicyMeta,
     /// Obstacles in the x–y plane.
     pub obstacles: &'a ObstacleField,
-    /// The obstacles grown by the intrusion cost's clearance (the same field
-    /// when the clearance is 0).
-    pub clearance: &'a ObstacleField,
+    /// The obstacles grown by the intrusion cost's clearance; `None` when the
+    /// clearance is 0 (the intrusion is then measured against `obstacles`,
+    /// with the same projection that slides the samples).
+    pub clearance: Option<&'a ObstacleField>,
     /// What a step into an obstacle does.
     pub contact: ObstacleContact,
     /// Number of steps of dt.
@@ -124,13 +125,20 @@ impl Rollout<'_> {
                 // The intrusion cost: depth into the obstacles grown by the
                 // clearance, ≈ dir · (exit − p), exact at the proposed point;
                 // its gradient points the control away from the obstacle.
-                let near = Intrusions::of(self.clearance, &next);
+                let hits = Intrusions::of(self.obstacles, &next);
+                let grown;
+                let near = match self.clearance {
+                    Some(field) => {
+                        grown = Intrusions::of(field, &next);
+                        &grown
+                    }
+                    None => &hits,
+                };
                 if near.any {
                     let depth = near.depth(xy.clone(), &device);
                     intrusion =
                         intrusion + depth.reshape([n]).mean().mul_scalar(self.dt_s).reshape([1]);
                 }
-                let hits = Intrusions::of(self.obstacles, &next);
                 if hits.any {
                     for (flag, &b) in blocked_ever.iter_mut().zip(&hits.mask) {
                         *flag |= b;

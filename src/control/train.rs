@@ -167,8 +167,9 @@ pub struct Problem<'a> {
     pub meta: PolicyMeta,
     /// Obstacles.
     pub obstacles: ObstacleField,
-    /// Obstacles grown by `cost.obstacle_clearance`, for the intrusion cost.
-    pub clearance: ObstacleField,
+    /// Obstacles grown by `cost.obstacle_clearance`, for the intrusion cost
+    /// (`None` for no clearance).
+    pub clearance: Option<ObstacleField>,
     /// Reverse step index of each instance.
     pub instance_steps: Vec<usize>,
     /// Normalised instance weights.
@@ -238,7 +239,7 @@ impl<'a> Problem<'a> {
             system: self.system.as_ref(),
             meta: &self.meta,
             obstacles: &self.obstacles,
-            clearance: &self.clearance,
+            clearance: self.clearance.as_ref(),
             contact: self.config.cost.obstacle_contact,
             steps: self.config.steps(),
             dt_s: self.config.forward.dt_s,
