@@ -288,10 +288,17 @@ fn constant_net(widths: &[usize], u: &[f32], device: &Device) -> Mlp {
     Mlp::from_weights(&MlpWeights::from_layers(layers), device)
 }
 
-#[test]
-fn reverse_rollout_slides_round_an_obstacle_and_reports_the_intrusion() {
-    // Straight ahead at 1 unit/s from (-2.5, 0) towards the disc of radius
-    // 0.5 at (-1.5, -1.5) moved onto the path's side: (-1.2, -0.3).
+/// The disc of radius 0.5 moved to (-1.2, -0.3), raw (unscaled) policy
+/// inputs, a constant control `u` and two starts heading along +x: one
+/// straight at the disc's upper half from (-2.5, 0), one clear of it from
+/// (-2.5, 1.5). Returns the run over 3 s (60 steps) and the obstacle field.
+fn constant_control_past_a_disc(
+    contact: husky_sim::config::train::ObstacleContact,
+    u: &[f32],
+) -> (
+    husky_sim::control::rollout::Trajectories,
+    husky_sim::control::obstacles::ObstacleField,
+) {
     let mut config = TrainConfig::from_toml_str(SMALL, Path::new("small.toml")).unwrap();
     config.obstacles.truncate(1);
     if let husky_sim::control::obstacles::ObstacleSpec::Ball { center, .. } =
@@ -300,9 +307,10 @@ fn reverse_rollout_slides_round_an_obstacle_and_reports_the_intrusion() {
         *center = [-1.2, -0.3];
     }
     config.policy.input_scaling = husky_sim::config::train::InputScaling::None;
+    config.cost.obstacle_contact = contact;
     let problem = Problem::new(&config).unwrap();
     let device = Device::flex();
-    let net = constant_net(&[4, 16, 8, 2], &[1.0, 0.0], &device);
+    let net = constant_net(&[4, 16, 8, 2], u, &device);
     let x0 = Tensor::<2>::from_data(
         TensorData::new(vec![-2.5f32, 0.0, 0.0, -2.5, 1.5, 0.0], [2, 3]),
         &device,
@@ -312,8 +320,19 @@ fn reverse_rollout_slides_round_an_obstacle_and_reports_the_intrusion() {
     let keep: Vec<usize> = (0..=60).collect();
     let run = rollout.run_full(&net, x0, &keep);
     let field = husky_sim::control::obstacles::ObstacleField::new(&config.obstacles);
+    (run, field)
+}
+
+fn values(x: &Tensor<2>) -> Vec<f32> {
+    x.clone().into_data().try_into_vec().unwrap()
+}
+
+#[test]
+fn reverse_rollout_slides_round_an_obstacle_and_reports_the_intrusion() {
+    let (run, field) =
+        constant_control_past_a_disc(husky_sim::config::train::ObstacleContact::Slide, &[1.0, 0.0]);
     for (k, x) in run.states.iter().enumerate() {
-        let v: Vec<f32> = x.clone().into_data().try_into_vec().unwrap();
+        let v = values(x);
         assert!(
             !field.blocked(v[0] as f64, v[1] as f64),
             "step {k}: inside the obstacle at ({}, {})",
@@ -321,7 +340,7 @@ fn reverse_rollout_slides_round_an_obstacle_and_reports_the_intrusion() {
             v[1]
         );
     }
-    let end: Vec<f32> = run.states[60].clone().into_data().try_into_vec().unwrap();
+    let end = values(&run.states[60]);
     // The first sample slid over the top of the disc and went on: it ends
     // past it (x > -0.7), above its top (y > 0.2), 3 s of travel cut by the detour.
     assert!(end[0] > -0.7 && end[0] < 0.5, "x after sliding: {}", end[0]);
@@ -334,4 +353,55 @@ fn reverse_rollout_slides_round_an_obstacle_and_reports_the_intrusion() {
         intrusion > 1e-3 && intrusion < 0.5,
         "intrusion {intrusion} (mean over the two samples of depth × dt)"
     );
+}
+
+#[test]
+fn a_stopped_step_keeps_the_position_but_the_heading_turns() {
+    // v = 1, ω = -1: the first sample turns right, on a unit circle round
+    // (-2.5, -1), into the disc after about 0.8 s, and is held there while its
+    // heading keeps turning, until it points past the disc and drives off.
+    let (run, field) =
+        constant_control_past_a_disc(husky_sim::config::train::ObstacleContact::Stop, &[1.0, -1.0]);
+    assert_eq!(run.blocked, vec![true, false]);
+    let mut held = 0;
+    for k in 1..=60 {
+        let (a, b) = (values(&run.states[k - 1]), values(&run.states[k]));
+        assert!(!field.blocked(b[0] as f64, b[1] as f64), "step {k} inside");
+        // The heading turns by ω dt every step, blocked or not.
+        assert!(((b[2] - a[2]) + 0.05).abs() < 1e-5, "step {k}: dθ {}", b[2] - a[2]);
+        if a[0] == b[0] && a[1] == b[1] {
+            held += 1;
+        }
+    }
+    assert!(held >= 3, "the blocked sample was held for {held} steps");
+    // It left again: the last steps moved it.
+    let (a, b) = (values(&run.states[59]), values(&run.states[60]));
+    assert!((b[0] - a[0]).hypot(b[1] - a[1]) > 0.04, "still held at the end");
+}
+
+#[test]
+fn a_passing_step_enters_the_obstacle_and_pays_for_every_step_inside() {
+    let contact = husky_sim::config::train::ObstacleContact::Pass;
+    let (run, field) = constant_control_past_a_disc(contact, &[1.0, 0.0]);
+    assert_eq!(run.blocked, vec![true, false]);
+    // Straight through: x = -2.5 + t, y = 0 for the whole 3 s.
+    let end = values(&run.states[60]);
+    assert!((end[0] - 0.5).abs() < 1e-4 && end[1].abs() < 1e-6, "{end:?}");
+    let inside = run
+        .states
+        .iter()
+        .filter(|x| {
+            let v = values(x);
+            field.blocked(v[0] as f64, v[1] as f64)
+        })
+        .count();
+    // The chord through the disc at 0.3 from its centre is 2 √(0.25 − 0.09) = 0.8 long: 16 steps.
+    assert!((15..=17).contains(&inside), "{inside} states inside");
+    // Depth integrated along the chord, halved by the mean over the two
+    // samples: ∫ (0.5 − √(0.09 + s²)) ds over |s| ≤ 0.4 ≈ 0.101, / 2.
+    let intrusion = scalar(&run.intrusion);
+    assert!((intrusion - 0.0506).abs() < 0.005, "intrusion {intrusion}");
+    let (slide, _) =
+        constant_control_past_a_disc(husky_sim::config::train::ObstacleContact::Slide, &[1.0, 0.0]);
+    assert!(intrusion > 5.0 * scalar(&slide.intrusion), "passing costs more than sliding");
 }

@@ -133,6 +133,14 @@ pub struct ForwardConfig {
     /// generalises better to new test states.
     #[serde(default)]
     pub resample_every: usize,
+    /// The forward process (and p_target's samples) keep this far from the
+    /// obstacles (state units; default 0). Set it to `cost.obstacle_clearance`
+    /// so the densities the policy tracks agree with the intrusion cost:
+    /// without it the KL asks for samples right at an obstacle's boundary
+    /// while the clearance term pushes them away, and the policy learns to
+    /// lean on the obstacles instead of steering clear of them.
+    #[serde(default)]
+    pub obstacle_margin: f64,
 }
 
 /// Which divergence the cost uses.
@@ -183,8 +191,11 @@ pub struct CostConfig {
     #[serde(default)]
     pub obstacle_clearance: f64,
     /// What a reverse step into an obstacle does: `slide` along its boundary
-    /// (the default; the rest of the cost still has a gradient) or `stop`
-    /// (the step is not taken, as a robot would be stopped).
+    /// (the default; the rest of the cost still has a gradient), `stop`
+    /// (the planar position stays where the step started, as a robot's would
+    /// against a wall, while a heading still turns) or `pass` (the
+    /// step is taken: only the intrusion cost keeps samples out, a soft
+    /// constraint that trains the policy's field inside the obstacles too).
     #[serde(default)]
     pub obstacle_contact: ObstacleContact,
     /// Bandwidth δ (state units) of the kernel KL that `eval` reports
@@ -201,8 +212,11 @@ pub enum ObstacleContact {
     /// Slide along the boundary.
     #[default]
     Slide,
-    /// Stay where the step started.
+    /// Keep the (x, y) of where the step started; the other coordinates move.
     Stop,
+    /// Go on into the obstacle (and pay the intrusion cost for every step
+    /// spent inside).
+    Pass,
 }
 
 fn default_bandwidth() -> f64 {
@@ -268,6 +282,17 @@ pub struct OptimConfig {
     /// same cost and gradient up to f32 rounding; Adam is burn's either way.
     #[serde(default, skip_serializing_if = "Engine::is_auto")]
     pub engine: Engine,
+    /// If > 0, the saved policy is an exponential moving average of the
+    /// weights after each Adam step, `w̄ ← d w̄ + (1 − d) w` (Polyak
+    /// averaging), instead of the network of the lowest epoch cost. With a
+    /// fresh forward draw each epoch the lowest cost mostly picks the luckiest
+    /// draw; the average smooths the last ~1/(1 − d) epochs' noise instead.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub ema_decay: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// See [`OptimConfig::engine`].
@@ -516,6 +541,7 @@ impl TrainConfig {
         v.non_negative("forward.alpha", f.alpha)?;
         v.non_negative("forward.sigma_min", f.sigma_min)?;
         v.non_negative("forward.drift_k", f.drift_k)?;
+        v.non_negative("forward.obstacle_margin", f.obstacle_margin)?;
         v.positive("forward.horizon_s", f.horizon_s)?;
         v.positive("forward.dt_s", f.dt_s)?;
         if f.dt_s > f.horizon_s {
@@ -537,6 +563,13 @@ impl TrainConfig {
                 return Err(v.fail(
                     &format!("obstacles[{i}]"),
                     "an obstacle that does not cover the target mean",
+                ));
+            }
+            let margin = self.forward.obstacle_margin;
+            if margin > 0.0 && o.grown(margin).contains(self.target.mean[0], self.target.mean[1]) {
+                return Err(v.fail(
+                    "forward.obstacle_margin",
+                    format!("a margin that keeps the target mean outside obstacles[{i}] grown by it, found {margin}"),
                 ));
             }
         }
@@ -582,6 +615,10 @@ impl TrainConfig {
         }
         v.non_negative("optim.weight_decay", self.optim.weight_decay)?;
         v.non_negative("optim.grad_clip_norm", self.optim.grad_clip_norm)?;
+        let ema = self.optim.ema_decay;
+        if !(ema.is_finite() && (0.0..1.0).contains(&ema)) {
+            return Err(v.fail("optim.ema_decay", format!("a number in [0, 1), found {ema}")));
+        }
         if self.optim.engine == Engine::Fused {
             if let Some(reason) = crate::control::fused::unsupported(self) {
                 return Err(v.fail(

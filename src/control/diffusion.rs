@@ -54,11 +54,22 @@ pub struct Region<'a> {
 }
 
 impl<'a> Region<'a> {
-    /// The region of a training config.
+    /// The region of a training config: where test states start and where
+    /// every trajectory must stay.
     pub fn new(config: &'a TrainConfig) -> Self {
         Self {
             config,
             obstacles: ObstacleField::new(&config.obstacles),
+        }
+    }
+
+    /// The region the forward process explores: the obstacles grown by
+    /// `forward.obstacle_margin`, so the densities the policy learns to track
+    /// have no mass within that margin of an obstacle.
+    pub fn forward(config: &'a TrainConfig) -> Self {
+        match ObstacleField::grown(&config.obstacles, config.forward.obstacle_margin) {
+            Some(obstacles) => Self { config, obstacles },
+            None => Self::new(config),
         }
     }
 
@@ -99,7 +110,7 @@ impl<'a> Region<'a> {
 /// M samples of p_target (Gaussian on the noised coordinates, uniform on
 /// `target.uniform_dims`), redrawn until they lie in the free space.
 pub fn sample_target(config: &TrainConfig, rng: &mut ChaCha8Rng, m: usize) -> Samples {
-    let region = Region::new(config);
+    let region = Region::forward(config);
     let d = config.state_dim();
     let t = &config.target;
     let mut data = Vec::with_capacity(m * d);
@@ -167,7 +178,7 @@ pub fn run_forward(
     start: &Samples,
     keep: &[usize],
 ) -> Vec<Samples> {
-    let region = Region::new(config);
+    let region = Region::forward(config);
     let dims = config.noise_dims();
     let dt = config.forward.dt_s;
     let k_drift = config.forward.drift_k;

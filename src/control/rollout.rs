@@ -4,8 +4,8 @@
 //! The same function serves training (on an autodiff device) and evaluation
 //! (on a plain device), so test rollouts are exactly the trained dynamics:
 //! explicit Euler steps, a step that would end inside an obstacle slid along
-//! its boundary instead, non-angle coordinates clamped to the domain, angles
-//! wrapped.
+//! its boundary instead (or stopped, or let through: `cost.obstacle_contact`),
+//! non-angle coordinates clamped to the domain, angles wrapped.
 
 use super::network::Mlp;
 use super::obstacles::ObstacleField;
@@ -159,11 +159,15 @@ impl Rollout<'_> {
                                 slid
                             }
                         }
+                        ObstacleContact::Pass => next,
                         ObstacleContact::Stop => {
+                            // Hold the blocked samples' planar position; the
+                            // other coordinates (a heading) still move, as a
+                            // robot against a wall can still turn away.
                             let mask: Vec<bool> = hits
                                 .mask
                                 .iter()
-                                .flat_map(|&b| std::iter::repeat_n(b, d))
+                                .flat_map(|&b| (0..d).map(move |k| b && k < 2))
                                 .collect();
                             let mask = Tensor::<2, Bool>::from_data(
                                 TensorData::new(mask, [n, d]),
@@ -198,7 +202,8 @@ pub struct Trajectories {
     /// policy tried to move samples into obstacles; differentiable, so a cost
     /// can teach the policy to steer clear instead of being stopped.
     pub intrusion: Tensor<1>,
-    /// Per sample: whether any of its steps ran into an obstacle (and slid).
+    /// Per sample: whether any of its steps ran into an obstacle (and slid,
+    /// stopped or, with `pass`, went in).
     pub blocked: Vec<bool>,
 }
 

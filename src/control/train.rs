@@ -12,7 +12,7 @@ use super::divergence::{kernel_kl, moment_distance};
 use super::eval::{evaluate, EvalReport};
 use super::network::Mlp;
 use super::obstacles::ObstacleField;
-use super::policy::{PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION};
+use super::policy::{MlpWeights, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION};
 use super::rollout::Rollout;
 use super::system::{self, ControlAffine};
 use crate::config::train::{CostKind, InputScaling, TrainConfig};
@@ -332,6 +332,8 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
     let every = config.forward.resample_every;
     let mut log = Vec::with_capacity(config.optim.epochs);
     let mut best: Option<(f64, usize, Mlp)> = None;
+    let ema_decay = config.optim.ema_decay;
+    let mut average = (ema_decay > 0.0).then(|| net.to_weights());
     for epoch in 1..=config.optim.epochs {
         if every > 0 && epoch > 1 && (epoch - 1) % every == 0 {
             problem.draw_forward(&mut redraw_rng);
@@ -387,6 +389,9 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
             EpochStep::Burn((cost, _, _)) => GradientsParams::from_grads(cost.backward(), &net),
         };
         net = optim.step(config.optim.learning_rate_at(epoch), net, grads);
+        if let Some(avg) = average.as_mut() {
+            blend_weights(avg, &net.to_weights(), ema_decay);
+        }
         let entry = EpochLog {
             epoch,
             cost: cost_value,
@@ -400,11 +405,12 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         }
     }
     let (best_cost, best_epoch, best_net) = best.expect("at least one epoch");
+    // The average when averaging, else the lowest-cost epoch's network.
     let mut file = PolicyFile {
         format: POLICY_FORMAT.into(),
         format_version: POLICY_FORMAT_VERSION,
         meta: problem.meta.clone(),
-        network: best_net.to_weights(),
+        network: average.unwrap_or_else(|| best_net.to_weights()),
     };
     let policy = super::policy::Policy::from_file(file.clone(), std::path::Path::new("<trained>"))?;
     let eval = evaluate(
@@ -417,6 +423,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         "final_cost": log.last().map(|l| l.cost),
         "best_cost": best_cost,
         "best_epoch": best_epoch,
+        "saved_network": if ema_decay > 0.0 { "ema" } else { "best_epoch" },
         "epochs": config.optim.epochs,
         "eval": eval.summary,
     });
@@ -428,6 +435,16 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         forward_final: problem.forward_final,
         target: problem.target,
     })
+}
+
+/// `avg ← decay avg + (1 − decay) w`, weight by weight (same architecture).
+fn blend_weights(avg: &mut MlpWeights, w: &MlpWeights, decay: f64) {
+    let (d, e) = (decay as f32, (1.0 - decay) as f32);
+    for (a, l) in avg.layers.iter_mut().zip(&w.layers) {
+        for (x, y) in a.weight.iter_mut().zip(&l.weight).chain(a.bias.iter_mut().zip(&l.bias)) {
+            *x = d * *x + e * y;
+        }
+    }
 }
 
 /// Replace every float of `v` by one that serde_json reads back bit for bit
