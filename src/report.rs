@@ -46,6 +46,9 @@ pub struct RobotReport {
     pub obstacle_contacts: u32,
     /// Whether it ever touched an obstacle.
     pub touched_obstacle: bool,
+    /// Control ticks whose command the slide filter (`[safety]`) changed.
+    #[serde(default)]
+    pub filtered_ticks: u32,
     /// Whether its up axis ever tilted more than 60° from vertical.
     pub tipped_over: bool,
     /// Largest |v| commanded (after saturation), m/s.
@@ -263,6 +266,7 @@ struct Acc {
     path: f64,
     success_t: Option<f64>,
     contacts: u32,
+    filtered_ticks: u32,
     tipped: bool,
     max_v: f64,
     max_w: f64,
@@ -309,6 +313,7 @@ impl ReportBuilder {
                 a.initial = Some(p);
             } else {
                 a.max_v = a.max_v.max(r.cmd_v.abs());
+                a.filtered_ticks += u32::from(r.filtered);
                 a.max_w = a.max_w.max(r.cmd_omega.abs());
             }
             a.last = Some(p);
@@ -369,6 +374,7 @@ impl ReportBuilder {
                 time_to_success_s: a.success_t,
                 obstacle_contacts: a.contacts,
                 touched_obstacle: a.contacts > 0,
+                filtered_ticks: a.filtered_ticks,
                 tipped_over: a.tipped,
                 max_cmd_speed_mps: a.max_v,
                 max_cmd_yaw_rate_rps: a.max_w,

@@ -69,6 +69,9 @@ pub struct ScenarioFile {
     /// Fixed obstacles (rapier colliders).
     #[serde(default)]
     pub obstacles: Vec<ObstacleConfig>,
+    /// A safety layer between the policy and the motors (off by default).
+    #[serde(default)]
+    pub safety: SafetyConfig,
     /// Output paths.
     #[serde(default)]
     pub output: OutputConfig,
@@ -318,6 +321,34 @@ pub struct ObstacleConfig {
     pub friction: f64,
 }
 
+/// `[safety]`: the slide filter (see [`crate::sim::safety`]), which gives
+/// the robots the obstacle contact the policy was trained with.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// Whether the filter is on (default false: the policy's commands go to
+    /// the motors unchanged).
+    pub slide_filter: bool,
+    /// The footprints the robots keep out of: every obstacle's grown by this
+    /// much (m). Use the policy's training inflation (`obstacles_from.inflate_m`).
+    pub inflate_m: f64,
+    /// How far ahead (s, at the commanded velocity) the filter looks.
+    pub lookahead_s: f64,
+    /// Time constant (s) of the turn onto the boundary's tangent.
+    pub turn_time_s: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self {
+            slide_filter: false,
+            inflate_m: 0.9,
+            lookahead_s: 0.5,
+            turn_time_s: 0.25,
+        }
+    }
+}
+
 /// `[output]`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -547,6 +578,11 @@ impl ScenarioFile {
         // [policy]
         v.positive("policy.position_scale", self.policy.position_scale)?;
         v.positive("policy.time_scale", self.policy.time_scale)?;
+
+        // [safety]
+        v.non_negative("safety.inflate_m", self.safety.inflate_m)?;
+        v.positive("safety.lookahead_s", self.safety.lookahead_s)?;
+        v.positive("safety.turn_time_s", self.safety.turn_time_s)?;
 
         // [target]
         let t = &self.target;

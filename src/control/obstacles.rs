@@ -287,6 +287,20 @@ impl ObstacleField {
             .map(|b| [b.x as f64, b.y as f64])
     }
 
+    /// For a point (x, y), the nearest boundary point of every obstacle that
+    /// contains it (empty in the free space).
+    pub fn exit_points(&self, x: f64, y: f64) -> Vec<[f64; 2]> {
+        let p = Vector::new(x as f32, y as f32, 0.0);
+        self.shapes
+            .iter()
+            .filter(|(s, pose)| s.contains_point(pose, p))
+            .map(|(s, pose)| {
+                let b = s.project_point(pose, p, false).point;
+                [b.x as f64, b.y as f64]
+            })
+            .collect()
+    }
+
     /// Whether (x, y) is inside any obstacle.
     pub fn blocked(&self, x: f64, y: f64) -> bool {
         let p = Vector::new(x as f32, y as f32, 0.0);

@@ -889,6 +889,7 @@ mod tests {
             cmd_omega: 0.0,
             wheel_speeds: [0.0; 4],
             distance_to_target: x.hypot(y),
+            filtered: false,
         }
     }
 

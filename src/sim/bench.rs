@@ -201,6 +201,7 @@ pub fn flat_scenario(n: usize, duration_s: f64) -> Result<Scenario> {
             success_radius_m: 1.0,
         },
         obstacles: Vec::new(),
+        safety: Default::default(),
         output: Default::default(),
     };
     Scenario::from_file(file, Path::new("<bench>"))

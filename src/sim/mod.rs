@@ -6,6 +6,8 @@
 //! - [`drive`]: (v, ω) → wheel speeds with saturation; the ideal unicycle.
 //! - [`runner`]: the closed loop (one batched policy call per control tick),
 //!   the kinematic mode beside it, observers, the report.
+//! - [`safety`]: the slide filter, the training model's obstacle contact on
+//!   a unicycle (optional, `[safety]`).
 //! - [`bench`]: `husky-sim bench physics|run`.
 //!
 //! Only [`crate::control::policy::Policy`] is used from the learning side.
@@ -15,4 +17,5 @@ pub mod drive;
 pub mod observe;
 pub mod robot;
 pub mod runner;
+pub mod safety;
 pub mod world;

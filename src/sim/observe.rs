@@ -119,6 +119,8 @@ pub struct RobotFrame {
     pub wheel_speeds: [f64; 4],
     /// Planar distance from the base to the target mean (m).
     pub distance_to_target: f64,
+    /// Whether the slide filter (`[safety]`) changed this tick's command.
+    pub filtered: bool,
 }
 
 /// The ideal unicycle's state at one tick (kinematic mode).

@@ -21,6 +21,7 @@ use crate::interrupt;
 use crate::report::{ReportBuilder, ReportMeta, RunReport, TargetReport, Timing};
 use crate::sim::drive::{unicycle_step, wrap_angle, DiffDrive};
 use crate::sim::observe::{RobotFrame, RunEvent, RunObserver, SceneInfo, TickFrame, UnicycleState};
+use crate::sim::safety::SlideFilter;
 use crate::sim::robot::{RobotModel, RobotParams};
 use crate::sim::world::SimWorld;
 use rand::{Rng, SeedableRng};
@@ -476,8 +477,10 @@ fn run_inner(
             cmd_omega: cmd.1,
             wheel_speeds: speeds,
             distance_to_target: dist(pose.translation[0], pose.translation[1]),
+            filtered: false,
         }
     };
+    let filter = SlideFilter::new(&sc.file.safety, &sc.file.obstacles);
 
     // Tick 0.
     for i in 0..n {
@@ -535,13 +538,24 @@ fn run_inner(
         }
         // 2. one batched call.
         commander.command(t, &states, &mut controls);
-        // 3-4. saturate, map, motors.
+        // 3-4. (the slide filter,) saturate, map, motors.
+        let mut filtered = vec![false; rows];
+        if let Some(f) = &filter {
+            for (r, changed) in filtered.iter_mut().enumerate() {
+                let pose = [states[3 * r], states[3 * r + 1], states[3 * r + 2]];
+                let (v, w, c) = f.apply(pose, controls[2 * r], controls[2 * r + 1]);
+                controls[2 * r] = v;
+                controls[2 * r + 1] = w;
+                *changed = c;
+            }
+        }
         for i in 0..n {
             let (v, w) = drive.saturate(controls[2 * i], controls[2 * i + 1]);
             let speeds = world.set_command(i, v, w);
             frames[i].cmd_v = v;
             frames[i].cmd_omega = w;
             frames[i].wheel_speeds = speeds;
+            frames[i].filtered = filtered[i];
         }
         for (j, c) in kin_cmd.iter_mut().enumerate() {
             let r = n + j;
@@ -567,12 +581,15 @@ fn run_inner(
         let time_s = (k + 1) as f64 * period;
         events.clear();
         for i in 0..n {
-            let f = read_frame(
-                world,
-                i,
-                (frames[i].cmd_v, frames[i].cmd_omega),
-                frames[i].wheel_speeds,
-            );
+            let f = RobotFrame {
+                filtered: frames[i].filtered,
+                ..read_frame(
+                    world,
+                    i,
+                    (frames[i].cmd_v, frames[i].cmd_omega),
+                    frames[i].wheel_speeds,
+                )
+            };
             frames[i] = f;
             if !succeeded[i] && f.distance_to_target <= radius {
                 succeeded[i] = true;

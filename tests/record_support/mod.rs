@@ -214,6 +214,7 @@ pub fn robot_frame(i: usize, k: u64, rate_hz: f64) -> RobotFrame {
         cmd_omega: 0.3,
         wheel_speeds: [3.0, 3.1, 3.0, 3.1],
         distance_to_target: x.hypot(y),
+        filtered: false,
     }
 }
 
