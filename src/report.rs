@@ -245,9 +245,10 @@ impl RunReport {
             );
         }
         s += &format!(
-            "  max commanded speed {:.3} m/s; {} touched obstacles; {} tipped over; target median {:.3} m\n  {:.0} robot-steps/s, {:.1}x real time",
+            "  max commanded speed {:.3} m/s; {} touched obstacles; {} steered by the slide filter; {} tipped over; target median {:.3} m\n  {:.0} robot-steps/s, {:.1}x real time",
             self.fleet.max_cmd_speed_mps,
             self.fleet.robots_touching_obstacles,
+            self.robots.iter().filter(|r| r.filtered_ticks > 0).count(),
             self.fleet.robots_tipped_over,
             self.target.reference_median_distance_m,
             self.timing.robot_steps_per_s,

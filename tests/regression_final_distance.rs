@@ -144,10 +144,14 @@ fn check(golden_name: &str) {
     );
 }
 
-/// A deliberate regression must miss the bar itself, not only move a
-/// robot by more than the tolerance.
+/// A deliberate regression of four_husky.toml must miss the bar itself, not
+/// only move a robot by more than the tolerance.
 fn assert_misses_the_bar(what: &str, assignment: Assignment) {
-    let failures = compare("four_husky.json", &assignment, false);
+    assert_misses_the_bar_of("four_husky.json", what, assignment);
+}
+
+fn assert_misses_the_bar_of(golden_name: &str, what: &str, assignment: Assignment) {
+    let failures = compare(golden_name, &assignment, false);
     let bar: Vec<&String> = failures.iter().filter(|f| f.contains("the bar")).collect();
     assert!(
         !bar.is_empty(),
@@ -240,12 +244,25 @@ fn four_husky_final_distances_match_golden() {
     check("four_husky.json");
 }
 
-/// obstacles.toml's bar is the level the shipped obstacle policy reaches, not
-/// yet the (success >= 0.9, no robot touching an obstacle): it
-/// guards that level until a better policy raises it. See README.
+/// obstacles.toml's bar is the goal: success >= 0.9 and no robot touching
+/// an obstacle (seeds 1-4, 64 robots), with the slide filter on. The far
+/// bound stays loose (20 m) because a robot may be held short of an
+/// obstacle, without touching it, where the policy's field points straight
+/// into it; those count against the success fraction.
 #[test]
 fn obstacles_final_distances_match_golden() {
     check("obstacles.json");
+}
+
+#[test]
+fn obstacles_without_the_slide_filter_fail_the_bar() {
+    // The policy relies on the training model's slide along the footprints:
+    // without the filter, robots drive into obstacles and stay there.
+    assert_misses_the_bar_of(
+        "obstacles.json",
+        "slide filter off",
+        set("safety.slide_filter", toml::Value::Boolean(false)),
+    );
 }
 
 #[test]

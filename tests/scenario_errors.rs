@@ -280,3 +280,19 @@ fn bad_obstacles() {
         &["obstacles[0].radius_m", "no such field"],
     );
 }
+
+#[test]
+fn bad_safety_section() {
+    Case::new().refused(
+        |s| s + "\n[safety]\nslide_filter = true\nlookahead_s = 0.0\n",
+        &["case.toml", "safety.lookahead_s", "> 0"],
+    );
+    Case::new().refused(
+        |s| s + "\n[safety]\nslide_filter = true\ninflate_m = -0.1\n",
+        &["safety.inflate_m", ">= 0"],
+    );
+    Case::new().refused(
+        |s| s + "\n[safety]\nslide = true\n",
+        &["case.toml", "slide"],
+    );
+}

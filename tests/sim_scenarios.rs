@@ -70,9 +70,10 @@ fn four_husky_over_many_seeds() {
     assert!(med <= 0.8, "median final distance {med:.3} m > 0.8 m");
 }
 
+/// The issue's goal at the scenario's own seed: no robot touches an
+/// obstacle, 90 % succeed (the slide filter is on in obstacles.toml), and the
+/// filter did act: robots met the footprints and went round.
 #[test]
-#[ignore = "the goal for obstacles.toml, not met by the shipped policy yet (3 of 16 robots touch \
-            an obstacle and stay there); tests/golden/obstacles.json guards the level reached"]
 fn obstacles_are_avoided() {
     let Some(path) = scenario("obstacles.toml", "husky_obstacles.json") else {
         return;
@@ -82,4 +83,6 @@ fn obstacles_are_avoided() {
     println!("{}", r.summary());
     assert_eq!(r.fleet.robots_touching_obstacles, 0);
     assert!(r.fleet.physics.success_fraction >= 0.9);
+    let filtered = r.robots.iter().filter(|x| x.filtered_ticks > 0).count();
+    assert!(filtered >= 2, "only {filtered} robots met a footprint");
 }

@@ -75,6 +75,24 @@ fn short_training_cuts_the_cost_by_a_third_and_is_repeatable() {
 }
 
 #[test]
+fn averaged_weights_are_saved_when_asked_for() {
+    let mut config = short_config();
+    config.optim.epochs = 20;
+    let plain = train(&config, &mut Quiet).unwrap();
+    config.optim.ema_decay = 0.8;
+    let averaged = train(&config, &mut Quiet).unwrap();
+    assert_eq!(averaged.policy.meta.metrics["saved_network"], "ema");
+    assert_eq!(plain.policy.meta.metrics["saved_network"], "best_epoch");
+    // The same run (same costs and steps), another network kept.
+    assert_eq!(
+        plain.log.iter().map(|e| e.cost).collect::<Vec<_>>(),
+        averaged.log.iter().map(|e| e.cost).collect::<Vec<_>>()
+    );
+    assert_ne!(plain.policy.network, averaged.policy.network);
+    assert!(averaged.eval.summary.mean_xy_distance < 2.5);
+}
+
+#[test]
 fn saved_and_reloaded_policy_gives_identical_actions() {
     let mut config = short_config();
     config.optim.epochs = 3;
@@ -174,6 +192,18 @@ fn bad_configs_fail_with_a_clear_message() {
             "forward.horizon_s",
         ),
         ("bad_system", "\"unicycle\"", "\"bicycle\"", "system"),
+        (
+            "ema_of_one",
+            "learning_rate = 0.01",
+            "learning_rate = 0.01\nema_decay = 1.0",
+            "optim.ema_decay",
+        ),
+        (
+            "negative_margin",
+            "dt_s = 0.05",
+            "dt_s = 0.05\nobstacle_margin = -0.2",
+            "forward.obstacle_margin",
+        ),
     ] {
         let (code, stderr) = bad_config(edit, from, to);
         assert_eq!(code, 2, "{edit}: exit code, stderr: {stderr}");

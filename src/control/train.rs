@@ -486,3 +486,30 @@ pub fn scalar(t: &Tensor<1>) -> f64 {
         .try_into_vec::<f32>()
         .expect("f32 scalar")[0] as f64
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::policy::DenseLayer;
+
+    fn net(w: f32, b: f32) -> MlpWeights {
+        MlpWeights::from_layers(vec![DenseLayer {
+            inputs: 2,
+            outputs: 1,
+            weight: vec![w, 2.0 * w],
+            bias: vec![b],
+        }])
+    }
+
+    #[test]
+    fn the_average_weighs_recent_networks_by_one_minus_the_decay() {
+        // w̄ = 0.9 (0.9 w0 + 0.1 w1) + 0.1 w2 = 0.81 w0 + 0.09 w1 + 0.1 w2.
+        let mut avg = net(1.0, 10.0);
+        blend_weights(&mut avg, &net(2.0, 20.0), 0.9);
+        blend_weights(&mut avg, &net(4.0, 40.0), 0.9);
+        let want = 0.81 + 0.09 * 2.0 + 0.1 * 4.0;
+        let l = &avg.layers[0];
+        assert!((l.weight[0] - want).abs() < 1e-6 && (l.weight[1] - 2.0 * want).abs() < 1e-6);
+        assert!((l.bias[0] - 10.0 * want).abs() < 1e-5);
+    }
+}
