@@ -75,6 +75,7 @@ fn frames(n: usize, k: u64, rate: f64, robots: &mut [RobotFrame], kin: &mut [Uni
             cmd_omega: 0.3,
             wheel_speeds: [3.0; 4],
             distance_to_target: r,
+            filtered: false,
         };
         kin[i] = UnicycleState {
             x: 0.9 * x,
@@ -94,7 +95,8 @@ fn drive(obs: &mut dyn RunObserver, sc: &SceneInfo) -> f64 {
             cmd_v: 0.0,
             cmd_omega: 0.0,
             wheel_speeds: [0.0; 4],
-            distance_to_target: 0.0
+            distance_to_target: 0.0,
+            filtered: false,
         };
         n
     ];

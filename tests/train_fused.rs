@@ -16,6 +16,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
+mod train_support;
+use train_support::SHORT;
+
 struct Quiet;
 impl TrainObserver for Quiet {}
 
@@ -261,31 +264,6 @@ learning_rate = 0.01
     eprintln!("brockett: cost {c:.1e}, gradient {g:.1e}");
 }
 
-const SHORT: &str = r#"
-name = "short"
-seed = 5
-system = "unicycle"
-[domain]
-low = [-3.0, -3.0, -3.0]
-high = [3.0, 3.0, 3.0]
-[target]
-mean = [0.0, 0.0, 0.0]
-std = [0.3, 0.3, 0.3]
-[forward]
-samples = 200
-sigma = 1.0
-horizon_s = 5.0
-dt_s = 0.05
-[cost]
-instances = 10
-bandwidth = 0.3
-[policy]
-hidden = [32, 16]
-control_bounds = [3.0, 3.0]
-[optim]
-epochs = 40
-learning_rate = 0.01
-"#;
 
 #[test]
 fn engine_auto_picks_fused_where_supported_and_fused_is_refused_elsewhere() {

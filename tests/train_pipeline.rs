@@ -11,34 +11,12 @@ use husky_sim::control::train::{train, Problem, TrainObserver};
 use std::path::Path;
 use std::process::Command;
 
+mod train_support;
+use train_support::SHORT;
+
 struct Quiet;
 impl TrainObserver for Quiet {}
 
-const SHORT: &str = r#"
-name = "short"
-seed = 5
-system = "unicycle"
-[domain]
-low = [-3.0, -3.0, -3.0]
-high = [3.0, 3.0, 3.0]
-[target]
-mean = [0.0, 0.0, 0.0]
-std = [0.3, 0.3, 0.3]
-[forward]
-samples = 200
-sigma = 1.0
-horizon_s = 5.0
-dt_s = 0.05
-[cost]
-instances = 10
-bandwidth = 0.3
-[policy]
-hidden = [32, 16]
-control_bounds = [3.0, 3.0]
-[optim]
-epochs = 40
-learning_rate = 0.01
-"#;
 
 fn short_config() -> TrainConfig {
     TrainConfig::from_toml_str(SHORT, Path::new("short.toml")).unwrap()
