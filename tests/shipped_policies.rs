@@ -50,11 +50,10 @@ fn notebook_policy_reaches_the_target_mean_and_distance() {
         assert!(m.abs() <= 0.05, "final mean[{k}] = {m:.3}, target 0 ± 0.05");
     }
     // The bar is 0.35 (the reference: 0.32-0.35). This policy
-    // measures 0.352 on this draw of 2000 test states and 0.342 on another
-    // (seed 12345): at the bar within the draw-to-draw spread of about 0.01,
-    // so the guard sits one spread above it (README: not met by a hair).
+    // measures 0.341 on this draw of 2000 test states and 0.331 on another
+    // (seed 12345).
     assert!(
-        now.mean_xy_distance <= 0.36,
+        now.mean_xy_distance <= 0.35,
         "mean xy distance {:.3}",
         now.mean_xy_distance
     );
