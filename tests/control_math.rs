@@ -329,8 +329,10 @@ fn values(x: &Tensor<2>) -> Vec<f32> {
 
 #[test]
 fn reverse_rollout_slides_round_an_obstacle_and_reports_the_intrusion() {
-    let (run, field) =
-        constant_control_past_a_disc(husky_sim::config::train::ObstacleContact::Slide, &[1.0, 0.0]);
+    let (run, field) = constant_control_past_a_disc(
+        husky_sim::config::train::ObstacleContact::Slide,
+        &[1.0, 0.0],
+    );
     for (k, x) in run.states.iter().enumerate() {
         let v = values(x);
         assert!(
@@ -360,15 +362,21 @@ fn a_stopped_step_keeps_the_position_but_the_heading_turns() {
     // v = 1, ω = -1: the first sample turns right, on a unit circle round
     // (-2.5, -1), into the disc after about 0.8 s, and is held there while its
     // heading keeps turning, until it points past the disc and drives off.
-    let (run, field) =
-        constant_control_past_a_disc(husky_sim::config::train::ObstacleContact::Stop, &[1.0, -1.0]);
+    let (run, field) = constant_control_past_a_disc(
+        husky_sim::config::train::ObstacleContact::Stop,
+        &[1.0, -1.0],
+    );
     assert_eq!(run.blocked, vec![true, false]);
     let mut held = 0;
     for k in 1..=60 {
         let (a, b) = (values(&run.states[k - 1]), values(&run.states[k]));
         assert!(!field.blocked(b[0] as f64, b[1] as f64), "step {k} inside");
         // The heading turns by ω dt every step, blocked or not.
-        assert!(((b[2] - a[2]) + 0.05).abs() < 1e-5, "step {k}: dθ {}", b[2] - a[2]);
+        assert!(
+            ((b[2] - a[2]) + 0.05).abs() < 1e-5,
+            "step {k}: dθ {}",
+            b[2] - a[2]
+        );
         if a[0] == b[0] && a[1] == b[1] {
             held += 1;
         }
@@ -376,7 +384,10 @@ fn a_stopped_step_keeps_the_position_but_the_heading_turns() {
     assert!(held >= 3, "the blocked sample was held for {held} steps");
     // It left again: the last steps moved it.
     let (a, b) = (values(&run.states[59]), values(&run.states[60]));
-    assert!((b[0] - a[0]).hypot(b[1] - a[1]) > 0.04, "still held at the end");
+    assert!(
+        (b[0] - a[0]).hypot(b[1] - a[1]) > 0.04,
+        "still held at the end"
+    );
 }
 
 #[test]
@@ -386,7 +397,10 @@ fn a_passing_step_enters_the_obstacle_and_pays_for_every_step_inside() {
     assert_eq!(run.blocked, vec![true, false]);
     // Straight through: x = -2.5 + t, y = 0 for the whole 3 s.
     let end = values(&run.states[60]);
-    assert!((end[0] - 0.5).abs() < 1e-4 && end[1].abs() < 1e-6, "{end:?}");
+    assert!(
+        (end[0] - 0.5).abs() < 1e-4 && end[1].abs() < 1e-6,
+        "{end:?}"
+    );
     let inside = run
         .states
         .iter()
@@ -401,7 +415,12 @@ fn a_passing_step_enters_the_obstacle_and_pays_for_every_step_inside() {
     // samples: ∫ (0.5 − √(0.09 + s²)) ds over |s| ≤ 0.4 ≈ 0.101, / 2.
     let intrusion = scalar(&run.intrusion);
     assert!((intrusion - 0.0506).abs() < 0.005, "intrusion {intrusion}");
-    let (slide, _) =
-        constant_control_past_a_disc(husky_sim::config::train::ObstacleContact::Slide, &[1.0, 0.0]);
-    assert!(intrusion > 5.0 * scalar(&slide.intrusion), "passing costs more than sliding");
+    let (slide, _) = constant_control_past_a_disc(
+        husky_sim::config::train::ObstacleContact::Slide,
+        &[1.0, 0.0],
+    );
+    assert!(
+        intrusion > 5.0 * scalar(&slide.intrusion),
+        "passing costs more than sliding"
+    );
 }

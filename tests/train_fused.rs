@@ -264,7 +264,6 @@ learning_rate = 0.01
     eprintln!("brockett: cost {c:.1e}, gradient {g:.1e}");
 }
 
-
 #[test]
 fn engine_auto_picks_fused_where_supported_and_fused_is_refused_elsewhere() {
     let config = TrainConfig::from_toml_str(SHORT, Path::new("short.toml")).unwrap();

@@ -17,7 +17,6 @@ use train_support::SHORT;
 struct Quiet;
 impl TrainObserver for Quiet {}
 
-
 fn short_config() -> TrainConfig {
     TrainConfig::from_toml_str(SHORT, Path::new("short.toml")).unwrap()
 }

@@ -566,7 +566,10 @@ impl TrainConfig {
                 ));
             }
             let margin = self.forward.obstacle_margin;
-            if margin > 0.0 && o.grown(margin).contains(self.target.mean[0], self.target.mean[1]) {
+            if margin > 0.0
+                && o.grown(margin)
+                    .contains(self.target.mean[0], self.target.mean[1])
+            {
                 return Err(v.fail(
                     "forward.obstacle_margin",
                     format!("a margin that keeps the target mean outside obstacles[{i}] grown by it, found {margin}"),
@@ -617,7 +620,10 @@ impl TrainConfig {
         v.non_negative("optim.grad_clip_norm", self.optim.grad_clip_norm)?;
         let ema = self.optim.ema_decay;
         if !(ema.is_finite() && (0.0..1.0).contains(&ema)) {
-            return Err(v.fail("optim.ema_decay", format!("a number in [0, 1), found {ema}")));
+            return Err(v.fail(
+                "optim.ema_decay",
+                format!("a number in [0, 1), found {ema}"),
+            ));
         }
         if self.optim.engine == Engine::Fused {
             if let Some(reason) = crate::control::fused::unsupported(self) {

@@ -441,7 +441,12 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
 fn blend_weights(avg: &mut MlpWeights, w: &MlpWeights, decay: f64) {
     let (d, e) = (decay as f32, (1.0 - decay) as f32);
     for (a, l) in avg.layers.iter_mut().zip(&w.layers) {
-        for (x, y) in a.weight.iter_mut().zip(&l.weight).chain(a.bias.iter_mut().zip(&l.bias)) {
+        for (x, y) in a
+            .weight
+            .iter_mut()
+            .zip(&l.weight)
+            .chain(a.bias.iter_mut().zip(&l.bias))
+        {
             *x = d * *x + e * y;
         }
     }

@@ -95,7 +95,11 @@ impl SlideFilter {
         // Drive along the tangent the way the policy drives (forwards or
         // backwards): turn the heading, or the tail, onto it.
         let along = tangent[1].atan2(tangent[0]);
-        let heading = if v >= 0.0 { along } else { along + std::f64::consts::PI };
+        let heading = if v >= 0.0 {
+            along
+        } else {
+            along + std::f64::consts::PI
+        };
         let err = wrap_angle(heading - theta);
         let v_new = v.signum() * speed * err.cos().max(0.0);
         (v_new, err / self.turn_time_s, true)
@@ -130,7 +134,10 @@ mod tests {
         let f = wall_filter();
         // 3 m away heading at the wall, and beside the wall heading along it.
         assert_eq!(f.apply([-4.0, 0.0, 0.0], 1.0, 0.3), (1.0, 0.3, false));
-        assert_eq!(f.apply([-1.2, 0.0, 1.5707963], 1.0, -0.2), (1.0, -0.2, false));
+        assert_eq!(
+            f.apply([-1.2, 0.0, std::f64::consts::FRAC_PI_2], 1.0, -0.2),
+            (1.0, -0.2, false)
+        );
     }
 
     #[test]
@@ -169,7 +176,10 @@ mod tests {
         assert!(changed && v == 0.0 && w == 0.1, "({v}, {w})");
         // Into the first wall only, away from the second: it slides along -y.
         let (v, w, changed) = f.apply([-1.3, -1.3, -quarter], 1.0, 0.0);
-        assert!(changed && (v - 0.5).abs() < 1e-5 && (w + quarter / 0.25).abs() < 1e-5, "({v}, {w})");
+        assert!(
+            changed && (v - 0.5).abs() < 1e-5 && (w + quarter / 0.25).abs() < 1e-5,
+            "({v}, {w})"
+        );
     }
 
     #[test]
