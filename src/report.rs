@@ -497,7 +497,7 @@ impl RunObserver for ReportBuilder {
         match event {
             RunEvent::ObstacleContact { robot, .. } => self.robots[*robot].contacts += 1,
             RunEvent::TippedOver { robot, .. } => self.robots[*robot].tipped = true,
-            RunEvent::EnteredSuccessRadius { .. } => {}
+            RunEvent::EnteredSuccessRadius { .. } | RunEvent::SlideFilterEngaged { .. } => {}
         }
         Ok(())
     }

@@ -4,7 +4,7 @@
 //!   final distance is <= 1.0 m, no commanded speed exceeds 1.0 m/s; over
 //!   many seeds (ignored test, ~1 min) the median final distance is <= 0.8 m.
 //! - obstacles.toml: no robot touches an obstacle, success fraction >= 0.9
-//!   (ignored until a policy meets it: `cargo test --release -- --ignored`).
+//!   (with the scenario's slide filter).
 //!
 //! A scenario whose policy file is not in the tree yet is skipped with a note
 //! (the policies come from `husky-sim train`); once it is there these fail
@@ -78,11 +78,37 @@ fn obstacles_are_avoided() {
     let Some(path) = scenario("obstacles.toml", "husky_obstacles.json") else {
         return;
     };
-    let out = runner::run_scenario(&path, None, &mut []).unwrap();
+    let mut events = FilterEvents::default();
+    let out = runner::run_scenario(&path, None, &mut [&mut events]).unwrap();
     let r = &out.report;
     println!("{}", r.summary());
     assert_eq!(r.fleet.robots_touching_obstacles, 0);
     assert!(r.fleet.physics.success_fraction >= 0.9);
-    let filtered = r.robots.iter().filter(|x| x.filtered_ticks > 0).count();
-    assert!(filtered >= 2, "only {filtered} robots met a footprint");
+    let filtered: Vec<usize> = (0..r.robots.len())
+        .filter(|&i| r.robots[i].filtered_ticks > 0)
+        .collect();
+    assert!(filtered.len() >= 2, "only {filtered:?} met a footprint");
+    // One event per robot the filter acted on, at its first action.
+    assert_eq!(events.robots, filtered);
+}
+
+/// Collects the robots of `SlideFilterEngaged` events, in order of robot.
+#[derive(Default)]
+struct FilterEvents {
+    robots: Vec<usize>,
+}
+
+impl husky_sim::sim::observe::RunObserver for FilterEvents {
+    fn on_event(
+        &mut self,
+        e: &husky_sim::sim::observe::RunEvent,
+        _s: &husky_sim::sim::observe::SceneInfo,
+    ) -> husky_sim::Result<()> {
+        if let husky_sim::sim::observe::RunEvent::SlideFilterEngaged { robot, .. } = e {
+            assert!(!self.robots.contains(robot), "robot {robot} reported twice");
+            self.robots.push(*robot);
+            self.robots.sort();
+        }
+        Ok(())
+    }
 }

@@ -36,7 +36,7 @@
 //! | `plots/cmd_v` | Scalars (one per robot) | commanded forward speed (m/s) |
 //! | `plots/cmd_omega` | Scalars (one per robot) | commanded yaw rate (rad/s) |
 //! | `plots/wheel_speed` | Scalars (wheels × robots, robot-major) | commanded wheel speeds (rad/s) |
-//! | `events` | TextLog | entered the success radius (INFO), obstacle contact (WARN), tipped over (ERROR), run end |
+//! | `events` | TextLog | entered the success radius (INFO), first action of the slide filter (DEBUG), obstacle contact (WARN), tipped over (ERROR), run end |
 //!
 //! The trajectories are logged as one segment per tick, not the whole path per
 //! tick (which grows quadratically); the blueprint's 3-D view shows everything
@@ -794,6 +794,14 @@ impl RunObserver for RunRecorder {
                     name(*robot)
                 ),
                 TextLogLevel::WARN,
+            ),
+            RunEvent::SlideFilterEngaged { robot, time_s } => (
+                *time_s,
+                format!(
+                    "{} met an obstacle's footprint at t = {time_s:.2} s: the slide filter turns it along",
+                    name(*robot)
+                ),
+                TextLogLevel::DEBUG,
             ),
             RunEvent::TippedOver { robot, time_s } => (
                 *time_s,

@@ -167,6 +167,14 @@ pub enum RunEvent {
         /// Simulated time (s).
         time_s: f64,
     },
+    /// The slide filter changed the robot's command for the first time: it
+    /// met an obstacle's grown footprint and was turned along it.
+    SlideFilterEngaged {
+        /// Index in the fleet.
+        robot: usize,
+        /// Simulated time (s).
+        time_s: f64,
+    },
     /// The robot's up axis tilted past the tip-over threshold.
     TippedOver {
         /// Index in the fleet.

@@ -465,6 +465,7 @@ fn run_inner(
     let mut was_touching = vec![false; n * n_obs];
     let mut succeeded = vec![false; n];
     let mut tipped = vec![false; n];
+    let mut met_footprint = vec![false; n];
     let mut events: Vec<RunEvent> = Vec::new();
 
     let dist = |x: f64, y: f64| (x - target[0]).hypot(y - target[1]);
@@ -594,6 +595,10 @@ fn run_inner(
             if !succeeded[i] && f.distance_to_target <= radius {
                 succeeded[i] = true;
                 events.push(RunEvent::EnteredSuccessRadius { robot: i, time_s });
+            }
+            if !met_footprint[i] && f.filtered {
+                met_footprint[i] = true;
+                events.push(RunEvent::SlideFilterEngaged { robot: i, time_s });
             }
             if !tipped[i] && world.planar(i).3 < TIP_OVER_UP_Z {
                 tipped[i] = true;
