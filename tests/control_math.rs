@@ -183,6 +183,35 @@ fn forward_samples_stay_in_the_domain_and_out_of_obstacles() {
 }
 
 #[test]
+fn forward_samples_keep_the_obstacle_margin() {
+    let mut config = TrainConfig::from_toml_str(SMALL, Path::new("small.toml")).unwrap();
+    config.forward.obstacle_margin = 0.3;
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let start = sample_target(&config, &mut rng, 300);
+    let keep: Vec<usize> = (0..=config.steps()).collect();
+    let snaps = run_forward(&config, &mut rng, &start, &keep);
+    use husky_sim::control::obstacles::ObstacleField;
+    let grown = ObstacleField::grown(&config.obstacles, 0.3).unwrap();
+    // Within 0.1 of the margin's edge: the cloud still reaches it.
+    let edge = ObstacleField::grown(&config.obstacles, 0.4).unwrap();
+    let mut near = 0;
+    for s in &snaps {
+        for i in 0..s.len() {
+            let (x, y) = (s.row(i)[0], s.row(i)[1]);
+            assert!(
+                !grown.blocked(x, y),
+                "a forward sample within the margin: ({x}, {y})"
+            );
+            near += usize::from(edge.blocked(x, y));
+        }
+    }
+    assert!(
+        near > 100,
+        "only {near} forward states came near the margin"
+    );
+}
+
+#[test]
 fn rollout_gradient_matches_finite_differences() {
     let mut config = TrainConfig::from_toml_str(SMALL, Path::new("small.toml")).unwrap();
     config.forward.samples = 60;

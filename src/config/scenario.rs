@@ -1,5 +1,5 @@
 //! The scenario file (TOML) of `husky-sim run`: world, robot, fleet, policy,
-//! target, obstacles, timing and outputs.
+//! target, obstacles, the safety filter, timing and outputs.
 //!
 //! Parsing is strict (`deny_unknown_fields` everywhere) and every value is
 //! range-checked by [`ScenarioFile::validate`], so each bad value gives one
