@@ -466,6 +466,8 @@ fn run_inner(
     let mut succeeded = vec![false; n];
     let mut tipped = vec![false; n];
     let mut met_footprint = vec![false; n];
+    // Per row (robots, then kinematic unicycles): the filter changed this tick's command.
+    let mut filtered = vec![false; rows];
     let mut events: Vec<RunEvent> = Vec::new();
 
     let dist = |x: f64, y: f64| (x - target[0]).hypot(y - target[1]);
@@ -540,7 +542,6 @@ fn run_inner(
         // 2. one batched call.
         commander.command(t, &states, &mut controls);
         // 3-4. (the slide filter,) saturate, map, motors.
-        let mut filtered = vec![false; rows];
         if let Some(f) = &filter {
             for (r, changed) in filtered.iter_mut().enumerate() {
                 let pose = [states[3 * r], states[3 * r + 1], states[3 * r + 2]];
