@@ -295,4 +295,9 @@ fn bad_safety_section() {
         |s| s + "\n[safety]\nslide = true\n",
         &["case.toml", "slide"],
     );
+    // Shorter than the 0.05 s control period: the turn would oscillate.
+    Case::new().refused(
+        |s| s + "\n[safety]\nslide_filter = true\nturn_time_s = 0.02\n",
+        &["safety.turn_time_s", "one control period"],
+    );
 }

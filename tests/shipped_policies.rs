@@ -66,7 +66,7 @@ fn notebook_obstacle_policy_keeps_the_distance_and_rarely_steers_into_the_disc()
     // Reverse steps slide along the disc, so no state is ever inside it ...
     assert_eq!(now.trajectories_leaving_free_space, 0);
     // ... but the policy still steers some test trajectories into it (the
-    // issue asks for none; this is the figure shipped, 78 of 2000).
+    // issue asks for none; this is the figure shipped, 75 of 2000).
     assert!(
         now.trajectories_hitting_obstacles <= 100,
         "{} of 2000 test trajectories steered into the disc",

@@ -66,7 +66,13 @@ fn averaged_weights_are_saved_when_asked_for() {
         averaged.log.iter().map(|e| e.cost).collect::<Vec<_>>()
     );
     assert_ne!(plain.policy.network, averaged.policy.network);
-    assert!(averaged.eval.summary.mean_xy_distance < 2.5);
+    // As good as the plain run within the spread of a short training (an
+    // untrained policy leaves uniform test states about 2.3 from the target).
+    let (a, p) = (
+        averaged.eval.summary.mean_xy_distance,
+        plain.eval.summary.mean_xy_distance,
+    );
+    assert!(a < p + 0.2 && a < 1.6, "averaged {a:.3}, plain {p:.3}");
 }
 
 #[test]

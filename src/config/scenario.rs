@@ -583,6 +583,18 @@ impl ScenarioFile {
         v.non_negative("safety.inflate_m", self.safety.inflate_m)?;
         v.positive("safety.lookahead_s", self.safety.lookahead_s)?;
         v.positive("safety.turn_time_s", self.safety.turn_time_s)?;
+        if self.safety.turn_time_s * self.control_rate_hz < 1.0 {
+            // Shorter than a control period, each tick would overshoot the
+            // heading error and the turn would oscillate.
+            return Err(v.fail(
+                "safety.turn_time_s",
+                format!(
+                    "at least one control period (1 / control_rate_hz = {:.3} s), found {}",
+                    1.0 / self.control_rate_hz,
+                    self.safety.turn_time_s
+                ),
+            ));
+        }
 
         // [target]
         let t = &self.target;

@@ -283,8 +283,9 @@ pub struct OptimConfig {
     #[serde(default, skip_serializing_if = "Engine::is_auto")]
     pub engine: Engine,
     /// If > 0, the saved policy is an exponential moving average of the
-    /// weights after each Adam step, `w̄ ← d w̄ + (1 − d) w` (Polyak
-    /// averaging), instead of the network of the lowest epoch cost. With a
+    /// weights after each Adam step, `w̄ ← d w̄ + (1 − d) w` from w̄ = 0 and
+    /// divided by 1 − d^E at the end (Polyak averaging with Adam's bias
+    /// correction), instead of the network of the lowest epoch cost. With a
     /// fresh forward draw each epoch the lowest cost mostly picks the luckiest
     /// draw; the average smooths the last ~1/(1 − d) epochs' noise instead.
     #[serde(default, skip_serializing_if = "is_zero")]

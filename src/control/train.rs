@@ -333,7 +333,13 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
     let mut log = Vec::with_capacity(config.optim.epochs);
     let mut best: Option<(f64, usize, Mlp)> = None;
     let ema_decay = config.optim.ema_decay;
-    let mut average = (ema_decay > 0.0).then(|| net.to_weights());
+    // Started from zero and divided by 1 − d^E at the end (Adam's bias
+    // correction), so the untrained weights carry no share of the average.
+    let mut average = (ema_decay > 0.0).then(|| {
+        let mut zero = net.to_weights();
+        scale_weights(&mut zero, 0.0);
+        zero
+    });
     for epoch in 1..=config.optim.epochs {
         if every > 0 && epoch > 1 && (epoch - 1) % every == 0 {
             problem.draw_forward(&mut redraw_rng);
@@ -406,6 +412,10 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
     }
     let (best_cost, best_epoch, best_net) = best.expect("at least one epoch");
     // The average when averaging, else the lowest-cost epoch's network.
+    if let Some(avg) = average.as_mut() {
+        let updates = config.optim.epochs as i32;
+        scale_weights(avg, 1.0 / (1.0 - ema_decay.powi(updates)));
+    }
     let mut file = PolicyFile {
         format: POLICY_FORMAT.into(),
         format_version: POLICY_FORMAT_VERSION,
@@ -435,6 +445,15 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         forward_final: problem.forward_final,
         target: problem.target,
     })
+}
+
+/// Multiply every weight and bias by `factor`.
+fn scale_weights(w: &mut MlpWeights, factor: f64) {
+    for l in &mut w.layers {
+        for x in l.weight.iter_mut().chain(l.bias.iter_mut()) {
+            *x = (*x as f64 * factor) as f32;
+        }
+    }
 }
 
 /// `avg ← decay avg + (1 − decay) w`, weight by weight (same architecture).
@@ -504,6 +523,18 @@ mod tests {
             weight: vec![w, 2.0 * w],
             bias: vec![b],
         }])
+    }
+
+    #[test]
+    fn the_corrected_average_of_a_constant_network_is_that_network() {
+        // From zero, three updates with the same network, then / (1 − d³).
+        let mut avg = net(0.0, 0.0);
+        for _ in 0..3 {
+            blend_weights(&mut avg, &net(2.0, 20.0), 0.9);
+        }
+        scale_weights(&mut avg, 1.0 / (1.0 - 0.9f64.powi(3)));
+        let l = &avg.layers[0];
+        assert!((l.weight[0] - 2.0).abs() < 1e-5 && (l.bias[0] - 20.0).abs() < 1e-4);
     }
 
     #[test]

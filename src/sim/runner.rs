@@ -7,8 +7,10 @@
 //! 2. one batched [`Commander::command`] call for all robots, the physical
 //!    ones and the kinematic-mode unicycles together (for a policy: map to the
 //!    policy's coordinates, one `Policy::act_batch`, map back);
-//! 3. saturate |v| ≤ max_speed, |ω| ≤ max_yaw_rate (the saturated command is
-//!    what is recorded);
+//! 3. saturate |v| ≤ max_speed, |ω| ≤ max_yaw_rate; with `[safety]`, the
+//!    slide filter ([`crate::sim::safety`]) then turns a robot whose
+//!    look-ahead point is in an obstacle's grown footprint along it, and the
+//!    result is saturated again (this command is what is recorded);
 //! 4. diff-drive mapping to wheel speeds and wheel motors;
 //! 5. `steps_per_tick` physics steps (obstacle contacts checked every step);
 //!    the unicycles advance exactly over the same period;
@@ -541,15 +543,17 @@ fn run_inner(
         }
         // 2. one batched call.
         commander.command(t, &states, &mut controls);
-        // 3-4. (the slide filter,) saturate, map, motors.
-        if let Some(f) = &filter {
-            for (r, changed) in filtered.iter_mut().enumerate() {
-                let pose = [states[3 * r], states[3 * r + 1], states[3 * r + 2]];
-                let (v, w, c) = f.apply(pose, controls[2 * r], controls[2 * r + 1]);
-                controls[2 * r] = v;
-                controls[2 * r + 1] = w;
-                *changed = c;
-            }
+        // 3-4. saturate (the slide filter, then again: its turn may ask
+        // for more than the limit), map, motors.
+        for (r, changed) in filtered.iter_mut().enumerate() {
+            let (v, w) = drive.saturate(controls[2 * r], controls[2 * r + 1]);
+            let (v, w, c) = match &filter {
+                Some(f) => f.apply([states[3 * r], states[3 * r + 1], states[3 * r + 2]], v, w),
+                None => (v, w, false),
+            };
+            controls[2 * r] = v;
+            controls[2 * r + 1] = w;
+            *changed = c;
         }
         for i in 0..n {
             let (v, w) = drive.saturate(controls[2 * i], controls[2 * i + 1]);
@@ -599,7 +603,11 @@ fn run_inner(
             }
             if !met_footprint[i] && f.filtered {
                 met_footprint[i] = true;
-                events.push(RunEvent::SlideFilterEngaged { robot: i, time_s });
+                // At the start of the tick whose command it changed.
+                events.push(RunEvent::SlideFilterEngaged {
+                    robot: i,
+                    time_s: t,
+                });
             }
             if !tipped[i] && world.planar(i).3 < TIP_OVER_UP_Z {
                 tipped[i] = true;

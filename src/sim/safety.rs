@@ -55,38 +55,28 @@ impl SlideFilter {
         } else {
             [x + vel[0] * self.lookahead_s, y + vel[1] * self.lookahead_s]
         };
-        // The outward normal of every footprint the probe is in (two where
-        // footprints overlap, e.g. at the corner of an L-shaped wall).
-        let normals: Vec<[f64; 2]> = self
-            .keep_out
-            .exit_points(probe[0], probe[1])
-            .into_iter()
-            .filter_map(|e| {
-                let out = [e[0] - probe[0], e[1] - probe[1]];
-                let len = out[0].hypot(out[1]);
-                (len > 1e-9).then(|| [out[0] / len, out[1] / len])
-            })
-            .collect();
-        let into = |u: [f64; 2], n: [f64; 2]| -(u[0] * n[0] + u[1] * n[1]);
-        if normals.iter().all(|&n| into(vel, n) <= 0.0) {
+        let normals = self.normals_at(probe, vel);
+        let allowed = |u: [f64; 2]| normals.iter().all(|n| u[0] * n[0] + u[1] * n[1] >= -1e-12);
+        if allowed(vel) {
             // Clear, or already moving out of (or along) every footprint.
             return (v, omega, false);
         }
-        // The slide: the velocity without its components into the
-        // footprints (alternating projections onto the allowed half-planes;
-        // in a corner between two footprints nothing may be left).
-        let mut tangent = vel;
-        for _ in 0..4 {
-            for &n in &normals {
-                let d = into(tangent, n);
-                if d > 0.0 {
-                    tangent = [tangent[0] + d * n[0], tangent[1] + d * n[1]];
-                }
-            }
-        }
-        if normals.iter().any(|&n| into(tangent, n) > 1e-9) {
-            tangent = [0.0, 0.0];
-        }
+        // The slide: the allowed velocity closest to the command. The allowed
+        // set is a cone (u · n_i >= 0 for every footprint), so the closest
+        // point is the command without its component along one normal, or,
+        // in a corner between footprints, nothing at all.
+        let tangent = normals
+            .iter()
+            .map(|n| {
+                let d = vel[0] * n[0] + vel[1] * n[1];
+                [vel[0] - d * n[0], vel[1] - d * n[1]]
+            })
+            .filter(|&u| allowed(u))
+            .min_by(|a, b| {
+                let gap = |u: &[f64; 2]| (u[0] - vel[0]).hypot(u[1] - vel[1]);
+                gap(a).total_cmp(&gap(b))
+            })
+            .unwrap_or([0.0, 0.0]);
         let speed = tangent[0].hypot(tangent[1]);
         if speed < 1e-6 {
             // Head-on: nothing tangential is left; stop and keep the turn.
@@ -103,6 +93,35 @@ impl SlideFilter {
         let err = wrap_angle(heading - theta);
         let v_new = v.signum() * speed * err.cos().max(0.0);
         (v_new, err / self.turn_time_s, true)
+    }
+}
+
+impl SlideFilter {
+    /// The outward unit normal of every footprint that contains `probe` (two
+    /// where footprints overlap, e.g. at the corner of an L-shaped wall). A
+    /// probe exactly on a boundary is its own nearest boundary point, so it
+    /// is looked at again a millimetre further along the velocity `vel`.
+    fn normals_at(&self, probe: [f64; 2], vel: [f64; 2]) -> Vec<[f64; 2]> {
+        let of = |p: [f64; 2]| -> Vec<[f64; 2]> {
+            self.keep_out
+                .exit_points(p[0], p[1])
+                .into_iter()
+                .filter_map(|e| {
+                    let out = [e[0] - p[0], e[1] - p[1]];
+                    let len = out[0].hypot(out[1]);
+                    (len > 1e-9).then(|| [out[0] / len, out[1] / len])
+                })
+                .collect()
+        };
+        let normals = of(probe);
+        let speed = vel[0].hypot(vel[1]);
+        if !normals.is_empty() || speed == 0.0 || !self.keep_out.blocked(probe[0], probe[1]) {
+            return normals;
+        }
+        of([
+            probe[0] + 1e-3 * vel[0] / speed,
+            probe[1] + 1e-3 * vel[1] / speed,
+        ])
     }
 }
 
@@ -143,7 +162,7 @@ mod tests {
     #[test]
     fn a_slanted_approach_turns_along_the_wall_at_the_tangential_speed() {
         let f = wall_filter();
-        // Heading 45° into the wall, the look-ahead point 0.35 m inside.
+        // Heading 45° into the wall, the look-ahead point 0.30 m inside.
         let th = std::f64::consts::FRAC_PI_4;
         let (v, w, changed) = f.apply([-1.05, 0.0, th], 1.0, 0.0);
         assert!(changed);
@@ -180,6 +199,36 @@ mod tests {
             changed && (v - 0.5).abs() < 1e-5 && (w + quarter / 0.25).abs() < 1e-5,
             "({v}, {w})"
         );
+    }
+
+    #[test]
+    fn between_a_slab_and_a_disc_the_closest_allowed_velocity_is_taken() {
+        // The robot at (0, 0.05) is inside a slab (y in [0, 1]) and a disc of
+        // radius 1 at (-0.57, 0.81): outward normals (0, -1) and (0.6, -0.8),
+        // not at right angles. Exact footprints (inflate 0).
+        let shapes: Vec<ObstacleConfig> = [
+            "shape = \"cuboid\"\nhalf_extents_m = [5.0, 0.5, 0.5]\nposition_m = [0.0, 0.5, 0.5]",
+            "shape = \"ball\"\nradius_m = 1.0\nposition_m = [-0.57, 0.81, 0.5]",
+        ]
+        .iter()
+        .map(|t| toml::from_str(t).unwrap())
+        .collect();
+        let config = SafetyConfig {
+            inflate_m: 0.0,
+            ..wall_filter_config()
+        };
+        let f = SlideFilter::new(&config, &shapes).unwrap();
+        let deg = std::f64::consts::PI / 180.0;
+        // At 120° into both: neither single projection is allowed, so it stops.
+        let (v, w, changed) = f.apply([0.0, 0.05, 120.0 * deg], 1.0, 0.3);
+        assert!(changed && v == 0.0 && w == 0.3, "({v}, {w})");
+        // At 60°: dropping the slab's normal leaves (0.5, 0), which also
+        // leaves the disc; the robot turns by -60° and drives at 0.5 cos 60°.
+        let (v, w, changed) = f.apply([0.0, 0.05, 60.0 * deg], 1.0, 0.0);
+        assert!(changed && (v - 0.25).abs() < 1e-4, "v {v}");
+        assert!((w + 60.0 * deg / 0.25).abs() < 1e-4, "ω {w}");
+        // Along the slab and out of the disc (heading 0°): left alone.
+        assert_eq!(f.apply([0.0, 0.05, 0.0], 1.0, 0.1), (1.0, 0.1, false));
     }
 
     #[test]
