@@ -72,7 +72,7 @@ fn four_husky_over_many_seeds() {
 
 /// The goal at the scenario's own seed: no robot touches an
 /// obstacle, 90 % succeed (the slide filter is on in obstacles.toml), and the
-/// filter did act: robots met the footprints and went round.
+/// filter did act: at least two robots met a footprint and were turned along it.
 #[test]
 fn obstacles_are_avoided() {
     let Some(path) = scenario("obstacles.toml", "husky_obstacles.json") else {
