@@ -73,12 +73,13 @@ pub fn evaluate(
         .ok_or_else(|| Error::Runtime(format!("unknown system {:?}", policy.meta.system)))?;
     let net = Mlp::from_weights(policy.network(), &device);
     let obstacles = ObstacleField::new(&config.obstacles);
-    let clearance = ObstacleField::grown(&config.obstacles, config.cost.obstacle_clearance);
     let rollout = Rollout {
         system: system.as_ref(),
         meta: &policy.meta,
         obstacles: &obstacles,
-        clearance: clearance.as_ref(),
+        // The intrusion cost is not reported, so no second projection onto
+        // the clearance-grown obstacles.
+        clearance: None,
         contact: config.cost.obstacle_contact,
         steps: config.steps(),
         dt_s: config.forward.dt_s,
