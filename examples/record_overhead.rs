@@ -6,108 +6,32 @@
 //! the file size, and the size per robot-minute of simulated time.
 
 use husky_sim::record::{open_run_recorder, RecordTarget};
-use husky_sim::sim::observe::{
-    NullObserver, PlacedShape, Pose3, RobotFrame, RobotGeometry, RunObserver, SceneInfo, TickFrame,
-    UnicycleState, VisualShape,
-};
+use husky_sim::sim::observe::{NullObserver, RobotFrame, RunObserver, SceneInfo, TickFrame};
 use std::time::Instant;
 
-fn scene(n: usize, rate: f64, ticks: u64) -> SceneInfo {
-    let s = std::f64::consts::FRAC_1_SQRT_2;
-    let wheel = |name: &str, x: f64, y: f64| {
-        (
-            name.to_owned(),
-            PlacedShape {
-                shape: VisualShape::Cylinder {
-                    radius: 0.1651,
-                    half_height: 0.05715,
-                },
-                pose: Pose3 {
-                    translation: [0.0; 3],
-                    rotation_xyzw: [s, 0.0, 0.0, s],
-                },
-            },
-            Pose3 {
-                translation: [x, y, 0.03282],
-                rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
-            },
-        )
-    };
-    SceneInfo {
-        name: "overhead".into(),
-        robot_names: (0..n).map(|i| format!("husky_{i}")).collect(),
-        robot_geometry: RobotGeometry {
-            chassis: vec![PlacedShape {
-                shape: VisualShape::Cuboid {
-                    half_extents: [0.4937, 0.28545, 0.12375],
-                },
-                pose: Pose3::IDENTITY,
-            }],
-            wheels: vec![
-                wheel("front_left_wheel", 0.256, 0.2854),
-                wheel("front_right_wheel", 0.256, -0.2854),
-                wheel("rear_left_wheel", -0.256, 0.2854),
-                wheel("rear_right_wheel", -0.256, -0.2854),
-            ],
-        },
-        obstacles: vec![],
-        target_xy: [0.0, 0.0],
-        success_radius: 0.5,
-        ground_half_extent: 25.0,
-        control_rate_hz: rate,
-        ticks,
-    }
-}
+/// The recording tests' synthetic run (scene and frames), shared.
+#[path = "../tests/record_support/mod.rs"]
+mod record_support;
+use record_support::{kin_state, robot_frame, scene};
 
-fn frames(n: usize, k: u64, rate: f64, robots: &mut [RobotFrame], kin: &mut [UnicycleState]) {
-    let t = k as f64 / rate;
+fn frames(
+    n: usize,
+    k: u64,
+    rate: f64,
+    robots: &mut [RobotFrame],
+    kin: &mut [husky_sim::sim::observe::UnicycleState],
+) {
     for i in 0..n {
-        let a = i as f64 + 0.3 * t;
-        let r = 15.0 * (-0.05 * t).exp();
-        let (x, y) = (r * a.cos(), r * a.sin());
-        robots[i] = RobotFrame {
-            base: Pose3 {
-                translation: [x, y, 0.1],
-                rotation_xyzw: [0.0, 0.0, (0.5 * a).sin(), (0.5 * a).cos()],
-            },
-            wheel_angles: [3.0 * t; 4],
-            cmd_v: 0.5,
-            cmd_omega: 0.3,
-            wheel_speeds: [3.0; 4],
-            distance_to_target: r,
-            filtered: false,
-        };
-        kin[i] = UnicycleState {
-            x: 0.9 * x,
-            y: 0.9 * y,
-            theta: a,
-        };
+        robots[i] = robot_frame(i, k, rate);
+        kin[i] = kin_state(i, k, rate);
     }
 }
 
 fn drive(obs: &mut dyn RunObserver, sc: &SceneInfo) -> f64 {
     let n = sc.robot_names.len();
     let rate = sc.control_rate_hz;
-    let mut robots = vec![
-        RobotFrame {
-            base: Pose3::IDENTITY,
-            wheel_angles: [0.0; 4],
-            cmd_v: 0.0,
-            cmd_omega: 0.0,
-            wheel_speeds: [0.0; 4],
-            distance_to_target: 0.0,
-            filtered: false,
-        };
-        n
-    ];
-    let mut kin = vec![
-        UnicycleState {
-            x: 0.0,
-            y: 0.0,
-            theta: 0.0
-        };
-        n
-    ];
+    let mut robots: Vec<RobotFrame> = (0..n).map(|i| robot_frame(i, 0, rate)).collect();
+    let mut kin: Vec<_> = (0..n).map(|i| kin_state(i, 0, rate)).collect();
     let start = Instant::now();
     frames(n, 0, rate, &mut robots, &mut kin);
     obs.on_start(
