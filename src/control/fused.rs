@@ -865,38 +865,81 @@ fn clamp<S: Simd>(p: S::V, lo: S::V, hi: S::V) -> S::V {
     S::blend(S::lt(hi, t), hi, t)
 }
 
-#[inline(always)]
-fn unicycle_forward<S: Simd>(x: &[f32], y: &[f32], xn: &mut [f32], s: &Setup, cw: usize) {
-    let dt = S::splat(s.dt);
-    let (b0, b1) = match &s.bounds {
-        Some(b) => (S::splat(b[0]), S::splat(b[1])),
-        None => (S::splat(1.0), S::splat(1.0)),
-    };
-    let lo = [S::splat(s.low[0]), S::splat(s.low[1]), S::splat(s.low[2])];
-    let hi = [
-        S::splat(s.high[0]),
-        S::splat(s.high[1]),
-        S::splat(s.high[2]),
-    ];
-    for v in 0..cw / LANES {
-        let o = v * LANES;
-        // SAFETY: rows of cw lanes, o + 8 <= cw.
+/// The unicycle's per-step constants as vectors, shared by the forward step
+/// and the reverse pass (which recomputes the proposal rather than store it).
+struct UnicycleStep<S: Simd> {
+    dt: S::V,
+    bounds: [S::V; 2],
+    lo: [S::V; 3],
+    hi: [S::V; 3],
+}
+
+/// One unicycle proposal for 8 lanes: the bounded speed, sin θ, cos θ and
+/// the unclamped next state.
+struct Proposal<S: Simd> {
+    u0: S::V,
+    sn: S::V,
+    cs: S::V,
+    p: [S::V; 3],
+}
+
+impl<S: Simd> UnicycleStep<S> {
+    #[inline(always)]
+    fn new(s: &Setup) -> Self {
+        let (b0, b1) = match &s.bounds {
+            Some(b) => (b[0], b[1]),
+            None => (1.0, 1.0),
+        };
+        Self {
+            dt: S::splat(s.dt),
+            bounds: [S::splat(b0), S::splat(b1)],
+            lo: [S::splat(s.low[0]), S::splat(s.low[1]), S::splat(s.low[2])],
+            hi: [
+                S::splat(s.high[0]),
+                S::splat(s.high[1]),
+                S::splat(s.high[2]),
+            ],
+        }
+    }
+
+    /// The proposal of lanes `o..o + 8` of the states `x` and the network
+    /// outputs `y` (rows of `cw` lanes).
+    ///
+    /// # Safety
+    /// `o + 8 <= cw`, `x` holds 3 rows and `y` 2 rows of `cw` lanes.
+    #[inline(always)]
+    unsafe fn propose(&self, x: &[f32], y: &[f32], o: usize, cw: usize) -> Proposal<S> {
         unsafe {
             let x0 = S::load(x.as_ptr().add(o));
             let x1 = S::load(x.as_ptr().add(cw + o));
             let x2 = S::load(x.as_ptr().add(2 * cw + o));
-            let u0 = S::mul(S::load(y.as_ptr().add(o)), b0);
-            let u1 = S::mul(S::load(y.as_ptr().add(cw + o)), b1);
+            let u0 = S::mul(S::load(y.as_ptr().add(o)), self.bounds[0]);
+            let u1 = S::mul(S::load(y.as_ptr().add(cw + o)), self.bounds[1]);
             let (sn, cs) = simd::sincos::<S>(x2);
-            let p0 = S::add(x0, S::mul(S::mul(u0, cs), dt));
-            let p1 = S::add(x1, S::mul(S::mul(u0, sn), dt));
-            let p2 = S::add(x2, S::mul(u1, dt));
-            S::store(xn.as_mut_ptr().add(o), clamp::<S>(p0, lo[0], hi[0]));
-            S::store(xn.as_mut_ptr().add(cw + o), clamp::<S>(p1, lo[1], hi[1]));
-            S::store(
-                xn.as_mut_ptr().add(2 * cw + o),
-                clamp::<S>(p2, lo[2], hi[2]),
-            );
+            let p = [
+                S::add(x0, S::mul(S::mul(u0, cs), self.dt)),
+                S::add(x1, S::mul(S::mul(u0, sn), self.dt)),
+                S::add(x2, S::mul(u1, self.dt)),
+            ];
+            Proposal { u0, sn, cs, p }
+        }
+    }
+}
+
+#[inline(always)]
+fn unicycle_forward<S: Simd>(x: &[f32], y: &[f32], xn: &mut [f32], s: &Setup, cw: usize) {
+    let k = UnicycleStep::<S>::new(s);
+    for v in 0..cw / LANES {
+        let o = v * LANES;
+        // SAFETY: rows of cw lanes, o + 8 <= cw.
+        unsafe {
+            let p = k.propose(x, y, o, cw).p;
+            for (i, pi) in p.into_iter().enumerate() {
+                S::store(
+                    xn.as_mut_ptr().add(i * cw + o),
+                    clamp::<S>(pi, k.lo[i], k.hi[i]),
+                );
+            }
         }
     }
 }
@@ -1114,39 +1157,20 @@ fn unicycle_backward<S: Simd>(
     s: &Setup,
     cw: usize,
 ) {
-    let dt = S::splat(s.dt);
-    let (b0, b1) = match &s.bounds {
-        Some(b) => (S::splat(b[0]), S::splat(b[1])),
-        None => (S::splat(1.0), S::splat(1.0)),
-    };
-    let lo = [S::splat(s.low[0]), S::splat(s.low[1]), S::splat(s.low[2])];
-    let hi = [
-        S::splat(s.high[0]),
-        S::splat(s.high[1]),
-        S::splat(s.high[2]),
-    ];
+    let k = UnicycleStep::<S>::new(s);
+    let dt = k.dt;
     for v in 0..cw / LANES {
         let o = v * LANES;
         // SAFETY: rows of cw lanes, o + 8 <= cw.
         unsafe {
-            let x0 = S::load(x.as_ptr().add(o));
-            let x1 = S::load(x.as_ptr().add(cw + o));
-            let x2 = S::load(x.as_ptr().add(2 * cw + o));
-            let u0 = S::mul(S::load(y.as_ptr().add(o)), b0);
-            let u1 = S::mul(S::load(y.as_ptr().add(cw + o)), b1);
-            let (sn, cs) = simd::sincos::<S>(x2);
-            let p0 = S::add(x0, S::mul(S::mul(u0, cs), dt));
-            let p1 = S::add(x1, S::mul(S::mul(u0, sn), dt));
-            let p2 = S::add(x2, S::mul(u1, dt));
-            let a0 = S::and(passes::<S>(p0, lo[0], hi[0]), S::load(adj.as_ptr().add(o)));
-            let a1 = S::and(
-                passes::<S>(p1, lo[1], hi[1]),
-                S::load(adj.as_ptr().add(cw + o)),
-            );
-            let a2 = S::and(
-                passes::<S>(p2, lo[2], hi[2]),
-                S::load(adj.as_ptr().add(2 * cw + o)),
-            );
+            let Proposal { u0, sn, cs, p } = k.propose(x, y, o, cw);
+            let pass = |i: usize| {
+                S::and(
+                    passes::<S>(p[i], k.lo[i], k.hi[i]),
+                    S::load(adj.as_ptr().add(i * cw + o)),
+                )
+            };
+            let (a0, a1, a2) = (pass(0), pass(1), pass(2));
             // p0 = x0 + u0 cos θ dt, p1 = x1 + u0 sin θ dt, p2 = θ + u1 dt.
             let g0 = S::mul(S::fma(cs, a0, S::mul(sn, a1)), dt);
             let g1 = S::mul(a2, dt);
