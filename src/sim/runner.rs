@@ -461,7 +461,6 @@ fn run_inner(
     } else {
         Vec::new()
     };
-    let mut kin_cmd = vec![(0.0f64, 0.0f64); kin.len()];
     let mut frames: Vec<RobotFrame> = Vec::with_capacity(n);
     let mut touching = vec![false; n * n_obs];
     let mut was_touching = vec![false; n * n_obs];
@@ -543,29 +542,27 @@ fn run_inner(
         }
         // 2. one batched call.
         commander.command(t, &states, &mut controls);
-        // 3-4. saturate (the slide filter, then again: its turn may ask
-        // for more than the limit), map, motors.
+        // 3-4. saturate (and with the slide filter, filter and saturate
+        // again: its turn may ask for more than the limit), map, motors.
+        // `controls` then holds the commands every row is driven with.
         for (r, changed) in filtered.iter_mut().enumerate() {
-            let (v, w) = drive.saturate(controls[2 * r], controls[2 * r + 1]);
-            let (v, w, c) = match &filter {
-                Some(f) => f.apply([states[3 * r], states[3 * r + 1], states[3 * r + 2]], v, w),
-                None => (v, w, false),
-            };
+            let (mut v, mut w) = drive.saturate(controls[2 * r], controls[2 * r + 1]);
+            if let Some(f) = &filter {
+                let pose = [states[3 * r], states[3 * r + 1], states[3 * r + 2]];
+                let (fv, fw, c) = f.apply(pose, v, w);
+                (v, w) = drive.saturate(fv, fw);
+                *changed = c;
+            }
             controls[2 * r] = v;
             controls[2 * r + 1] = w;
-            *changed = c;
         }
         for i in 0..n {
-            let (v, w) = drive.saturate(controls[2 * i], controls[2 * i + 1]);
+            let (v, w) = (controls[2 * i], controls[2 * i + 1]);
             let speeds = world.set_command(i, v, w);
             frames[i].cmd_v = v;
             frames[i].cmd_omega = w;
             frames[i].wheel_speeds = speeds;
             frames[i].filtered = filtered[i];
-        }
-        for (j, c) in kin_cmd.iter_mut().enumerate() {
-            let r = n + j;
-            *c = drive.saturate(controls[2 * r], controls[2 * r + 1]);
         }
         // 5. physics.
         for _ in 0..steps_per_tick {
@@ -575,8 +572,8 @@ fn run_inner(
             }
         }
         steps_done += steps_per_tick as u64;
-        for (u, &(v, w)) in kin.iter_mut().zip(&kin_cmd) {
-            let s = unicycle_step([u.x, u.y, u.theta], v, w, period);
+        for (u, c) in kin.iter_mut().zip(controls[2 * n..].chunks_exact(2)) {
+            let s = unicycle_step([u.x, u.y, u.theta], c[0], c[1], period);
             *u = UnicycleState {
                 x: s[0],
                 y: s[1],
