@@ -278,13 +278,10 @@ impl ObstacleField {
     /// obstacle's boundary (the way out); `None` in the free space. Where
     /// obstacles overlap, the nearest exit of those that contain the point.
     pub fn exit_point(&self, x: f64, y: f64) -> Option<[f64; 2]> {
-        let p = Vector::new(x as f32, y as f32, 0.0);
-        self.shapes
-            .iter()
-            .filter(|(s, pose)| s.contains_point(pose, p))
-            .map(|(s, pose)| s.project_point(pose, p, false).point)
-            .min_by(|a, b| a.distance(p).total_cmp(&b.distance(p)))
-            .map(|b| [b.x as f64, b.y as f64])
+        let gap = |b: &[f64; 2]| (b[0] - x).hypot(b[1] - y);
+        self.exit_points(x, y)
+            .into_iter()
+            .min_by(|a, b| gap(a).total_cmp(&gap(b)))
     }
 
     /// For a point (x, y), the nearest boundary point of every obstacle that
