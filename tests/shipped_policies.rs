@@ -49,13 +49,19 @@ fn notebook_policy_reaches_the_target_mean_and_distance() {
     for (k, m) in now.final_mean.iter().enumerate() {
         assert!(m.abs() <= 0.05, "final mean[{k}] = {m:.3}, target 0 ± 0.05");
     }
-    // The issue's bar is 0.35 (the reference: 0.32-0.35). This policy
-    // measures 0.341 on this draw of 2000 test states and 0.331 on another
-    // (seed 12345).
+    // The issue's bars: distance 0.35 (the reference: 0.32-0.35) and a KL no
+    // worse than the reference's 0.82-0.87. This policy measures 0.335 and
+    // 0.54 on this draw of 2000 test states, 0.325-0.336 and 0.49-0.54 over
+    // eight draws.
     assert!(
         now.mean_xy_distance <= 0.35,
         "mean xy distance {:.3}",
         now.mean_xy_distance
+    );
+    assert!(
+        now.final_divergence <= 0.82,
+        "final KL {:.3}, the reference's 0.82-0.87",
+        now.final_divergence
     );
 }
 
@@ -66,9 +72,9 @@ fn notebook_obstacle_policy_keeps_the_distance_and_rarely_steers_into_the_disc()
     // Reverse steps slide along the disc, so no state is ever inside it ...
     assert_eq!(now.trajectories_leaving_free_space, 0);
     // ... but the policy still steers some test trajectories into it (the
-    // issue asks for none; this is the figure shipped, 75 of 2000).
+    // issue asks for none; this is the figure shipped, 51 of 2000).
     assert!(
-        now.trajectories_hitting_obstacles <= 100,
+        now.trajectories_hitting_obstacles <= 60,
         "{} of 2000 test trajectories steered into the disc",
         now.trajectories_hitting_obstacles
     );

@@ -182,6 +182,12 @@ fn bad_configs_fail_with_a_clear_message() {
             "optim.ema_decay",
         ),
         (
+            "beta2_of_one",
+            "learning_rate = 0.01",
+            "learning_rate = 0.01\nadam_beta2 = 1.0",
+            "optim.adam_beta2",
+        ),
+        (
             "negative_margin",
             "dt_s = 0.05",
             "dt_s = 0.05\nobstacle_margin = -0.2",

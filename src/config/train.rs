@@ -275,6 +275,16 @@ pub struct OptimConfig {
     /// Clip the gradient norm to this value (0 = no clipping).
     #[serde(default)]
     pub grad_clip_norm: f64,
+    /// Adam's decay of the gradient average β1 (burn's and PyTorch's default 0.9).
+    #[serde(default = "default_beta1")]
+    pub adam_beta1: f64,
+    /// Adam's decay of the squared-gradient average β2 (default 0.999). With a
+    /// budget of a few hundred steps whose first gradients are orders of
+    /// magnitude larger than the last, 0.999 remembers those first gradients
+    /// for the whole run and shrinks every later step; a shorter memory
+    /// (e.g. 0.95) keeps the step near the learning rate.
+    #[serde(default = "default_beta2")]
+    pub adam_beta2: f64,
     /// How an epoch's cost and gradient are computed: `fused` (a hand-written
     /// rollout and reverse pass, several times faster), `burn` (burn's
     /// autodiff) or `auto` (default: fused where it supports the config,
@@ -294,6 +304,14 @@ pub struct OptimConfig {
 
 fn is_zero(x: &f64) -> bool {
     *x == 0.0
+}
+
+fn default_beta1() -> f64 {
+    0.9
+}
+
+fn default_beta2() -> f64 {
+    0.999
 }
 
 /// See [`OptimConfig::engine`].
@@ -619,12 +637,14 @@ impl TrainConfig {
         }
         v.non_negative("optim.weight_decay", self.optim.weight_decay)?;
         v.non_negative("optim.grad_clip_norm", self.optim.grad_clip_norm)?;
-        let ema = self.optim.ema_decay;
-        if !(ema.is_finite() && (0.0..1.0).contains(&ema)) {
-            return Err(v.fail(
-                "optim.ema_decay",
-                format!("a number in [0, 1), found {ema}"),
-            ));
+        for (field, value) in [
+            ("optim.ema_decay", self.optim.ema_decay),
+            ("optim.adam_beta1", self.optim.adam_beta1),
+            ("optim.adam_beta2", self.optim.adam_beta2),
+        ] {
+            if !(value.is_finite() && (0.0..1.0).contains(&value)) {
+                return Err(v.fail(field, format!("a number in [0, 1), found {value}")));
+            }
         }
         if self.optim.engine == Engine::Fused {
             if let Some(reason) = crate::control::fused::unsupported(self) {

@@ -308,7 +308,9 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
             Mlp::from_weights(init.network(), &device)
         }
     };
-    let mut adam = AdamConfig::new();
+    let mut adam = AdamConfig::new()
+        .with_beta_1(config.optim.adam_beta1 as f32)
+        .with_beta_2(config.optim.adam_beta2 as f32);
     if config.optim.weight_decay > 0.0 {
         adam = adam.with_weight_decay(Some(WeightDecayConfig::new(
             config.optim.weight_decay as f32,
