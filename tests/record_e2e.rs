@@ -16,9 +16,10 @@ fn constant_policy(bv: f32, bw: f32) -> PolicyFile {
     husky_sim::sim::bench::constant_policy_file(bv, bw, 20.0)
 }
 
-/// A scenario with `n` robots for `duration_s` at 20 Hz, two obstacles, and
-/// its output in `<dir>/out`; returns the scenario path.
-fn write_scenario(dir: &Path, n: usize, duration_s: f64) -> PathBuf {
+/// A scenario with `n` robots for `duration_s` at 20 Hz, two obstacles (and
+/// whatever TOML `extra` adds), and its output in `<dir>/out`; returns the
+/// scenario path.
+fn write_scenario(dir: &Path, n: usize, duration_s: f64, extra: &str) -> PathBuf {
     std::fs::write(
         dir.join("policy.json"),
         serde_json::to_string(&constant_policy(0.3, 0.2)).unwrap(),
@@ -68,6 +69,7 @@ yaw_rad = 0.4
 
 [output]
 dir = "{out}"
+{extra}
 "#,
         urdf = urdf.display(),
         out = dir.join("out").display(),
@@ -137,7 +139,7 @@ fn expected_from_report(report: &serde_json::Value, dir: &Path) -> PathBuf {
 #[test]
 fn run_recording_matches_the_report() {
     let dir = tempfile::tempdir().unwrap();
-    let scen = write_scenario(dir.path(), 4, 4.0);
+    let scen = write_scenario(dir.path(), 4, 4.0, "");
     let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
         .args(["run", scen.to_str().unwrap(), "--quiet"])
         .output()
@@ -185,11 +187,78 @@ fn run_recording_matches_the_report() {
     assert!(!dir.path().join("out3/rec_e2e.rrd").exists());
 }
 
+/// A cross of two walls through the fleet's square, and the slide filter on:
+/// robots circling (the constant policy) run into the grown walls.
+const CROSS_WITH_THE_SLIDE_FILTER: &str = r#"
+[[obstacles]]
+name = "wall_x"
+shape = "cuboid"
+half_extents_m = [6.0, 0.3, 0.5]
+position_m = [0.0, 0.0, 0.5]
+
+[[obstacles]]
+name = "wall_y"
+shape = "cuboid"
+half_extents_m = [0.3, 6.0, 0.5]
+position_m = [0.0, 0.0, 0.5]
+
+[safety]
+slide_filter = true
+"#;
+
+#[test]
+fn slide_filter_ticks_are_recorded_as_the_report_counts_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let scen = write_scenario(dir.path(), 12, 8.0, CROSS_WITH_THE_SLIDE_FILTER);
+    let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+        .args(["run", scen.to_str().unwrap(), "--quiet"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "run failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out_dir = dir.path().join("out");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap())
+            .unwrap();
+    let filtered: serde_json::Map<String, serde_json::Value> = report["robots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            (
+                r["name"].as_str().unwrap().to_owned(),
+                r["filtered_ticks"].clone(),
+            )
+        })
+        .collect();
+    let steered = filtered.values().filter(|v| v.as_u64() > Some(0)).count();
+    assert!(
+        steered >= 2,
+        "the walls should make the filter act on several robots: {filtered:?}"
+    );
+
+    let Some(rr) = Rerun::find() else { return };
+    let rrd = out_dir.join("rec_e2e.rrd");
+    rr.verify(&rrd);
+    let exp = expected_from_report(&report, dir.path());
+    let mut e: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&exp).unwrap()).unwrap();
+    e["filtered_ticks"] = serde_json::Value::Object(filtered);
+    for ent in ["/plots/slide_filter", "/world/obstacles/wall_x"] {
+        e["entities"].as_array_mut().unwrap().push(ent.into());
+    }
+    std::fs::write(&exp, serde_json::to_vec_pretty(&e).unwrap()).unwrap();
+    println!("{}", rr.script("check_run_rrd.py", &[&rrd, &exp]));
+}
+
 #[test]
 fn sigint_mid_run_leaves_a_recording_that_opens() {
     let dir = tempfile::tempdir().unwrap();
     // Long enough that it cannot finish before the signal (600 s simulated).
-    let scen = write_scenario(dir.path(), 4, 600.0);
+    let scen = write_scenario(dir.path(), 4, 600.0, "");
     let out_dir = dir.path().join("out");
     let mut child = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
         .args(["run", scen.to_str().unwrap(), "--quiet"])

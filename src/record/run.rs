@@ -36,6 +36,7 @@
 //! | `plots/cmd_v` | Scalars (one per robot) | commanded forward speed (m/s) |
 //! | `plots/cmd_omega` | Scalars (one per robot) | commanded yaw rate (rad/s) |
 //! | `plots/wheel_speed` | Scalars (wheels × robots, robot-major) | commanded wheel speeds (rad/s) |
+//! | `plots/slide_filter` | Scalars (one per robot), only with the slide filter on | 1 where the filter changed the robot's command this tick, else 0 |
 //! | `events` | TextLog | entered the success radius (INFO), first action of the slide filter (DEBUG), obstacle contact (WARN), tipped over (ERROR), run end |
 //!
 //! The trajectories are logged as one segment per tick, not the whole path per
@@ -173,6 +174,8 @@ struct Layout {
     nk: usize,
     /// Wheels drawn per robot (≤ 4).
     nw: usize,
+    /// Whether `plots/slide_filter` is logged.
+    slide_filter: bool,
     names: Vec<String>,
     robot_paths: Vec<EntityPath>,
     /// `[robot * nw + wheel]`: the wheel link (static joint origin).
@@ -212,6 +215,8 @@ struct Buffer {
     cmd_w: Vec<f64>,
     /// `[row * n * nw + robot * nw + wheel]`.
     wheel_speed: Vec<f64>,
+    /// 1 where the slide filter acted (only with it on).
+    filtered: Vec<f64>,
 }
 
 impl Buffer {
@@ -232,6 +237,7 @@ impl Buffer {
             cmd_v: Vec::with_capacity(self.cmd_v.capacity()),
             cmd_w: Vec::with_capacity(self.cmd_w.capacity()),
             wheel_speed: Vec::with_capacity(self.wheel_speed.capacity()),
+            filtered: Vec::with_capacity(self.filtered.capacity()),
         };
     }
 }
@@ -424,12 +430,16 @@ impl RunRecorder {
                 Color::from_unmultiplied_rgba(r, g, b, 110)
             })
             .collect();
-        for (ent, cols) in [
+        let mut series = vec![
             ("plots/distance", &colors),
             ("plots/distance_kinematic", &ghost),
             ("plots/cmd_v", &colors),
             ("plots/cmd_omega", &colors),
-        ] {
+        ];
+        if layout.slide_filter {
+            series.push(("plots/slide_filter", &colors));
+        }
+        for (ent, cols) in series {
             rec.log_static(
                 ent,
                 &SeriesLines::new()
@@ -462,6 +472,24 @@ impl RunRecorder {
         // A legend for up to a palette's worth of robots; beyond that it
         // would cover the plot (hovering a line names it).
         let legend = layout.n <= shapes::PALETTE_LEN;
+        let mut plots = vec![
+            plot(
+                "distance to target (m)",
+                &["+ $origin/distance", "+ $origin/distance_kinematic"],
+            )
+            .with_legend(legend),
+            plot("commanded v (m/s)", &["+ $origin/cmd_v"]).with_legend(false),
+            plot("commanded ω (rad/s)", &["+ $origin/cmd_omega"]).with_legend(false),
+            plot("wheel speeds (rad/s)", &["+ $origin/wheel_speed"]).with_legend(false),
+        ];
+        let mut plot_weights = vec![3.0, 2.0, 2.0, 2.0];
+        if layout.slide_filter {
+            plots.push(
+                plot("slide filter acting (1 = yes)", &["+ $origin/slide_filter"])
+                    .with_legend(false),
+            );
+            plot_weights.push(1.5);
+        }
         let root = Node::horizontal(
             vec![
                 Node::vertical(
@@ -486,19 +514,7 @@ impl RunRecorder {
                     ],
                     vec![5.0, 2.0],
                 ),
-                Node::vertical(
-                    vec![
-                        plot(
-                            "distance to target (m)",
-                            &["+ $origin/distance", "+ $origin/distance_kinematic"],
-                        )
-                        .with_legend(legend),
-                        plot("commanded v (m/s)", &["+ $origin/cmd_v"]).with_legend(false),
-                        plot("commanded ω (rad/s)", &["+ $origin/cmd_omega"]).with_legend(false),
-                        plot("wheel speeds (rad/s)", &["+ $origin/wheel_speed"]).with_legend(false),
-                    ],
-                    vec![3.0, 2.0, 2.0, 2.0],
-                ),
+                Node::vertical(plots, plot_weights),
             ],
             vec![3.0, 2.0],
         );
@@ -542,6 +558,9 @@ impl RunRecorder {
             b.dist.push(r.distance_to_target);
             b.cmd_v.push(r.cmd_v);
             b.cmd_w.push(r.cmd_omega);
+            if layout.slide_filter {
+                b.filtered.push(if r.filtered { 1.0 } else { 0.0 });
+            }
             for w in 0..layout.nw {
                 b.wheel_angle
                     .push(shapes::wrap_pi(r.wheel_angles[w]) as f32);
@@ -628,6 +647,11 @@ impl RunRecorder {
             ("plots/cmd_v", &b.cmd_v, n),
             ("plots/cmd_omega", &b.cmd_w, n),
             ("plots/wheel_speed", &b.wheel_speed, n * nw),
+            (
+                "plots/slide_filter",
+                &b.filtered,
+                if layout.slide_filter { n } else { 0 },
+            ),
         ] {
             if per_row == 0 {
                 continue;
@@ -736,6 +760,7 @@ impl RunObserver for RunRecorder {
             n,
             nk: initial.kinematic.len(),
             nw,
+            slide_filter: scene.slide_filter,
             names,
             robot_paths,
             wheel_paths,
@@ -883,6 +908,7 @@ mod tests {
             ground_half_extent: 100.0,
             control_rate_hz: 20.0,
             ticks: 10,
+            slide_filter: false,
         }
     }
 

@@ -102,6 +102,9 @@ pub struct SceneInfo {
     pub control_rate_hz: f64,
     /// Number of control ticks the run will take.
     pub ticks: u64,
+    /// Whether the slide filter (`[safety]`) is on: recorders then plot, per
+    /// tick, which robots it steered.
+    pub slide_filter: bool,
 }
 
 /// One robot at one control tick.

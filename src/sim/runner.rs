@@ -331,6 +331,7 @@ pub fn build(scenario: &Scenario, seed: u64) -> Result<RunSetup> {
         ground_half_extent: scenario.file.world.ground_half_extent_m,
         control_rate_hz: scenario.file.control_rate_hz,
         ticks: scenario.ticks,
+        slide_filter: scenario.file.safety.slide_filter,
     };
     Ok(RunSetup {
         scenario: scenario.clone(),

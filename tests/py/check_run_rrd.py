@@ -14,7 +14,8 @@ EXPECTED.json:
     "control_rate_hz": f,
     "kinematic": true,           # whether world/kinematic is expected
     "entities": ["/world", ...], # paths that must be present
-    "position_tol_m": 0.001      # optional, default 1 mm
+    "position_tol_m": 0.001,     # optional, default 1 mm
+    "filtered_ticks": {"husky_0": k, ...}  # optional: ticks plots/slide_filter is 1
   }
 
 Prints one line per check and exits 1 if any failed. Binds only 127.0.0.1.
@@ -107,6 +108,22 @@ def main() -> int:
                 len(last) == len(want) and all(abs(a - b) < 1e-9 for a, b in zip(last, want)),
                 f"plots/distance last row {last} == {want}",
             )
+
+        if "filtered_ticks" in exp:
+            ent = "/plots/slide_filter"
+            col = f"{ent}:Scalars:scalars"
+            table = ds.filter_contents([ent]).reader(index="tick").to_arrow_table()
+            rows = [
+                v
+                for t, v in zip(table.column("tick").to_pylist(), table.column(col).to_pylist())
+                if t is not None and v is not None
+            ]
+            check(len(rows) == exp["control_ticks"] + 1, f"plots/slide_filter has one row per tick ({len(rows)})")
+            for k, name in enumerate(exp["robots"]):
+                got = sum(1 for row in rows if row[k] == 1.0)
+                binary = all(row[k] in (0.0, 1.0) for row in rows)
+                want = exp["filtered_ticks"][name]
+                check(binary and got == want, f"{name}: slide filter acted on {got} ticks, the report says {want}")
 
         ent = "/world/trajectories"
         col = f"{ent}:LineStrips3D:strips"

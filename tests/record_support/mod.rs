@@ -193,6 +193,7 @@ pub fn scene(n: usize, rate_hz: f64, ticks: u64) -> SceneInfo {
         ground_half_extent: 25.0,
         control_rate_hz: rate_hz,
         ticks,
+        slide_filter: true,
     }
 }
 
@@ -214,7 +215,8 @@ pub fn robot_frame(i: usize, k: u64, rate_hz: f64) -> RobotFrame {
         cmd_omega: 0.3,
         wheel_speeds: [3.0, 3.1, 3.0, 3.1],
         distance_to_target: x.hypot(y),
-        filtered: false,
+        // The slide filter acts on every robot for one tick in seven.
+        filtered: (k + i as u64).is_multiple_of(7),
     }
 }
 
