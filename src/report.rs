@@ -70,6 +70,10 @@ pub struct KinematicRobotReport {
     pub path_length_m: f64,
     /// First time within the success radius (s), `None` if never.
     pub time_to_success_s: Option<f64>,
+    /// Whether it ever moved inside an obstacle's footprint (the ideal
+    /// unicycle has no contacts: it drives through).
+    #[serde(default)]
+    pub passed_through_obstacle: bool,
 }
 
 /// Fleet statistics of final distances.
@@ -146,6 +150,9 @@ pub struct FleetReport {
     pub max_cmd_speed_mps: f64,
     /// Number of robots that touched an obstacle.
     pub robots_touching_obstacles: usize,
+    /// Number of kinematic-mode unicycles that drove through an obstacle.
+    #[serde(default)]
+    pub kinematic_through_obstacles: usize,
     /// Number of robots that tipped over.
     pub robots_tipped_over: usize,
 }
@@ -234,11 +241,15 @@ impl RunReport {
         );
         if let (Some(k), Some(g)) = (&self.fleet.kinematic, &self.fleet.transfer_gap) {
             s += &format!(
-                "  kinematic: mean {:.3} m, median {:.3} m, max {:.3} m, success {:.0}%\n  transfer gap: mean {:+.3} m, median {:+.3} m, final positions {:.3} m apart on average\n",
+                "  kinematic: mean {:.3} m, median {:.3} m, max {:.3} m, success {:.0}%{}\n  transfer gap: mean {:+.3} m, median {:+.3} m, final positions {:.3} m apart on average\n",
                 k.mean_final_distance_m,
                 k.median_final_distance_m,
                 k.max_final_distance_m,
                 100.0 * k.success_fraction,
+                match self.fleet.kinematic_through_obstacles {
+                    0 => String::new(),
+                    c => format!(" ({c} of them drove through an obstacle)"),
+                },
                 g.mean_final_distance_gap_m,
                 g.median_final_distance_gap_m,
                 g.mean_final_position_gap_m
@@ -390,6 +401,7 @@ impl ReportBuilder {
                 final_distance_m: a.last_distance,
                 path_length_m: a.path,
                 time_to_success_s: a.success_t,
+                passed_through_obstacle: a.contacts > 0,
             })
             .collect();
         let pd: Vec<f64> = robots.iter().map(|r| r.final_distance_m).collect();
@@ -428,6 +440,10 @@ impl ReportBuilder {
                 .map(|r| r.max_cmd_speed_mps)
                 .fold(0.0, f64::max),
             robots_touching_obstacles: robots.iter().filter(|r| r.touched_obstacle).count(),
+            kinematic_through_obstacles: kinematic
+                .iter()
+                .filter(|k| k.passed_through_obstacle)
+                .count(),
             robots_tipped_over: robots.iter().filter(|r| r.tipped_over).count(),
         };
         RunReport {
@@ -497,6 +513,11 @@ impl RunObserver for ReportBuilder {
         match event {
             RunEvent::ObstacleContact { robot, .. } => self.robots[*robot].contacts += 1,
             RunEvent::TippedOver { robot, .. } => self.robots[*robot].tipped = true,
+            RunEvent::KinematicInsideObstacle { robot, .. } => {
+                if let Some(a) = self.kin.get_mut(*robot) {
+                    a.contacts += 1;
+                }
+            }
             RunEvent::EnteredSuccessRadius { .. } | RunEvent::SlideFilterEngaged { .. } => {}
         }
         Ok(())

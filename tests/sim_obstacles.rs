@@ -102,6 +102,13 @@ fn robots_stop_at_every_obstacle_shape() {
         );
         assert!(!r.tipped_over, "{shape:?}: tipped over");
         assert_eq!(out.report.fleet.robots_touching_obstacles, 1);
+        // The kinematic unicycle beside it has no contacts: it drives on
+        // through, and the report says so.
+        assert!(
+            out.report.kinematic[0].passed_through_obstacle,
+            "{shape:?}: the kinematic unicycle should drive through"
+        );
+        assert_eq!(out.report.fleet.kinematic_through_obstacles, 1);
 
         // Step by step: the exact distance never goes deeper than 2 cm.
         let mut setup = runner::build(&sc, 1).unwrap();
@@ -130,4 +137,6 @@ fn a_robot_beside_an_obstacle_does_not_touch_it() {
     let out = runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default()).unwrap();
     assert!(!out.report.robots[0].touched_obstacle);
     assert!(out.report.robots[0].final_pose.x_m > 6.0);
+    assert!(!out.report.kinematic[0].passed_through_obstacle);
+    assert_eq!(out.report.fleet.kinematic_through_obstacles, 0);
 }

@@ -820,6 +820,18 @@ impl RunObserver for RunRecorder {
                 ),
                 TextLogLevel::WARN,
             ),
+            RunEvent::KinematicInsideObstacle {
+                robot,
+                obstacle,
+                time_s,
+            } => (
+                *time_s,
+                format!(
+                    "{}'s kinematic unicycle drove into obstacle `{obstacle}` at t = {time_s:.2} s (the ideal model has no contacts)",
+                    name(*robot)
+                ),
+                TextLogLevel::DEBUG,
+            ),
             RunEvent::SlideFilterEngaged { robot, time_s } => (
                 *time_s,
                 format!(

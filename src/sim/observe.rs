@@ -178,6 +178,18 @@ pub enum RunEvent {
         /// Simulated time (s).
         time_s: f64,
     },
+    /// The robot's kinematic-mode unicycle moved inside an obstacle's
+    /// footprint for the first time. The ideal model has no contacts and
+    /// drives on through it, where the physical robot is stopped, so its
+    /// final distance (and the transfer gap) flatters it from here on.
+    KinematicInsideObstacle {
+        /// Index in the fleet.
+        robot: usize,
+        /// Obstacle name.
+        obstacle: String,
+        /// Simulated time (s).
+        time_s: f64,
+    },
     /// The robot's up axis tilted past the tip-over threshold.
     TippedOver {
         /// Index in the fleet.

@@ -468,6 +468,8 @@ fn run_inner(
     let mut succeeded = vec![false; n];
     let mut tipped = vec![false; n];
     let mut met_footprint = vec![false; n];
+    // Per kinematic unicycle: it has been inside an obstacle's footprint.
+    let mut kin_inside = vec![false; kin.len()];
     // Per row (robots, then kinematic unicycles): the filter changed this tick's command.
     let mut filtered = vec![false; rows];
     let mut events: Vec<RunEvent> = Vec::new();
@@ -584,6 +586,24 @@ fn run_inner(
         // 6. frames and events.
         let time_s = (k + 1) as f64 * period;
         events.clear();
+        for (j, u) in kin.iter().enumerate() {
+            if kin_inside[j] {
+                continue;
+            }
+            let inside = sc
+                .file
+                .obstacles
+                .iter()
+                .position(|o| footprint_distance(o, u.x, u.y) < 0.0);
+            if let Some(o) = inside {
+                kin_inside[j] = true;
+                events.push(RunEvent::KinematicInsideObstacle {
+                    robot: j,
+                    obstacle: world.obstacles[o].name.clone(),
+                    time_s,
+                });
+            }
+        }
         for i in 0..n {
             let f = RobotFrame {
                 filtered: frames[i].filtered,
