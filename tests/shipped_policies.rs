@@ -102,3 +102,45 @@ fn husky_policies_respect_the_husky_limits() {
         );
     }
 }
+
+/// The documented command reproduces the shipped notebook network exactly:
+/// training is deterministic on one machine, so a change to the training
+/// code that alters it fails here and needs a retrain (and new figures).
+/// The fused engine's AVX2 kernels round differently from its portable
+/// ones, so the file is only reproducible on a CPU with AVX2 and FMA.
+#[test]
+fn the_notebook_config_retrains_the_shipped_network() {
+    #[cfg(target_arch = "x86_64")]
+    let vector_cpu = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
+    #[cfg(not(target_arch = "x86_64"))]
+    let vector_cpu = false;
+    if !vector_cpu {
+        eprintln!("SKIPPED: the shipped notebook policy was trained with the AVX2 kernels");
+        return;
+    }
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let policy = dir.path().join("notebook.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+        .current_dir(&root)
+        .args(["train", "scenarios/train_notebook.toml", "--policy"])
+        .arg(&policy)
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "train failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let network = |p: &std::path::Path| -> serde_json::Value {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+        v["network"].clone()
+    };
+    assert!(
+        network(&policy) == network(&root.join("assets/policies/notebook.json")),
+        "scenarios/train_notebook.toml no longer trains assets/policies/notebook.json"
+    );
+}
