@@ -70,7 +70,7 @@ pub struct KinematicRobotReport {
     pub path_length_m: f64,
     /// First time within the success radius (s), `None` if never.
     pub time_to_success_s: Option<f64>,
-    /// Whether it ever moved inside an obstacle's footprint (the ideal
+    /// Whether its centre was ever inside an obstacle's footprint (the ideal
     /// unicycle has no contacts: it drives through).
     #[serde(default)]
     pub passed_through_obstacle: bool,

@@ -129,6 +129,8 @@ fn expected_from_report(report: &serde_json::Value, dir: &Path) -> PathBuf {
         "control_rate_hz": rate,
         "kinematic": true,
         "entities": entities,
+        // Only a run with the slide filter on plots it.
+        "absent": ["/plots/slide_filter"],
         "position_tol_m": 1e-3,
     });
     let p = dir.join("expected.json");
@@ -247,7 +249,12 @@ fn slide_filter_ticks_are_recorded_as_the_report_counts_them() {
     let mut e: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&exp).unwrap()).unwrap();
     e["filtered_ticks"] = serde_json::Value::Object(filtered);
-    for ent in ["/plots/slide_filter", "/world/obstacles/wall_x"] {
+    e["absent"] = serde_json::json!([]);
+    for ent in [
+        "/plots/slide_filter",
+        "/world/obstacles/wall_x",
+        "/world/obstacles/wall_y",
+    ] {
         e["entities"].as_array_mut().unwrap().push(ent.into());
     }
     std::fs::write(&exp, serde_json::to_vec_pretty(&e).unwrap()).unwrap();

@@ -140,3 +140,53 @@ fn a_robot_beside_an_obstacle_does_not_touch_it() {
     assert!(!out.report.kinematic[0].passed_through_obstacle);
     assert_eq!(out.report.fleet.kinematic_through_obstacles, 0);
 }
+
+#[derive(Default)]
+struct KinematicEntries(Vec<(usize, String)>);
+impl RunObserver for KinematicEntries {
+    fn on_event(
+        &mut self,
+        e: &husky_sim::sim::observe::RunEvent,
+        _scene: &husky_sim::sim::observe::SceneInfo,
+    ) -> husky_sim::Result<()> {
+        if let husky_sim::sim::observe::RunEvent::KinematicInsideObstacle {
+            robot, obstacle, ..
+        } = e
+        {
+            self.0.push((*robot, obstacle.clone()));
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn the_report_names_the_kinematic_unicycle_and_the_obstacle_it_drove_into() {
+    // Robot 0 drives along y = 0, where wall A is out of its reach (x = 30);
+    // robot 1 along y = 10, into wall B.
+    let (mut a, _) = obstacle(ObstacleShape::Cuboid);
+    a.name = Some("A".into());
+    a.position_m = [30.0, 0.0, 0.5];
+    let (mut b, _) = obstacle(ObstacleShape::Cuboid);
+    b.name = Some("B".into());
+    b.position_m = [3.25, 10.0, 0.5];
+    let mut file = flat_scenario(2, 8.0).unwrap().file;
+    file.fleet.uniform = None;
+    file.fleet.poses = Some(vec![[0.0, 0.0, 0.0], [0.0, 10.0, 0.0]]);
+    file.obstacles = vec![a, b];
+    let sc = Scenario::from_file(file, Path::new("<test>")).unwrap();
+    let mut setup = runner::build(&sc, 1).unwrap();
+    let mut entries = KinematicEntries::default();
+    let mut cmd = ConstantCommander { v: 1.0, omega: 0.0 };
+    let out = runner::run_loop(
+        &mut setup,
+        &mut cmd,
+        &mut [&mut entries],
+        RunOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(entries.0, vec![(1, "B".to_owned())]);
+    let k = &out.report.kinematic;
+    assert!(!k[0].passed_through_obstacle && k[1].passed_through_obstacle);
+    assert_eq!(out.report.fleet.kinematic_through_obstacles, 1);
+    assert!(!out.report.robots[0].touched_obstacle && out.report.robots[1].touched_obstacle);
+}

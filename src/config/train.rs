@@ -276,14 +276,14 @@ pub struct OptimConfig {
     #[serde(default)]
     pub grad_clip_norm: f64,
     /// Adam's decay of the gradient average β1 (burn's and PyTorch's default 0.9).
-    #[serde(default = "default_beta1")]
+    #[serde(default = "default_beta1", skip_serializing_if = "is_default_beta1")]
     pub adam_beta1: f64,
     /// Adam's decay of the squared-gradient average β2 (default 0.999). With a
     /// budget of a few hundred steps whose first gradients are orders of
     /// magnitude larger than the last, 0.999 remembers those first gradients
     /// for the whole run and shrinks every later step; a shorter memory
     /// (e.g. 0.95) keeps the step near the learning rate.
-    #[serde(default = "default_beta2")]
+    #[serde(default = "default_beta2", skip_serializing_if = "is_default_beta2")]
     pub adam_beta2: f64,
     /// How an epoch's cost and gradient are computed: `fused` (a hand-written
     /// rollout and reverse pass, several times faster), `burn` (burn's
@@ -312,6 +312,14 @@ fn default_beta1() -> f64 {
 
 fn default_beta2() -> f64 {
     0.999
+}
+
+fn is_default_beta1(b: &f64) -> bool {
+    *b == default_beta1()
+}
+
+fn is_default_beta2(b: &f64) -> bool {
+    *b == default_beta2()
 }
 
 /// See [`OptimConfig::engine`].

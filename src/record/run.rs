@@ -36,8 +36,8 @@
 //! | `plots/cmd_v` | Scalars (one per robot) | commanded forward speed (m/s) |
 //! | `plots/cmd_omega` | Scalars (one per robot) | commanded yaw rate (rad/s) |
 //! | `plots/wheel_speed` | Scalars (wheels × robots, robot-major) | commanded wheel speeds (rad/s) |
-//! | `plots/slide_filter` | Scalars (one per robot), only with the slide filter on | 1 where the filter changed the robot's command this tick, else 0 |
-//! | `events` | TextLog | entered the success radius (INFO), first action of the slide filter (DEBUG), obstacle contact (WARN), tipped over (ERROR), run end |
+//! | `plots/slide_filter` | Scalars (one per robot), only with the slide filter on | at tick k: 1 where the filter changed the command the robot drove with since tick k − 1, else 0 |
+//! | `events` | TextLog | entered the success radius (INFO), first action of the slide filter (DEBUG), a kinematic unicycle inside an obstacle (DEBUG), obstacle contact (WARN), tipped over (ERROR), run end |
 //!
 //! The trajectories are logged as one segment per tick, not the whole path per
 //! tick (which grows quadratically); the blueprint's 3-D view shows everything

@@ -178,10 +178,11 @@ pub enum RunEvent {
         /// Simulated time (s).
         time_s: f64,
     },
-    /// The robot's kinematic-mode unicycle moved inside an obstacle's
-    /// footprint for the first time. The ideal model has no contacts and
-    /// drives on through it, where the physical robot is stopped, so its
-    /// final distance (and the transfer gap) flatters it from here on.
+    /// The centre of the robot's kinematic-mode unicycle was inside an
+    /// obstacle's footprint at a tick's end, for the first time. The ideal
+    /// model has no contacts and drives on through, where the physical robot
+    /// is stopped (already when its chassis touches, earlier than this), so
+    /// its final distance (and the transfer gap) flatters the model.
     KinematicInsideObstacle {
         /// Index in the fleet.
         robot: usize,

@@ -590,16 +590,18 @@ fn run_inner(
             if kin_inside[j] {
                 continue;
             }
+            // The centre at the tick's end, against the exact footprint.
             let inside = sc
                 .file
                 .obstacles
                 .iter()
-                .position(|o| footprint_distance(o, u.x, u.y) < 0.0);
-            if let Some(o) = inside {
+                .zip(&world.obstacles)
+                .find(|(o, _)| footprint_distance(o, u.x, u.y) < 0.0);
+            if let Some((_, info)) = inside {
                 kin_inside[j] = true;
                 events.push(RunEvent::KinematicInsideObstacle {
                     robot: j,
-                    obstacle: world.obstacles[o].name.clone(),
+                    obstacle: info.name.clone(),
                     time_s,
                 });
             }

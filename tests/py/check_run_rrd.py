@@ -14,6 +14,7 @@ EXPECTED.json:
     "control_rate_hz": f,
     "kinematic": true,           # whether world/kinematic is expected
     "entities": ["/world", ...], # paths that must be present
+    "absent": ["/plots/...", ...], # optional: paths that must not be
     "position_tol_m": 0.001,     # optional, default 1 mm
     "filtered_ticks": {"husky_0": k, ...}  # optional: ticks plots/slide_filter is 1
   }
@@ -45,6 +46,8 @@ def main() -> int:
         present = set(ds.schema().entity_paths())
         for ent in exp["entities"]:
             check(ent in present, f"entity {ent} present")
+        for ent in exp.get("absent", []):
+            check(ent not in present, f"entity {ent} absent")
 
         rate = float(exp["control_rate_hz"])
         for name in exp["robots"]:
