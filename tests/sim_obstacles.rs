@@ -6,7 +6,7 @@
 use husky_sim::config::scenario::{ObstacleConfig, ObstacleShape, Scenario};
 use husky_sim::sim::bench::flat_scenario;
 use husky_sim::sim::observe::{RunObserver, TickFrame};
-use husky_sim::sim::runner::{self, ConstantCommander, RunOptions};
+use husky_sim::sim::runner::{self, ConstantCommander, RunOptions, RunOutcome};
 use std::path::Path;
 
 /// Half length of the chassis box (m).
@@ -60,12 +60,25 @@ impl RunObserver for MaxX {
     }
 }
 
+/// One robot at the origin heading +x, and the obstacle `o`, for 8 s.
 fn scenario(o: ObstacleConfig) -> Scenario {
-    let mut file = flat_scenario(1, 8.0).unwrap().file;
+    scenario_with(vec![[0.0, 0.0, 0.0]], vec![o])
+}
+
+/// Robots at `poses` (x, y, yaw) among `obstacles`, for 8 s.
+fn scenario_with(poses: Vec<[f64; 3]>, obstacles: Vec<ObstacleConfig>) -> Scenario {
+    let mut file = flat_scenario(poses.len(), 8.0).unwrap().file;
     file.fleet.uniform = None;
-    file.fleet.poses = Some(vec![[0.0, 0.0, 0.0]]);
-    file.obstacles = vec![o];
+    file.fleet.poses = Some(poses);
+    file.obstacles = obstacles;
     Scenario::from_file(file, Path::new("<test>")).unwrap()
+}
+
+/// Run `sc` with every robot driven straight ahead at 1 m/s.
+fn drive_straight(sc: &Scenario, observers: &mut [&mut dyn RunObserver]) -> RunOutcome {
+    let mut setup = runner::build(sc, 1).unwrap();
+    let mut cmd = ConstantCommander { v: 1.0, omega: 0.0 };
+    runner::run_loop(&mut setup, &mut cmd, observers, RunOptions::default()).unwrap()
 }
 
 #[test]
@@ -80,16 +93,8 @@ fn robots_stop_at_every_obstacle_shape() {
         let sc = scenario(o);
 
         // Through the runner: the report sees the contact, the robot stays out.
-        let mut setup = runner::build(&sc, 1).unwrap();
         let mut max_x = MaxX::default();
-        let mut cmd = ConstantCommander { v: 1.0, omega: 0.0 };
-        let out = runner::run_loop(
-            &mut setup,
-            &mut cmd,
-            &mut [&mut max_x],
-            RunOptions::default(),
-        )
-        .unwrap();
+        let out = drive_straight(&sc, &mut [&mut max_x]);
         let r = &out.report.robots[0];
         assert!(
             r.touched_obstacle && r.obstacle_contacts >= 1,
@@ -131,10 +136,7 @@ fn a_robot_beside_an_obstacle_does_not_touch_it() {
     let (mut o, _) = obstacle(ObstacleShape::Cuboid);
     // Move the wall 2 m to the side of the robot's straight path.
     o.position_m = [3.25, 5.5, 0.5];
-    let sc = scenario(o);
-    let mut setup = runner::build(&sc, 1).unwrap();
-    let mut cmd = ConstantCommander { v: 1.0, omega: 0.0 };
-    let out = runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default()).unwrap();
+    let out = drive_straight(&scenario(o), &mut []);
     assert!(!out.report.robots[0].touched_obstacle);
     assert!(out.report.robots[0].final_pose.x_m > 6.0);
     assert!(!out.report.kinematic[0].passed_through_obstacle);
@@ -169,21 +171,9 @@ fn the_report_names_the_kinematic_unicycle_and_the_obstacle_it_drove_into() {
     let (mut b, _) = obstacle(ObstacleShape::Cuboid);
     b.name = Some("B".into());
     b.position_m = [3.25, 10.0, 0.5];
-    let mut file = flat_scenario(2, 8.0).unwrap().file;
-    file.fleet.uniform = None;
-    file.fleet.poses = Some(vec![[0.0, 0.0, 0.0], [0.0, 10.0, 0.0]]);
-    file.obstacles = vec![a, b];
-    let sc = Scenario::from_file(file, Path::new("<test>")).unwrap();
-    let mut setup = runner::build(&sc, 1).unwrap();
+    let sc = scenario_with(vec![[0.0, 0.0, 0.0], [0.0, 10.0, 0.0]], vec![a, b]);
     let mut entries = KinematicEntries::default();
-    let mut cmd = ConstantCommander { v: 1.0, omega: 0.0 };
-    let out = runner::run_loop(
-        &mut setup,
-        &mut cmd,
-        &mut [&mut entries],
-        RunOptions::default(),
-    )
-    .unwrap();
+    let out = drive_straight(&sc, &mut [&mut entries]);
     assert_eq!(entries.0, vec![(1, "B".to_owned())]);
     let k = &out.report.kinematic;
     assert!(!k[0].passed_through_obstacle && k[1].passed_through_obstacle);
