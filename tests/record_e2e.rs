@@ -79,8 +79,16 @@ dir = "{out}"
     p
 }
 
-/// The expectations for tests/py/check_run_rrd.py from the report.
-fn expected_from_report(report: &serde_json::Value, dir: &Path) -> PathBuf {
+/// The expectations for tests/py/check_run_rrd.py from the report: the
+/// scenario's own entities plus `extra_entities`, and with `slide_filter` the
+/// filter's plot, which must then match the report's `filtered_ticks` (and
+/// must be absent without it).
+fn expected_from_report(
+    report: &serde_json::Value,
+    dir: &Path,
+    extra_entities: &[&str],
+    slide_filter: bool,
+) -> PathBuf {
     let rate = report["control_rate_hz"].as_f64().unwrap();
     let ticks = (report["simulated_s"].as_f64().unwrap() * rate).round() as u64;
     let robots = report["robots"].as_array().unwrap();
@@ -105,8 +113,10 @@ fn expected_from_report(report: &serde_json::Value, dir: &Path) -> PathBuf {
         "/events",
     ]
     .iter()
+    .chain(extra_entities)
     .map(|s| (*s).to_owned())
     .collect();
+    let mut filtered = serde_json::Map::new();
     for r in robots {
         let name = r["name"].as_str().unwrap();
         let f = &r["final_pose"];
@@ -120,8 +130,16 @@ fn expected_from_report(report: &serde_json::Value, dir: &Path) -> PathBuf {
         );
         entities.push(format!("/world/{name}"));
         entities.push(format!("/world/{name}/chassis"));
+        filtered.insert(name.into(), r["filtered_ticks"].clone());
     }
-    let v = serde_json::json!({
+    let filter_plot = "/plots/slide_filter".to_owned();
+    let absent = if slide_filter {
+        entities.push(filter_plot);
+        Vec::new()
+    } else {
+        vec![filter_plot]
+    };
+    let mut v = serde_json::json!({
         "robots": names,
         "final_position": pos,
         "control_ticks": ticks,
@@ -129,10 +147,12 @@ fn expected_from_report(report: &serde_json::Value, dir: &Path) -> PathBuf {
         "control_rate_hz": rate,
         "kinematic": true,
         "entities": entities,
-        // Only a run with the slide filter on plots it.
-        "absent": ["/plots/slide_filter"],
+        "absent": absent,
         "position_tol_m": 1e-3,
     });
+    if slide_filter {
+        v["filtered_ticks"] = serde_json::Value::Object(filtered);
+    }
     let p = dir.join("expected.json");
     std::fs::write(&p, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
     p
@@ -166,7 +186,7 @@ fn run_recording_matches_the_report() {
 
     let Some(rr) = Rerun::find() else { return };
     rr.verify(&rrd);
-    let exp = expected_from_report(&report, dir.path());
+    let exp = expected_from_report(&report, dir.path(), &[], false);
     println!("{}", rr.script("check_run_rrd.py", &[&rrd, &exp]));
 
     // --rrd puts it elsewhere; --no-record writes none.
@@ -225,18 +245,13 @@ fn slide_filter_ticks_are_recorded_as_the_report_counts_them() {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap())
             .unwrap();
-    let filtered: serde_json::Map<String, serde_json::Value> = report["robots"]
+    let filtered: Vec<u64> = report["robots"]
         .as_array()
         .unwrap()
         .iter()
-        .map(|r| {
-            (
-                r["name"].as_str().unwrap().to_owned(),
-                r["filtered_ticks"].clone(),
-            )
-        })
+        .map(|r| r["filtered_ticks"].as_u64().unwrap())
         .collect();
-    let steered = filtered.values().filter(|v| v.as_u64() > Some(0)).count();
+    let steered = filtered.iter().filter(|&&t| t > 0).count();
     assert!(
         steered >= 2,
         "the walls should make the filter act on several robots: {filtered:?}"
@@ -245,19 +260,8 @@ fn slide_filter_ticks_are_recorded_as_the_report_counts_them() {
     let Some(rr) = Rerun::find() else { return };
     let rrd = out_dir.join("rec_e2e.rrd");
     rr.verify(&rrd);
-    let exp = expected_from_report(&report, dir.path());
-    let mut e: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&exp).unwrap()).unwrap();
-    e["filtered_ticks"] = serde_json::Value::Object(filtered);
-    e["absent"] = serde_json::json!([]);
-    for ent in [
-        "/plots/slide_filter",
-        "/world/obstacles/wall_x",
-        "/world/obstacles/wall_y",
-    ] {
-        e["entities"].as_array_mut().unwrap().push(ent.into());
-    }
-    std::fs::write(&exp, serde_json::to_vec_pretty(&e).unwrap()).unwrap();
+    let walls = ["/world/obstacles/wall_x", "/world/obstacles/wall_y"];
+    let exp = expected_from_report(&report, dir.path(), &walls, true);
     println!("{}", rr.script("check_run_rrd.py", &[&rrd, &exp]));
 }
 
@@ -312,6 +316,6 @@ fn sigint_mid_run_leaves_a_recording_that_opens() {
 
     let Some(rr) = Rerun::find() else { return };
     rr.verify(&rrd);
-    let exp = expected_from_report(&report, dir.path());
+    let exp = expected_from_report(&report, dir.path(), &[], false);
     rr.script("check_run_rrd.py", &[&rrd, &exp]);
 }
