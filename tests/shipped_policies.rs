@@ -6,8 +6,11 @@
 use husky_sim::commands::eval::config_of;
 use husky_sim::control::eval::{evaluate, EvalSummary};
 use husky_sim::control::policy::Policy;
+use husky_sim::control::policy::PolicyFile;
 use husky_sim::control::train::FINAL_EVAL_SAMPLES;
 use std::path::PathBuf;
+
+mod support;
 
 fn shipped(name: &str) -> (Policy, EvalSummary, EvalSummary) {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -25,6 +28,25 @@ fn shipped(name: &str) -> (Policy, EvalSummary, EvalSummary) {
     .unwrap()
     .summary;
     (policy, stored, now)
+}
+
+/// The bars of the notebook policy: distance 0.35 (the reference: 0.32-0.35),
+/// a KL no worse than the reference's 0.82-0.87 and the mean within 0.05 of
+/// the target's.
+fn assert_notebook_bars(eval: &EvalSummary) {
+    for (k, m) in eval.final_mean.iter().enumerate() {
+        assert!(m.abs() <= 0.05, "final mean[{k}] = {m:.3}, target 0 ± 0.05");
+    }
+    assert!(
+        eval.mean_xy_distance <= 0.35,
+        "mean xy distance {:.3}",
+        eval.mean_xy_distance
+    );
+    assert!(
+        eval.final_divergence <= 0.82,
+        "final KL {:.3}, the reference's 0.82-0.87",
+        eval.final_divergence
+    );
 }
 
 fn assert_same(name: &str, stored: &EvalSummary, now: &EvalSummary) {
@@ -46,23 +68,7 @@ fn assert_same(name: &str, stored: &EvalSummary, now: &EvalSummary) {
 fn notebook_policy_reaches_the_target_mean_and_distance() {
     let (_, stored, now) = shipped("notebook.json");
     assert_same("notebook.json", &stored, &now);
-    for (k, m) in now.final_mean.iter().enumerate() {
-        assert!(m.abs() <= 0.05, "final mean[{k}] = {m:.3}, target 0 ± 0.05");
-    }
-    // The issue's bars: distance 0.35 (the reference: 0.32-0.35) and a KL no
-    // worse than the reference's 0.82-0.87. This policy measures 0.335 and
-    // 0.54 on this draw of 2000 test states, 0.325-0.336 and 0.49-0.54 over
-    // eight draws.
-    assert!(
-        now.mean_xy_distance <= 0.35,
-        "mean xy distance {:.3}",
-        now.mean_xy_distance
-    );
-    assert!(
-        now.final_divergence <= 0.82,
-        "final KL {:.3}, the reference's 0.82-0.87",
-        now.final_divergence
-    );
+    assert_notebook_bars(&now);
 }
 
 #[test]
@@ -104,21 +110,23 @@ fn husky_policies_respect_the_husky_limits() {
 }
 
 /// The documented command reproduces the shipped notebook network exactly:
-/// training is deterministic on one machine, so a change to the training
-/// code that alters it fails here and needs a retrain (and new figures).
-/// The fused engine's AVX2 kernels round differently from its portable
-/// ones, so the file is only reproducible on a CPU with AVX2 and FMA.
+/// training is deterministic, so a change to the training code that alters
+/// it fails here and needs a retrain (and new figures). Bit identity holds
+/// wherever the arithmetic class recorded in the file (`meta.trained_on`,
+/// see `control::provenance`) is this machine's: every x86-64 CPU with AVX2
+/// and FMA, with or without AVX-512. Elsewhere the test says so and checks
+/// the retrained policy's quality bars instead.
 #[test]
 fn the_notebook_config_retrains_the_shipped_network() {
-    #[cfg(target_arch = "x86_64")]
-    let vector_cpu = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
-    #[cfg(not(target_arch = "x86_64"))]
-    let vector_cpu = false;
-    if !vector_cpu {
-        eprintln!("SKIPPED: the shipped notebook policy was trained with the AVX2 kernels");
-        return;
-    }
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let shipped_path = root.join("assets/policies/notebook.json");
+    let shipped: PolicyFile =
+        serde_json::from_str(&std::fs::read_to_string(&shipped_path).unwrap()).unwrap();
+    let shipped_on = shipped
+        .meta
+        .trained_on
+        .clone()
+        .expect("notebook.json records where it was trained (meta.trained_on)");
     let dir = tempfile::tempdir().unwrap();
     let policy = dir.path().join("notebook.json");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_husky-sim"))
@@ -134,13 +142,29 @@ fn the_notebook_config_retrains_the_shipped_network() {
         "train failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let network = |p: &std::path::Path| -> serde_json::Value {
-        let v: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
-        v["network"].clone()
-    };
-    assert!(
-        network(&policy) == network(&root.join("assets/policies/notebook.json")),
-        "scenarios/train_notebook.toml no longer trains assets/policies/notebook.json"
+    let retrained: PolicyFile =
+        serde_json::from_str(&std::fs::read_to_string(&policy).unwrap()).unwrap();
+    let here = retrained.meta.trained_on.clone().expect("trained_on");
+    assert_eq!(here.engine, shipped_on.engine, "the config's engine");
+    if here.arithmetic == shipped_on.arithmetic {
+        assert!(
+            retrained.network == shipped.network,
+            "scenarios/train_notebook.toml no longer trains assets/policies/notebook.json \
+             (same arithmetic class {:?}; shipped on {}, retrained on {})",
+            here.arithmetic,
+            shipped_on.cpu,
+            here.cpu
+        );
+        return;
+    }
+    support::notice(
+        "the_notebook_config_retrains_the_shipped_network",
+        &format!(
+            "NOT CHECKED BIT FOR BIT: this machine's arithmetic is {:?}, notebook.json was \
+             trained on {:?} ({}); checking the retrained policy's quality bars instead",
+            here.arithmetic, shipped_on.arithmetic, shipped_on.cpu
+        ),
     );
+    let eval: EvalSummary = serde_json::from_value(retrained.meta.metrics["eval"].clone()).unwrap();
+    assert_notebook_bars(&eval);
 }

@@ -118,10 +118,8 @@ enum Isa {
 impl Isa {
     fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]
-        {
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-                return Isa::Avx2;
-            }
+        if super::provenance::has_avx2_fma() {
+            return Isa::Avx2;
         }
         Isa::Portable
     }

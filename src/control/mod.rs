@@ -9,6 +9,7 @@ pub mod fused;
 pub mod network;
 pub mod obstacles;
 pub mod policy;
+pub mod provenance;
 pub mod rollout;
 pub mod system;
 pub mod train;

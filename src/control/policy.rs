@@ -66,6 +66,10 @@ pub struct PolicyMeta {
     pub metrics: serde_json::Value,
     /// husky-sim version that wrote the file.
     pub crate_version: String,
+    /// The engine, arithmetic and CPU of the training (absent in files
+    /// written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trained_on: Option<super::provenance::Provenance>,
 }
 
 /// One dense layer, `y = x W + b` with `W` stored row-major `[inputs][outputs]`
@@ -157,6 +161,31 @@ impl Policy {
         }
         let m = &file.meta;
         let d = m.state_dim;
+        match super::system::by_name(&m.system) {
+            None => {
+                return Err(bad(format!(
+                    "`meta.system` is {:?}, expected unicycle, five_d or brockett",
+                    m.system
+                )))
+            }
+            Some(sys) if sys.state_dim() != d || sys.control_dim() != m.control_dim => {
+                return Err(bad(format!(
+                    "`meta.state_dim`/`meta.control_dim` are {d}/{}, the {} has {}/{}",
+                    m.control_dim,
+                    m.system,
+                    sys.state_dim(),
+                    sys.control_dim()
+                )))
+            }
+            Some(_) => {}
+        }
+        if m.control_units.len() != m.control_dim {
+            return Err(bad(format!(
+                "`meta.control_units` has {} values, expected control_dim = {}",
+                m.control_units.len(),
+                m.control_dim
+            )));
+        }
         for (name, len) in [
             ("domain_low", m.domain_low.len()),
             ("domain_high", m.domain_high.len()),
@@ -174,6 +203,32 @@ impl Policy {
         }
         if m.state_scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
             return Err(bad("`meta.state_scale` must be finite and > 0".into()));
+        }
+        if m.target_std.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(bad("`meta.target_std` must be finite and > 0".into()));
+        }
+        for (name, values) in [
+            ("domain_low", &m.domain_low),
+            ("domain_high", &m.domain_high),
+            ("state_offset", &m.state_offset),
+            ("target_mean", &m.target_mean),
+        ] {
+            // Bounded well inside f64 so that (x - offset) / scale stays finite.
+            if values.iter().any(|v| !(v.is_finite() && v.abs() <= 1e12)) {
+                return Err(bad(format!(
+                    "`meta.{name}` must be finite (|value| <= 1e12)"
+                )));
+            }
+        }
+        if let Some(k) = (0..d).find(|&k| m.domain_low[k] >= m.domain_high[k]) {
+            return Err(bad(format!(
+                "`meta.domain_low[{k}]` must be below `meta.domain_high[{k}]`"
+            )));
+        }
+        if !(m.dt_s.is_finite() && m.dt_s > 0.0 && m.dt_s <= m.horizon_s) {
+            return Err(bad(
+                "`meta.dt_s` must be finite, > 0 and at most horizon_s".into()
+            ));
         }
         if !(m.horizon_s.is_finite() && m.horizon_s > 0.0) {
             return Err(bad("`meta.horizon_s` must be finite and > 0".into()));
@@ -239,7 +294,13 @@ impl Policy {
 
     /// Read and validate a policy file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = crate::io::read_to_string(path)?;
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        let text = String::from_utf8(bytes).map_err(|_| Error::Policy {
+            path: path.to_path_buf(),
+            message:
+                "not a policy file: binary data, expected the JSON text `husky-sim train` writes"
+                    .into(),
+        })?;
         let file: PolicyFile = serde_json::from_str(&text).map_err(|e| Error::Policy {
             path: path.to_path_buf(),
             message: format!("not a valid policy file: {e}"),

@@ -13,6 +13,7 @@ use super::eval::{evaluate, EvalReport};
 use super::network::Mlp;
 use super::obstacles::ObstacleField;
 use super::policy::{MlpWeights, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION};
+use super::provenance::{Engine, Provenance};
 use super::rollout::Rollout;
 use super::system::{self, ControlAffine};
 use crate::config::train::{CostKind, InputScaling, TrainConfig};
@@ -115,6 +116,7 @@ pub fn policy_meta(config: &TrainConfig, system: &dyn ControlAffine) -> Result<P
             .map_err(|e| Error::Runtime(format!("cannot serialise the training config: {e}")))?,
         metrics: serde_json::Value::Null,
         crate_version: env!("CARGO_PKG_VERSION").into(),
+        trained_on: None,
     })
 }
 
@@ -424,6 +426,10 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         meta: problem.meta.clone(),
         network: average.unwrap_or_else(|| best_net.to_weights()),
     };
+    file.meta.trained_on = Some(Provenance::here(
+        if fused { Engine::Fused } else { Engine::Burn },
+        config.forward.samples,
+    ));
     let policy = super::policy::Policy::from_file(file.clone(), std::path::Path::new("<trained>"))?;
     let eval = evaluate(
         &policy,
@@ -439,7 +445,6 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         "epochs": config.optim.epochs,
         "eval": eval.summary,
     });
-    readable_back(&mut file.meta.metrics);
     Ok(TrainOutcome {
         policy: file,
         log,
@@ -470,31 +475,6 @@ fn blend_weights(avg: &mut MlpWeights, w: &MlpWeights, decay: f64) {
         {
             *x = d * *x + e * y;
         }
-    }
-}
-
-/// Replace every float of `v` by one that serde_json reads back bit for bit
-/// from its own output (its parser is not exact for every 17-digit string),
-/// so a saved policy file reloads identical.
-fn readable_back(v: &mut serde_json::Value) {
-    match v {
-        serde_json::Value::Number(n) if n.is_f64() => {
-            let mut x = n.as_f64().expect("f64");
-            for _ in 0..4 {
-                let text = serde_json::to_string(&x).unwrap_or_default();
-                let back: f64 = serde_json::from_str(&text).unwrap_or(x);
-                if back.to_bits() == x.to_bits() {
-                    break;
-                }
-                x = back;
-            }
-            if let Some(m) = serde_json::Number::from_f64(x) {
-                *n = m;
-            }
-        }
-        serde_json::Value::Array(a) => a.iter_mut().for_each(readable_back),
-        serde_json::Value::Object(o) => o.values_mut().for_each(readable_back),
-        _ => {}
     }
 }
 
