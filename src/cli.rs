@@ -32,6 +32,8 @@ pub enum Command {
 
 /// `husky-sim train`.
 #[derive(Debug, Args)]
+// Negative numbers are read as values, so clap names the flag they were given to.
+#[command(allow_negative_numbers = true)]
 pub struct TrainArgs {
     /// Training config (TOML), e.g. scenarios/train_notebook.toml.
     pub config: PathBuf,
@@ -51,12 +53,14 @@ pub struct TrainArgs {
     #[arg(long)]
     pub rrd: Option<PathBuf>,
     /// Record the sample clouds every K epochs (with --rrd).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, requires = "rrd")]
     pub rrd_every: usize,
 }
 
 /// `husky-sim eval`.
 #[derive(Debug, Args)]
+// Negative numbers are read as values, so clap names the flag they were given to.
+#[command(allow_negative_numbers = true)]
 pub struct EvalArgs {
     /// Policy file written by `husky-sim train`.
     pub policy: PathBuf,
@@ -73,6 +77,8 @@ pub struct EvalArgs {
 
 /// `husky-sim run`.
 #[derive(Debug, Args)]
+// Negative numbers are read as values, so clap names the flag they were given to.
+#[command(allow_negative_numbers = true)]
 pub struct RunArgs {
     /// Scenario file (TOML), e.g. scenarios/four_husky.toml.
     pub scenario: PathBuf,
@@ -101,6 +107,8 @@ pub struct RunArgs {
 
 /// `husky-sim sweep`.
 #[derive(Debug, Args)]
+// Negative numbers are read as values, so clap names the flag they were given to.
+#[command(allow_negative_numbers = true)]
 pub struct SweepArgs {
     /// Scenario file (TOML). Not used with --merge.
     #[arg(required_unless_present = "merge")]
@@ -119,10 +127,10 @@ pub struct SweepArgs {
     #[arg(long)]
     pub jobs: Option<usize>,
     /// Run only shard i of n (0-based), e.g. `--shard 3/16`.
-    #[arg(long, value_name = "I/N")]
+    #[arg(long, value_name = "I/N", allow_hyphen_values = true)]
     pub shard: Option<String>,
     /// Join the run lists (runs*.json) of the shards of one sweep.
-    #[arg(long, num_args = 1.., value_name = "RUNS_JSON", conflicts_with_all = ["set", "shard"])]
+    #[arg(long, num_args = 1.., value_name = "RUNS_JSON", conflicts_with_all = ["scenario", "set", "shard", "seeds", "first_seed", "jobs"])]
     pub merge: Vec<PathBuf>,
     /// Output directory (default: out/sweep_<scenario>).
     #[arg(long)]
@@ -131,6 +139,8 @@ pub struct SweepArgs {
 
 /// `husky-sim bench`.
 #[derive(Debug, Args)]
+// Negative numbers are read as values, so clap names the flag they were given to.
+#[command(allow_negative_numbers = true)]
 pub struct BenchArgs {
     /// What to measure.
     #[arg(value_enum)]

@@ -37,6 +37,16 @@ pub enum Error {
         /// What a valid value looks like (and, where useful, what was found).
         expected: String,
     },
+    /// A command-line value is out of range or malformed.
+    #[error("{flag} {value:?}: expected {expected}")]
+    Arg {
+        /// The flag, e.g. `--shard`.
+        flag: String,
+        /// The value given.
+        value: String,
+        /// What a valid value looks like.
+        expected: String,
+    },
     /// A policy file is unusable: corrupt, or its metadata does not fit.
     #[error("policy {path}: {message}")]
     Policy {
@@ -71,6 +81,19 @@ impl Error {
         Error::Invalid {
             path: path.into(),
             field: field.into(),
+            expected: expected.into(),
+        }
+    }
+
+    /// Shorthand for [`Error::Arg`].
+    pub fn arg(
+        flag: impl Into<String>,
+        value: impl std::fmt::Display,
+        expected: impl Into<String>,
+    ) -> Self {
+        Error::Arg {
+            flag: flag.into(),
+            value: value.to_string(),
             expected: expected.into(),
         }
     }

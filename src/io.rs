@@ -52,11 +52,105 @@ pub fn commit_temp(temp: &Path, path: &Path) -> Result<()> {
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     ensure_parent(path)?;
     let temp = temp_path(path);
-    std::fs::write(&temp, bytes).map_err(|e| Error::io(&temp, e))?;
-    commit_temp(&temp, path)
+    let written = std::fs::write(&temp, bytes)
+        .map_err(|e| Error::io(&temp, e))
+        .and_then(|()| commit_temp(&temp, path));
+    if written.is_err() {
+        let _ = std::fs::remove_file(&temp);
+    }
+    written
 }
 
 /// Read a whole file, mapping the error to one naming the path.
 pub fn read_to_string(path: &Path) -> Result<String> {
     std::fs::read_to_string(path).map_err(|e| Error::io(path, e))
+}
+
+/// Where an output path came from, for the message that refuses it.
+#[derive(Debug, Clone, Copy)]
+pub enum Origin<'a> {
+    /// A command-line flag, e.g. `--out`.
+    Flag(&'a str),
+    /// A field of an input file, e.g. `output.dir` of a scenario.
+    Field(&'a Path, &'a str),
+}
+
+impl Origin<'_> {
+    fn refuse(self, value: &Path, expected: String) -> Error {
+        match self {
+            Origin::Flag(flag) => Error::arg(flag, value.display(), expected),
+            Origin::Field(file, field) => Error::invalid(
+                file,
+                field,
+                format!("{expected}, found {:?}", value.display().to_string()),
+            ),
+        }
+    }
+}
+
+/// Refuse an output directory that cannot be created or written, before any
+/// work starts (so bad input exits at once and leaves nothing behind): it
+/// must be a directory if it exists, and its nearest existing ancestor must
+/// be a writable directory.
+pub fn check_output_dir(dir: &Path, origin: Origin) -> Result<()> {
+    if dir.as_os_str().is_empty() {
+        return Err(origin.refuse(dir, "a directory name".into()));
+    }
+    if dir.exists() && !dir.is_dir() {
+        return Err(origin.refuse(dir, "a directory (this is an existing file)".into()));
+    }
+    check_writable_ancestor(dir, origin)
+}
+
+/// Refuse an output file that cannot be written: a file name that is not an
+/// existing directory, under a writable directory.
+pub fn check_output_file(path: &Path, origin: Origin) -> Result<()> {
+    let text = path.as_os_str().to_string_lossy();
+    if path.file_name().is_none()
+        || text.ends_with('/')
+        || text.ends_with(std::path::MAIN_SEPARATOR)
+    {
+        return Err(origin.refuse(path, "a file name".into()));
+    }
+    if path.is_dir() {
+        return Err(origin.refuse(path, "a file name (this is an existing directory)".into()));
+    }
+    check_writable_ancestor(path.parent().unwrap_or(Path::new(".")), origin)
+}
+
+/// The nearest existing ancestor of `path` (itself included) must be a
+/// directory we can create a file in; probed with a file that is removed.
+fn check_writable_ancestor(path: &Path, origin: Origin) -> Result<()> {
+    let mut probe_dir = path;
+    while !probe_dir.as_os_str().is_empty() && !probe_dir.exists() {
+        match probe_dir.parent() {
+            Some(p) => probe_dir = p,
+            None => break,
+        }
+    }
+    let probe_dir = if probe_dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        probe_dir
+    };
+    if !probe_dir.is_dir() {
+        return Err(origin.refuse(
+            path,
+            format!(
+                "a path under a directory ({} is a file)",
+                probe_dir.display()
+            ),
+        ));
+    }
+    let probe = probe_dir.join(format!(".husky-sim-probe-{}", std::process::id()));
+    match std::fs::File::create(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => Err(origin.refuse(
+            path,
+            format!("a writable location ({}: {e})", probe_dir.display()),
+        )),
+    }
 }

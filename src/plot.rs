@@ -113,7 +113,9 @@ where
         // image to `temp`, which is removed below.
     };
     match outcome {
-        Ok(()) => io::commit_temp(&temp, path),
+        Ok(()) => io::commit_temp(&temp, path).inspect_err(|_| {
+            let _ = std::fs::remove_file(&temp);
+        }),
         Err(message) => {
             let _ = std::fs::remove_file(&temp);
             Err(Error::Runtime(format!(

@@ -240,10 +240,21 @@ fn policy_domain_too_small_for_the_fleet() {
         |s| s.replace("file = \"policy.json\"", "file = \"small.json\""),
         &["small.json", "trained on x in [-3, 3]", "position_scale"],
     );
-    // The same policy fits once the positions are scaled.
+    // Scaled positions alone would scale its speeds past the robot's limit ...
+    c.refused(
+        |s| {
+            s.replace("file = \"policy.json\"", "file = \"small.json\"")
+                .replace("[policy]", "[policy]\nposition_scale = 2.0")
+        },
+        &["small.json", "more than robot.max_speed_mps"],
+    );
+    // ... but the same policy fits once positions and time are scaled.
     let p2 = c.scenario(|s| {
         s.replace("file = \"policy.json\"", "file = \"small.json\"")
-            .replace("[policy]", "[policy]\nposition_scale = 2.0")
+            .replace(
+                "[policy]",
+                "[policy]\nposition_scale = 2.0\ntime_scale = 0.5",
+            )
     });
     let (code, _, stderr) = c.run(&p2);
     assert_eq!(code, 0, "{stderr}");

@@ -4,6 +4,9 @@ use crate::cli::{BenchArgs, BenchTarget};
 
 /// Execute `husky-sim bench`.
 pub fn execute(args: &BenchArgs) -> crate::Result<()> {
+    if args.reps == 0 {
+        return Err(crate::Error::arg("--reps", 0, "at least 1 repetition"));
+    }
     match args.what {
         BenchTarget::Train => crate::control::bench::bench_train_epoch(args.reps).map(|_| ()),
         BenchTarget::Physics => crate::sim::bench::bench_physics(args.reps).map(|_| ()),

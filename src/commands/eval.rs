@@ -10,10 +10,21 @@ use crate::error::{Error, Result};
 use crate::plot::{Cloud, Outline};
 use std::path::Path;
 
+/// Most test states of one evaluation (the kernel KL is M × M).
+const MAX_EVAL_SAMPLES: usize = 100_000;
+
 /// Execute `husky-sim eval`.
 pub fn execute(args: &EvalArgs) -> Result<()> {
+    if !(2..=MAX_EVAL_SAMPLES).contains(&args.samples) {
+        return Err(Error::arg(
+            "--samples",
+            args.samples,
+            format!("2 to {MAX_EVAL_SAMPLES} test states"),
+        ));
+    }
     let policy = Policy::load(&args.policy)?;
     let config = config_of(&policy, &args.policy)?;
+    crate::io::check_output_dir(&args.out, crate::io::Origin::Flag("--out"))?;
     let report = evaluate(&policy, &config, args.samples, args.seed)?;
     let json = serde_json::to_string_pretty(&report.summary).expect("plain data");
     crate::io::write_atomic(&args.out.join("eval.json"), json.as_bytes())?;
@@ -49,6 +60,28 @@ pub fn config_of(policy: &Policy, path: &Path) -> Result<TrainConfig> {
             message: format!("`meta.train_config_toml` is not a valid training config: {e}"),
         })?;
     config.validate(path)?;
+    // The stored config must be the one the metadata was derived from: a
+    // mismatch would roll out another system or draw states off the domain.
+    let m = &policy.meta;
+    let mismatch = |field: &str| {
+        Error::Policy {
+        path: path.to_path_buf(),
+        message: format!(
+            "`meta.train_config_toml` does not match the metadata (its `{field}` differs): the file was edited"
+        ),
+    }
+    };
+    if config.system != m.system {
+        return Err(mismatch("system"));
+    }
+    if config.domain.low != m.domain_low || config.domain.high != m.domain_high {
+        return Err(mismatch("domain"));
+    }
+    if (config.forward.horizon_s - m.horizon_s).abs() > 1e-9 * m.horizon_s.max(1.0)
+        || (config.forward.dt_s - m.dt_s).abs() > 1e-12
+    {
+        return Err(mismatch("forward.horizon_s / forward.dt_s"));
+    }
     Ok(config)
 }
 

@@ -11,6 +11,7 @@ use crate::cli::RunArgs;
 use crate::config::scenario::Scenario;
 use crate::error::{Error, Result};
 use crate::interrupt;
+use crate::io::Origin;
 use crate::record::RecordTarget;
 use crate::sim::observe::RunObserver;
 use crate::sim::runner::{self, RunOptions};
@@ -53,7 +54,28 @@ pub fn execute(args: &RunArgs) -> Result<()> {
         scenario.set_out_dir(dir.clone());
     }
     let (mut setup, mut commander) = runner::prepare(&scenario, args.seed)?;
+    if let Some(note) = runner::bounds_note(&scenario, commander.policy()) {
+        eprintln!("husky-sim: note: {note}");
+    }
     let target = record_target(args, &scenario);
+    let out_origin = if args.out.is_some() {
+        Origin::Flag("--out")
+    } else {
+        Origin::Field(&args.scenario, "output.dir")
+    };
+    crate::io::check_output_dir(&scenario.out_dir, out_origin)?;
+    crate::io::check_output_file(
+        &scenario.report_path,
+        Origin::Field(&args.scenario, "output.report"),
+    )?;
+    if let RecordTarget::File(rrd) = &target {
+        let origin = if args.rrd.is_some() {
+            Origin::Flag("--rrd")
+        } else {
+            out_origin
+        };
+        crate::io::check_output_file(rrd, origin)?;
+    }
     let mut recorder = open_recorder(&target, &scenario)?;
 
     interrupt::reset();

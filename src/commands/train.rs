@@ -5,6 +5,7 @@ use crate::cli::TrainArgs;
 use crate::config::train::TrainConfig;
 use crate::control::train::{train, EpochLog, TrainObserver};
 use crate::error::{Error, Result};
+use crate::io::Origin;
 use crate::record::TrainRecorder;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
@@ -64,8 +65,39 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         config.seed = s;
     }
     config.validate(&args.config)?;
+    if let Some(init) = &config.policy.init_from {
+        crate::control::policy::Policy::load(init).map_err(|e| {
+            Error::invalid(
+                &args.config,
+                "policy.init_from",
+                format!("a valid policy file: {e}"),
+            )
+        })?;
+    }
     let policy_path = args.policy.clone().unwrap_or_else(|| config.policy_path());
     let out_dir = args.out.clone().unwrap_or_else(|| config.output_dir());
+    let origin = |given: bool, flag: &'static str, field: &'static str| {
+        if given {
+            Origin::Flag(flag)
+        } else {
+            Origin::Field(&args.config, field)
+        }
+    };
+    crate::io::check_output_file(
+        &policy_path,
+        origin(args.policy.is_some(), "--policy", "output.policy"),
+    )?;
+    crate::io::check_output_dir(&out_dir, origin(args.out.is_some(), "--out", "output.dir"))?;
+    if let Some(rrd) = &args.rrd {
+        crate::io::check_output_file(rrd, Origin::Flag("--rrd"))?;
+    }
+    if args.rrd_every == 0 {
+        return Err(Error::arg(
+            "--rrd-every",
+            0,
+            "at least 1 (epochs between cloud recordings)",
+        ));
+    }
     crate::interrupt::install();
     let bar = std::io::stderr().is_terminal().then(|| {
         let bar = ProgressBar::new(config.optim.epochs as u64);

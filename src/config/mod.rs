@@ -6,16 +6,74 @@ pub mod train;
 
 use crate::error::{Error, Result};
 use serde::de::DeserializeOwned;
+use serde::Serialize;
 use std::path::Path;
 
 /// Parse a TOML file into `T`. Syntax errors, unknown fields and wrong types
-/// come back as [`Error::Parse`] with toml's message (field and line).
-pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T> {
+/// come back as [`Error::Parse`] with toml's message (field and line); so do
+/// lists with more values than a fixed-size field holds (see [`from_table`]).
+pub fn load_toml<T: DeserializeOwned + Serialize>(path: &Path) -> Result<T> {
     let text = crate::io::read_to_string(path)?;
-    toml::from_str(&text).map_err(|e| Error::Parse {
+    let table: toml::Table = toml::from_str(&text).map_err(|e| Error::Parse {
         path: path.to_path_buf(),
         message: e.to_string().trim_end().to_string(),
-    })
+    })?;
+    from_table(table, path)
+}
+
+/// Deserialize `T` from a parsed TOML table. serde fills a fixed-size array
+/// (`[f64; 2]`) from the first values of a longer list and drops the rest
+/// without a word, so the result is serialised back and every list compared
+/// with the input's: one that lost values is refused, naming its field.
+pub fn from_table<T: DeserializeOwned + Serialize>(table: toml::Table, path: &Path) -> Result<T> {
+    let raw = toml::Value::Table(table.clone());
+    let value: T = table
+        .try_into()
+        .map_err(|e: toml::de::Error| Error::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+    if let Ok(kept) = toml::Value::try_from(&value) {
+        if let Some((field, given, held)) = dropped_values(&raw, &kept, String::new()) {
+            return Err(Error::invalid(
+                path,
+                field,
+                format!("{held} values, found {given}"),
+            ));
+        }
+    }
+    Ok(value)
+}
+
+/// The first list of `raw` (by dotted path) that is longer in `raw` than in
+/// `kept`: (field, values given, values kept).
+fn dropped_values(
+    raw: &toml::Value,
+    kept: &toml::Value,
+    field: String,
+) -> Option<(String, usize, usize)> {
+    let join = |key: &str| {
+        if field.is_empty() {
+            key.to_string()
+        } else {
+            format!("{field}.{key}")
+        }
+    };
+    match (raw, kept) {
+        (toml::Value::Table(r), toml::Value::Table(k)) => r
+            .iter()
+            .find_map(|(key, rv)| k.get(key).and_then(|kv| dropped_values(rv, kv, join(key)))),
+        (toml::Value::Array(r), toml::Value::Array(k)) => {
+            if r.len() > k.len() {
+                return Some((field, r.len(), k.len()));
+            }
+            r.iter()
+                .zip(k)
+                .enumerate()
+                .find_map(|(i, (rv, kv))| dropped_values(rv, kv, format!("{field}[{i}]")))
+        }
+        _ => None,
+    }
 }
 
 /// Collects range checks for one file so each failure names its field.
@@ -67,6 +125,15 @@ impl<'a> Validator<'a> {
             Ok(value)
         } else {
             Err(self.fail(field, format!("an integer >= {min}, found {value}")))
+        }
+    }
+
+    /// A count must lie in `min ..= max`.
+    pub fn in_range(&self, field: &str, value: usize, min: usize, max: usize) -> Result<usize> {
+        if (min..=max).contains(&value) {
+            Ok(value)
+        } else {
+            Err(self.fail(field, format!("an integer in {min}..={max}, found {value}")))
         }
     }
 

@@ -36,6 +36,13 @@ use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// Most physics substeps per timestep.
+pub const MAX_SUBSTEPS: usize = 64;
+/// Most solver iterations per substep.
+pub const MAX_SOLVER_ITERATIONS: usize = 1000;
+/// Largest `robot.mass_scale` (beyond it the masses stop being a robot's).
+pub const MAX_MASS_SCALE: f64 = 1000.0;
+
 /// The whole scenario file.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -457,8 +464,11 @@ impl ScenarioFile {
     pub fn validate(&self, path: &Path) -> Result<(usize, u64)> {
         let v = Validator::new(path);
         if let Some(n) = &self.name {
-            if n.is_empty() || n.contains(['/', '\\']) {
-                return Err(v.fail("name", "a non-empty name without path separators"));
+            if n.is_empty() || n.contains(['/', '\\']) || n == "." || n == ".." {
+                return Err(v.fail(
+                    "name",
+                    "a non-empty name without path separators, not `.` or `..`",
+                ));
             }
         }
         v.positive("duration_s", self.duration_s)?;
@@ -467,6 +477,15 @@ impl ScenarioFile {
         // [world]
         let w = &self.world;
         v.all_finite("world.gravity_mps2", &w.gravity_mps2)?;
+        if w.gravity_mps2[2] >= 0.0 {
+            return Err(v.fail(
+                "world.gravity_mps2",
+                format!(
+                    "gravity pointing down (z < 0; the wheels need it for traction), found {:?}",
+                    w.gravity_mps2
+                ),
+            ));
+        }
         v.positive("world.timestep_s", w.timestep_s)?;
         if w.timestep_s > 0.05 {
             return Err(v.fail(
@@ -474,8 +493,13 @@ impl ScenarioFile {
                 format!("a timestep <= 0.05 s, found {}", w.timestep_s),
             ));
         }
-        v.at_least("world.substeps", w.substeps, 1)?;
-        v.at_least("world.solver_iterations", w.solver_iterations, 1)?;
+        v.in_range("world.substeps", w.substeps, 1, MAX_SUBSTEPS)?;
+        v.in_range(
+            "world.solver_iterations",
+            w.solver_iterations,
+            1,
+            MAX_SOLVER_ITERATIONS,
+        )?;
         v.non_negative("world.ground_friction", w.ground_friction)?;
         v.positive("world.ground_half_extent_m", w.ground_half_extent_m)?;
         let period = 1.0 / self.control_rate_hz;
@@ -506,11 +530,23 @@ impl ScenarioFile {
         }
         if let Some(names) = &r.wheel_joints {
             v.len("robot.wheel_joints", names.len(), 4)?;
+            if let Some(n) = (1..4).find(|&k| names[..k].contains(&names[k])) {
+                return Err(v.fail(
+                    "robot.wheel_joints",
+                    format!("four different joint names, `{}` is given twice", names[n]),
+                ));
+            }
         }
         v.non_negative("robot.wheel_friction", r.wheel_friction)?;
         v.non_negative("robot.linear_damping", r.linear_damping)?;
         v.non_negative("robot.angular_damping", r.angular_damping)?;
         v.positive("robot.mass_scale", r.mass_scale)?;
+        if r.mass_scale > MAX_MASS_SCALE {
+            return Err(v.fail(
+                "robot.mass_scale",
+                format!("at most {MAX_MASS_SCALE}, found {}", r.mass_scale),
+            ));
+        }
         v.positive("robot.motor_max_torque_nm", r.motor_max_torque_nm)?;
         v.positive("robot.motor_factor", r.motor_factor)?;
         v.positive("robot.max_speed_mps", r.max_speed_mps)?;
@@ -616,6 +652,44 @@ impl ScenarioFile {
         // [[obstacles]]
         for (i, o) in self.obstacles.iter().enumerate() {
             validate_obstacle(&v, &format!("obstacles[{i}]"), o)?;
+            if let Some(name) = &o.name {
+                if self.obstacles[..i]
+                    .iter()
+                    .any(|p| p.name.as_ref() == Some(name))
+                {
+                    return Err(v.fail(
+                        &format!("obstacles[{i}].name"),
+                        format!("a name no other obstacle has, `{name}` is taken"),
+                    ));
+                }
+            }
+            if footprint_distance(o, t.mean_m[0], t.mean_m[1]) <= 0.0 {
+                return Err(v.fail(
+                    "target.mean_m",
+                    format!("a target mean outside every obstacle, it is inside obstacles[{i}]"),
+                ));
+            }
+        }
+
+        // [output]
+        if let Some(dir) = &self.output.dir {
+            if dir.as_os_str().is_empty() {
+                return Err(v.fail(
+                    "output.dir",
+                    "a directory name (leave it out for out/<name>)",
+                ));
+            }
+        }
+        if let Some(report) = &self.output.report {
+            if report.is_empty() || report.contains(['/', '\\']) || report == "." || report == ".."
+            {
+                return Err(v.fail(
+                    "output.report",
+                    format!(
+                        "a file name inside output.dir, without path separators, found {report:?}"
+                    ),
+                ));
+            }
         }
 
         Ok((steps_per_tick as usize, ticks as u64))

@@ -385,7 +385,18 @@ impl TrainConfig {
         config.resolve_obstacles_from(path)?;
         if let Some(init) = &config.policy.init_from {
             let dir = path.parent().unwrap_or_else(|| Path::new("."));
-            config.policy.init_from = Some(dir.join(init));
+            let resolved = dir.join(init);
+            if !resolved.is_file() {
+                return Err(crate::Error::invalid(
+                    path,
+                    "policy.init_from",
+                    format!(
+                        "a policy file to start from (relative to the config), {} is not a file",
+                        resolved.display()
+                    ),
+                ));
+            }
+            config.policy.init_from = Some(resolved);
         }
         config.validate(path)?;
         Ok(config)
@@ -563,7 +574,7 @@ impl TrainConfig {
             }
         }
         let f = &self.forward;
-        v.at_least("forward.samples", f.samples, 2)?;
+        v.in_range("forward.samples", f.samples, 2, MAX_SAMPLES)?;
         v.non_negative("forward.sigma", f.sigma)?;
         v.non_negative("forward.alpha", f.alpha)?;
         v.non_negative("forward.sigma_min", f.sigma_min)?;
@@ -573,6 +584,28 @@ impl TrainConfig {
         v.positive("forward.dt_s", f.dt_s)?;
         if f.dt_s > f.horizon_s {
             return Err(v.fail("forward.dt_s", "a step no longer than forward.horizon_s"));
+        }
+        let steps = f.horizon_s / f.dt_s;
+        if steps > MAX_STEPS as f64 {
+            return Err(v.fail(
+                "forward.dt_s",
+                format!("at most {MAX_STEPS} steps over forward.horizon_s, found {steps:.0}"),
+            ));
+        }
+        if (steps - steps.round()).abs() > 1e-6 * steps.max(1.0) {
+            return Err(v.fail(
+                "forward.horizon_s",
+                format!(
+                    "a whole number of forward.dt_s steps, found {steps:.4} steps of {} s",
+                    f.dt_s
+                ),
+            ));
+        }
+        if f.sigma == 0.0 && f.drift_k == 0.0 {
+            return Err(v.fail(
+                "forward.sigma",
+                "a noise scale > 0 (or a drift_k > 0): without either there is no forward process",
+            ));
         }
         if f.schedule == NoiseSchedule::Geometric && f.alpha <= 0.0 {
             return Err(v.fail("forward.alpha", "a rate > 0 with schedule = \"geometric\""));
@@ -629,8 +662,21 @@ impl TrainConfig {
                 return Err(v.fail("cost.instance_weights", "at least one weight > 0"));
             }
         }
-        if self.policy.hidden.is_empty() || self.policy.hidden.contains(&0) {
-            return Err(v.fail("policy.hidden", "a non-empty list of widths >= 1"));
+        if self.policy.hidden.is_empty()
+            || self
+                .policy
+                .hidden
+                .iter()
+                .any(|&w| w == 0 || w > MAX_HIDDEN_WIDTH)
+            || self.policy.hidden.len() > MAX_HIDDEN_LAYERS
+        {
+            return Err(v.fail(
+                "policy.hidden",
+                format!(
+                    "1 to {MAX_HIDDEN_LAYERS} widths in 1..={MAX_HIDDEN_WIDTH}, found {:?}",
+                    self.policy.hidden
+                ),
+            ));
         }
         if let Some(b) = &self.policy.control_bounds {
             v.len("policy.control_bounds", b.len(), system.control_dim())?;
@@ -670,9 +716,22 @@ impl TrainConfig {
 
 fn check_dims(v: &Validator<'_>, field: &str, dims: Option<&[usize]>, d: usize) -> Result<()> {
     if let Some(dims) = dims {
-        if dims.is_empty() || dims.iter().any(|&i| i >= d) {
-            return Err(v.fail(field, format!("a non-empty list of indices < {d}")));
+        let repeated = (1..dims.len()).any(|k| dims[..k].contains(&dims[k]));
+        if dims.is_empty() || dims.iter().any(|&i| i >= d) || repeated {
+            return Err(v.fail(
+                field,
+                format!("a non-empty list of different indices < {d}"),
+            ));
         }
     }
     Ok(())
 }
+
+/// Most samples per epoch (M × M kernel sums; beyond this an epoch takes hours).
+pub const MAX_SAMPLES: usize = 100_000;
+/// Most integration steps over the horizon.
+pub const MAX_STEPS: usize = 100_000;
+/// Widest hidden layer.
+pub const MAX_HIDDEN_WIDTH: usize = 4096;
+/// Most hidden layers.
+pub const MAX_HIDDEN_LAYERS: usize = 16;

@@ -64,10 +64,10 @@ impl ObstacleSpec {
                 for (i, p) in points.iter().enumerate() {
                     v.all_finite(&format!("{field}.points[{i}]"), p)?;
                 }
-                if self.shape().is_none() {
+                if self.shape().is_none() || convex_hull(points.clone()).len() < 3 {
                     return Err(v.fail(
                         &format!("{field}.points"),
-                        "at least 3 points that span an area",
+                        "at least 3 points that span an area (not all on one line)",
                     ));
                 }
             }

@@ -83,9 +83,15 @@ impl Sink {
                     None | Some("") => rerun::DEFAULT_CONNECT_URL.to_owned(),
                     Some(u) => u.to_owned(),
                 };
-                let rec = builder
-                    .connect_grpc_opts(url)
-                    .map_err(|e| rec_err(&label, e))?;
+                // A malformed URL is bad input (exit 2); a viewer that is
+                // not there is a run-time failure.
+                let rec = builder.connect_grpc_opts(url.clone()).map_err(|e| {
+                    crate::Error::arg(
+                        "--connect",
+                        &url,
+                        format!("a viewer URL such as {} ({e})", rerun::DEFAULT_CONNECT_URL),
+                    )
+                })?;
                 (rec, None)
             }
         };

@@ -118,6 +118,37 @@ impl Commander for ConstantCommander {
     }
 }
 
+/// Relative slack of [`check_policy`]'s bound check (rounding of the limits).
+const BOUND_TOLERANCE: f64 = 0.01;
+
+/// The robot's speed and yaw-rate limits (m/s, rad/s).
+pub fn robot_limits(scenario: &Scenario) -> [f64; 2] {
+    let r = &scenario.file.robot;
+    [r.max_speed_mps, r.max_yaw_rate_rps]
+}
+
+/// The policy's control bounds in robot units (m/s, rad/s), through the
+/// scenario's position and time scales; `None` for an unbounded policy.
+pub fn bounds_in_robot_units(scenario: &Scenario, policy: &Policy) -> Option<[f64; 2]> {
+    let p = &scenario.file.policy;
+    let b = policy.meta.control_bounds.as_ref()?;
+    Some([b[0] * p.position_scale * p.time_scale, b[1] * p.time_scale])
+}
+
+/// A note when the policy's bounds stay below the robot's limits (the robot
+/// can follow it, but never uses its full speed), else `None`.
+pub fn bounds_note(scenario: &Scenario, policy: &Policy) -> Option<String> {
+    let b = bounds_in_robot_units(scenario, policy)?;
+    let l = robot_limits(scenario);
+    (b[0] < l[0] * (1.0 - BOUND_TOLERANCE) || b[1] < l[1] * (1.0 - BOUND_TOLERANCE)).then(|| {
+        format!(
+            "the policy commands at most {:.3} m/s and {:.3} rad/s, below the robot's limits \
+             ({} m/s, {} rad/s): the robot will not use its full speed",
+            b[0], b[1], l[0], l[1]
+        )
+    })
+}
+
 /// Refuse a policy whose metadata does not fit the scenario.
 pub fn check_policy(scenario: &Scenario, policy: &Policy, path: &Path) -> Result<()> {
     let bad = |message: String| Error::Policy {
@@ -143,6 +174,35 @@ pub fn check_policy(scenario: &Scenario, policy: &Policy, path: &Path) -> Result
              are unbounded"
                 .into(),
         ));
+    }
+    let limits = robot_limits(scenario);
+    match bounds_in_robot_units(scenario, policy) {
+        None => {
+            return Err(bad(format!(
+                "has no control bounds (`meta.control_bounds` is null): it may command more than \
+                 the robot's {} m/s and {} rad/s, and the saturated commands are not what it was \
+                 trained with; train it with policy.control_bounds",
+                limits[0], limits[1]
+            )))
+        }
+        Some(b) => {
+            for (k, (name, unit, field)) in [
+                ("speed", "m/s", "robot.max_speed_mps"),
+                ("yaw rate", "rad/s", "robot.max_yaw_rate_rps"),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                if b[k] > limits[k] * (1.0 + BOUND_TOLERANCE) {
+                    return Err(bad(format!(
+                        "commands a {name} up to {:.3} {unit} (meta.control_bounds[{k}] with the \
+                         scenario's policy scales), more than {field} = {} {unit}: the robot \
+                         would saturate where the policy was trained not to",
+                        b[k], limits[k]
+                    )));
+                }
+            }
+        }
     }
     let s = scenario.file.policy.position_scale;
     let f = &scenario.file.fleet;
@@ -208,35 +268,52 @@ pub fn initial_poses(scenario: &Scenario, seed: u64) -> Result<Vec<[f64; 3]>> {
     };
     for _ in 0..f.count {
         let mut tries = 0;
+        let mut near_obstacle = 0;
         loop {
             let p = [
                 draw(&mut rng, b.x_m),
                 draw(&mut rng, b.y_m),
                 draw(&mut rng, b.yaw_rad),
             ];
-            let clear = out
+            let clear_of_obstacles = scenario
+                .file
+                .obstacles
                 .iter()
-                .all(|q| (p[0] - q[0]).hypot(p[1] - q[1]) >= f.min_separation_m)
-                && scenario
-                    .file
-                    .obstacles
-                    .iter()
-                    .all(|o| footprint_distance(o, p[0], p[1]) >= INITIAL_OBSTACLE_CLEARANCE_M);
-            if clear {
+                .all(|o| footprint_distance(o, p[0], p[1]) >= INITIAL_OBSTACLE_CLEARANCE_M);
+            let separated = out
+                .iter()
+                .all(|q| (p[0] - q[0]).hypot(p[1] - q[1]) >= f.min_separation_m);
+            if clear_of_obstacles && separated {
                 out.push(p);
                 break;
             }
+            near_obstacle += usize::from(!clear_of_obstacles);
             tries += 1;
             if tries > 10_000 {
-                return Err(Error::invalid(
-                    &scenario.path,
-                    "fleet.min_separation_m",
-                    format!(
-                        "a separation that {} robots can keep in the fleet.uniform box \
-                         (clear of obstacles); {} m is too large",
-                        f.count, f.min_separation_m
-                    ),
-                ));
+                // Blame what rejected the draws: the obstacles, or the spacing.
+                return Err(if near_obstacle * 10 >= tries * 9 {
+                    Error::invalid(
+                        &scenario.path,
+                        "fleet.uniform",
+                        format!(
+                            "a start box not covered by the obstacles: {near_obstacle} of {tries} \
+                             draws fell within {INITIAL_OBSTACLE_CLEARANCE_M} m of an obstacle \
+                             (robot {} of {})",
+                            out.len() + 1,
+                            f.count
+                        ),
+                    )
+                } else {
+                    Error::invalid(
+                        &scenario.path,
+                        "fleet.min_separation_m",
+                        format!(
+                            "a separation that {} robots can keep in the fleet.uniform box \
+                             (clear of obstacles); {} m is too large",
+                            f.count, f.min_separation_m
+                        ),
+                    )
+                });
             }
         }
     }

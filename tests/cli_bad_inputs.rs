@@ -1,0 +1,382 @@
+//! Bad input on every path (flags, scenario, URDF, policy, training config,
+//! sweep run lists) exits 2 with one message that names the file or flag and
+//! the field, panics never, and leaves nothing behind. Each case runs the
+//! real binary in a fresh directory holding a valid scenario (`s.toml`), its
+//! URDF (`husky.urdf`), a policy (`p.json`) and a training config (`t.toml`),
+//! with one thing broken.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+const SCENARIO: &str = r#"name = "bad"
+duration_s = 0.5
+control_rate_hz = 20.0
+seed = 1
+
+[world]
+robot_collisions = false
+
+[robot]
+urdf = "husky.urdf"
+max_speed_mps = 1.0
+max_yaw_rate_rps = 2.0
+
+[fleet]
+count = 2
+uniform = { x_m = [-5.0, 5.0], y_m = [-5.0, 5.0] }
+
+[policy]
+file = "p.json"
+
+[target]
+mean_m = [0.0, 0.0]
+covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]
+success_radius_m = 1.0
+
+[[obstacles]]
+name = "rock"
+shape = "ball"
+radius_m = 0.5
+position_m = [3.0, 3.0, 0.5]
+
+[output]
+dir = "o"
+"#;
+
+struct Case {
+    dir: tempfile::TempDir,
+}
+
+impl Case {
+    fn new() -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        std::fs::write(d.join("s.toml"), SCENARIO).unwrap();
+        std::fs::copy(root().join("assets/husky/husky.urdf"), d.join("husky.urdf")).unwrap();
+        std::fs::copy(root().join("assets/policies/husky.json"), d.join("p.json")).unwrap();
+        let train = std::fs::read_to_string(root().join("scenarios/train_notebook.toml"))
+            .unwrap()
+            .replace("assets/policies/notebook.json", "tp.json")
+            .replace("out/train_notebook", "to");
+        std::fs::write(d.join("t.toml"), train).unwrap();
+        Self { dir }
+    }
+
+    fn path(&self, name: &str) -> PathBuf {
+        self.dir.path().join(name)
+    }
+
+    /// Replace `from` by `to` in file `name` (which must contain it).
+    fn edit(&self, name: &str, from: &str, to: &str) -> &Self {
+        let text = std::fs::read_to_string(self.path(name)).unwrap();
+        assert!(text.contains(from), "{name} lacks {from:?}");
+        std::fs::write(self.path(name), text.replacen(from, to, 1)).unwrap();
+        self
+    }
+
+    /// Edit the policy's JSON.
+    fn edit_policy(&self, edit: impl FnOnce(&mut serde_json::Value)) -> &Self {
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(self.path("p.json")).unwrap()).unwrap();
+        edit(&mut v);
+        std::fs::write(self.path("p.json"), serde_json::to_string(&v).unwrap()).unwrap();
+        self
+    }
+
+    fn listing(&self) -> Vec<(String, Vec<u8>)> {
+        fn walk(dir: &Path, base: &Path, out: &mut Vec<(String, Vec<u8>)>) {
+            for e in std::fs::read_dir(dir).unwrap() {
+                let p = e.unwrap().path();
+                let name = p.strip_prefix(base).unwrap().display().to_string();
+                if p.is_dir() {
+                    out.push((name + "/", Vec::new()));
+                    walk(&p, base, out);
+                } else {
+                    out.push((name, std::fs::read(&p).unwrap()));
+                }
+            }
+        }
+        let mut out = Vec::new();
+        walk(self.dir.path(), self.dir.path(), &mut out);
+        out.sort();
+        out
+    }
+
+    /// Run `husky-sim args…` in the case directory: exit 2, no panic, a
+    /// message with every needle, and the directory exactly as before.
+    fn refused(&self, args: &[&str], needles: &[&str]) {
+        let before = self.listing();
+        let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+            .current_dir(self.dir.path())
+            .args(args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "husky-sim {args:?}: {stderr}");
+        assert!(
+            !stderr.contains("panicked"),
+            "husky-sim {args:?} panicked: {stderr}"
+        );
+        for n in needles {
+            assert!(
+                stderr.contains(n),
+                "husky-sim {args:?}: the message lacks {n:?}: {stderr}"
+            );
+        }
+        let after = self.listing();
+        let changed: Vec<&String> = after
+            .iter()
+            .filter(|e| !before.contains(e))
+            .map(|(n, _)| n)
+            .collect();
+        assert!(changed.is_empty(), "husky-sim {args:?} left {changed:?}");
+    }
+}
+
+const RUN: [&str; 2] = ["run", "s.toml"];
+
+#[test]
+fn bad_flags_exit_2_and_name_the_flag() {
+    let c = Case::new();
+    c.refused(
+        &["sweep", "s.toml", "--shard", "5/4"],
+        &["--shard", "0 <= i < n"],
+    );
+    c.refused(&["sweep", "s.toml", "--shard", "-1/4"], &["--shard"]);
+    c.refused(
+        &["sweep", "s.toml", "--set", "robot.wheel_friction"],
+        &["--set", "field=v1,v2"],
+    );
+    c.refused(
+        &["sweep", "s.toml", "--set", "robot.wheel_friction=0.5,0.5"],
+        &["--set", "twice"],
+    );
+    c.refused(
+        &[
+            "sweep",
+            "s.toml",
+            "--set",
+            "robot.wheel_friction=0.5",
+            "--set",
+            "robot.wheel_friction=1.0",
+        ],
+        &["--set", "one --set"],
+    );
+    c.refused(
+        &["sweep", "s.toml", "--set", "seed=1,2"],
+        &["--set", "--seeds"],
+    );
+    c.refused(&["sweep", "s.toml", "--seeds", "0"], &["--seeds"]);
+    c.refused(
+        &["sweep", "s.toml", "--seeds", "1000000000000000000"],
+        &["--seeds"],
+    );
+    c.refused(&["sweep", "s.toml", "--jobs", "0"], &["--jobs"]);
+    c.refused(&["sweep", "s.toml", "--jobs", "100000000"], &["--jobs"]);
+    c.refused(
+        &["sweep", "s.toml", "--seeds", "1", "--shard", "3/4"],
+        &["--shard", "only 1 runs"],
+    );
+    c.refused(
+        &["sweep", "--merge", "x.json", "--seeds", "4"],
+        &["--seeds"],
+    );
+    c.refused(&["eval", "p.json", "--samples", "0"], &["--samples"]);
+    c.refused(&["train", "t.toml", "--epochs", "-1"], &["--epochs"]);
+    c.refused(&["train", "t.toml", "--rrd-every", "5"], &["--rrd"]);
+    c.refused(&["bench", "train", "--reps", "0"], &["--reps"]);
+    c.refused(
+        &[RUN[0], RUN[1], "--rrd", "s.toml/x.rrd"],
+        &["--rrd", "s.toml is a file"],
+    );
+    c.refused(
+        &[RUN[0], RUN[1], "--out", "s.toml"],
+        &["--out", "existing file"],
+    );
+    c.refused(&[RUN[0], RUN[1], "--connect", "not a url"], &["--connect"]);
+}
+
+#[test]
+fn bad_scenarios_name_the_field() {
+    for (from, to, needles) in [
+        ("mean_m = [0.0, 0.0]", "mean_m = [0.0, 0.0, 0.0]", &["s.toml", "target.mean_m"][..]),
+        (
+            "x_m = [-5.0, 5.0]",
+            "x_m = [-5.0, 0.0, 5.0]",
+            &["s.toml", "x_m"],
+        ),
+        ("[robot]\n", "[robot]\nwheel_joints = [\"front_left_wheel\", \"front_left_wheel\", \"front_right_wheel\", \"rear_right_wheel\"]\n", &["s.toml", "robot.wheel_joints", "twice"]),
+        ("position_m = [3.0, 3.0, 0.5]", "position_m = [0.0, 0.0, 0.5]", &["s.toml", "target.mean_m", "obstacles[0]"]),
+        ("dir = \"o\"", "dir = \"o\"\nreport = \"../../escaped.json\"", &["s.toml", "output.report"]),
+        ("dir = \"o\"", "dir = \"\"", &["s.toml", "output.dir"]),
+        ("name = \"bad\"", "name = \"..\"", &["s.toml", "name"]),
+        ("[robot]\n", "[robot]\nmass_scale = 1e300\n", &["s.toml", "robot.mass_scale"]),
+        ("[world]\n", "[world]\nsubsteps = 1000000000\n", &["s.toml", "world.substeps"]),
+        ("[world]\n", "[world]\ngravity_mps2 = [0.0, 0.0, 9.81]\n", &["s.toml", "world.gravity_mps2"]),
+        ("dir = \"o\"", "dir = \"s.toml\"", &["s.toml", "output.dir", "existing file"]),
+    ] {
+        let c = Case::new();
+        c.edit("s.toml", from, to);
+        c.refused(&RUN, needles);
+    }
+    // An obstacle over the whole start box: the obstacles are blamed, not
+    // the robots' spacing.
+    let c = Case::new();
+    c.edit(
+        "s.toml",
+        "x_m = [-5.0, 5.0], y_m = [-5.0, 5.0]",
+        "x_m = [10.0, 14.0], y_m = [10.0, 14.0]",
+    )
+    .edit(
+        "s.toml",
+        "radius_m = 0.5\nposition_m = [3.0, 3.0, 0.5]",
+        "radius_m = 5.0\nposition_m = [12.0, 12.0, 0.5]",
+    );
+    c.refused(&RUN, &["s.toml", "fleet.uniform", "obstacle"]);
+}
+
+#[test]
+fn bad_urdfs_name_the_link_or_joint() {
+    let urdf = std::fs::read_to_string(root().join("assets/husky/husky.urdf")).unwrap();
+    let wheel_radius = urdf
+        .split("<cylinder")
+        .nth(1)
+        .and_then(|s| s.split("radius=\"").nth(1))
+        .and_then(|s| s.split('"').next())
+        .expect("a cylinder wheel")
+        .to_string();
+    let child = urdf
+        .split("<child link=\"")
+        .nth(1)
+        .and_then(|s| s.split('"').next())
+        .unwrap()
+        .to_string();
+    for (from, to, needles) in [
+        (format!("radius=\"{wheel_radius}\""), "radius=\"-0.1651\"".to_string(), &["husky.urdf", "cylinder radius"][..]),
+        (format!("radius=\"{wheel_radius}\""), "radius=\"NaN\"".to_string(), &["husky.urdf", "cylinder radius"]),
+        (format!("<child link=\"{child}\""), "<child link=\"ghost\"".to_string(), &["husky.urdf", "ghost", "does not exist"]),
+        (
+            "</robot>".to_string(),
+            "<link name=\"extra\"><collision><geometry><mesh filename=\"missing.stl\"/></geometry></collision></link>\n<joint name=\"extra_joint\" type=\"fixed\"><parent link=\"base_link\"/><child link=\"extra\"/></joint>\n</robot>".to_string(),
+            &["husky.urdf", "missing.stl", "not found"],
+        ),
+    ] {
+        let c = Case::new();
+        c.edit("husky.urdf", &from, &to);
+        c.refused(&RUN, needles);
+    }
+    // A URDF that is not there: the scenario's field is named.
+    let c = Case::new();
+    c.edit("s.toml", "urdf = \"husky.urdf\"", "urdf = \"nope.urdf\"");
+    c.refused(&RUN, &["s.toml", "robot.urdf", "nope.urdf"]);
+}
+
+#[test]
+fn bad_policies_are_refused_before_anything_runs() {
+    let c = Case::new();
+    c.edit_policy(|v| v["meta"]["control_bounds"] = serde_json::json!([5.0, 10.0]));
+    c.refused(&RUN, &["p.json", "more than robot.max_speed_mps"]);
+    let c = Case::new();
+    c.edit_policy(|v| v["meta"]["control_bounds"] = serde_json::Value::Null);
+    c.refused(&RUN, &["p.json", "no control bounds"]);
+    let c = Case::new();
+    c.edit_policy(|v| v["meta"]["target_std"] = serde_json::json!([-1.0, 1.0, 1.0]));
+    c.refused(&RUN, &["p.json", "target_std"]);
+    let c = Case::new();
+    c.edit_policy(|v| v["meta"]["system"] = serde_json::json!("bicycle"));
+    c.refused(&["eval", "p.json"], &["p.json", "meta.system"]);
+    let c = Case::new();
+    c.edit_policy(|v| {
+        let low = v["meta"]["domain_low"].clone();
+        v["meta"]["domain_low"] = v["meta"]["domain_high"].clone();
+        v["meta"]["domain_high"] = low;
+    });
+    c.refused(&["eval", "p.json"], &["p.json", "domain_low"]);
+    let c = Case::new();
+    c.edit_policy(|v| {
+        let toml = v["meta"]["train_config_toml"]
+            .as_str()
+            .unwrap()
+            .replace("system = \"unicycle\"", "system = \"brockett\"");
+        v["meta"]["train_config_toml"] = serde_json::json!(toml);
+    });
+    c.refused(&["eval", "p.json"], &["p.json", "does not match"]);
+    let c = Case::new();
+    let noise: Vec<u8> = (0..4096u32)
+        .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+        .collect();
+    std::fs::write(c.path("p.json"), noise).unwrap();
+    c.refused(&RUN, &["p.json", "not a policy file"]);
+}
+
+#[test]
+fn bad_training_configs_name_the_field() {
+    for (from, to, needles) in [
+        (
+            "[policy]\n",
+            "[policy]\ninit_from = \"nope.json\"\n",
+            &["t.toml", "policy.init_from"][..],
+        ),
+        (
+            "[cost]\n",
+            "[cost]\ndims = [0, 0]\n",
+            &["t.toml", "cost.dims"],
+        ),
+        (
+            "samples = 500",
+            "samples = 1000000000000",
+            &["t.toml", "forward.samples"],
+        ),
+        (
+            "hidden = [100, 50]",
+            "hidden = [1000000000]",
+            &["t.toml", "policy.hidden"],
+        ),
+    ] {
+        let c = Case::new();
+        c.edit("t.toml", from, to);
+        c.refused(&["train", "t.toml"], needles);
+    }
+    let c = Case::new();
+    c.refused(
+        &["train", "t.toml", "--policy", "s.toml/p.json"],
+        &["--policy"],
+    );
+}
+
+#[test]
+fn bad_run_lists_are_refused_by_merge() {
+    let c = Case::new();
+    let runs = serde_json::json!({
+        "format": "husky-sim-sweep-runs",
+        "scenario": "s.toml",
+        "axes": [],
+        "seeds": [1, 2],
+        "total_runs": 2,
+        "complete": true,
+        "runs": [{
+            "index": 0, "variant": 0, "assignment": [], "seed": 777,
+            "physics_m": [0.5], "kinematic_m": [0.4], "obstacle_contacts": [0],
+            "success_radius_m": 1.0
+        }]
+    });
+    std::fs::write(c.path("r.json"), serde_json::to_string(&runs).unwrap()).unwrap();
+    c.refused(
+        &["sweep", "--merge", "r.json", "--out", "m"],
+        &["r.json", "runs[0].seed"],
+    );
+    let mut bad = runs.clone();
+    bad["runs"][0]["seed"] = serde_json::json!(1);
+    bad["runs"][0]["physics_m"] = serde_json::json!([-3.0]);
+    std::fs::write(c.path("r.json"), serde_json::to_string(&bad).unwrap()).unwrap();
+    c.refused(
+        &["sweep", "--merge", "r.json", "--out", "m"],
+        &["r.json", "runs[0].physics_m"],
+    );
+    std::fs::write(c.path("r.json"), "{\"format\": 3}").unwrap();
+    c.refused(&["sweep", "--merge", "r.json", "--out", "m"], &["r.json"]);
+}
