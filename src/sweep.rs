@@ -33,10 +33,8 @@ impl Axis {
     /// Parse `field=v1,v2,…`; values are TOML scalars (numbers, booleans,
     /// quoted strings).
     pub fn parse(spec: &str) -> Result<Self> {
-        let bad = |why: &str| Error::Runtime(format!("--set {spec:?}: {why}"));
-        let (field, values) = spec
-            .split_once('=')
-            .ok_or_else(|| bad("expected field=v1,v2,..."))?;
+        let bad = |why: &str| Error::arg("--set", spec, format!("field=v1,v2,... ({why})"));
+        let (field, values) = spec.split_once('=').ok_or_else(|| bad("no `=`"))?;
         let field = field.trim();
         if field.is_empty() {
             return Err(bad("the field name is empty"));
@@ -53,6 +51,20 @@ impl Axis {
             .collect::<Result<Vec<_>>>()?;
         if values.is_empty() {
             return Err(bad("no values"));
+        }
+        if let Some(v) = values
+            .iter()
+            .enumerate()
+            .find_map(|(i, v)| values[..i].contains(v).then_some(v))
+        {
+            return Err(bad(&format!("{v} is listed twice")));
+        }
+        // The seed comes from --seeds / --first-seed, the outputs from --out:
+        // a sweep over these would not do what it says.
+        if field == "seed" || field == "name" || field == "output" || field.starts_with("output.") {
+            return Err(bad(&format!(
+                "`{field}` cannot be swept (seeds: --seeds, --first-seed; outputs: --out)"
+            )));
         }
         Ok(Self {
             field: field.to_string(),
@@ -124,10 +136,7 @@ pub fn scenario_with(path: &Path, assignment: &Assignment) -> Result<Scenario> {
     for (field, value) in assignment {
         set_field(&mut doc, field, value.clone(), path)?;
     }
-    let file: ScenarioFile = doc.try_into().map_err(|e: toml::de::Error| Error::Parse {
-        path: path.to_path_buf(),
-        message: format!("after --set: {}", e.to_string().trim_end()),
-    })?;
+    let file: ScenarioFile = crate::config::from_table(doc, path)?;
     Scenario::from_file(file, path)
 }
 
@@ -166,8 +175,94 @@ pub struct SweepRuns {
     pub seeds: Vec<u64>,
     /// Total number of runs of the whole sweep.
     pub total_runs: usize,
+    /// False when the sweep stopped early (interrupted, or a run failed):
+    /// `runs` holds the runs that finished.
+    #[serde(default = "yes")]
+    pub complete: bool,
     /// The runs of this shard (or of all shards, merged), sorted by index.
     pub runs: Vec<SweepRun>,
+}
+
+impl SweepRuns {
+    /// Check a run list read from `path`: its size follows from its axes and
+    /// seeds, and every run's variant, values and seed from its index.
+    pub fn validate(&self, path: &Path) -> Result<()> {
+        let all = variants(&self.axes);
+        let total = all.len() * self.seeds.len();
+        if self.total_runs != total || total == 0 {
+            return Err(Error::invalid(
+                path,
+                "total_runs",
+                format!(
+                    "{total} (variants × seeds) and at least 1, found {}",
+                    self.total_runs
+                ),
+            ));
+        }
+        for (k, r) in self.runs.iter().enumerate() {
+            let field = |f: &str| format!("runs[{k}].{f}");
+            if r.index >= total {
+                return Err(Error::invalid(
+                    path,
+                    field("index"),
+                    format!("below {total}, found {}", r.index),
+                ));
+            }
+            let (variant, seed) = (
+                r.index / self.seeds.len(),
+                self.seeds[r.index % self.seeds.len()],
+            );
+            if r.variant != variant || r.assignment != all[variant] {
+                return Err(Error::invalid(
+                    path,
+                    field("variant"),
+                    format!(
+                        "variant {variant} ({}) for run {}",
+                        describe(&all[variant]),
+                        r.index
+                    ),
+                ));
+            }
+            if r.seed != seed {
+                return Err(Error::invalid(
+                    path,
+                    field("seed"),
+                    format!("{seed} for run {}, found {}", r.index, r.seed),
+                ));
+            }
+            if r.physics_m.is_empty()
+                || r.kinematic_m.len() != r.physics_m.len()
+                || !(r.obstacle_contacts.is_empty()
+                    || r.obstacle_contacts.len() == r.physics_m.len())
+            {
+                return Err(Error::invalid(path, field("physics_m"), "one final distance per robot, the same number in kinematic_m and obstacle_contacts"));
+            }
+            if let Some(d) = r
+                .physics_m
+                .iter()
+                .chain(&r.kinematic_m)
+                .find(|d| !(d.is_finite() && **d >= 0.0))
+            {
+                return Err(Error::invalid(
+                    path,
+                    field("physics_m"),
+                    format!("finite distances >= 0, found {d}"),
+                ));
+            }
+            if !(r.success_radius_m.is_finite() && r.success_radius_m > 0.0) {
+                return Err(Error::invalid(
+                    path,
+                    field("success_radius_m"),
+                    format!("a finite number > 0, found {}", r.success_radius_m),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// Statistics of one set of final distances.
@@ -272,11 +367,7 @@ pub struct Shard {
 impl Shard {
     /// Parse `i/n` with 0 ≤ i < n.
     pub fn parse(s: &str) -> Result<Self> {
-        let bad = || {
-            Error::Runtime(format!(
-                "--shard {s:?}: expected i/n with 0 <= i < n, e.g. 0/4"
-            ))
-        };
+        let bad = || Error::arg("--shard", s, "i/n with 0 <= i < n, e.g. 0/4");
         let (i, n) = s.split_once('/').ok_or_else(bad)?;
         let index: usize = i.trim().parse().map_err(|_| bad())?;
         let count: usize = n.trim().parse().map_err(|_| bad())?;
@@ -287,7 +378,19 @@ impl Shard {
     }
 }
 
-/// Run a sweep (or one shard of it) on `jobs` worker threads.
+/// What [`run_sweep`] did: the runs that finished, and what stopped it early.
+pub struct SweepOutcome {
+    /// The finished runs (`complete` false when stopped early).
+    pub runs: SweepRuns,
+    /// Why the sweep stopped before its last run: [`Error::Interrupted`]
+    /// (Ctrl-C) or the first run that failed.
+    pub stopped_by: Option<Error>,
+}
+
+/// Run a sweep (or one shard of it) on `jobs` worker threads. Every variant
+/// is validated before the first run; after that, an interrupt or a failing
+/// run stops the workers from starting new runs, and the runs that finished
+/// are returned with the reason.
 pub fn run_sweep(
     scenario: &Path,
     axes: &[Axis],
@@ -295,9 +398,8 @@ pub fn run_sweep(
     shard: Shard,
     jobs: usize,
     mut progress: impl FnMut(usize, usize) + Send,
-) -> Result<SweepRuns> {
+) -> Result<SweepOutcome> {
     let variants = variants(axes);
-    // Validate every variant before running anything.
     let scenarios = variants
         .iter()
         .map(|a| scenario_with(scenario, a))
@@ -308,53 +410,68 @@ pub fn run_sweep(
         .collect();
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let results: Mutex<Vec<Result<SweepRun>>> = Mutex::new(Vec::new());
+    let finished: Mutex<Vec<SweepRun>> = Mutex::new(Vec::new());
+    let failure: Mutex<Option<Error>> = Mutex::new(None);
     let progress = Mutex::new(&mut progress);
+    let stop = || {
+        crate::interrupt::requested() || failure.lock().expect("no panics while locked").is_some()
+    };
     std::thread::scope(|scope| {
         for _ in 0..jobs.max(1) {
             scope.spawn(|| loop {
-                let k = next.fetch_add(1, Ordering::SeqCst);
-                let Some(&index) = mine.get(k) else { break };
-                if crate::interrupt::requested() {
+                if stop() {
                     break;
                 }
+                let k = next.fetch_add(1, Ordering::SeqCst);
+                let Some(&index) = mine.get(k) else { break };
                 let variant = index / seeds.len();
                 let seed = seeds[index % seeds.len()];
-                let run = final_distances(&scenarios[variant], seed).map(|f| SweepRun {
-                    index,
-                    variant,
-                    assignment: variants[variant].clone(),
-                    seed,
-                    physics_m: f.physics_m,
-                    kinematic_m: f.kinematic_m,
-                    obstacle_contacts: f.obstacle_contacts,
-                    success_radius_m: f.success_radius_m,
-                });
-                results
-                    .lock()
-                    .expect("no panics while holding the lock")
-                    .push(run);
+                match final_distances(&scenarios[variant], seed) {
+                    Ok(f) => finished
+                        .lock()
+                        .expect("no panics while locked")
+                        .push(SweepRun {
+                            index,
+                            variant,
+                            assignment: variants[variant].clone(),
+                            seed,
+                            physics_m: f.physics_m,
+                            kinematic_m: f.kinematic_m,
+                            obstacle_contacts: f.obstacle_contacts,
+                            success_radius_m: f.success_radius_m,
+                        }),
+                    // A run cut short by Ctrl-C is not a result.
+                    Err(Error::Interrupted) => break,
+                    Err(e) => {
+                        let mut first = failure.lock().expect("no panics while locked");
+                        first.get_or_insert(Error::Runtime(format!(
+                            "run {index} (seed {seed}, {}): {e}",
+                            describe(&variants[variant])
+                        )));
+                        break;
+                    }
+                }
                 let d = done.fetch_add(1, Ordering::SeqCst) + 1;
-                (progress.lock().expect("no panics while holding the lock"))(d, mine.len());
+                (progress.lock().expect("no panics while locked"))(d, mine.len());
             });
         }
     });
-    if crate::interrupt::requested() {
-        return Err(Error::Interrupted);
-    }
-    let mut runs = results
-        .into_inner()
-        .expect("workers finished")
-        .into_iter()
-        .collect::<Result<Vec<_>>>()?;
+    let mut runs = finished.into_inner().expect("workers finished");
     runs.sort_by_key(|r| r.index);
-    Ok(SweepRuns {
-        format: SWEEP_FORMAT.into(),
-        scenario: scenario.display().to_string(),
-        axes: axes.to_vec(),
-        seeds: seeds.to_vec(),
-        total_runs: total,
-        runs,
+    let stopped_by = failure.into_inner().expect("workers finished").or_else(|| {
+        (runs.len() < mine.len() && crate::interrupt::requested()).then_some(Error::Interrupted)
+    });
+    Ok(SweepOutcome {
+        runs: SweepRuns {
+            format: SWEEP_FORMAT.into(),
+            scenario: scenario.display().to_string(),
+            axes: axes.to_vec(),
+            seeds: seeds.to_vec(),
+            total_runs: total,
+            complete: stopped_by.is_none(),
+            runs,
+        },
+        stopped_by,
     })
 }
 
@@ -394,29 +511,62 @@ pub fn final_distances(scenario: &Scenario, seed: u64) -> Result<FinalDistances>
 }
 
 /// Join the run lists of the shards of one sweep. They must describe the same
-/// sweep (scenario, axes, seeds) and together hold each run at most once.
+/// sweep (scenario, axes, seeds) and together hold each run at most once. The
+/// result is complete when every run is present.
 pub fn merge(parts: Vec<(PathBuf, SweepRuns)>) -> Result<SweepRuns> {
     let mut iter = parts.into_iter();
     let (first_path, mut merged) = iter
         .next()
-        .ok_or_else(|| Error::Runtime("sweep --merge: no run lists given".into()))?;
-    for (path, p) in iter {
-        if p.axes != merged.axes || p.seeds != merged.seeds || p.total_runs != merged.total_runs {
-            return Err(Error::Runtime(format!(
-                "sweep --merge: {} is a different sweep than {} (axes, seeds or size differ)",
-                path.display(),
-                first_path.display()
-            )));
+        .ok_or_else(|| Error::arg("--merge", "", "at least one runs*.json file"))?;
+    let total = merged.total_runs;
+    let mut seen: Vec<Option<PathBuf>> = vec![None; total];
+    let mut note = |path: &Path, runs: &[SweepRun]| -> Result<()> {
+        for r in runs {
+            let slot = seen.get_mut(r.index).ok_or_else(|| {
+                Error::invalid(
+                    path,
+                    "runs.index",
+                    format!("an index below total_runs ({total}), found {}", r.index),
+                )
+            })?;
+            if let Some(other) = slot.replace(path.to_path_buf()) {
+                return Err(Error::invalid(
+                    path,
+                    "runs.index",
+                    format!(
+                        "each run in one shard only; run {} is also in {}",
+                        r.index,
+                        other.display()
+                    ),
+                ));
+            }
         }
+        Ok(())
+    };
+    note(&first_path, &merged.runs)?;
+    for (path, p) in iter {
+        for (field, same) in [
+            ("scenario", p.scenario == merged.scenario),
+            ("axes", p.axes == merged.axes),
+            ("seeds", p.seeds == merged.seeds),
+            ("total_runs", p.total_runs == merged.total_runs),
+        ] {
+            if !same {
+                return Err(Error::invalid(
+                    &path,
+                    field,
+                    format!(
+                        "the same sweep as {} (its `{field}` differs)",
+                        first_path.display()
+                    ),
+                ));
+            }
+        }
+        note(&path, &p.runs)?;
         merged.runs.extend(p.runs);
     }
     merged.runs.sort_by_key(|r| r.index);
-    if let Some(w) = merged.runs.windows(2).find(|w| w[0].index == w[1].index) {
-        return Err(Error::Runtime(format!(
-            "sweep --merge: run {} appears in two shards",
-            w[0].index
-        )));
-    }
+    merged.complete = merged.runs.len() == merged.total_runs;
     Ok(merged)
 }
 

@@ -16,82 +16,194 @@ type OwnedSeries = (String, crate::plot::Rgb, Vec<(f64, f64)>);
 /// Execute `husky-sim sweep`.
 pub fn execute(args: &SweepArgs) -> Result<()> {
     crate::interrupt::install();
-    let (runs, out, runs_name) = if args.merge.is_empty() {
-        let scenario = args
-            .scenario
-            .as_ref()
-            .expect("clap requires a scenario without --merge");
-        let axes = args
-            .set
-            .iter()
-            .map(|s| Axis::parse(s))
-            .collect::<Result<Vec<_>>>()?;
-        if args.seeds == 0 {
-            return Err(Error::Runtime("--seeds must be at least 1".into()));
+    if !args.merge.is_empty() {
+        return execute_merge(args);
+    }
+    let scenario = args
+        .scenario
+        .as_ref()
+        .expect("clap requires a scenario without --merge");
+    let axes = args
+        .set
+        .iter()
+        .map(|s| Axis::parse(s))
+        .collect::<Result<Vec<_>>>()?;
+    for (i, axis) in axes.iter().enumerate() {
+        if axes[..i].iter().any(|a| a.field == axis.field) {
+            return Err(Error::arg(
+                "--set",
+                &axis.field,
+                "each field in one --set only (list its values there)",
+            ));
         }
-        let seeds: Vec<u64> = (args.first_seed..args.first_seed + args.seeds).collect();
-        let shard = match &args.shard {
-            Some(s) => Shard::parse(s)?,
-            None => Shard { index: 0, count: 1 },
-        };
-        let jobs = args
-            .jobs
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-        let stem = scenario
-            .file_stem()
-            .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
-        let out = args
-            .out
-            .clone()
-            .unwrap_or_else(|| PathBuf::from("out").join(format!("sweep_{stem}")));
-        let tty = std::io::stderr().is_terminal();
-        let started = std::time::Instant::now();
-        let runs = run_sweep(scenario, &axes, &seeds, shard, jobs, |done, total| {
-            if tty {
-                eprint!("\rsweep: {done}/{total} runs");
-            }
-        })?;
-        if tty {
-            eprintln!();
-        }
-        println!(
-            "sweep: {} runs on {jobs} threads in {:.1} s",
-            runs.runs.len(),
-            started.elapsed().as_secs_f64()
-        );
-        let name = if shard.count == 1 {
-            "runs.json".to_string()
-        } else {
-            format!("runs-{}-of-{}.json", shard.index, shard.count)
-        };
-        (runs, out, name)
-    } else {
-        let parts = args
-            .merge
-            .iter()
-            .map(|p| read_runs(p).map(|r| (p.clone(), r)))
-            .collect::<Result<Vec<_>>>()?;
-        let merged = merge(parts)?;
-        if merged.runs.len() != merged.total_runs {
-            eprintln!(
-                "sweep --merge: warning: {} of {} runs present (missing shards?)",
-                merged.runs.len(),
-                merged.total_runs
-            );
-        }
-        let out = args
-            .out
-            .clone()
-            .unwrap_or_else(|| PathBuf::from("out").join("sweep_merged"));
-        (merged, out, "runs.json".to_string())
+    }
+    if args.seeds == 0 {
+        return Err(Error::arg("--seeds", 0, "at least 1"));
+    }
+    if args.seeds > MAX_SEEDS {
+        return Err(Error::arg(
+            "--seeds",
+            args.seeds,
+            format!("at most {MAX_SEEDS} seeds per variant"),
+        ));
+    }
+    let last_seed = args.first_seed.checked_add(args.seeds - 1).ok_or_else(|| {
+        Error::arg(
+            "--seeds",
+            args.seeds,
+            "first_seed + seeds - 1 to fit in 64 bits",
+        )
+    })?;
+    let seeds: Vec<u64> = (args.first_seed..=last_seed).collect();
+    let shard = match &args.shard {
+        Some(s) => Shard::parse(s)?,
+        None => Shard { index: 0, count: 1 },
     };
-    let json = serde_json::to_string_pretty(&runs).expect("plain data");
-    crate::io::write_atomic(&out.join(runs_name), json.as_bytes())?;
-    let rows = table(&runs);
-    crate::io::write_atomic(&out.join("sweep.csv"), table_csv(&rows).as_bytes())?;
+    let jobs = match args.jobs {
+        Some(0) => return Err(Error::arg("--jobs", 0, "at least 1 worker thread")),
+        Some(n) if n > MAX_JOBS => {
+            return Err(Error::arg(
+                "--jobs",
+                n,
+                format!("at most {MAX_JOBS} worker threads"),
+            ))
+        }
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let stem = scenario
+        .file_stem()
+        .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(format!("sweep_{stem}")));
+    crate::io::check_output_dir(&out, crate::io::Origin::Flag("--out"))?;
+    let runs_name = if shard.count == 1 {
+        "runs.json".to_string()
+    } else {
+        format!("runs-{}-of-{}.json", shard.index, shard.count)
+    };
+    if shard.count == 1 {
+        check_outputs(&out, &[&runs_name, TABLES[0], TABLES[1], TABLES[2]])?;
+    } else {
+        check_outputs(&out, &[&runs_name])?;
+        let total = seeds.len() * axes.iter().map(|a| a.values.len()).product::<usize>();
+        if shard.index >= total {
+            return Err(Error::arg(
+                "--shard",
+                args.shard.as_deref().unwrap_or_default(),
+                format!("a shard that holds runs: the sweep has only {total} runs"),
+            ));
+        }
+    }
+    let tty = std::io::stderr().is_terminal();
+    let started = std::time::Instant::now();
+    let outcome = run_sweep(scenario, &axes, &seeds, shard, jobs, |done, total| {
+        if tty {
+            eprint!("\rsweep: {done}/{total} runs");
+        }
+    })?;
+    if tty {
+        eprintln!();
+    }
+    let runs = outcome.runs;
+    println!(
+        "sweep: {} runs on {jobs} threads in {:.1} s",
+        runs.runs.len(),
+        started.elapsed().as_secs_f64()
+    );
+    if shard.count == 1 {
+        write_outputs(&out, &runs_name, &runs)?;
+    } else {
+        // Shards share one --out: each writes only its own run list; the
+        // tables come from `--merge`, so no shard overwrites another's.
+        let path = out.join(&runs_name);
+        write_runs(&path, &runs)?;
+        println!(
+            "shard {}/{}: run list -> {} (tables: husky-sim sweep --merge {}/runs-*-of-{}.json)",
+            shard.index,
+            shard.count,
+            path.display(),
+            out.display(),
+            shard.count
+        );
+    }
+    match outcome.stopped_by {
+        None => Ok(()),
+        Some(e) => {
+            eprintln!(
+                "sweep: stopped early: the {} runs that finished are written (marked incomplete)",
+                runs.runs.len()
+            );
+            Err(e)
+        }
+    }
+}
+
+/// `husky-sim sweep --merge`: join shards' run lists, write the tables.
+fn execute_merge(args: &SweepArgs) -> Result<()> {
+    let parts = args
+        .merge
+        .iter()
+        .map(|p| read_runs(p).map(|r| (p.clone(), r)))
+        .collect::<Result<Vec<_>>>()?;
+    let merged = merge(parts)?;
+    if !merged.complete {
+        eprintln!(
+            "sweep --merge: warning: {} of {} runs present (missing shards?)",
+            merged.runs.len(),
+            merged.total_runs
+        );
+    }
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join("sweep_merged"));
+    crate::io::check_output_dir(&out, crate::io::Origin::Flag("--out"))?;
+    check_outputs(&out, &["runs.json", TABLES[0], TABLES[1], TABLES[2]])?;
+    write_outputs(&out, "runs.json", &merged)
+}
+
+/// Most seeds per variant (a run list of more would not fit in memory anyway).
+const MAX_SEEDS: u64 = 1_000_000;
+/// Most worker threads.
+const MAX_JOBS: usize = 1024;
+/// The table files a whole sweep writes beside its run list.
+const TABLES: [&str; 3] = ["sweep.csv", "sweep.json", "sweep.png"];
+
+/// Refuse, before any run, output names in `out` that are existing directories.
+fn check_outputs(out: &Path, names: &[&str]) -> Result<()> {
+    for name in names {
+        crate::io::check_output_file(&out.join(name), crate::io::Origin::Flag("--out"))?;
+    }
+    Ok(())
+}
+
+/// Write a run list (atomically).
+fn write_runs(path: &Path, runs: &SweepRuns) -> Result<()> {
+    let json = serde_json::to_string_pretty(runs).expect("plain data");
+    crate::io::write_atomic(path, json.as_bytes())
+}
+
+/// Write the run list, `sweep.csv`, `sweep.json` and `sweep.png` into `out`
+/// and print the table.
+fn write_outputs(out: &Path, runs_name: &str, runs: &SweepRuns) -> Result<()> {
+    write_runs(&out.join(runs_name), runs)?;
+    let rows = table(runs);
+    crate::io::write_atomic(&out.join(TABLES[0]), table_csv(&rows).as_bytes())?;
     let json = serde_json::to_string_pretty(&rows).expect("plain data");
-    crate::io::write_atomic(&out.join("sweep.json"), json.as_bytes())?;
-    plot(&out.join("sweep.png"), &runs, &rows)?;
+    crate::io::write_atomic(&out.join(TABLES[1]), json.as_bytes())?;
+    if !rows.is_empty() {
+        plot(&out.join(TABLES[2]), runs, &rows)?;
+    }
+    if !runs.complete {
+        println!(
+            "INCOMPLETE: {} of {} runs",
+            runs.runs.len(),
+            runs.total_runs
+        );
+    }
     print!("{}", table_text(&rows));
     println!("tables and plot -> {}", out.display());
     Ok(())
@@ -113,6 +225,7 @@ fn read_runs(path: &Path) -> Result<SweepRuns> {
             ),
         });
     }
+    runs.validate(path)?;
     Ok(runs)
 }
 
