@@ -12,6 +12,8 @@ use std::time::Instant;
 /// The recording tests' synthetic run (scene and frames), shared.
 #[path = "../tests/record_support/mod.rs"]
 mod record_support;
+#[path = "../tests/support/mod.rs"]
+mod support;
 use record_support::{kin_state, robot_frame, scene};
 
 fn frames(

@@ -4,6 +4,7 @@
 //! a recording that `rerun rrd verify` accepts. Runs the real binary.
 
 mod record_support;
+mod support;
 
 use husky_sim::control::policy::PolicyFile;
 use record_support::Rerun;
@@ -184,10 +185,12 @@ fn run_recording_matches_the_report() {
     // duration × control rate.
     assert!((report["simulated_s"].as_f64().unwrap() * 20.0 - 80.0).abs() < 1e-6);
 
-    let Some(rr) = Rerun::find() else { return };
-    rr.verify(&rrd);
     let exp = expected_from_report(&report, dir.path(), &[], false);
-    println!("{}", rr.script("check_run_rrd.py", &[&rrd, &exp]));
+    support::rrd::assert_run(&rrd, &exp);
+    if let Some(rr) = Rerun::find() {
+        rr.verify(&rrd);
+        println!("{}", rr.script("check_run_rrd.py", &[&rrd, &exp]));
+    }
 
     // --rrd puts it elsewhere; --no-record writes none.
     let other = dir.path().join("elsewhere/x.rrd");
@@ -209,20 +212,21 @@ fn run_recording_matches_the_report() {
     assert!(!dir.path().join("out3/rec_e2e.rrd").exists());
 }
 
-/// A cross of two walls through the fleet's square, and the slide filter on:
+/// A cross of two walls through the fleet's square (centred beside the
+/// target, which must stay outside every obstacle), and the slide filter on:
 /// robots circling (the constant policy) run into the grown walls.
 const CROSS_WITH_THE_SLIDE_FILTER: &str = r#"
 [[obstacles]]
 name = "wall_x"
 shape = "cuboid"
 half_extents_m = [6.0, 0.3, 0.5]
-position_m = [0.0, 0.0, 0.5]
+position_m = [2.0, 2.0, 0.5]
 
 [[obstacles]]
 name = "wall_y"
 shape = "cuboid"
 half_extents_m = [0.3, 6.0, 0.5]
-position_m = [0.0, 0.0, 0.5]
+position_m = [2.0, 2.0, 0.5]
 
 [safety]
 slide_filter = true
@@ -257,12 +261,14 @@ fn slide_filter_ticks_are_recorded_as_the_report_counts_them() {
         "the walls should make the filter act on several robots: {filtered:?}"
     );
 
-    let Some(rr) = Rerun::find() else { return };
     let rrd = out_dir.join("rec_e2e.rrd");
-    rr.verify(&rrd);
     let walls = ["/world/obstacles/wall_x", "/world/obstacles/wall_y"];
     let exp = expected_from_report(&report, dir.path(), &walls, true);
-    println!("{}", rr.script("check_run_rrd.py", &[&rrd, &exp]));
+    support::rrd::assert_run(&rrd, &exp);
+    if let Some(rr) = Rerun::find() {
+        rr.verify(&rrd);
+        println!("{}", rr.script("check_run_rrd.py", &[&rrd, &exp]));
+    }
 }
 
 #[test]
@@ -314,8 +320,10 @@ fn sigint_mid_run_leaves_a_recording_that_opens() {
     let simulated = report["simulated_s"].as_f64().unwrap();
     assert!(simulated > 0.0 && simulated < 600.0, "{simulated}");
 
-    let Some(rr) = Rerun::find() else { return };
-    rr.verify(&rrd);
     let exp = expected_from_report(&report, dir.path(), &[], false);
-    rr.script("check_run_rrd.py", &[&rrd, &exp]);
+    support::rrd::assert_run(&rrd, &exp);
+    if let Some(rr) = Rerun::find() {
+        rr.verify(&rrd);
+        rr.script("check_run_rrd.py", &[&rrd, &exp]);
+    }
 }

@@ -2,6 +2,7 @@
 //! back with the real rerun 0.36 Python SDK and CLI.
 
 mod record_support;
+mod support;
 
 use husky_sim::record::{open_run_recorder, RecordTarget};
 use husky_sim::sim::observe::{RunObserver, TickFrame};
@@ -34,23 +35,32 @@ fn full_run_reads_back_with_expected_paths_positions_and_tick_count() {
     drop(rec);
     assert!(rrd.exists());
 
-    let Some(rr) = Rerun::find() else { return };
-    rr.verify(&rrd);
-    let (ok, stats) = rr.cli(&["rrd", "stats", rrd.to_str().unwrap()]);
-    assert!(ok, "rerun rrd stats failed:\n{stats}");
-    for needle in [
+    let needles = [
         "/viewport",
         "VisibleTimeRanges",
         "EyeControls3D",
         "TimeAxis",
         "/world/husky_3/rear_right_wheel",
         "/world/husky_3/rear_right_wheel/spin",
-    ] {
-        assert!(stats.contains(needle), "rrd stats lacks {needle}:\n{stats}");
+    ];
+    let names = support::rrd::Recording::read(&rrd).names();
+    for needle in needles {
+        assert!(
+            names.iter().any(|n| n.contains(needle)),
+            "the recording lacks {needle}: {names:?}"
+        );
     }
     let exp = expected_json(&sc, &fed, dir.path());
-    let out = rr.script("check_run_rrd.py", &[&rrd, &exp]);
-    println!("{out}");
+    support::rrd::assert_run(&rrd, &exp);
+    if let Some(rr) = Rerun::find() {
+        rr.verify(&rrd);
+        let (ok, stats) = rr.cli(&["rrd", "stats", rrd.to_str().unwrap()]);
+        assert!(ok, "rerun rrd stats failed:\n{stats}");
+        for needle in needles {
+            assert!(stats.contains(needle), "rrd stats lacks {needle}:\n{stats}");
+        }
+        println!("{}", rr.script("check_run_rrd.py", &[&rrd, &exp]));
+    }
 }
 
 #[test]
@@ -66,10 +76,12 @@ fn interrupted_run_is_finalised_and_opens() {
     rec.on_finish().unwrap();
     assert!(rrd.exists());
 
-    let Some(rr) = Rerun::find() else { return };
-    rr.verify(&rrd);
     let exp = expected_json(&sc, &fed, dir.path());
-    rr.script("check_run_rrd.py", &[&rrd, &exp]);
+    support::rrd::assert_run(&rrd, &exp);
+    if let Some(rr) = Rerun::find() {
+        rr.verify(&rrd);
+        rr.script("check_run_rrd.py", &[&rrd, &exp]);
+    }
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! TrainRecorder, read back with the real rerun 0.36 Python SDK.
 
 mod record_support;
+mod support;
 
 use husky_sim::record::TrainRecorder;
 use record_support::Rerun;
@@ -74,8 +75,6 @@ fn training_recording_reads_back() {
         "no temp file left"
     );
 
-    let Some(rr) = Rerun::find() else { return };
-    rr.verify(&rrd);
     let exp = dir.path().join("expected.json");
     std::fs::write(
         &exp,
@@ -88,7 +87,11 @@ fn training_recording_reads_back() {
         .unwrap(),
     )
     .unwrap();
-    println!("{}", rr.script("check_train_rrd.py", &[&rrd, &exp]));
+    support::rrd::assert_train(&rrd, &exp);
+    if let Some(rr) = Rerun::find() {
+        rr.verify(&rrd);
+        println!("{}", rr.script("check_train_rrd.py", &[&rrd, &exp]));
+    }
 }
 
 #[test]

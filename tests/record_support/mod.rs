@@ -15,8 +15,9 @@ pub struct Rerun {
 }
 
 impl Rerun {
-    /// Find the rerun SDK/CLI, or return `None` after printing a loud skip
-    /// message; with `HUSKY_SIM_REQUIRE_RERUN` set (CI), panic instead.
+    /// Find the rerun SDK/CLI (the independent second reader beside
+    /// `support::rrd`), or return `None` after a visible skip notice; with
+    /// `HUSKY_SIM_REQUIRE_RERUN` set (CI), panic instead.
     pub fn find() -> Option<Rerun> {
         let python = std::env::var("HUSKY_SIM_PYTHON").unwrap_or_else(|_| "python3".into());
         let probe = Command::new(&python)
@@ -39,17 +40,16 @@ impl Rerun {
              (probe: {:?}); install it with `pip install -r tests/py/requirements.txt`",
             probe.map(|o| String::from_utf8_lossy(&o.stderr).into_owned())
         );
-        let required = std::env::var("HUSKY_SIM_REQUIRE_RERUN")
-            .map(|v| !v.is_empty() && v != "0")
-            .unwrap_or(false);
-        if required {
+        if crate::support::env_flag("HUSKY_SIM_REQUIRE_RERUN") {
             panic!("HUSKY_SIM_REQUIRE_RERUN is set but {why}");
         }
-        eprintln!();
-        eprintln!("################################################################");
-        eprintln!("## SKIPPED: {why}");
-        eprintln!("## (set HUSKY_SIM_REQUIRE_RERUN=1 to make this a failure)");
-        eprintln!("################################################################");
+        crate::support::notice(
+            "rerun Python read-back",
+            &format!(
+                "SKIPPED (the Rust decoder checked the recording): {why} \
+                 (set HUSKY_SIM_REQUIRE_RERUN=1 to make this a failure)"
+            ),
+        );
         None
     }
 
