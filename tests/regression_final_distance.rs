@@ -14,16 +14,21 @@
 use husky_sim::config::train::TrainConfig;
 use husky_sim::control::policy::PolicyFile;
 use husky_sim::control::train::{train, TrainObserver};
-use husky_sim::sweep::{final_distances, scenario_with, Assignment};
+use husky_sim::sweep::{final_distances, scenario_with, Assignment, DistanceStats};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 #[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct Golden {
     /// Scenario, relative to the crate root.
     scenario: String,
-    /// What a user relies on; a run that misses it fails whatever the golden values.
+    /// What a user relies on, as statistics over all robots of all seeds; a
+    /// run that misses it fails whatever the golden values.
     bar: Bar,
+    /// How the bar was chosen: the baseline it was measured on (other
+    /// seeds than these) and the command.
+    calibration: String,
     /// Allowed change of any robot's final distance from its golden value (m).
     tolerance_m: f64,
     /// Recorded runs.
@@ -31,19 +36,23 @@ struct Golden {
 }
 
 #[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct Bar {
-    /// Every robot ends within this distance of the target mean (m).
-    max_final_distance_m: f64,
-    /// The fleet's mean final distance, over all seeds (m).
-    mean_final_distance_m: f64,
     /// Fraction of robots within the success radius, over all seeds.
     min_success_fraction: f64,
+    /// The 95th percentile (nearest rank) of the final distance (m); none
+    /// where the tail is a cliff (robots held short of an obstacle end ~20 m
+    /// out, and whether 5 % of them do is a coin toss: the success bar
+    /// counts them instead).
+    max_p95_final_distance_m: Option<f64>,
+    /// The mean final distance, over all seeds (m).
+    max_mean_final_distance_m: f64,
     /// Robots that may touch an obstacle, over all seeds.
-    #[serde(default)]
     max_robots_touching_obstacles: usize,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct GoldenRun {
     seed: u64,
     final_distance_m: Vec<f64>,
@@ -93,24 +102,29 @@ fn compare(golden_name: &str, assignment: &Assignment, update: bool) -> Vec<Stri
                 }
             }
         }
-        for (i, d) in physics.iter().enumerate() {
-            if *d > golden.bar.max_final_distance_m {
-                failures.push(format!(
-                    "seed {} robot {i}: final distance {d:.3} m is beyond the bar of {} m",
-                    run.seed, golden.bar.max_final_distance_m
-                ));
-            }
-        }
         all.extend(physics.iter().copied());
         run.final_distance_m = physics;
     }
-    let mean = all.iter().sum::<f64>() / all.len() as f64;
-    let success = all.iter().filter(|&&d| d <= radius).count() as f64 / all.len() as f64;
-    if mean > golden.bar.mean_final_distance_m {
+    let stats = DistanceStats::of(&all, radius);
+    let (mean, success) = (stats.mean_m, stats.success_fraction);
+    eprintln!(
+        "{golden_name} {assignment:?}: {} robots, success {success:.3}, p95 {:.3} m, mean {mean:.3} m",
+        all.len(),
+        stats.p95_m
+    );
+    if mean > golden.bar.max_mean_final_distance_m {
         failures.push(format!(
             "mean final distance {mean:.3} m is beyond the bar of {} m",
-            golden.bar.mean_final_distance_m
+            golden.bar.max_mean_final_distance_m
         ));
+    }
+    if let Some(bar) = golden.bar.max_p95_final_distance_m {
+        if stats.p95_m > bar {
+            failures.push(format!(
+                "p95 final distance {:.3} m is beyond the bar of {bar} m",
+                stats.p95_m
+            ));
+        }
     }
     if success < golden.bar.min_success_fraction {
         failures.push(format!(
@@ -134,8 +148,57 @@ fn compare(golden_name: &str, assignment: &Assignment, update: bool) -> Vec<Stri
     failures
 }
 
+/// Whether to record new golden values: `HUSKY_SIM_UPDATE_GOLDEN=1` only (a
+/// stray `=0` or empty value must not rewrite them).
+fn update_requested() -> bool {
+    update_requested_by(std::env::var("HUSKY_SIM_UPDATE_GOLDEN").ok().as_deref())
+}
+
+fn update_requested_by(value: Option<&str>) -> bool {
+    value == Some("1")
+}
+
+#[test]
+fn golden_files_are_only_rewritten_when_asked_with_1() {
+    assert!(update_requested_by(Some("1")));
+    for other in [None, Some(""), Some("0"), Some("true"), Some("yes")] {
+        assert!(!update_requested_by(other), "{other:?}");
+    }
+}
+
+#[test]
+fn golden_files_parse_strictly() {
+    for name in ["four_husky.json", "obstacles.json"] {
+        let path = root().join("tests/golden").join(name);
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        let golden: Golden = serde_json::from_value(v.clone()).unwrap();
+        assert!(
+            golden.runs.len() >= 8,
+            "{name}: {} seeds",
+            golden.runs.len()
+        );
+        assert!(golden.runs.iter().all(|r| !r.final_distance_m.is_empty()));
+        // A misspelt bar would otherwise be ignored and the default used.
+        v["bar"]["min_sucess_fraction"] = serde_json::json!(0.99);
+        assert!(
+            serde_json::from_value::<Golden>(v.clone()).is_err(),
+            "{name}: unknown bar field accepted"
+        );
+        v["bar"]
+            .as_object_mut()
+            .unwrap()
+            .remove("min_sucess_fraction");
+        v["extra"] = serde_json::json!(1);
+        assert!(
+            serde_json::from_value::<Golden>(v).is_err(),
+            "{name}: unknown field accepted"
+        );
+    }
+}
+
 fn check(golden_name: &str) {
-    let update = std::env::var_os("HUSKY_SIM_UPDATE_GOLDEN").is_some();
+    let update = update_requested();
     let failures = compare(golden_name, &Vec::new(), update);
     assert!(
         failures.is_empty(),
@@ -177,13 +240,20 @@ fn a_far_off_effective_track_fails_the_bar() {
     );
 }
 
+/// A modest regression: an effective track between the URDF's (1.0) and the
+/// calibrated 1.75, as a slightly mis-calibrated robot would have.
 #[test]
-fn slippery_wheels_fail_the_bar() {
+fn a_modestly_wrong_effective_track_fails_the_bar() {
     assert_misses_the_bar(
-        "wheel_friction 0.2",
-        set("robot.wheel_friction", toml::Value::Float(0.2)),
+        "effective_track_factor 1.3",
+        set("robot.effective_track_factor", toml::Value::Float(1.3)),
     );
 }
+
+// Wheel friction 0.2 is not among the deliberate regressions: over seeds
+// 1001-1032 the shipped policy does as well with it as with 1.0 (success 1.0,
+// p95 0.715 m against 0.724 m; docs/regression.md), so no honest bar tells
+// the two apart.
 
 /// A copy of the shipped policy file with `edit` applied to it; returns the
 /// temporary directory (kept alive by the caller) and the file.
@@ -222,16 +292,35 @@ fn a_flipped_yaw_rate_sign_fails_the_bar() {
     );
 }
 
-#[test]
-fn a_policy_trained_for_a_few_epochs_fails_the_bar() {
+/// The shipped config trained for `epochs` instead of its own, as a policy file.
+fn undertrained(epochs: usize) -> (tempfile::TempDir, PathBuf) {
     let mut config = TrainConfig::load(&root().join("scenarios/train_husky.toml")).unwrap();
-    config.optim.epochs = 5;
+    config.optim.epochs = epochs;
     let outcome = train(&config, &mut Quiet).unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let policy = dir.path().join("few_epochs.json");
+    let policy = dir.path().join(format!("{epochs}_epochs.json"));
     std::fs::write(&policy, serde_json::to_string(&outcome.policy).unwrap()).unwrap();
+    (dir, policy)
+}
+
+#[test]
+fn a_policy_trained_for_a_few_epochs_fails_the_bar() {
+    let (_dir, policy) = undertrained(5);
     assert_misses_the_bar(
         "5-epoch policy",
+        set(
+            "policy.file",
+            toml::Value::String(policy.display().to_string()),
+        ),
+    );
+}
+
+/// A modest regression: a quarter of the shipped config's 300 epochs.
+#[test]
+fn a_policy_trained_for_a_quarter_of_its_epochs_fails_the_bar() {
+    let (_dir, policy) = undertrained(75);
+    assert_misses_the_bar(
+        "75-epoch policy",
         set(
             "policy.file",
             toml::Value::String(policy.display().to_string()),
