@@ -49,7 +49,40 @@ fn assert_notebook_bars(eval: &EvalSummary) {
     );
 }
 
+/// The stored figures must come back (to 1e-6) where this machine's
+/// arithmetic is the one the policy was evaluated with; elsewhere rounding
+/// may move them a little, which is said, and only the bars are checked.
+/// Files from before `meta.trained_on` was recorded were made on AVX2 + FMA.
 fn assert_same(name: &str, stored: &EvalSummary, now: &EvalSummary) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/policies")
+        .join(name);
+    let policy = Policy::load(&path).unwrap();
+    let made_on = policy
+        .meta
+        .trained_on
+        .as_ref()
+        .map_or("x86_64 avx2+fma".to_string(), |p| {
+            p.arithmetic
+                .split(',')
+                .next()
+                .unwrap_or_default()
+                .to_string()
+        });
+    let here = husky_sim::control::provenance::arithmetic(
+        husky_sim::control::provenance::Engine::Fused,
+        0,
+    );
+    if here != made_on {
+        support::notice(
+            "shipped_policies",
+            &format!(
+                "{name}: NOT COMPARED to its stored figures: this machine's arithmetic is \
+                 {here:?}, the file's {made_on:?}; checking its bars only"
+            ),
+        );
+        return;
+    }
     let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * (1.0 + a.abs());
     assert!(
         close(stored.final_divergence, now.final_divergence)
