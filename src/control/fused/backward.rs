@@ -1,0 +1,253 @@
+//! The reverse pass of one chunk: back-propagation through time of the
+//! rollout, accumulating the weight and bias gradients.
+
+// The kernels index several arrays with one counter.
+#![allow(clippy::needless_range_loop)]
+
+use super::simd::{Simd, LANES};
+use super::*;
+
+#[inline(always)]
+pub(super) fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>], m8: usize) {
+    let (d, cw) = (s.d, c.cw);
+    for g in &mut c.grads {
+        g.0.fill(0.0);
+        g.1.fill(0.0);
+    }
+    c.adj.fill(0.0);
+    let last = s.layers.len() - 1;
+    for k in (0..s.steps).rev() {
+        // What the next step back reads was stored long ago (DRAM by now):
+        // ask for it while this step computes.
+        if k > 0 {
+            prefetch_block::<S>(&c.hs[(k - 1) * s.hsz * cw..k * s.hsz * cw]);
+            prefetch_block::<S>(&c.xs[(k - 1) * d * cw..k * d * cw]);
+            prefetch_block::<S>(&c.ys[(k - 1) * s.m * cw..k * s.m * cw]);
+        }
+        // The cost's gradient at the states after step k.
+        for &inst in &s.inst_at[k + 1] {
+            for (dd, &dim) in s.cost_dims.iter().enumerate() {
+                let g = &grad[inst][dd * m8 + c.offset..dd * m8 + c.offset + c.n];
+                for (a, &gv) in c.adj[dim * cw..dim * cw + c.n].iter_mut().zip(g) {
+                    *a += gv;
+                }
+            }
+        }
+        build_input::<S>(&c.xs[k * d * cw..], &mut c.xin, s, cw);
+        network_forward::<S>(c, s, k, true);
+        let x = &c.xs[k * d * cw..(k + 1) * d * cw];
+        let y = &c.ys[k * s.m * cw..(k + 1) * s.m * cw];
+        // Dynamics: adjoint of x_k (without the network path) into adjx,
+        // of the raw network output into ga.
+        match s.dynamics {
+            Dynamics::Unicycle => {
+                unicycle_backward::<S>(x, y, &c.adj, &mut c.adjx, &mut c.ga, s, cw)
+            }
+            Dynamics::Generic(sys) => {
+                generic_backward(sys, x, y, &c.adj, &mut c.adjx, &mut c.ga, s, cw)
+            }
+        }
+        raw_backward::<S>(y, &mut c.ga, s, cw);
+        // The network, top down; the gradient ping-pongs between ga and gb.
+        let hs = c.hs[k * s.hsz * cw..].as_ptr();
+        for l in (0..=last).rev() {
+            let layer = &s.layers[l];
+            let inp: *const f32 = match l {
+                0 => c.xin.as_ptr(),
+                1 => c.h1.as_ptr(),
+                // SAFETY: hoff[l − 1] + ni rows lie within the step's block.
+                _ => unsafe { hs.add(s.hoff[l - 1] * cw) },
+            };
+            let (dw, db) = &mut c.grads[l];
+            // SAFETY: buffers sized by `layout` for these widths.
+            unsafe {
+                // Layer 0: the state rows, and the time row from the bias sums.
+                let (ni, time_row) = if l == 0 {
+                    (d, Some((dw.as_mut_ptr().add(d * layer.no), s.t_in[k])))
+                } else {
+                    (layer.ni, None)
+                };
+                weight_grad::<S>(
+                    inp,
+                    ni,
+                    c.ga.as_ptr(),
+                    layer.no,
+                    cw,
+                    dw.as_mut_ptr(),
+                    db.as_mut_ptr(),
+                    time_row,
+                );
+                let w = layer.wt.as_ptr();
+                if l > 0 {
+                    matmul_pass::<S, EPI_MASK>(
+                        w,
+                        1,
+                        layer.ni,
+                        layer.no,
+                        std::ptr::null(),
+                        layer.ni,
+                        c.ga.as_ptr(),
+                        c.gb.as_mut_ptr(),
+                        inp,
+                        cw,
+                    );
+                    std::mem::swap(&mut c.ga, &mut c.gb);
+                } else if k > 0 {
+                    matmul_pass::<S, EPI_NONE>(
+                        w,
+                        1,
+                        layer.ni,
+                        layer.no,
+                        std::ptr::null(),
+                        d,
+                        c.ga.as_ptr(),
+                        c.gb.as_mut_ptr(),
+                        std::ptr::null(),
+                        cw,
+                    );
+                }
+            }
+        }
+        if k > 0 {
+            // Through the input normalisation (the wrap has derivative 1).
+            for i in 0..d {
+                let scale = S::splat(s.scale[i]);
+                for v in 0..cw / LANES {
+                    let o = i * cw + v * LANES;
+                    // SAFETY: within d × cw.
+                    unsafe {
+                        let gx = S::div(S::load(c.gb.as_ptr().add(o)), scale);
+                        let a = S::add(S::load(c.adjx.as_ptr().add(o)), gx);
+                        S::store(c.adj.as_mut_ptr().add(o), a);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Prefetch every cache line of `block`.
+#[inline(always)]
+pub(super) fn prefetch_block<S: Simd>(block: &[f32]) {
+    for i in (0..block.len()).step_by(16) {
+        S::prefetch(block[i..].as_ptr());
+    }
+}
+
+/// The adjoint of the raw network output from that of the controls (in `g`, in place).
+#[inline(always)]
+pub(super) fn raw_backward<S: Simd>(y: &[f32], g: &mut [f32], s: &Setup, cw: usize) {
+    let Some(b) = &s.bounds else {
+        return;
+    };
+    let one = S::splat(1.0);
+    for j in 0..s.m {
+        let bj = S::splat(b[j]);
+        for v in 0..cw / LANES {
+            let o = j * cw + v * LANES;
+            // SAFETY: within m × cw.
+            unsafe {
+                let yv = S::load(y.as_ptr().add(o));
+                let gu = S::mul(S::load(g.as_ptr().add(o)), bj);
+                let r = S::mul(gu, S::sub(one, S::mul(yv, yv)));
+                S::store(g.as_mut_ptr().add(o), r);
+            }
+        }
+    }
+}
+
+/// Mask of lanes where burn's clamp passes the gradient: `low ≤ p ≤ high`.
+#[inline(always)]
+pub(super) fn passes<S: Simd>(p: S::V, lo: S::V, hi: S::V) -> S::V {
+    S::nor(S::lt(p, lo), S::lt(hi, p))
+}
+
+#[inline(always)]
+pub(super) fn unicycle_backward<S: Simd>(
+    x: &[f32],
+    y: &[f32],
+    adj: &[f32],
+    adjx: &mut [f32],
+    gu: &mut [f32],
+    s: &Setup,
+    cw: usize,
+) {
+    let k = UnicycleStep::<S>::new(s);
+    let dt = k.dt;
+    for v in 0..cw / LANES {
+        let o = v * LANES;
+        // SAFETY: rows of cw lanes, o + 8 <= cw.
+        unsafe {
+            let Proposal { u0, sn, cs, p } = k.propose(x, y, o, cw);
+            let pass = |i: usize| {
+                S::and(
+                    passes::<S>(p[i], k.lo[i], k.hi[i]),
+                    S::load(adj.as_ptr().add(i * cw + o)),
+                )
+            };
+            let (a0, a1, a2) = (pass(0), pass(1), pass(2));
+            // p0 = x0 + u0 cos θ dt, p1 = x1 + u0 sin θ dt, p2 = θ + u1 dt.
+            let g0 = S::mul(S::fma(cs, a0, S::mul(sn, a1)), dt);
+            let g1 = S::mul(a2, dt);
+            let turn = S::sub(S::mul(cs, a1), S::mul(sn, a0));
+            let ax2 = S::fma(S::mul(u0, dt), turn, a2);
+            S::store(adjx.as_mut_ptr().add(o), a0);
+            S::store(adjx.as_mut_ptr().add(cw + o), a1);
+            S::store(adjx.as_mut_ptr().add(2 * cw + o), ax2);
+            S::store(gu.as_mut_ptr().add(o), g0);
+            S::store(gu.as_mut_ptr().add(cw + o), g1);
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+pub(super) fn generic_backward(
+    sys: &dyn ControlAffine,
+    x: &[f32],
+    y: &[f32],
+    adj: &[f32],
+    adjx: &mut [f32],
+    gu: &mut [f32],
+    s: &Setup,
+    cw: usize,
+) {
+    let (d, m) = (s.d, s.m);
+    let mut xv = vec![0.0; d];
+    let mut uv = vec![0.0; m];
+    let mut xdot = vec![0.0; d];
+    let mut jx = vec![0.0; d * d];
+    let mut ju = vec![0.0; d * m];
+    let mut ap = vec![0.0f32; d];
+    for lane in 0..cw {
+        for i in 0..d {
+            xv[i] = x[i * cw + lane] as f64;
+        }
+        for j in 0..m {
+            uv[j] = control(y[j * cw + lane], s, j) as f64;
+        }
+        sys.velocity_one(&xv, &uv, &mut xdot);
+        let ok = sys.jacobians_one(&xv, &uv, &mut jx, &mut ju);
+        debug_assert!(ok, "checked by `unsupported`");
+        for i in 0..d {
+            let xi = x[i * cw + lane];
+            let p = xi + (xdot[i] as f32) * s.dt;
+            // Burn's clamp passes the gradient unless p < low or high < p.
+            let pass = p.is_nan() || (p >= s.low[i] && p <= s.high[i]);
+            ap[i] = if pass { adj[i * cw + lane] } else { 0.0 };
+        }
+        for k in 0..d {
+            let mut a = ap[k] as f64;
+            for i in 0..d {
+                a += s.dt as f64 * jx[i * d + k] * ap[i] as f64;
+            }
+            adjx[k * cw + lane] = a as f32;
+        }
+        for j in 0..m {
+            let mut a = 0.0;
+            for i in 0..d {
+                a += s.dt as f64 * ju[i * m + j] * ap[i] as f64;
+            }
+            gu[j * cw + lane] = a as f32;
+        }
+    }
+}
