@@ -19,6 +19,7 @@ pub mod commands;
 pub mod config;
 pub mod control;
 pub mod error;
+pub mod geom;
 pub mod interrupt;
 pub mod io;
 pub mod plot;

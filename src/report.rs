@@ -342,7 +342,7 @@ impl ReportBuilder {
             let p = PlanarPose {
                 x_m: k.x,
                 y_m: k.y,
-                yaw_rad: crate::sim::drive::wrap_angle(k.theta),
+                yaw_rad: crate::geom::wrap_angle(k.theta),
             };
             let d = (k.x - self.target[0]).hypot(k.y - self.target[1]);
             let a = &mut self.kin[i];

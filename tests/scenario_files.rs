@@ -2,7 +2,8 @@
 //! paper's set-up, obstacles.toml a non-convex field whose robots start clear
 //! of the obstacles.
 
-use husky_sim::config::scenario::{footprint_distance, is_strictly_convex, Scenario};
+use husky_sim::config::scenario::{footprint_distance, Scenario};
+use husky_sim::geom::is_strictly_convex;
 use husky_sim::sim::runner;
 use std::path::{Path, PathBuf};
 

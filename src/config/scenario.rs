@@ -772,7 +772,7 @@ pub fn validate_obstacle(v: &Validator<'_>, field: &str, o: &ObstacleConfig) -> 
         for (k, q) in p.iter().enumerate() {
             v.all_finite(&format!("{f}[{k}]"), q)?;
         }
-        if !is_strictly_convex(p) {
+        if !crate::geom::is_strictly_convex(p) {
             return Err(v.fail(
                 &f,
                 "the vertices of a convex polygon in order (no three collinear, no crossing)",
@@ -780,43 +780,6 @@ pub fn validate_obstacle(v: &Validator<'_>, field: &str, o: &ObstacleConfig) -> 
         }
     }
     Ok(())
-}
-
-/// Whether the polygon's vertices, in the order given, form a strictly
-/// convex polygon (either orientation).
-pub fn is_strictly_convex(p: &[[f64; 2]]) -> bool {
-    let n = p.len();
-    if n < 3 {
-        return false;
-    }
-    let mut sign = 0.0f64;
-    let mut turn = 0.0f64;
-    for i in 0..n {
-        let a = p[i];
-        let b = p[(i + 1) % n];
-        let c = p[(i + 2) % n];
-        let cross = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0]);
-        if cross.abs() < 1e-12 {
-            return false;
-        }
-        if sign == 0.0 {
-            sign = cross.signum();
-        } else if cross.signum() != sign {
-            return false;
-        }
-        let h1 = (b[1] - a[1]).atan2(b[0] - a[0]);
-        let h2 = (c[1] - b[1]).atan2(c[0] - b[0]);
-        let mut d = h2 - h1;
-        while d > std::f64::consts::PI {
-            d -= std::f64::consts::TAU;
-        }
-        while d <= -std::f64::consts::PI {
-            d += std::f64::consts::TAU;
-        }
-        turn += d;
-    }
-    // A simple convex polygon turns exactly once.
-    (turn.abs() - std::f64::consts::TAU).abs() < 1e-6
 }
 
 /// A scenario error for a file that exists but whose URDF/policy path is missing.
@@ -849,39 +812,8 @@ pub fn footprint_distance(o: &ObstacleConfig, x: f64, y: f64) -> f64 {
         }
         ObstacleShape::Prism => {
             let p = o.points_m.as_deref().unwrap_or(&[]);
-            polygon_distance(p, lx, ly)
+            crate::geom::polygon_distance(p, lx, ly)
         }
-    }
-}
-
-/// Signed distance from a point to a simple polygon (negative inside).
-pub fn polygon_distance(p: &[[f64; 2]], x: f64, y: f64) -> f64 {
-    let n = p.len();
-    if n == 0 {
-        return f64::INFINITY;
-    }
-    let mut best = f64::INFINITY;
-    let mut inside = false;
-    for i in 0..n {
-        let a = p[i];
-        let b = p[(i + 1) % n];
-        let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
-        let len2 = ex * ex + ey * ey;
-        let t = if len2 > 0.0 {
-            (((x - a[0]) * ex + (y - a[1]) * ey) / len2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let d = (x - a[0] - t * ex).hypot(y - a[1] - t * ey);
-        best = best.min(d);
-        if (a[1] > y) != (b[1] > y) && x < a[0] + (y - a[1]) / (b[1] - a[1]) * ex {
-            inside = !inside;
-        }
-    }
-    if inside {
-        -best
-    } else {
-        best
     }
 }
 

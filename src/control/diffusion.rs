@@ -7,8 +7,8 @@
 //! seeded ChaCha RNG: the same config and seed give the same samples.
 
 use super::obstacles::ObstacleField;
-use super::policy::wrap_angle;
 use crate::config::train::{NoiseSchedule, TrainConfig};
+use crate::geom::wrap_angle;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};

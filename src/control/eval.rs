@@ -126,7 +126,7 @@ pub fn evaluate(
     let mut final_states = to_samples(states.last().expect("final state"));
     for i in 0..samples {
         for &a in &policy.meta.angle_dims {
-            final_states.data[i * d + a] = super::policy::wrap_angle(final_states.data[i * d + a]);
+            final_states.data[i * d + a] = crate::geom::wrap_angle(final_states.data[i * d + a]);
         }
     }
     let dims = config.cost_dims();

@@ -64,7 +64,7 @@ impl ObstacleSpec {
                 for (i, p) in points.iter().enumerate() {
                     v.all_finite(&format!("{field}.points[{i}]"), p)?;
                 }
-                if self.shape().is_none() || convex_hull(points.clone()).len() < 3 {
+                if self.shape().is_none() || crate::geom::convex_hull(points.clone()).len() < 3 {
                     return Err(v.fail(
                         &format!("{field}.points"),
                         "at least 3 points that span an area (not all on one line)",
@@ -113,7 +113,7 @@ impl ObstacleSpec {
                     })
                     .collect();
                 ObstacleSpec::ConvexPolygon {
-                    points: convex_hull(points),
+                    points: crate::geom::convex_hull(points),
                 }
             }
         }
@@ -154,7 +154,7 @@ impl ObstacleSpec {
                     })
                     .collect();
                 ObstacleSpec::ConvexPolygon {
-                    points: convex_hull(ringed),
+                    points: crate::geom::convex_hull(ringed),
                 }
             }
         }
@@ -211,38 +211,6 @@ impl ObstacleSpec {
             None => false,
         }
     }
-}
-
-/// The convex hull of planar points, counter-clockwise (Andrew's monotone
-/// chain), so a stored polygon lists only its corners, in order.
-fn convex_hull(mut points: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
-    points.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
-    points.dedup();
-    if points.len() < 3 {
-        return points;
-    }
-    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
-        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-    };
-    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(points.len() + 1);
-    for pass in 0..2 {
-        let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 {
-            Box::new(points.iter())
-        } else {
-            Box::new(points.iter().rev())
-        };
-        for &p in iter {
-            while hull.len() >= start + 2
-                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
-            {
-                hull.pop();
-            }
-            hull.push(p);
-        }
-        hull.pop();
-    }
-    hull
 }
 
 /// A set of obstacles with their shapes built once.

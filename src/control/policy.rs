@@ -12,6 +12,7 @@
 //! through the functions below, so they cannot drift apart.
 
 use crate::error::{Error, Result};
+use crate::geom::wrap_angle;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -119,16 +120,6 @@ pub struct PolicyFile {
     pub meta: PolicyMeta,
     /// The network.
     pub network: MlpWeights,
-}
-
-/// Wrap an angle to (-π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut r = (a + std::f64::consts::PI).rem_euclid(two_pi) - std::f64::consts::PI;
-    if r <= -std::f64::consts::PI {
-        r += two_pi;
-    }
-    r
 }
 
 /// A loaded, validated policy ready for batched inference.

@@ -1,16 +1,6 @@
 //! From a unicycle command (v, ω) to wheel speeds, and the ideal unicycle
 //! itself (the kinematic mode). Pure functions, no physics.
 
-/// Wrap an angle to (-π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut r = (a + std::f64::consts::PI).rem_euclid(two_pi) - std::f64::consts::PI;
-    if r <= -std::f64::consts::PI {
-        r += two_pi;
-    }
-    r
-}
-
 /// The differential-drive mapping of a skid-steer robot.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DiffDrive {

@@ -640,5 +640,5 @@ pub fn up_z_of(r: &Rotation) -> f64 {
 pub fn wheel_angle(base: &Rotation, wheel: &Rotation) -> f64 {
     let q = base.inverse() * *wheel;
     let a = 2.0 * (q.y as f64).atan2(q.w as f64);
-    crate::sim::drive::wrap_angle(a)
+    crate::geom::wrap_angle(a)
 }

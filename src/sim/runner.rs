@@ -19,9 +19,10 @@
 use crate::config::scenario::{footprint_distance, Scenario, INITIAL_OBSTACLE_CLEARANCE_M};
 use crate::control::policy::Policy;
 use crate::error::{Error, Result};
+use crate::geom::wrap_angle;
 use crate::interrupt;
 use crate::report::{ReportBuilder, ReportMeta, RunReport, TargetReport, Timing};
-use crate::sim::drive::{unicycle_step, wrap_angle, DiffDrive};
+use crate::sim::drive::{unicycle_step, DiffDrive};
 use crate::sim::observe::{RobotFrame, RunEvent, RunObserver, SceneInfo, TickFrame, UnicycleState};
 use crate::sim::robot::{RobotModel, RobotParams};
 use crate::sim::safety::SlideFilter;

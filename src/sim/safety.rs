@@ -15,7 +15,7 @@
 
 use crate::config::scenario::{ObstacleConfig, SafetyConfig};
 use crate::control::obstacles::{ObstacleField, ObstacleSpec};
-use crate::sim::drive::wrap_angle;
+use crate::geom::wrap_angle;
 
 /// The filter of a scenario's `[safety]` section.
 pub struct SlideFilter {

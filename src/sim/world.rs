@@ -110,7 +110,7 @@ impl SimWorld {
             ObstacleShape::Prism => {
                 let mut pts = o.points_m.clone().unwrap_or_default();
                 let hh = o.half_height_m.unwrap_or(0.5);
-                if signed_area(&pts) < 0.0 {
+                if crate::geom::signed_area(&pts) < 0.0 {
                     pts.reverse();
                 }
                 let verts: Vec<Vector> = pts
@@ -307,16 +307,4 @@ fn parry_distance(a: &Collider, b: &Collider) -> f64 {
         Ok(Some(c)) => c.dist as f64,
         _ => 0.0,
     }
-}
-
-fn signed_area(p: &[[f64; 2]]) -> f64 {
-    let n = p.len();
-    (0..n)
-        .map(|i| {
-            let a = p[i];
-            let b = p[(i + 1) % n];
-            a[0] * b[1] - b[0] * a[1]
-        })
-        .sum::<f64>()
-        * 0.5
 }
