@@ -190,7 +190,7 @@ fn forward_samples_keep_the_obstacle_margin() {
     let start = sample_target(&config, &mut rng, 300);
     let keep: Vec<usize> = (0..=config.steps()).collect();
     let snaps = run_forward(&config, &mut rng, &start, &keep);
-    use husky_sim::control::obstacles::ObstacleField;
+    use husky_sim::geom::obstacles::ObstacleField;
     let grown = ObstacleField::grown(&config.obstacles, 0.3).unwrap();
     // Within 0.1 of the margin's edge: the cloud still reaches it.
     let edge = ObstacleField::grown(&config.obstacles, 0.4).unwrap();
@@ -326,12 +326,11 @@ fn constant_control_past_a_disc(
     u: &[f32],
 ) -> (
     husky_sim::control::rollout::Trajectories,
-    husky_sim::control::obstacles::ObstacleField,
+    husky_sim::geom::obstacles::ObstacleField,
 ) {
     let mut config = TrainConfig::from_toml_str(SMALL, Path::new("small.toml")).unwrap();
     config.obstacles.truncate(1);
-    if let husky_sim::control::obstacles::ObstacleSpec::Ball { center, .. } =
-        &mut config.obstacles[0]
+    if let husky_sim::geom::obstacles::ObstacleSpec::Ball { center, .. } = &mut config.obstacles[0]
     {
         *center = [-1.2, -0.3];
     }
@@ -348,7 +347,7 @@ fn constant_control_past_a_disc(
     rollout.steps = 60; // 3 s
     let keep: Vec<usize> = (0..=60).collect();
     let run = rollout.run_full(&net, x0, &keep);
-    let field = husky_sim::control::obstacles::ObstacleField::new(&config.obstacles);
+    let field = husky_sim::geom::obstacles::ObstacleField::new(&config.obstacles);
     (run, field)
 }
 

@@ -268,7 +268,7 @@ learning_rate = 0.01
 fn engine_auto_picks_fused_where_supported_and_fused_is_refused_elsewhere() {
     let config = TrainConfig::from_toml_str(SHORT, Path::new("short.toml")).unwrap();
     assert_eq!(config.optim.engine, Engine::Auto);
-    assert!(husky_sim::config::train::OptimConfig::uses_fused(&config));
+    assert!(husky_sim::control::train::uses_fused(&config));
     // The default is not written into a policy's stored config.
     assert!(!toml::to_string(&config).unwrap().contains("engine"));
     let burn = SHORT.replace(
@@ -276,11 +276,11 @@ fn engine_auto_picks_fused_where_supported_and_fused_is_refused_elsewhere() {
         "learning_rate = 0.01\nengine = \"burn\"",
     );
     let config = TrainConfig::from_toml_str(&burn, Path::new("short.toml")).unwrap();
-    assert!(!husky_sim::config::train::OptimConfig::uses_fused(&config));
+    assert!(!husky_sim::control::train::uses_fused(&config));
     let obstacle = "\n[[obstacles]]\nshape = \"ball\"\ncenter = [-1.5, -1.5]\nradius = 0.5\n";
     let with_obstacle = format!("{SHORT}{obstacle}");
     let config = TrainConfig::from_toml_str(&with_obstacle, Path::new("obs.toml")).unwrap();
-    assert!(!husky_sim::config::train::OptimConfig::uses_fused(&config));
+    assert!(!husky_sim::control::train::uses_fused(&config));
     for (name, text) in [
         ("obstacles", with_obstacle.clone()),
         (
@@ -292,10 +292,15 @@ fn engine_auto_picks_fused_where_supported_and_fused_is_refused_elsewhere() {
             "learning_rate = 0.01",
             "learning_rate = 0.01\nengine = \"fused\"",
         );
-        let err = TrainConfig::from_toml_str(&text, Path::new("bad.toml"))
+        // The config describes; the engine refuses what it cannot train.
+        let config = TrainConfig::from_toml_str(&text, Path::new("bad.toml")).unwrap();
+        let err = husky_sim::control::train::check_engine(&config, Path::new("bad.toml"))
             .expect_err(name)
             .to_string();
-        assert!(err.contains("optim.engine"), "{name}: {err}");
+        assert!(
+            err.contains("bad.toml") && err.contains("optim.engine"),
+            "{name}: {err}"
+        );
     }
 }
 

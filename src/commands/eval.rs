@@ -4,9 +4,9 @@
 use crate::cli::EvalArgs;
 use crate::config::train::TrainConfig;
 use crate::control::eval::{evaluate, EvalReport};
-use crate::control::obstacles::ObstacleSpec;
 use crate::control::policy::Policy;
 use crate::error::{Error, Result};
+use crate::geom::obstacles::ObstacleSpec;
 use crate::plot::{Cloud, Outline};
 use std::path::Path;
 

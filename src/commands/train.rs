@@ -65,6 +65,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         config.seed = s;
     }
     config.validate(&args.config)?;
+    crate::control::train::check_engine(&config, &args.config)?;
     if let Some(init) = &config.policy.init_from {
         crate::control::policy::Policy::load(init).map_err(|e| {
             Error::invalid(

@@ -33,6 +33,7 @@
 
 use crate::config::{load_toml, Validator};
 use crate::error::{Error, Result};
+use crate::geom::obstacles::ObstacleSpec;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -326,6 +327,53 @@ pub struct ObstacleConfig {
     /// Friction coefficient.
     #[serde(default = "one")]
     pub friction: f64,
+}
+
+impl ObstacleConfig {
+    /// The ground footprint of a scenario obstacle grown by `margin` (m) on
+    /// every side; see [`ObstacleSpec::grown`].
+    pub fn grown_footprint(&self, margin: f64) -> ObstacleSpec {
+        self.footprint().grown(margin)
+    }
+
+    /// The exact ground footprint of a scenario obstacle (a ball counts with
+    /// its full radius).
+    pub fn footprint(&self) -> ObstacleSpec {
+        let o = self;
+        let center = [o.position_m[0], o.position_m[1]];
+        match o.shape {
+            ObstacleShape::Ball | ObstacleShape::Cylinder => ObstacleSpec::Ball {
+                center,
+                radius: o.radius_m.unwrap_or(0.0),
+            },
+            ObstacleShape::Cuboid => {
+                let h = o.half_extents_m.unwrap_or([0.0; 3]);
+                ObstacleSpec::Cuboid {
+                    center,
+                    half_extents: [h[0], h[1]],
+                    yaw: o.yaw_rad,
+                }
+            }
+            ObstacleShape::Prism => {
+                let (c, s) = (o.yaw_rad.cos(), o.yaw_rad.sin());
+                let points = o
+                    .points_m
+                    .as_deref()
+                    .unwrap_or(&[])
+                    .iter()
+                    .map(|p| {
+                        [
+                            center[0] + c * p[0] - s * p[1],
+                            center[1] + s * p[0] + c * p[1],
+                        ]
+                    })
+                    .collect();
+                ObstacleSpec::ConvexPolygon {
+                    points: crate::geom::convex_hull(points),
+                }
+            }
+        }
+    }
 }
 
 /// `[safety]`: the slide filter (see [`crate::sim::safety`]), which gives

@@ -5,8 +5,8 @@
 
 use super::scenario::{validate_obstacle, ScenarioFile};
 use super::Validator;
-use crate::control::obstacles::ObstacleSpec;
 use crate::error::Result;
+use crate::geom::obstacles::ObstacleSpec;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -340,18 +340,18 @@ impl Engine {
     pub fn is_auto(&self) -> bool {
         *self == Engine::Auto
     }
+
+    /// The name used in configs and policy files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Engine::Auto => "auto",
+            Engine::Burn => "burn",
+            Engine::Fused => "fused",
+        }
+    }
 }
 
 impl OptimConfig {
-    /// Whether epochs run on the fused engine (`engine`, resolved for `config`).
-    pub fn uses_fused(config: &TrainConfig) -> bool {
-        match config.optim.engine {
-            Engine::Burn => false,
-            Engine::Fused => true,
-            Engine::Auto => crate::control::fused::unsupported(config).is_none(),
-        }
-    }
-
     /// The learning rate at `epoch` (1-based): constant, or the cosine decay
     /// to `final_learning_rate`.
     pub fn learning_rate_at(&self, epoch: usize) -> f64 {
@@ -436,8 +436,7 @@ impl TrainConfig {
         let sv = Validator::new(&scenario_path);
         for (i, o) in scenario.obstacles.iter().enumerate() {
             validate_obstacle(&sv, &format!("obstacles[{i}]"), o)?;
-            self.obstacles
-                .push(ObstacleSpec::grown_footprint(o, from.inflate_m));
+            self.obstacles.push(o.grown_footprint(from.inflate_m));
         }
         Ok(())
     }
@@ -516,17 +515,16 @@ impl TrainConfig {
     /// Range and consistency checks; each failure names its field.
     pub fn validate(&self, path: &Path) -> Result<()> {
         let v = Validator::new(path);
-        let system = crate::control::system::by_name(&self.system).ok_or_else(|| {
+        let (d, control_dim) = system_dims(&self.system).ok_or_else(|| {
             v.fail(
                 "system",
                 format!(
                     "one of {:?}, found {:?}",
-                    crate::control::system::NAMES,
+                    SYSTEMS.map(|(name, _, _)| name),
                     self.system
                 ),
             )
         })?;
-        let d = system.state_dim();
         if self.name.is_empty()
             || !self
                 .name
@@ -618,7 +616,7 @@ impl TrainConfig {
         }
         check_dims(&v, "cost.dims", self.cost.dims.as_deref(), d)?;
         for (i, o) in self.obstacles.iter().enumerate() {
-            o.validate(&v, &format!("obstacles[{i}]"))?;
+            validate_obstacle_spec(o, &v, &format!("obstacles[{i}]"))?;
             if o.contains(self.target.mean[0], self.target.mean[1]) {
                 return Err(v.fail(
                     &format!("obstacles[{i}]"),
@@ -679,7 +677,7 @@ impl TrainConfig {
             ));
         }
         if let Some(b) = &self.policy.control_bounds {
-            v.len("policy.control_bounds", b.len(), system.control_dim())?;
+            v.len("policy.control_bounds", b.len(), control_dim)?;
             for (i, x) in b.iter().enumerate() {
                 v.positive(&format!("policy.control_bounds[{i}]"), *x)?;
             }
@@ -698,16 +696,6 @@ impl TrainConfig {
         ] {
             if !(value.is_finite() && (0.0..1.0).contains(&value)) {
                 return Err(v.fail(field, format!("a number in [0, 1), found {value}")));
-            }
-        }
-        if self.optim.engine == Engine::Fused {
-            if let Some(reason) = crate::control::fused::unsupported(self) {
-                return Err(v.fail(
-                    "optim.engine",
-                    format!(
-                        "\"burn\" or \"auto\" here: the fused engine does not support {reason}"
-                    ),
-                ));
             }
         }
         Ok(())
@@ -735,3 +723,49 @@ pub const MAX_STEPS: usize = 100_000;
 pub const MAX_HIDDEN_WIDTH: usize = 4096;
 /// Most hidden layers.
 pub const MAX_HIDDEN_LAYERS: usize = 16;
+
+/// Range checks of one training-config obstacle, naming `field`.
+fn validate_obstacle_spec(spec: &ObstacleSpec, v: &Validator<'_>, field: &str) -> Result<()> {
+    match spec {
+        ObstacleSpec::Ball { center, radius } => {
+            v.all_finite(&format!("{field}.center"), center)?;
+            v.positive(&format!("{field}.radius"), *radius)?;
+        }
+        ObstacleSpec::Cuboid {
+            center,
+            half_extents,
+            yaw,
+        } => {
+            v.all_finite(&format!("{field}.center"), center)?;
+            v.positive(&format!("{field}.half_extents[0]"), half_extents[0])?;
+            v.positive(&format!("{field}.half_extents[1]"), half_extents[1])?;
+            v.finite(&format!("{field}.yaw"), *yaw)?;
+        }
+        ObstacleSpec::ConvexPolygon { points } => {
+            for (i, p) in points.iter().enumerate() {
+                v.all_finite(&format!("{field}.points[{i}]"), p)?;
+            }
+            if spec.shape().is_none() || crate::geom::convex_hull(points.clone()).len() < 3 {
+                return Err(v.fail(
+                    &format!("{field}.points"),
+                    "at least 3 points that span an area (not all on one line)",
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The control-affine systems a config may name: (name, state dimension,
+/// control dimension). The dynamics are `control::system`'s; a test checks
+/// that the two agree.
+pub const SYSTEMS: [(&str, usize, usize); 3] =
+    [("unicycle", 3, 2), ("five_d", 5, 2), ("brockett", 3, 2)];
+
+/// The state and control dimensions of the system `name`.
+pub fn system_dims(name: &str) -> Option<(usize, usize)> {
+    SYSTEMS
+        .iter()
+        .find(|(n, _, _)| *n == name)
+        .map(|&(_, d, m)| (d, m))
+}

@@ -6,8 +6,8 @@
 //! keeps the uniform density on the free space stationary. Plain f64 with a
 //! seeded ChaCha RNG: the same config and seed give the same samples.
 
-use super::obstacles::ObstacleField;
 use crate::config::train::{NoiseSchedule, TrainConfig};
+use crate::geom::obstacles::ObstacleField;
 use crate::geom::wrap_angle;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;

@@ -3,13 +3,13 @@
 
 use super::diffusion::{sample_initial, sample_target, Region, Samples};
 use super::network::Mlp;
-use super::obstacles::ObstacleField;
 use super::policy::Policy;
 use super::rollout::Rollout;
 use super::system;
 use super::train::{bandwidth_for, divergence, samples_tensor, scalar, select_dims};
 use crate::config::train::TrainConfig;
 use crate::error::{Error, Result};
+use crate::geom::obstacles::ObstacleField;
 use burn::tensor::Device;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

@@ -7,7 +7,6 @@ pub mod divergence;
 pub mod eval;
 pub mod fused;
 pub mod network;
-pub mod obstacles;
 pub mod policy;
 pub mod provenance;
 pub mod rollout;

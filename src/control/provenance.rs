@@ -22,6 +22,7 @@
 //! class of machines on which a config retrains to the same bits; the policy
 //! file records it with the engine and the CPU ([`Provenance`]).
 
+pub use crate::config::train::Engine;
 use serde::{Deserialize, Serialize};
 
 /// Batch size above which gemm's blocking of the inner dimension follows the
@@ -44,33 +45,14 @@ pub struct Provenance {
 }
 
 impl Provenance {
-    /// The provenance of a training that runs here on `engine` with `samples`
-    /// samples per epoch.
+    /// The provenance of a training that runs here on `engine` (`Burn` or
+    /// `Fused`, not `Auto`) with `samples` samples per epoch.
     pub fn here(engine: Engine, samples: usize) -> Self {
         Self {
             engine: engine.name().into(),
             arithmetic: arithmetic(engine, samples),
             cpu: cpu_description(),
             threads: rayon::current_num_threads(),
-        }
-    }
-}
-
-/// The two training engines.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Engine {
-    /// The hand-written epoch (`control::fused`).
-    Fused,
-    /// burn autodiff.
-    Burn,
-}
-
-impl Engine {
-    /// The name used in configs and policy files.
-    pub fn name(self) -> &'static str {
-        match self {
-            Engine::Fused => "fused",
-            Engine::Burn => "burn",
         }
     }
 }

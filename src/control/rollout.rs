@@ -8,10 +8,10 @@
 //! non-angle coordinates clamped to the domain, angles wrapped.
 
 use super::network::Mlp;
-use super::obstacles::ObstacleField;
 use super::policy::PolicyMeta;
 use super::system::ControlAffine;
 use crate::config::train::ObstacleContact;
+use crate::geom::obstacles::ObstacleField;
 use burn::tensor::{Bool, Device, Tensor, TensorData};
 
 /// Everything the rollout needs besides the network and the start states.

@@ -171,3 +171,16 @@ impl ControlAffine for Brockett {
         true
     }
 }
+
+#[cfg(test)]
+mod tests {
+    /// The config's table of systems agrees with the dynamics here.
+    #[test]
+    fn config_dimensions_match_the_systems() {
+        for (name, d, m) in crate::config::train::SYSTEMS {
+            let sys = super::by_name(name).expect(name);
+            assert_eq!((sys.state_dim(), sys.control_dim()), (d, m), "{name}");
+        }
+        assert_eq!(super::NAMES.len(), crate::config::train::SYSTEMS.len());
+    }
+}

@@ -11,13 +11,13 @@ use super::diffusion::{run_forward, sample_target, Samples};
 use super::divergence::{kernel_kl, moment_distance};
 use super::eval::{evaluate, EvalReport};
 use super::network::Mlp;
-use super::obstacles::ObstacleField;
 use super::policy::{MlpWeights, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION};
-use super::provenance::{Engine, Provenance};
+use super::provenance::Provenance;
 use super::rollout::Rollout;
 use super::system::{self, ControlAffine};
-use crate::config::train::{CostKind, InputScaling, TrainConfig};
+use crate::config::train::{CostKind, Engine, InputScaling, TrainConfig};
 use crate::error::{Error, Result};
+use crate::geom::obstacles::ObstacleField;
 use burn::optim::{decay::WeightDecayConfig, AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
@@ -283,6 +283,32 @@ impl<'a> Problem<'a> {
     }
 }
 
+/// Whether epochs run on the fused engine: `optim.engine`, with `auto`
+/// resolved to fused wherever [`super::fused::unsupported`] allows.
+pub fn uses_fused(config: &TrainConfig) -> bool {
+    match config.optim.engine {
+        Engine::Burn => false,
+        Engine::Fused => true,
+        Engine::Auto => super::fused::unsupported(config).is_none(),
+    }
+}
+
+/// Refuse `optim.engine = "fused"` for a config the fused engine does not
+/// cover (the config describes; the engine decides what it supports).
+pub fn check_engine(config: &TrainConfig, path: &std::path::Path) -> Result<()> {
+    if config.optim.engine != Engine::Fused {
+        return Ok(());
+    }
+    match super::fused::unsupported(config) {
+        None => Ok(()),
+        Some(reason) => Err(Error::invalid(
+            path,
+            "optim.engine",
+            format!("\"burn\" or \"auto\" here: the fused engine does not support {reason}"),
+        )),
+    }
+}
+
 /// Train a policy (Algorithm 1) and evaluate it on fresh test states. The
 /// policy returned is the network of the epoch with the lowest cost.
 pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<TrainOutcome> {
@@ -324,7 +350,8 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         )));
     }
     let mut optim = adam.init();
-    let fused = crate::config::train::OptimConfig::uses_fused(config);
+    let fused = uses_fused(config);
+    check_engine(config, std::path::Path::new(&config.name))?;
     let mut engine = super::fused::FusedEngine::new();
     let grad_device = device.clone().inner();
     let (mut start, mut forward) = if fused {

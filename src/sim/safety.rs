@@ -14,7 +14,7 @@
 //! that band the policy's command passes unchanged.
 
 use crate::config::scenario::{ObstacleConfig, SafetyConfig};
-use crate::control::obstacles::{ObstacleField, ObstacleSpec};
+use crate::geom::obstacles::{ObstacleField, ObstacleSpec};
 use crate::geom::wrap_angle;
 
 /// The filter of a scenario's `[safety]` section.
@@ -33,7 +33,7 @@ impl SlideFilter {
         }
         let specs: Vec<ObstacleSpec> = obstacles
             .iter()
-            .map(|o| ObstacleSpec::grown_footprint(o, safety.inflate_m))
+            .map(|o| o.grown_footprint(safety.inflate_m))
             .collect();
         Some(Self {
             keep_out: ObstacleField::new(&specs),

@@ -1,6 +1,9 @@
 //! Planar geometry shared by config validation, training, the slide filter,
 //! the runner and the recorder: angles, polygons and their hulls. Pure
-//! functions of plain arrays; nothing here knows configs, tensors or physics.
+//! functions of plain arrays, and the obstacle footprints ([`obstacles`]);
+//! nothing here knows configs, tensors or the physics engine.
+
+pub mod obstacles;
 
 /// Wrap an angle to (-π, π].
 pub fn wrap_angle(a: f64) -> f64 {

@@ -1,10 +1,9 @@
-//! Obstacles in the x–y plane, built as parry3d shapes. The forward process
-//! never moves a sample into one (such a move is not taken); in the reverse
-//! rollout such a step slides along the boundary, see `rollout.rs`.
+//! Obstacles in the x–y plane, built as parry3d shapes: the footprints
+//! training configs list (`[[obstacles]]`) and scenarios' obstacles project
+//! to, and the field of them that the forward process keeps samples out of,
+//! the reverse rollout slides along (`control/rollout.rs`) and the slide
+//! filter keeps robots out of (`sim/safety.rs`).
 
-use crate::config::scenario::{ObstacleConfig, ObstacleShape};
-use crate::config::Validator;
-use crate::error::Result;
 use parry3d::math::{Pose, Vector};
 use parry3d::shape::{Ball, Cuboid, SharedShape};
 use serde::{Deserialize, Serialize};
@@ -43,82 +42,6 @@ pub enum ObstacleSpec {
 }
 
 impl ObstacleSpec {
-    /// Range checks, naming `field`.
-    pub fn validate(&self, v: &Validator<'_>, field: &str) -> Result<()> {
-        match self {
-            ObstacleSpec::Ball { center, radius } => {
-                v.all_finite(&format!("{field}.center"), center)?;
-                v.positive(&format!("{field}.radius"), *radius)?;
-            }
-            ObstacleSpec::Cuboid {
-                center,
-                half_extents,
-                yaw,
-            } => {
-                v.all_finite(&format!("{field}.center"), center)?;
-                v.positive(&format!("{field}.half_extents[0]"), half_extents[0])?;
-                v.positive(&format!("{field}.half_extents[1]"), half_extents[1])?;
-                v.finite(&format!("{field}.yaw"), *yaw)?;
-            }
-            ObstacleSpec::ConvexPolygon { points } => {
-                for (i, p) in points.iter().enumerate() {
-                    v.all_finite(&format!("{field}.points[{i}]"), p)?;
-                }
-                if self.shape().is_none() || crate::geom::convex_hull(points.clone()).len() < 3 {
-                    return Err(v.fail(
-                        &format!("{field}.points"),
-                        "at least 3 points that span an area (not all on one line)",
-                    ));
-                }
-            }
-        }
-        Ok(())
-    }
-
-    /// The ground footprint of a scenario obstacle grown by `margin` (m) on
-    /// every side; see [`ObstacleSpec::grown`].
-    pub fn grown_footprint(o: &ObstacleConfig, margin: f64) -> Self {
-        Self::footprint(o).grown(margin)
-    }
-
-    /// The exact ground footprint of a scenario obstacle (a ball counts with
-    /// its full radius).
-    pub fn footprint(o: &ObstacleConfig) -> Self {
-        let center = [o.position_m[0], o.position_m[1]];
-        match o.shape {
-            ObstacleShape::Ball | ObstacleShape::Cylinder => ObstacleSpec::Ball {
-                center,
-                radius: o.radius_m.unwrap_or(0.0),
-            },
-            ObstacleShape::Cuboid => {
-                let h = o.half_extents_m.unwrap_or([0.0; 3]);
-                ObstacleSpec::Cuboid {
-                    center,
-                    half_extents: [h[0], h[1]],
-                    yaw: o.yaw_rad,
-                }
-            }
-            ObstacleShape::Prism => {
-                let (c, s) = (o.yaw_rad.cos(), o.yaw_rad.sin());
-                let points = o
-                    .points_m
-                    .as_deref()
-                    .unwrap_or(&[])
-                    .iter()
-                    .map(|p| {
-                        [
-                            center[0] + c * p[0] - s * p[1],
-                            center[1] + s * p[0] + c * p[1],
-                        ]
-                    })
-                    .collect();
-                ObstacleSpec::ConvexPolygon {
-                    points: crate::geom::convex_hull(points),
-                }
-            }
-        }
-    }
-
     /// This shape grown by `margin` on every side: discs and rectangles
     /// exactly (a rectangle keeps square corners, which covers the rounded
     /// ones), a polygon as the hull of its corners each ringed by a 16-gon
@@ -154,7 +77,7 @@ impl ObstacleSpec {
                     })
                     .collect();
                 ObstacleSpec::ConvexPolygon {
-                    points: crate::geom::convex_hull(ringed),
+                    points: super::convex_hull(ringed),
                 }
             }
         }
