@@ -14,6 +14,7 @@
 //! both meet only at the policy file ([`control::policy`]).
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod cli;
 pub mod commands;
 pub mod config;

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 /// A unicycle policy with zero weights: constant `(tanh(bv), 2 tanh(bw))`.
 fn constant_policy(bv: f32, bw: f32) -> PolicyFile {
-    husky_sim::sim::bench::constant_policy_file(bv, bw, 20.0)
+    husky_sim::bench::physics::constant_policy_file(bv, bw, 20.0)
 }
 
 /// A scenario with `n` robots for `duration_s` at 20 Hz, two obstacles (and

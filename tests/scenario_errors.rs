@@ -9,7 +9,7 @@ use std::process::Command;
 /// A unicycle policy whose network has zero weights: it outputs the bounded
 /// constants `(1.0 · tanh(bv), 2.0 · tanh(bw))`.
 pub fn constant_policy(bv: f32, bw: f32, domain: f64) -> PolicyFile {
-    husky_sim::sim::bench::constant_policy_file(bv, bw, domain)
+    husky_sim::bench::physics::constant_policy_file(bv, bw, domain)
 }
 
 struct Case {

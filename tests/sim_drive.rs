@@ -3,8 +3,8 @@
 //! within 5 %, on flat ground, whatever the heading. Turning goes through the
 //! calibrated effective track (factor 1.7 by default).
 
+use husky_sim::bench::physics::flat_scenario;
 use husky_sim::config::scenario::Scenario;
-use husky_sim::sim::bench::flat_scenario;
 use husky_sim::sim::observe::{RunObserver, TickFrame};
 use husky_sim::sim::runner::{self, ConstantCommander, RunOptions};
 use std::path::Path;

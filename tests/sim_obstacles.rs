@@ -3,8 +3,8 @@
 //! parry distance never goes deeper than a couple of centimetres, and the
 //! report counts the contact.
 
+use husky_sim::bench::physics::flat_scenario;
 use husky_sim::config::scenario::{ObstacleConfig, ObstacleShape, Scenario};
-use husky_sim::sim::bench::flat_scenario;
 use husky_sim::sim::observe::{RunObserver, TickFrame};
 use husky_sim::sim::runner::{self, ConstantCommander, RunOptions, RunOutcome};
 use std::path::Path;

@@ -4,8 +4,8 @@
 //! x–y only), plus the engine switch and a short training with each engine.
 
 use burn::tensor::{Device, Tensor};
+use husky_sim::bench::train::bench_config;
 use husky_sim::config::train::{Engine, TrainConfig};
-use husky_sim::control::bench::bench_config;
 use husky_sim::control::fused::{self, FusedEngine};
 use husky_sim::control::network::Mlp;
 use husky_sim::control::policy::MlpWeights;

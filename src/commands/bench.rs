@@ -8,8 +8,8 @@ pub fn execute(args: &BenchArgs) -> crate::Result<()> {
         return Err(crate::Error::arg("--reps", 0, "at least 1 repetition"));
     }
     match args.what {
-        BenchTarget::Train => crate::control::bench::bench_train_epoch(args.reps).map(|_| ()),
-        BenchTarget::Physics => crate::sim::bench::bench_physics(args.reps).map(|_| ()),
-        BenchTarget::Run => crate::sim::bench::bench_run(args.reps).map(|_| ()),
+        BenchTarget::Train => crate::bench::train::bench_train_epoch(args.reps).map(|_| ()),
+        BenchTarget::Physics => crate::bench::physics::bench_physics(args.reps).map(|_| ()),
+        BenchTarget::Run => crate::bench::physics::bench_run(args.reps).map(|_| ()),
     }
 }

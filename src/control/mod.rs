@@ -1,7 +1,6 @@
 //! The learning side, no physics: systems, forward diffusion, divergences,
 //! the policy network and file, the reverse rollout, training and evaluation.
 
-pub mod bench;
 pub mod diffusion;
 pub mod divergence;
 pub mod eval;

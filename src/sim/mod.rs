@@ -12,10 +12,11 @@
 //!
 //! Only [`crate::control::policy::Policy`] is used from the learning side.
 
-pub mod bench;
+pub mod commander;
 pub mod drive;
 pub mod observe;
 pub mod robot;
 pub mod runner;
 pub mod safety;
+pub mod setup;
 pub mod world;

@@ -1,9 +1,9 @@
 //! Shared fixtures of the closed-loop tests: a hand-built constant policy and
 //! a flat scenario whose robots start anywhere in a 20 m box.
 
+use husky_sim::bench::physics::{constant_policy_file, flat_scenario};
 use husky_sim::config::scenario::Scenario;
 use husky_sim::control::policy::Policy;
-use husky_sim::sim::bench::{constant_policy_file, flat_scenario};
 use std::path::Path;
 
 /// A policy that always commands the raw outputs (bv, bw) (20 s horizon).

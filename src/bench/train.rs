@@ -3,10 +3,10 @@
 //! issue's reference set-up: unicycle, 100 steps of dt = 0.05, N = 10
 //! instances, MLP 4 → 100 → 50 → 2, M = 500 and M = 2000.
 
-use super::fused::FusedEngine;
-use super::network::Mlp;
-use super::train::{samples_tensor, select_dims, Problem};
 use crate::config::train::TrainConfig;
+use crate::control::fused::FusedEngine;
+use crate::control::network::Mlp;
+use crate::control::train::{samples_tensor, select_dims, Problem};
 use crate::error::Result;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor};
@@ -102,7 +102,7 @@ fn time_epochs(problem: &Problem, reps: usize, fused: bool) -> f64 {
             net.gradients_from(&epoch.grads, &grad_device)
         } else {
             let (cost, _, _) = problem.cost(&net, start.clone(), &forward);
-            let _ = super::train::scalar(&cost);
+            let _ = crate::control::train::scalar(&cost);
             GradientsParams::from_grads(cost.backward(), &net)
         };
         net = optim.step(0.005, net, grads);

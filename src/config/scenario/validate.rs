@@ -1,0 +1,327 @@
+//! Range and consistency checks of a scenario: every failure names its field.
+
+use super::*;
+
+impl ScenarioFile {
+    /// Range and consistency checks. Returns (physics steps per control tick,
+    /// number of ticks).
+    pub fn validate(&self, path: &Path) -> Result<(usize, u64)> {
+        let v = Validator::new(path);
+        if let Some(n) = &self.name {
+            if n.is_empty() || n.contains(['/', '\\']) || n == "." || n == ".." {
+                return Err(v.fail(
+                    "name",
+                    "a non-empty name without path separators, not `.` or `..`",
+                ));
+            }
+        }
+        v.positive("duration_s", self.duration_s)?;
+        v.positive("control_rate_hz", self.control_rate_hz)?;
+
+        // [world]
+        let w = &self.world;
+        v.all_finite("world.gravity_mps2", &w.gravity_mps2)?;
+        if w.gravity_mps2[2] >= 0.0 {
+            return Err(v.fail(
+                "world.gravity_mps2",
+                format!(
+                    "gravity pointing down (z < 0; the wheels need it for traction), found {:?}",
+                    w.gravity_mps2
+                ),
+            ));
+        }
+        v.positive("world.timestep_s", w.timestep_s)?;
+        if w.timestep_s > 0.05 {
+            return Err(v.fail(
+                "world.timestep_s",
+                format!("a timestep <= 0.05 s, found {}", w.timestep_s),
+            ));
+        }
+        v.in_range("world.substeps", w.substeps, 1, MAX_SUBSTEPS)?;
+        v.in_range(
+            "world.solver_iterations",
+            w.solver_iterations,
+            1,
+            MAX_SOLVER_ITERATIONS,
+        )?;
+        v.non_negative("world.ground_friction", w.ground_friction)?;
+        v.positive("world.ground_half_extent_m", w.ground_half_extent_m)?;
+        let period = 1.0 / self.control_rate_hz;
+        let steps = period / w.timestep_s;
+        let steps_per_tick = steps.round();
+        if steps_per_tick < 1.0 || (steps - steps_per_tick).abs() > 1e-6 * steps.max(1.0) {
+            return Err(v.fail(
+                "control_rate_hz",
+                format!(
+                    "a control period (1 / {} Hz) that is a whole number >= 1 of world.timestep_s \
+                     ({} s); it is {steps:.4} timesteps",
+                    self.control_rate_hz, w.timestep_s
+                ),
+            ));
+        }
+        let ticks = (self.duration_s * self.control_rate_hz).round();
+        if !(1.0..=1e9).contains(&ticks) {
+            return Err(v.fail(
+                "duration_s",
+                "a duration of at least one control period and at most 1e9 ticks",
+            ));
+        }
+
+        // [robot]
+        let r = &self.robot;
+        if r.urdf.as_os_str().is_empty() {
+            return Err(v.fail("robot.urdf", "a path to a URDF file"));
+        }
+        if let Some(names) = &r.wheel_joints {
+            v.len("robot.wheel_joints", names.len(), 4)?;
+            if let Some(n) = (1..4).find(|&k| names[..k].contains(&names[k])) {
+                return Err(v.fail(
+                    "robot.wheel_joints",
+                    format!("four different joint names, `{}` is given twice", names[n]),
+                ));
+            }
+        }
+        v.non_negative("robot.wheel_friction", r.wheel_friction)?;
+        v.non_negative("robot.linear_damping", r.linear_damping)?;
+        v.non_negative("robot.angular_damping", r.angular_damping)?;
+        v.positive("robot.mass_scale", r.mass_scale)?;
+        if r.mass_scale > MAX_MASS_SCALE {
+            return Err(v.fail(
+                "robot.mass_scale",
+                format!("at most {MAX_MASS_SCALE}, found {}", r.mass_scale),
+            ));
+        }
+        v.positive("robot.motor_max_torque_nm", r.motor_max_torque_nm)?;
+        v.positive("robot.motor_factor", r.motor_factor)?;
+        v.positive("robot.max_speed_mps", r.max_speed_mps)?;
+        v.positive("robot.max_yaw_rate_rps", r.max_yaw_rate_rps)?;
+        v.positive("robot.effective_track_factor", r.effective_track_factor)?;
+
+        // [fleet]
+        let f = &self.fleet;
+        v.at_least("fleet.count", f.count, 1)?;
+        if f.count > 100_000 {
+            return Err(v.fail("fleet.count", "at most 100000 robots"));
+        }
+        v.non_negative("fleet.min_separation_m", f.min_separation_m)?;
+        match (&f.uniform, &f.poses) {
+            (Some(_), Some(_)) | (None, None) => {
+                return Err(v.fail(
+                    "fleet",
+                    "exactly one of `fleet.uniform` (a box) or `fleet.poses` (a list)",
+                ))
+            }
+            (Some(b), None) => {
+                for (name, range) in [("x_m", b.x_m), ("y_m", b.y_m), ("yaw_rad", b.yaw_rad)] {
+                    let field = format!("fleet.uniform.{name}");
+                    v.all_finite(&field, &range)?;
+                    if range[0] > range[1] {
+                        return Err(v.fail(&field, "[low, high] with low <= high"));
+                    }
+                }
+            }
+            (None, Some(poses)) => {
+                v.len("fleet.poses", poses.len(), f.count)?;
+                for (i, p) in poses.iter().enumerate() {
+                    v.all_finite(&format!("fleet.poses[{i}]"), p)?;
+                    for (k, o) in self.obstacles.iter().enumerate() {
+                        let d = footprint_distance(o, p[0], p[1]);
+                        if d < INITIAL_OBSTACLE_CLEARANCE_M {
+                            return Err(v.fail(
+                                &format!("fleet.poses[{i}]"),
+                                format!(
+                                    "a position at least {INITIAL_OBSTACLE_CLEARANCE_M} m from \
+                                     obstacles[{k}], found {d:.3} m"
+                                ),
+                            ));
+                        }
+                    }
+                }
+                for i in 0..poses.len() {
+                    for j in 0..i {
+                        let d = (poses[i][0] - poses[j][0]).hypot(poses[i][1] - poses[j][1]);
+                        if d < f.min_separation_m {
+                            return Err(v.fail(
+                                &format!("fleet.poses[{i}]"),
+                                format!(
+                                    "a position at least fleet.min_separation_m = {} m from \
+                                     fleet.poses[{j}], found {d:.3} m",
+                                    f.min_separation_m
+                                ),
+                            ));
+                        }
+                    }
+                }
+            }
+        }
+
+        // [policy]
+        v.positive("policy.position_scale", self.policy.position_scale)?;
+        v.positive("policy.time_scale", self.policy.time_scale)?;
+
+        // [safety]
+        v.non_negative("safety.inflate_m", self.safety.inflate_m)?;
+        v.positive("safety.lookahead_s", self.safety.lookahead_s)?;
+        v.positive("safety.turn_time_s", self.safety.turn_time_s)?;
+        if self.safety.turn_time_s * self.control_rate_hz < 1.0 {
+            // Shorter than a control period, each tick would overshoot the
+            // heading error and the turn would oscillate.
+            return Err(v.fail(
+                "safety.turn_time_s",
+                format!(
+                    "at least one control period (1 / control_rate_hz = {:.3} s), found {}",
+                    1.0 / self.control_rate_hz,
+                    self.safety.turn_time_s
+                ),
+            ));
+        }
+
+        // [target]
+        let t = &self.target;
+        v.all_finite("target.mean_m", &t.mean_m)?;
+        let c = t.covariance_m2;
+        v.all_finite(
+            "target.covariance_m2",
+            &[c[0][0], c[0][1], c[1][0], c[1][1]],
+        )?;
+        let det = c[0][0] * c[1][1] - c[0][1] * c[1][0];
+        if (c[0][1] - c[1][0]).abs() > 1e-12 || c[0][0] <= 0.0 || det <= 0.0 {
+            return Err(v.fail(
+                "target.covariance_m2",
+                "a symmetric positive-definite 2x2 matrix [[sxx, sxy], [sxy, syy]]",
+            ));
+        }
+        v.positive("target.success_radius_m", t.success_radius_m)?;
+
+        // [[obstacles]]
+        for (i, o) in self.obstacles.iter().enumerate() {
+            validate_obstacle(&v, &format!("obstacles[{i}]"), o)?;
+            if let Some(name) = &o.name {
+                if self.obstacles[..i]
+                    .iter()
+                    .any(|p| p.name.as_ref() == Some(name))
+                {
+                    return Err(v.fail(
+                        &format!("obstacles[{i}].name"),
+                        format!("a name no other obstacle has, `{name}` is taken"),
+                    ));
+                }
+            }
+            if footprint_distance(o, t.mean_m[0], t.mean_m[1]) <= 0.0 {
+                return Err(v.fail(
+                    "target.mean_m",
+                    format!("a target mean outside every obstacle, it is inside obstacles[{i}]"),
+                ));
+            }
+        }
+
+        // [output]
+        if let Some(dir) = &self.output.dir {
+            if dir.as_os_str().is_empty() {
+                return Err(v.fail(
+                    "output.dir",
+                    "a directory name (leave it out for out/<name>)",
+                ));
+            }
+        }
+        if let Some(report) = &self.output.report {
+            if report.is_empty() || report.contains(['/', '\\']) || report == "." || report == ".."
+            {
+                return Err(v.fail(
+                    "output.report",
+                    format!(
+                        "a file name inside output.dir, without path separators, found {report:?}"
+                    ),
+                ));
+            }
+        }
+
+        Ok((steps_per_tick as usize, ticks as u64))
+    }
+}
+
+/// Range and shape checks of one `[[obstacles]]` entry, naming `field`.
+pub fn validate_obstacle(v: &Validator<'_>, field: &str, o: &ObstacleConfig) -> Result<()> {
+    v.all_finite(&format!("{field}.position_m"), &o.position_m)?;
+    v.finite(&format!("{field}.yaw_rad"), o.yaw_rad)?;
+    v.non_negative(&format!("{field}.friction"), o.friction)?;
+    let need = |name: &str, present: bool| -> Result<()> {
+        if present {
+            Ok(())
+        } else {
+            Err(v.fail(
+                &format!("{field}.{name}"),
+                format!("a value: a {:?} obstacle needs it", o.shape).to_lowercase(),
+            ))
+        }
+    };
+    let forbid = |name: &str, present: bool| -> Result<()> {
+        if present {
+            Err(v.fail(
+                &format!("{field}.{name}"),
+                format!("no such field on a {:?} obstacle", o.shape).to_lowercase(),
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    let (he, r, hh, pts) = (
+        o.half_extents_m.is_some(),
+        o.radius_m.is_some(),
+        o.half_height_m.is_some(),
+        o.points_m.is_some(),
+    );
+    match o.shape {
+        ObstacleShape::Cuboid => {
+            need("half_extents_m", he)?;
+            forbid("radius_m", r)?;
+            forbid("half_height_m", hh)?;
+            forbid("points_m", pts)?;
+        }
+        ObstacleShape::Ball => {
+            need("radius_m", r)?;
+            forbid("half_extents_m", he)?;
+            forbid("half_height_m", hh)?;
+            forbid("points_m", pts)?;
+        }
+        ObstacleShape::Cylinder => {
+            need("radius_m", r)?;
+            need("half_height_m", hh)?;
+            forbid("half_extents_m", he)?;
+            forbid("points_m", pts)?;
+        }
+        ObstacleShape::Prism => {
+            need("points_m", pts)?;
+            need("half_height_m", hh)?;
+            forbid("half_extents_m", he)?;
+            forbid("radius_m", r)?;
+        }
+    }
+    if let Some(h) = o.half_extents_m {
+        for (k, x) in h.iter().enumerate() {
+            v.positive(&format!("{field}.half_extents_m[{k}]"), *x)?;
+        }
+    }
+    if let Some(x) = o.radius_m {
+        v.positive(&format!("{field}.radius_m"), x)?;
+    }
+    if let Some(x) = o.half_height_m {
+        v.positive(&format!("{field}.half_height_m"), x)?;
+    }
+    if let Some(p) = &o.points_m {
+        let f = format!("{field}.points_m");
+        if p.len() < 3 {
+            return Err(v.fail(&f, format!("at least 3 vertices, found {}", p.len())));
+        }
+        for (k, q) in p.iter().enumerate() {
+            v.all_finite(&format!("{f}[{k}]"), q)?;
+        }
+        if !crate::geom::is_strictly_convex(p) {
+            return Err(v.fail(
+                &f,
+                "the vertices of a convex polygon in order (no three collinear, no crossing)",
+            ));
+        }
+    }
+    Ok(())
+}

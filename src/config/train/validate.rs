@@ -1,0 +1,241 @@
+//! Range and consistency checks of a training config: every failure names
+//! its field. What an engine supports is the engine's to say
+//! (`control::train::check_engine`).
+
+use super::*;
+
+impl TrainConfig {
+    /// Range and consistency checks; each failure names its field.
+    pub fn validate(&self, path: &Path) -> Result<()> {
+        let v = Validator::new(path);
+        let (d, control_dim) = system_dims(&self.system).ok_or_else(|| {
+            v.fail(
+                "system",
+                format!(
+                    "one of {:?}, found {:?}",
+                    SYSTEMS.map(|(name, _, _)| name),
+                    self.system
+                ),
+            )
+        })?;
+        if self.name.is_empty()
+            || !self
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
+            return Err(v.fail("name", "a non-empty name of letters, digits, '_' or '-'"));
+        }
+        v.len("domain.low", self.domain.low.len(), d)?;
+        v.len("domain.high", self.domain.high.len(), d)?;
+        v.all_finite("domain.low", &self.domain.low)?;
+        v.all_finite("domain.high", &self.domain.high)?;
+        for i in 0..d {
+            if self.domain.low[i] >= self.domain.high[i] {
+                return Err(v.fail(
+                    &format!("domain.high[{i}]"),
+                    format!("a value > domain.low[{i}] = {}", self.domain.low[i]),
+                ));
+            }
+        }
+        for &i in &self.domain.angle_dims {
+            if i >= d {
+                return Err(v.fail("domain.angle_dims", format!("indices < {d}, found {i}")));
+            }
+            let pi = std::f64::consts::PI;
+            if (self.domain.low[i] + pi).abs() > 1e-3 || (self.domain.high[i] - pi).abs() > 1e-3 {
+                return Err(v.fail(
+                    &format!("domain.low[{i}]/domain.high[{i}]"),
+                    "-3.14159.. and 3.14159.. for an angle dim",
+                ));
+            }
+        }
+        v.len("target.mean", self.target.mean.len(), d)?;
+        v.len("target.std", self.target.std.len(), d)?;
+        v.all_finite("target.mean", &self.target.mean)?;
+        for (i, s) in self.target.std.iter().enumerate() {
+            v.positive(&format!("target.std[{i}]"), *s)?;
+        }
+        for i in 0..d {
+            let m = self.target.mean[i];
+            if !self.domain.angle_dims.contains(&i)
+                && (m <= self.domain.low[i] || m >= self.domain.high[i])
+            {
+                return Err(v.fail(&format!("target.mean[{i}]"), "a point inside the domain"));
+            }
+        }
+        let f = &self.forward;
+        v.in_range("forward.samples", f.samples, 2, MAX_SAMPLES)?;
+        v.non_negative("forward.sigma", f.sigma)?;
+        v.non_negative("forward.alpha", f.alpha)?;
+        v.non_negative("forward.sigma_min", f.sigma_min)?;
+        v.non_negative("forward.drift_k", f.drift_k)?;
+        v.non_negative("forward.obstacle_margin", f.obstacle_margin)?;
+        v.positive("forward.horizon_s", f.horizon_s)?;
+        v.positive("forward.dt_s", f.dt_s)?;
+        if f.dt_s > f.horizon_s {
+            return Err(v.fail("forward.dt_s", "a step no longer than forward.horizon_s"));
+        }
+        let steps = f.horizon_s / f.dt_s;
+        if steps > MAX_STEPS as f64 {
+            return Err(v.fail(
+                "forward.dt_s",
+                format!("at most {MAX_STEPS} steps over forward.horizon_s, found {steps:.0}"),
+            ));
+        }
+        if (steps - steps.round()).abs() > 1e-6 * steps.max(1.0) {
+            return Err(v.fail(
+                "forward.horizon_s",
+                format!(
+                    "a whole number of forward.dt_s steps, found {steps:.4} steps of {} s",
+                    f.dt_s
+                ),
+            ));
+        }
+        if f.sigma == 0.0 && f.drift_k == 0.0 {
+            return Err(v.fail(
+                "forward.sigma",
+                "a noise scale > 0 (or a drift_k > 0): without either there is no forward process",
+            ));
+        }
+        if f.schedule == NoiseSchedule::Geometric && f.alpha <= 0.0 {
+            return Err(v.fail("forward.alpha", "a rate > 0 with schedule = \"geometric\""));
+        }
+        if self.target.uniform_dims.iter().any(|&i| i >= d) || self.target.uniform_dims.len() >= d {
+            return Err(v.fail(
+                "target.uniform_dims",
+                format!("indices < {d}, leaving at least one Gaussian coordinate"),
+            ));
+        }
+        check_dims(&v, "cost.dims", self.cost.dims.as_deref(), d)?;
+        for (i, o) in self.obstacles.iter().enumerate() {
+            validate_obstacle_spec(o, &v, &format!("obstacles[{i}]"))?;
+            if o.contains(self.target.mean[0], self.target.mean[1]) {
+                return Err(v.fail(
+                    &format!("obstacles[{i}]"),
+                    "an obstacle that does not cover the target mean",
+                ));
+            }
+            let margin = self.forward.obstacle_margin;
+            if margin > 0.0
+                && o.grown(margin)
+                    .contains(self.target.mean[0], self.target.mean[1])
+            {
+                return Err(v.fail(
+                    "forward.obstacle_margin",
+                    format!("a margin that keeps the target mean outside obstacles[{i}] grown by it, found {margin}"),
+                ));
+            }
+        }
+        if !self.obstacles.is_empty() && d < 2 {
+            return Err(v.fail("obstacles", "a system with at least 2 state coordinates"));
+        }
+        let c = &self.cost;
+        v.at_least("cost.instances", c.instances, 1)?;
+        if c.instances > self.steps() {
+            return Err(v.fail(
+                "cost.instances",
+                format!("at most T/dt = {} instances", self.steps()),
+            ));
+        }
+        v.positive("cost.bandwidth", c.bandwidth)?;
+        v.non_negative("cost.obstacle_weight", c.obstacle_weight)?;
+        v.non_negative("cost.obstacle_clearance", c.obstacle_clearance)?;
+        if let Some(h) = c.eval_bandwidth {
+            v.positive("cost.eval_bandwidth", h)?;
+        }
+        if let Some(w) = &c.instance_weights {
+            v.len("cost.instance_weights", w.len(), c.instances)?;
+            for (i, x) in w.iter().enumerate() {
+                v.non_negative(&format!("cost.instance_weights[{i}]"), *x)?;
+            }
+            if w.iter().sum::<f64>() <= 0.0 {
+                return Err(v.fail("cost.instance_weights", "at least one weight > 0"));
+            }
+        }
+        if self.policy.hidden.is_empty()
+            || self
+                .policy
+                .hidden
+                .iter()
+                .any(|&w| w == 0 || w > MAX_HIDDEN_WIDTH)
+            || self.policy.hidden.len() > MAX_HIDDEN_LAYERS
+        {
+            return Err(v.fail(
+                "policy.hidden",
+                format!(
+                    "1 to {MAX_HIDDEN_LAYERS} widths in 1..={MAX_HIDDEN_WIDTH}, found {:?}",
+                    self.policy.hidden
+                ),
+            ));
+        }
+        if let Some(b) = &self.policy.control_bounds {
+            v.len("policy.control_bounds", b.len(), control_dim)?;
+            for (i, x) in b.iter().enumerate() {
+                v.positive(&format!("policy.control_bounds[{i}]"), *x)?;
+            }
+        }
+        v.at_least("optim.epochs", self.optim.epochs, 1)?;
+        v.positive("optim.learning_rate", self.optim.learning_rate)?;
+        if let Some(end) = self.optim.final_learning_rate {
+            v.positive("optim.final_learning_rate", end)?;
+        }
+        v.non_negative("optim.weight_decay", self.optim.weight_decay)?;
+        v.non_negative("optim.grad_clip_norm", self.optim.grad_clip_norm)?;
+        for (field, value) in [
+            ("optim.ema_decay", self.optim.ema_decay),
+            ("optim.adam_beta1", self.optim.adam_beta1),
+            ("optim.adam_beta2", self.optim.adam_beta2),
+        ] {
+            if !(value.is_finite() && (0.0..1.0).contains(&value)) {
+                return Err(v.fail(field, format!("a number in [0, 1), found {value}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn check_dims(v: &Validator<'_>, field: &str, dims: Option<&[usize]>, d: usize) -> Result<()> {
+    if let Some(dims) = dims {
+        let repeated = (1..dims.len()).any(|k| dims[..k].contains(&dims[k]));
+        if dims.is_empty() || dims.iter().any(|&i| i >= d) || repeated {
+            return Err(v.fail(
+                field,
+                format!("a non-empty list of different indices < {d}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Range checks of one training-config obstacle, naming `field`.
+fn validate_obstacle_spec(spec: &ObstacleSpec, v: &Validator<'_>, field: &str) -> Result<()> {
+    match spec {
+        ObstacleSpec::Ball { center, radius } => {
+            v.all_finite(&format!("{field}.center"), center)?;
+            v.positive(&format!("{field}.radius"), *radius)?;
+        }
+        ObstacleSpec::Cuboid {
+            center,
+            half_extents,
+            yaw,
+        } => {
+            v.all_finite(&format!("{field}.center"), center)?;
+            v.positive(&format!("{field}.half_extents[0]"), half_extents[0])?;
+            v.positive(&format!("{field}.half_extents[1]"), half_extents[1])?;
+            v.finite(&format!("{field}.yaw"), *yaw)?;
+        }
+        ObstacleSpec::ConvexPolygon { points } => {
+            for (i, p) in points.iter().enumerate() {
+                v.all_finite(&format!("{field}.points[{i}]"), p)?;
+            }
+            if spec.shape().is_none() || crate::geom::convex_hull(points.clone()).len() < 3 {
+                return Err(v.fail(
+                    &format!("{field}.points"),
+                    "at least 3 points that span an area (not all on one line)",
+                ));
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,89 @@
+//! Where a run's (v, ω) commands come from: the [`Commander`] trait, the
+//! learned policy with the scenario's coordinate and time mapping, and a
+//! constant command for tests and calibration.
+
+use crate::control::policy::Policy;
+use std::path::PathBuf;
+
+/// Where the (v, ω) commands come from.
+pub trait Commander {
+    /// What to write in the report's `policy` field.
+    fn describe(&self) -> String;
+    /// Fill `controls` (rows of v m/s, ω rad/s, before saturation) for
+    /// `states` (rows of x m, y m, θ rad in the world) at time `t_s`.
+    fn command(&mut self, t_s: f64, states: &[f64], controls: &mut [f64]);
+}
+
+/// A learned policy, with the scenario's coordinate and time mapping:
+/// the policy sees `(x / s, y / s, θ)` at time `t · k`; its `(v, ω)` becomes
+/// `(v · s · k, ω · k)` in m/s and rad/s.
+pub struct PolicyCommander {
+    policy: Policy,
+    path: PathBuf,
+    position_scale: f64,
+    time_scale: f64,
+    scaled: Vec<f64>,
+}
+
+impl PolicyCommander {
+    /// Wrap a policy.
+    pub fn new(policy: Policy, path: PathBuf, position_scale: f64, time_scale: f64) -> Self {
+        Self {
+            policy,
+            path,
+            position_scale,
+            time_scale,
+            scaled: Vec::new(),
+        }
+    }
+
+    /// The wrapped policy.
+    pub fn policy(&self) -> &Policy {
+        &self.policy
+    }
+}
+
+impl Commander for PolicyCommander {
+    fn describe(&self) -> String {
+        self.path.display().to_string()
+    }
+
+    fn command(&mut self, t_s: f64, states: &[f64], controls: &mut [f64]) {
+        let s = self.position_scale;
+        let k = self.time_scale;
+        if self.scaled.len() != states.len() {
+            self.scaled.resize(states.len(), 0.0);
+        }
+        for (dst, src) in self.scaled.chunks_exact_mut(3).zip(states.chunks_exact(3)) {
+            dst[0] = src[0] / s;
+            dst[1] = src[1] / s;
+            dst[2] = src[2];
+        }
+        self.policy.act_batch(&self.scaled, t_s * k, controls);
+        for u in controls.chunks_exact_mut(2) {
+            u[0] *= s * k;
+            u[1] *= k;
+        }
+    }
+}
+
+/// The same command for every robot at every tick (tests, calibration, benches).
+#[derive(Debug, Clone, Copy)]
+pub struct ConstantCommander {
+    /// Forward speed (m/s).
+    pub v: f64,
+    /// Yaw rate (rad/s).
+    pub omega: f64,
+}
+
+impl Commander for ConstantCommander {
+    fn describe(&self) -> String {
+        format!("constant v = {} m/s, omega = {} rad/s", self.v, self.omega)
+    }
+    fn command(&mut self, _t_s: f64, _states: &[f64], controls: &mut [f64]) {
+        for u in controls.chunks_exact_mut(2) {
+            u[0] = self.v;
+            u[1] = self.omega;
+        }
+    }
+}

@@ -1,0 +1,340 @@
+//! Everything of a run that can fail on bad input, before anything runs:
+//! the policy checked against the scenario and the robot, the fleet's
+//! initial poses drawn, the robot model loaded and the world built.
+
+use crate::config::scenario::{footprint_distance, Scenario, INITIAL_OBSTACLE_CLEARANCE_M};
+use crate::control::policy::Policy;
+use crate::error::{Error, Result};
+use crate::sim::commander::PolicyCommander;
+use crate::sim::drive::DiffDrive;
+use crate::sim::observe::SceneInfo;
+use crate::sim::robot::{RobotModel, RobotParams};
+use crate::sim::world::SimWorld;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::path::Path;
+
+/// Relative slack of [`check_policy`]'s bound check (rounding of the limits).
+const BOUND_TOLERANCE: f64 = 0.01;
+
+/// The robot's speed and yaw-rate limits (m/s, rad/s).
+pub fn robot_limits(scenario: &Scenario) -> [f64; 2] {
+    let r = &scenario.file.robot;
+    [r.max_speed_mps, r.max_yaw_rate_rps]
+}
+
+/// The policy's control bounds in robot units (m/s, rad/s), through the
+/// scenario's position and time scales; `None` for an unbounded policy.
+pub fn bounds_in_robot_units(scenario: &Scenario, policy: &Policy) -> Option<[f64; 2]> {
+    let p = &scenario.file.policy;
+    let b = policy.meta.control_bounds.as_ref()?;
+    Some([b[0] * p.position_scale * p.time_scale, b[1] * p.time_scale])
+}
+
+/// A note when the policy's bounds stay below the robot's limits (the robot
+/// can follow it, but never uses its full speed), else `None`.
+pub fn bounds_note(scenario: &Scenario, policy: &Policy) -> Option<String> {
+    let b = bounds_in_robot_units(scenario, policy)?;
+    let l = robot_limits(scenario);
+    (b[0] < l[0] * (1.0 - BOUND_TOLERANCE) || b[1] < l[1] * (1.0 - BOUND_TOLERANCE)).then(|| {
+        format!(
+            "the policy commands at most {:.3} m/s and {:.3} rad/s, below the robot's limits \
+             ({} m/s, {} rad/s): the robot will not use its full speed",
+            b[0], b[1], l[0], l[1]
+        )
+    })
+}
+
+/// Refuse a policy whose metadata does not fit the scenario.
+pub fn check_policy(scenario: &Scenario, policy: &Policy, path: &Path) -> Result<()> {
+    let bad = |message: String| Error::Policy {
+        path: path.to_path_buf(),
+        message,
+    };
+    let m = &policy.meta;
+    if m.system != "unicycle" {
+        return Err(bad(format!(
+            "controls the system {:?}; a Husky scenario needs a \"unicycle\" policy",
+            m.system
+        )));
+    }
+    if m.state_dim != 3 || m.control_dim != 2 {
+        return Err(bad(format!(
+            "has state_dim {} and control_dim {}; the unicycle needs 3 (x, y, θ) and 2 (v, ω)",
+            m.state_dim, m.control_dim
+        )));
+    }
+    if !m.angle_dims.contains(&2) {
+        return Err(bad(
+            "does not treat θ (state 2) as an angle (`meta.angle_dims` lacks 2); robot headings \
+             are unbounded"
+                .into(),
+        ));
+    }
+    let limits = robot_limits(scenario);
+    match bounds_in_robot_units(scenario, policy) {
+        None => {
+            return Err(bad(format!(
+                "has no control bounds (`meta.control_bounds` is null): it may command more than \
+                 the robot's {} m/s and {} rad/s, and the saturated commands are not what it was \
+                 trained with; train it with policy.control_bounds",
+                limits[0], limits[1]
+            )))
+        }
+        Some(b) => {
+            for (k, (name, unit, field)) in [
+                ("speed", "m/s", "robot.max_speed_mps"),
+                ("yaw rate", "rad/s", "robot.max_yaw_rate_rps"),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                if b[k] > limits[k] * (1.0 + BOUND_TOLERANCE) {
+                    return Err(bad(format!(
+                        "commands a {name} up to {:.3} {unit} (meta.control_bounds[{k}] with the \
+                         scenario's policy scales), more than {field} = {} {unit}: the robot \
+                         would saturate where the policy was trained not to",
+                        b[k], limits[k]
+                    )));
+                }
+            }
+        }
+    }
+    let s = scenario.file.policy.position_scale;
+    let f = &scenario.file.fleet;
+    let (lo, hi) = match (&f.uniform, &f.poses) {
+        (Some(b), _) => ([b.x_m[0], b.y_m[0]], [b.x_m[1], b.y_m[1]]),
+        (None, Some(p)) => {
+            let mut lo = [f64::INFINITY; 2];
+            let mut hi = [f64::NEG_INFINITY; 2];
+            for q in p {
+                for d in 0..2 {
+                    lo[d] = lo[d].min(q[d]);
+                    hi[d] = hi[d].max(q[d]);
+                }
+            }
+            (lo, hi)
+        }
+        (None, None) => unreachable!("validated"),
+    };
+    for d in 0..2 {
+        let (a, b) = (lo[d] / s, hi[d] / s);
+        let tol = 1e-9 * (1.0 + m.domain_high[d].abs());
+        if a < m.domain_low[d] - tol || b > m.domain_high[d] + tol {
+            return Err(bad(format!(
+                "was trained on {} in [{}, {}] (policy units), but the fleet starts in [{}, {}] m \
+                 = [{a}, {b}] policy units with policy.position_scale = {s}",
+                ["x", "y"][d],
+                m.domain_low[d],
+                m.domain_high[d],
+                lo[d],
+                hi[d]
+            )));
+        }
+    }
+    let tm = [m.target_mean[0] * s, m.target_mean[1] * s];
+    let sm = scenario.file.target.mean_m;
+    let gap = (tm[0] - sm[0]).hypot(tm[1] - sm[1]);
+    if gap > scenario.file.target.success_radius_m {
+        return Err(bad(format!(
+            "steers to ({:.3}, {:.3}) m, but the scenario's target.mean_m is ({}, {}) ({gap:.3} m \
+             apart, more than target.success_radius_m)",
+            tm[0], tm[1], sm[0], sm[1]
+        )));
+    }
+    Ok(())
+}
+
+/// Draw (or list) the fleet's initial poses `(x m, y m, yaw rad)` from the
+/// scenario's seed.
+pub fn initial_poses(scenario: &Scenario, seed: u64) -> Result<Vec<[f64; 3]>> {
+    let f = &scenario.file.fleet;
+    if let Some(p) = &f.poses {
+        return Ok(p.clone());
+    }
+    let b = f.uniform.as_ref().expect("validated");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut out: Vec<[f64; 3]> = Vec::with_capacity(f.count);
+    let draw = |rng: &mut ChaCha8Rng, r: [f64; 2]| {
+        if r[1] > r[0] {
+            rng.random_range(r[0]..r[1])
+        } else {
+            r[0]
+        }
+    };
+    for _ in 0..f.count {
+        let mut tries = 0;
+        let mut near_obstacle = 0;
+        loop {
+            let p = [
+                draw(&mut rng, b.x_m),
+                draw(&mut rng, b.y_m),
+                draw(&mut rng, b.yaw_rad),
+            ];
+            let clear_of_obstacles = scenario
+                .file
+                .obstacles
+                .iter()
+                .all(|o| footprint_distance(o, p[0], p[1]) >= INITIAL_OBSTACLE_CLEARANCE_M);
+            let separated = out
+                .iter()
+                .all(|q| (p[0] - q[0]).hypot(p[1] - q[1]) >= f.min_separation_m);
+            if clear_of_obstacles && separated {
+                out.push(p);
+                break;
+            }
+            near_obstacle += usize::from(!clear_of_obstacles);
+            tries += 1;
+            if tries > 10_000 {
+                // Blame what rejected the draws: the obstacles, or the spacing.
+                return Err(if near_obstacle * 10 >= tries * 9 {
+                    Error::invalid(
+                        &scenario.path,
+                        "fleet.uniform",
+                        format!(
+                            "a start box not covered by the obstacles: {near_obstacle} of {tries} \
+                             draws fell within {INITIAL_OBSTACLE_CLEARANCE_M} m of an obstacle \
+                             (robot {} of {})",
+                            out.len() + 1,
+                            f.count
+                        ),
+                    )
+                } else {
+                    Error::invalid(
+                        &scenario.path,
+                        "fleet.min_separation_m",
+                        format!(
+                            "a separation that {} robots can keep in the fleet.uniform box \
+                             (clear of obstacles); {} m is too large",
+                            f.count, f.min_separation_m
+                        ),
+                    )
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Median distance to the mean of `n` samples from the target Gaussian.
+pub fn target_reference_median(scenario: &Scenario, seed: u64, n: usize) -> f64 {
+    let t = &scenario.file.target;
+    let c = t.covariance_m2;
+    // Cholesky of [[a, b], [b, d]].
+    let l11 = c[0][0].sqrt();
+    let l21 = c[0][1] / l11;
+    let l22 = (c[1][1] - l21 * l21).max(0.0).sqrt();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7a26_e7a2_d15c_0001);
+    let d: Vec<f64> = (0..n)
+        .map(|_| {
+            let z1: f64 = rng.sample(rand_distr::StandardNormal);
+            let z2: f64 = rng.sample(rand_distr::StandardNormal);
+            let dx = l11 * z1;
+            let dy = l21 * z1 + l22 * z2;
+            dx.hypot(dy)
+        })
+        .collect();
+    crate::report::median(&d)
+}
+
+/// A world built from a scenario, ready to run.
+pub struct RunSetup {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// Seed in effect.
+    pub seed: u64,
+    /// The world with ground, obstacles and robots.
+    pub world: SimWorld,
+    /// Initial poses `(x, y, yaw)`.
+    pub initial: Vec<[f64; 3]>,
+    /// The static scene for observers.
+    pub scene: SceneInfo,
+}
+
+/// Robot parameters from a scenario.
+pub fn robot_params(scenario: &Scenario) -> RobotParams {
+    let r = &scenario.file.robot;
+    RobotParams {
+        wheel_joints: r.wheel_joints.clone(),
+        friction: r.wheel_friction,
+        linear_damping: r.linear_damping,
+        angular_damping: r.angular_damping,
+        mass_scale: r.mass_scale,
+        motor_max_torque_nm: r.motor_max_torque_nm,
+        motor_factor: r.motor_factor,
+        robot_collisions: scenario.file.world.robot_collisions,
+    }
+}
+
+/// Load the robot model, build the world and place the fleet.
+pub fn build(scenario: &Scenario, seed: u64) -> Result<RunSetup> {
+    if !scenario.urdf_path.is_file() {
+        return Err(crate::config::scenario::missing_file(
+            &scenario.path,
+            "robot.urdf",
+            &scenario.urdf_path,
+        ));
+    }
+    let model = RobotModel::load(&scenario.urdf_path, &robot_params(scenario))?;
+    let r = &scenario.file.robot;
+    let drive = DiffDrive {
+        wheel_radius_m: model.wheel_radius_m,
+        track_m: model.track_m,
+        effective_track_factor: r.effective_track_factor,
+        max_speed_mps: r.max_speed_mps,
+        max_yaw_rate_rps: r.max_yaw_rate_rps,
+    };
+    let initial = initial_poses(scenario, seed)?;
+    let mut world = SimWorld::new(&scenario.file.world, model, drive);
+    for (i, o) in scenario.file.obstacles.iter().enumerate() {
+        let name = o.name.clone().unwrap_or_else(|| format!("obstacle_{i}"));
+        world.add_obstacle(o, name, &scenario.path, &format!("obstacles[{i}]"))?;
+    }
+    for p in &initial {
+        world.spawn_robot(p[0], p[1], p[2]);
+    }
+    let name = world.model.name.clone();
+    let scene = SceneInfo {
+        name: scenario.name.clone(),
+        robot_names: (0..initial.len()).map(|i| format!("{name}_{i}")).collect(),
+        robot_geometry: world.model.geometry.clone(),
+        obstacles: world.obstacles.clone(),
+        target_xy: scenario.file.target.mean_m,
+        success_radius: scenario.file.target.success_radius_m,
+        ground_half_extent: scenario.file.world.ground_half_extent_m,
+        control_rate_hz: scenario.file.control_rate_hz,
+        ticks: scenario.ticks,
+        slide_filter: scenario.file.safety.slide_filter,
+    };
+    Ok(RunSetup {
+        scenario: scenario.clone(),
+        seed,
+        world,
+        initial,
+        scene,
+    })
+}
+
+/// Load and check the policy of a scenario, then build the world: everything
+/// that can fail on bad input, before anything runs or is written.
+pub fn prepare(scenario: &Scenario, seed: Option<u64>) -> Result<(RunSetup, PolicyCommander)> {
+    let seed = seed.unwrap_or(scenario.file.seed);
+    if !scenario.policy_path.is_file() {
+        return Err(crate::config::scenario::missing_file(
+            &scenario.path,
+            "policy.file",
+            &scenario.policy_path,
+        ));
+    }
+    let policy = Policy::load(&scenario.policy_path)?;
+    check_policy(scenario, &policy, &scenario.policy_path)?;
+    let setup = build(scenario, seed)?;
+    let p = &scenario.file.policy;
+    let commander = PolicyCommander::new(
+        policy,
+        scenario.policy_path.clone(),
+        p.position_scale,
+        p.time_scale,
+    );
+    Ok((setup, commander))
+}
