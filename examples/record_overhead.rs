@@ -10,11 +10,9 @@ use husky_sim::sim::observe::{NullObserver, RobotFrame, RunObserver, SceneInfo, 
 use std::time::Instant;
 
 /// The recording tests' synthetic run (scene and frames), shared.
-#[path = "../tests/record_support/mod.rs"]
-mod record_support;
 #[path = "../tests/support/mod.rs"]
 mod support;
-use record_support::{kin_state, robot_frame, scene};
+use support::record::{kin_state, robot_frame, scene};
 
 fn frames(
     n: usize,

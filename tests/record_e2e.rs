@@ -3,14 +3,13 @@
 //! 1 mm, one row per control tick; and a run stopped with SIGINT still leaves
 //! a recording that `rerun rrd verify` accepts. Runs the real binary.
 
-mod record_support;
 mod support;
 
 use husky_sim::control::policy::PolicyFile;
-use record_support::Rerun;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+use support::record::Rerun;
 
 /// A unicycle policy with zero weights: constant `(tanh(bv), 2 tanh(bw))`.
 fn constant_policy(bv: f32, bw: f32) -> PolicyFile {

@@ -1,12 +1,11 @@
 //! RunRecorder, driven by a synthetic run (fabricated scene and frames), read
 //! back with the real rerun 0.36 Python SDK and CLI.
 
-mod record_support;
 mod support;
 
 use husky_sim::record::{open_run_recorder, RecordTarget};
 use husky_sim::sim::observe::{RunObserver, TickFrame};
-use record_support::{expected_json, feed, scene, Rerun};
+use support::record::{expected_json, feed, scene, Rerun};
 
 #[test]
 fn full_run_reads_back_with_expected_paths_positions_and_tick_count() {
@@ -123,7 +122,7 @@ fn bad_frames_are_errors_not_panics() {
         .unwrap()
         .unwrap();
     // on_tick before on_start.
-    let one = [record_support::robot_frame(0, 1, 20.0)];
+    let one = [support::record::robot_frame(0, 1, 20.0)];
     let frame = TickFrame {
         tick: 1,
         time_s: 0.05,

@@ -1,10 +1,9 @@
 //! TrainRecorder, read back with the real rerun 0.36 Python SDK.
 
-mod record_support;
 mod support;
 
 use husky_sim::record::TrainRecorder;
-use record_support::Rerun;
+use support::record::Rerun;
 
 fn cloud(seed: usize, m: usize, dim: usize) -> Vec<f32> {
     (0..m * dim)

@@ -2,11 +2,12 @@
 //! finalises the observers and marks the report partial. Alone in its test
 //! binary because the stop flag is process-wide.
 
+mod support;
+
 use husky_sim::sim::runner::{self, PolicyCommander, RunOptions};
 use std::path::PathBuf;
 
-mod sim_support;
-use sim_support::{constant_policy, scenario};
+use support::sim::{constant_policy, scenario};
 
 use husky_sim::interrupt;
 use husky_sim::sim::observe::{RunEvent, RunObserver, SceneInfo, TickFrame};

@@ -3,13 +3,14 @@
 //! unicycle; physics follows it closely for gentle commands (a small transfer
 //! gap); runs are reproducible from the seed; and saturation holds.
 
+mod support;
+
 use husky_sim::config::scenario::Scenario;
 use husky_sim::control::policy::Policy;
 use husky_sim::sim::runner::{self, PolicyCommander, RunOptions};
 use std::path::{Path, PathBuf};
 
-mod sim_support;
-use sim_support::{constant_policy, scenario};
+use support::sim::{constant_policy, scenario};
 
 fn run(sc: &Scenario, policy: Policy, seed: u64) -> husky_sim::report::RunReport {
     let mut setup = runner::build(sc, seed).unwrap();

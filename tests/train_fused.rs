@@ -3,6 +3,8 @@
 //! and on a shrunk Husky task (control bounds, an angle coordinate, cost on
 //! x–y only), plus the engine switch and a short training with each engine.
 
+mod support;
+
 use burn::tensor::{Device, Tensor};
 use husky_sim::bench::train::bench_config;
 use husky_sim::config::train::{Engine, TrainConfig};
@@ -16,8 +18,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
-mod train_support;
-use train_support::SHORT;
+use support::train::SHORT;
 
 struct Quiet;
 impl TrainObserver for Quiet {}

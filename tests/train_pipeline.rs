@@ -2,6 +2,8 @@
 //! same seed gives the same policy file, a saved and reloaded policy gives
 //! identical actions, and bad configs fail with a clear message.
 
+mod support;
+
 use burn::tensor::{Device, Tensor, TensorData};
 use husky_sim::config::train::TrainConfig;
 use husky_sim::control::network::Mlp;
@@ -11,8 +13,7 @@ use husky_sim::control::train::{train, Problem, TrainObserver};
 use std::path::Path;
 use std::process::Command;
 
-mod train_support;
-use train_support::SHORT;
+use support::train::SHORT;
 
 struct Quiet;
 impl TrainObserver for Quiet {}

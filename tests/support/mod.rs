@@ -1,7 +1,12 @@
-//! Helpers every test binary may share.
+//! The fixtures and helpers the tests (and examples/record_overhead.rs)
+//! share: visible notices, the Rust .rrd reader, the synthetic recorded run
+//! and the rerun Python client, closed-loop fixtures, a short training config.
 #![allow(dead_code)]
 
+pub mod record;
 pub mod rrd;
+pub mod sim;
+pub mod train;
 
 use std::io::Write;
 

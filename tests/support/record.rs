@@ -1,6 +1,5 @@
 //! Shared helpers of the recording tests: a synthetic run (scene + frames, no
 //! physics), and the rerun 0.36 Python SDK / CLI used to read recordings back.
-#![allow(dead_code)]
 
 use husky_sim::sim::observe::{
     ObstacleInfo, PlacedShape, Pose3, RobotFrame, RobotGeometry, RunEvent, RunObserver, SceneInfo,
@@ -40,10 +39,10 @@ impl Rerun {
              (probe: {:?}); install it with `pip install -r tests/py/requirements.txt`",
             probe.map(|o| String::from_utf8_lossy(&o.stderr).into_owned())
         );
-        if crate::support::env_flag("HUSKY_SIM_REQUIRE_RERUN") {
+        if super::env_flag("HUSKY_SIM_REQUIRE_RERUN") {
             panic!("HUSKY_SIM_REQUIRE_RERUN is set but {why}");
         }
-        crate::support::notice(
+        super::notice(
             "rerun Python read-back",
             &format!(
                 "SKIPPED (the Rust decoder checked the recording): {why} \
