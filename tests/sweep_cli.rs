@@ -52,34 +52,25 @@ fn set_applies_every_value_and_jobs_do_not_change_the_results() {
     let s = scen.to_str().unwrap();
     let one = dir.path().join("one");
     let two = dir.path().join("two");
-    husky_sim(&[
-        "sweep",
-        s,
-        "--seeds",
-        "3",
-        "--first-seed",
-        "7",
-        SETS[0],
-        SETS[1],
-        "--jobs",
-        "1",
-        "--out",
-        one.to_str().unwrap(),
-    ]);
-    husky_sim(&[
-        "sweep",
-        s,
-        "--seeds",
-        "3",
-        "--first-seed",
-        "7",
-        SETS[0],
-        SETS[1],
-        "--jobs",
-        "2",
-        "--out",
-        two.to_str().unwrap(),
-    ]);
+    for (jobs, out) in [("1", &one), ("2", &two)] {
+        let sweep = [
+            "sweep",
+            s,
+            "--seeds",
+            "3",
+            "--first-seed",
+            "7",
+            SETS[0],
+            SETS[1],
+        ];
+        husky_sim(
+            &[
+                &sweep[..],
+                &["--jobs", jobs, "--out", out.to_str().unwrap()],
+            ]
+            .concat(),
+        );
+    }
     for f in ["runs.json", "sweep.csv", "sweep.json"] {
         assert_eq!(
             read(&one.join(f)),
