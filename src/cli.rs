@@ -132,7 +132,7 @@ pub struct SweepArgs {
     /// Join the run lists (runs*.json) of the shards of one sweep.
     #[arg(long, num_args = 1.., value_name = "RUNS_JSON", conflicts_with_all = ["scenario", "set", "shard", "seeds", "first_seed", "jobs"])]
     pub merge: Vec<PathBuf>,
-    /// Output directory (default: out/sweep_<scenario>).
+    /// Output directory (default: out/sweep_NAME, NAME the scenario's name).
     #[arg(long)]
     pub out: Option<PathBuf>,
 }

@@ -9,6 +9,7 @@ use husky_sim::control::divergence::kernel_kl;
 use husky_sim::control::network::Mlp;
 use husky_sim::control::system::{by_name, ControlAffine, Unicycle};
 use husky_sim::control::train::{samples_tensor, scalar, Problem};
+use husky_sim::geom::obstacles::ObstacleSpec;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -119,43 +120,29 @@ fn unicycle_step_matches_the_analytic_model() {
     }
 }
 
-const SMALL: &str = r#"
-name = "small"
-seed = 3
-system = "unicycle"
-[domain]
-low = [-3.0, -3.0, -3.0]
-high = [3.0, 3.0, 3.0]
-[target]
-mean = [0.0, 0.0, 0.0]
-std = [0.3, 0.3, 0.3]
-[forward]
-samples = 300
-sigma = 1.0
-horizon_s = 5.0
-dt_s = 0.05
-[[obstacles]]
-shape = "ball"
-center = [-1.5, -1.5]
-radius = 0.5
-[[obstacles]]
-shape = "cuboid"
-center = [1.5, 1.0]
-half_extents = [0.4, 0.8]
-yaw = 0.5
-[cost]
-instances = 5
-bandwidth = 0.3
-[policy]
-hidden = [16, 8]
-[optim]
-epochs = 5
-learning_rate = 0.005
-"#;
+/// The notebook task shrunk, with two obstacles in the way.
+fn small() -> TrainConfig {
+    let mut c = TrainConfig::notebook_unicycle("small", 300, &[16, 8], 5);
+    c.seed = 3;
+    c.obstacles = vec![
+        ObstacleSpec::Ball {
+            center: [-1.5, -1.5],
+            radius: 0.5,
+        },
+        ObstacleSpec::Cuboid {
+            center: [1.5, 1.0],
+            half_extents: [0.4, 0.8],
+            yaw: 0.5,
+        },
+    ];
+    c.cost.instances = 5;
+    c.optim.learning_rate = 0.005;
+    c.checked(Path::new("small.toml")).unwrap()
+}
 
 #[test]
 fn forward_samples_stay_in_the_domain_and_out_of_obstacles() {
-    let config = TrainConfig::from_toml_str(SMALL, Path::new("small.toml")).unwrap();
+    let config = small();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let start = sample_target(&config, &mut rng, 300);
     let keep: Vec<usize> = (0..=config.steps()).collect();
@@ -184,7 +171,7 @@ fn forward_samples_stay_in_the_domain_and_out_of_obstacles() {
 
 #[test]
 fn forward_samples_keep_the_obstacle_margin() {
-    let mut config = TrainConfig::from_toml_str(SMALL, Path::new("small.toml")).unwrap();
+    let mut config = small();
     config.forward.obstacle_margin = 0.3;
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let start = sample_target(&config, &mut rng, 300);
@@ -213,7 +200,7 @@ fn forward_samples_keep_the_obstacle_margin() {
 
 #[test]
 fn rollout_gradient_matches_finite_differences() {
-    let mut config = TrainConfig::from_toml_str(SMALL, Path::new("small.toml")).unwrap();
+    let mut config = small();
     config.forward.samples = 60;
     config.forward.horizon_s = 0.5;
     config.cost.instances = 2;
@@ -328,7 +315,7 @@ fn constant_control_past_a_disc(
     husky_sim::control::rollout::Trajectories,
     husky_sim::geom::obstacles::ObstacleField,
 ) {
-    let mut config = TrainConfig::from_toml_str(SMALL, Path::new("small.toml")).unwrap();
+    let mut config = small();
     config.obstacles.truncate(1);
     if let husky_sim::geom::obstacles::ObstacleSpec::Ball { center, .. } = &mut config.obstacles[0]
     {

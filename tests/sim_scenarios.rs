@@ -42,7 +42,7 @@ fn four_husky_reaches_the_target() {
         );
         assert!(!robot.tipped_over, "{} tipped over", robot.name);
     }
-    assert!(r.fleet.physics.mean_final_distance_m <= 1.0);
+    assert!(r.fleet.physics.mean_m <= 1.0);
     assert!(r.fleet.max_cmd_speed_mps <= 1.0);
 }
 

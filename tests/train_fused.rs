@@ -7,18 +7,19 @@ mod support;
 
 use burn::tensor::{Device, Tensor};
 use husky_sim::bench::train::bench_config;
-use husky_sim::config::train::{Engine, TrainConfig};
+use husky_sim::config::train::{CostKind, Engine, TrainConfig};
 use husky_sim::control::fused::{self, FusedEngine};
 use husky_sim::control::network::Mlp;
 use husky_sim::control::policy::MlpWeights;
 use husky_sim::control::train::{
     samples_tensor, scalar, select_dims, train, Problem, TrainObserver,
 };
+use husky_sim::geom::obstacles::ObstacleSpec;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
-use support::train::SHORT;
+use support::train::short;
 
 struct Quiet;
 impl TrainObserver for Quiet {}
@@ -267,34 +268,26 @@ learning_rate = 0.01
 
 #[test]
 fn engine_auto_picks_fused_where_supported_and_fused_is_refused_elsewhere() {
-    let config = TrainConfig::from_toml_str(SHORT, Path::new("short.toml")).unwrap();
+    let config = short();
     assert_eq!(config.optim.engine, Engine::Auto);
     assert!(husky_sim::control::train::uses_fused(&config));
     // The default is not written into a policy's stored config.
     assert!(!toml::to_string(&config).unwrap().contains("engine"));
-    let burn = SHORT.replace(
-        "learning_rate = 0.01",
-        "learning_rate = 0.01\nengine = \"burn\"",
-    );
-    let config = TrainConfig::from_toml_str(&burn, Path::new("short.toml")).unwrap();
-    assert!(!husky_sim::control::train::uses_fused(&config));
-    let obstacle = "\n[[obstacles]]\nshape = \"ball\"\ncenter = [-1.5, -1.5]\nradius = 0.5\n";
-    let with_obstacle = format!("{SHORT}{obstacle}");
-    let config = TrainConfig::from_toml_str(&with_obstacle, Path::new("obs.toml")).unwrap();
-    assert!(!husky_sim::control::train::uses_fused(&config));
-    for (name, text) in [
-        ("obstacles", with_obstacle.clone()),
-        (
-            "moments",
-            SHORT.replace("instances = 10", "instances = 10\nkind = \"moments\""),
-        ),
-    ] {
-        let text = text.replace(
-            "learning_rate = 0.01",
-            "learning_rate = 0.01\nengine = \"fused\"",
-        );
+    let mut burn = short();
+    burn.optim.engine = Engine::Burn;
+    assert!(!husky_sim::control::train::uses_fused(&burn));
+    let mut with_obstacle = short();
+    with_obstacle.obstacles.push(ObstacleSpec::Ball {
+        center: [-1.5, -1.5],
+        radius: 0.5,
+    });
+    assert!(!husky_sim::control::train::uses_fused(&with_obstacle));
+    let mut moments = short();
+    moments.cost.kind = CostKind::Moments;
+    for (name, mut config) in [("obstacles", with_obstacle), ("moments", moments)] {
+        config.optim.engine = Engine::Fused;
         // The config describes; the engine refuses what it cannot train.
-        let config = TrainConfig::from_toml_str(&text, Path::new("bad.toml")).unwrap();
+        let config = config.checked(Path::new("bad.toml")).unwrap();
         let err = husky_sim::control::train::check_engine(&config, Path::new("bad.toml"))
             .expect_err(name)
             .to_string();
@@ -307,16 +300,13 @@ fn engine_auto_picks_fused_where_supported_and_fused_is_refused_elsewhere() {
 
 #[test]
 fn short_training_with_the_fused_engine_cuts_the_cost_like_burn() {
-    let run = |engine: &str| {
-        let text = SHORT.replace(
-            "learning_rate = 0.01",
-            &format!("learning_rate = 0.01\nengine = \"{engine}\""),
-        );
-        let config = TrainConfig::from_toml_str(&text, Path::new("short.toml")).unwrap();
+    let run = |engine: Engine| {
+        let mut config = short();
+        config.optim.engine = engine;
         train(&config, &mut Quiet).unwrap()
     };
-    let burn = run("burn");
-    let fused = run("fused");
+    let burn = run(Engine::Burn);
+    let fused = run(Engine::Fused);
     let (b0, b1) = (burn.log[0].cost, burn.log.last().unwrap().cost);
     let (f0, f1) = (fused.log[0].cost, fused.log.last().unwrap().cost);
     eprintln!("burn {b0} -> {b1}, fused {f0} -> {f1}");
@@ -342,7 +332,7 @@ fn short_training_with_the_fused_engine_cuts_the_cost_like_burn() {
         "final distance: burn {db}, fused {df}"
     );
     // Repeatable bit for bit.
-    let again = run("fused");
+    let again = run(Engine::Fused);
     assert_eq!(
         serde_json::to_string(&fused.policy).unwrap(),
         serde_json::to_string(&again.policy).unwrap()

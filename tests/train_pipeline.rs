@@ -5,26 +5,20 @@
 mod support;
 
 use burn::tensor::{Device, Tensor, TensorData};
-use husky_sim::config::train::TrainConfig;
 use husky_sim::control::network::Mlp;
 use husky_sim::control::policy::Policy;
 use husky_sim::control::rollout::Rollout;
 use husky_sim::control::train::{train, Problem, TrainObserver};
-use std::path::Path;
 use std::process::Command;
 
-use support::train::SHORT;
+use support::train::{short, short_toml};
 
 struct Quiet;
 impl TrainObserver for Quiet {}
 
-fn short_config() -> TrainConfig {
-    TrainConfig::from_toml_str(SHORT, Path::new("short.toml")).unwrap()
-}
-
 #[test]
 fn short_training_cuts_the_cost_by_a_third_and_is_repeatable() {
-    let config = short_config();
+    let config = short();
     let a = train(&config, &mut Quiet).unwrap();
     let first = a.log.first().unwrap().cost;
     let last = a.log.last().unwrap().cost;
@@ -54,7 +48,7 @@ fn short_training_cuts_the_cost_by_a_third_and_is_repeatable() {
 
 #[test]
 fn averaged_weights_are_saved_when_asked_for() {
-    let mut config = short_config();
+    let mut config = short();
     config.optim.epochs = 20;
     let plain = train(&config, &mut Quiet).unwrap();
     config.optim.ema_decay = 0.8;
@@ -78,7 +72,7 @@ fn averaged_weights_are_saved_when_asked_for() {
 
 #[test]
 fn saved_and_reloaded_policy_gives_identical_actions() {
-    let mut config = short_config();
+    let mut config = short();
     config.optim.epochs = 3;
     let outcome = train(&config, &mut Quiet).unwrap();
     let dir = tempfile::tempdir().unwrap();
@@ -140,8 +134,9 @@ fn husky_sim(args: &[&str]) -> (i32, String) {
 fn bad_config(edit: &str, from: &str, to: &str) -> (i32, String) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join(format!("{edit}.toml"));
-    assert!(SHORT.contains(from), "fixture edit {edit}");
-    std::fs::write(&path, SHORT.replacen(from, to, 1)).unwrap();
+    let text = short_toml();
+    assert!(text.contains(from), "fixture edit {edit}: {text}");
+    std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
     let policy = dir.path().join("policy.json");
     let r = husky_sim(&[
         "train",
@@ -190,8 +185,8 @@ fn bad_configs_fail_with_a_clear_message() {
         ),
         (
             "negative_margin",
-            "dt_s = 0.05",
-            "dt_s = 0.05\nobstacle_margin = -0.2",
+            "obstacle_margin = 0.0",
+            "obstacle_margin = -0.2",
             "forward.obstacle_margin",
         ),
     ] {
@@ -231,7 +226,7 @@ fn bad_configs_fail_with_a_clear_message() {
 
 #[test]
 fn cosine_learning_rate_runs_from_the_first_to_the_final_value() {
-    let mut config = short_config();
+    let mut config = short();
     config.optim.epochs = 101;
     assert_eq!(
         config.learning_rate_at(1),
@@ -255,7 +250,7 @@ fn cosine_learning_rate_runs_from_the_first_to_the_final_value() {
 
 #[test]
 fn resampled_training_is_repeatable_and_differs_from_a_fixed_forward_set() {
-    let mut config = short_config();
+    let mut config = short();
     config.optim.epochs = 6;
     config.forward.resample_every = 2;
     let a = train(&config, &mut Quiet).unwrap();

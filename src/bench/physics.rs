@@ -174,16 +174,9 @@ pub fn flat_scenario(n: usize, duration_s: f64) -> Result<Scenario> {
             urdf: find_asset("assets/husky/husky.urdf")
                 .canonicalize()
                 .unwrap_or_else(|_| find_asset("assets/husky/husky.urdf")),
-            wheel_joints: None,
-            wheel_friction: 1.0,
             linear_damping: 0.1,
             angular_damping: 0.1,
-            mass_scale: 1.0,
-            motor_max_torque_nm: 100.0,
-            motor_factor: 1e5,
-            max_speed_mps: 1.0,
-            max_yaw_rate_rps: 2.0,
-            effective_track_factor: crate::config::scenario::DEFAULT_EFFECTIVE_TRACK_FACTOR,
+            ..RobotConfig::default()
         },
         fleet: FleetConfig {
             count: n,

@@ -15,36 +15,15 @@ use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 use std::time::Instant;
 
-/// The benchmark config for `m` samples (the paper's notebook set-up).
+/// The benchmark config for `m` samples (the paper's notebook set-up with
+/// the relative kernel of `scenarios/notebook.toml`).
 pub fn bench_config(m: usize) -> TrainConfig {
-    let text = format!(
-        r#"
-name = "bench"
-seed = 1
-system = "unicycle"
-[domain]
-low = [-3.0, -3.0, -3.0]
-high = [3.0, 3.0, 3.0]
-[target]
-mean = [0.0, 0.0, 0.0]
-std = [0.3, 0.3, 0.3]
-[forward]
-samples = {m}
-sigma = 1.0
-horizon_s = 5.0
-dt_s = 0.05
-[cost]
-instances = 10
-bandwidth = 0.2333
-relative_bandwidth = true
-[policy]
-hidden = [100, 50]
-[optim]
-epochs = 1
-learning_rate = 0.005
-"#
-    );
-    TrainConfig::from_toml_str(&text, Path::new("<bench>")).expect("valid bench config")
+    let mut c = TrainConfig::notebook_unicycle("bench", m, &[100, 50], 1);
+    c.seed = 1;
+    c.cost.bandwidth = 0.2333;
+    c.cost.relative_bandwidth = true;
+    c.optim.learning_rate = 0.005;
+    c.checked(Path::new("<bench>")).expect("valid bench config")
 }
 
 /// One benchmark figure: median seconds per epoch of each engine at M samples.

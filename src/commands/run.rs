@@ -97,9 +97,9 @@ pub fn execute(args: &RunArgs) -> Result<()> {
         println!(
             "{}: mean {:.3} m, median {:.3} m, max {:.3} m, success {:.0}% -> {}",
             outcome.report.scenario,
-            p.mean_final_distance_m,
-            p.median_final_distance_m,
-            p.max_final_distance_m,
+            p.mean_m,
+            p.median_m,
+            p.max_m,
             100.0 * p.success_fraction,
             scenario.report_path.display()
         );

@@ -350,15 +350,8 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         )));
     }
     let mut optim = adam.init();
-    let fused = uses_fused(config);
     check_engine(config, std::path::Path::new(&config.name))?;
-    let mut engine = super::fused::FusedEngine::new();
-    let grad_device = device.clone().inner();
-    let (mut start, mut forward) = if fused {
-        (Tensor::<2>::zeros([1, 1], &device), Vec::new())
-    } else {
-        problem.forward_tensors(&device)
-    };
+    let mut engine = EpochEngine::new(config, &problem, &device);
     let mut redraw_rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed_0002);
     let every = config.forward.resample_every;
     let mut log = Vec::with_capacity(config.optim.epochs);
@@ -374,65 +367,33 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
     for epoch in 1..=config.optim.epochs {
         if every > 0 && epoch > 1 && (epoch - 1) % every == 0 {
             problem.draw_forward(&mut redraw_rng);
-            if !fused {
-                (start, forward) = problem.forward_tensors(&device);
-            }
+            engine.forward_redrawn(&problem, &device);
         }
-        let step = if fused {
-            EpochStep::Fused(engine.epoch(
-                &problem,
-                &net.to_weights(),
-                observer.wants_clouds(epoch),
-            ))
-        } else {
-            EpochStep::Burn(problem.cost(&net, start.clone(), &forward))
-        };
-        let cost_value = match &step {
-            EpochStep::Fused(e) => e.cost,
-            EpochStep::Burn((cost, _, _)) => scalar(cost),
-        };
+        let step = engine.epoch(&problem, &net, observer.wants_clouds(epoch));
+        let cost_value = step.cost;
         if !cost_value.is_finite() {
             return Err(Error::Runtime(format!(
                 "training diverged at epoch {epoch}: cost is {cost_value}; lower optim.learning_rate or cost.bandwidth"
             )));
         }
-        let per_instance: Vec<f64> = match &step {
-            EpochStep::Fused(e) => e.per_instance.clone(),
-            EpochStep::Burn((_, terms, _)) => terms.iter().map(scalar).collect(),
-        };
-        if observer.wants_clouds(epoch) {
-            for i in 0..problem.instance_steps.len() {
-                let reverse = match &step {
-                    EpochStep::Fused(e) => e.states[i].clone(),
-                    EpochStep::Burn((_, _, states)) => states[i]
-                        .clone()
-                        .detach()
-                        .into_data()
-                        .try_into_vec::<f32>()
-                        .expect("f32"),
-                };
-                let fwd = problem.forward_at_instances[i].to_f32();
-                let t = problem.instance_steps[i] as f64 * config.forward.dt_s;
-                observer.on_clouds(epoch, i, t, &fwd, &reverse, problem.meta.state_dim)?;
-            }
+        for (i, reverse) in step.clouds.iter().enumerate() {
+            let fwd = problem.forward_at_instances[i].to_f32();
+            let t = problem.instance_steps[i] as f64 * config.forward.dt_s;
+            observer.on_clouds(epoch, i, t, &fwd, reverse, problem.meta.state_dim)?;
         }
         // Keep the network of the lowest cost seen: BPTT through a long
         // horizon can take a bad Adam step late in training.
         if best.as_ref().is_none_or(|(c, _, _)| cost_value < *c) {
             best = Some((cost_value, epoch, net.clone()));
         }
-        let grads = match step {
-            EpochStep::Fused(e) => net.gradients_from(&e.grads, &grad_device),
-            EpochStep::Burn((cost, _, _)) => GradientsParams::from_grads(cost.backward(), &net),
-        };
-        net = optim.step(config.optim.learning_rate_at(epoch), net, grads);
+        net = optim.step(config.optim.learning_rate_at(epoch), net, step.grads);
         if let Some(avg) = average.as_mut() {
             blend_weights(avg, &net.to_weights(), ema_decay);
         }
         let entry = EpochLog {
             epoch,
             cost: cost_value,
-            per_instance,
+            per_instance: step.per_instance,
             seconds: started.elapsed().as_secs_f64(),
         };
         observer.on_epoch(&entry)?;
@@ -453,10 +414,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         meta: problem.meta.clone(),
         network: average.unwrap_or_else(|| best_net.to_weights()),
     };
-    file.meta.trained_on = Some(Provenance::here(
-        if fused { Engine::Fused } else { Engine::Burn },
-        config.forward.samples,
-    ));
+    file.meta.trained_on = Some(Provenance::here(engine.kind(), config.forward.samples));
     let policy = super::policy::Policy::from_file(file.clone(), std::path::Path::new("<trained>"))?;
     let eval = evaluate(
         &policy,
@@ -505,11 +463,102 @@ fn blend_weights(avg: &mut MlpWeights, w: &MlpWeights, decay: f64) {
     }
 }
 
-/// One epoch's cost, by either engine (one lives per epoch: size is no concern).
+/// What an epoch gives the training loop, whichever engine computed it.
+struct EpochResult {
+    /// The cost (Σ w_i D_i plus the obstacle term).
+    cost: f64,
+    /// D_i per measurement instance.
+    per_instance: Vec<f64>,
+    /// The reverse cloud at each instance (flat f32), when asked for.
+    clouds: Vec<Vec<f32>>,
+    /// The gradient of the cost with respect to the network.
+    grads: GradientsParams,
+}
+
+/// How one epoch's cost and gradient are computed (`optim.engine`): the
+/// fused engine's hand-written rollout and reverse pass, or burn's autodiff
+/// over the rollout (which keeps the forward samples as tensors).
 #[allow(clippy::large_enum_variant)]
-enum EpochStep {
-    Fused(super::fused::Epoch),
-    Burn((Tensor<1>, Vec<Tensor<1>>, Vec<Tensor<2>>)),
+enum EpochEngine {
+    Fused {
+        engine: super::fused::FusedEngine,
+        /// The device burn's own gradients live on (the autodiff device's inner one).
+        grad_device: Device,
+    },
+    Burn {
+        start: Tensor<2>,
+        forward: Vec<Tensor<2>>,
+    },
+}
+
+impl EpochEngine {
+    fn new(config: &TrainConfig, problem: &Problem, device: &Device) -> Self {
+        if uses_fused(config) {
+            Self::Fused {
+                engine: super::fused::FusedEngine::new(),
+                grad_device: device.clone().inner(),
+            }
+        } else {
+            let (start, forward) = problem.forward_tensors(device);
+            Self::Burn { start, forward }
+        }
+    }
+
+    /// Which engine this is.
+    fn kind(&self) -> Engine {
+        match self {
+            Self::Fused { .. } => Engine::Fused,
+            Self::Burn { .. } => Engine::Burn,
+        }
+    }
+
+    /// The problem drew a fresh forward process.
+    fn forward_redrawn(&mut self, problem: &Problem, device: &Device) {
+        if let Self::Burn { start, forward } = self {
+            (*start, *forward) = problem.forward_tensors(device);
+        }
+    }
+
+    fn epoch(&mut self, problem: &Problem, net: &Mlp, want_clouds: bool) -> EpochResult {
+        match self {
+            Self::Fused {
+                engine,
+                grad_device,
+            } => {
+                let e = engine.epoch(problem, &net.to_weights(), want_clouds);
+                let grads = net.gradients_from(&e.grads, grad_device);
+                EpochResult {
+                    cost: e.cost,
+                    per_instance: e.per_instance,
+                    clouds: if want_clouds { e.states } else { Vec::new() },
+                    grads,
+                }
+            }
+            Self::Burn { start, forward } => {
+                let (cost, terms, states) = problem.cost(net, start.clone(), forward);
+                let clouds = if want_clouds {
+                    states
+                        .iter()
+                        .map(|s| {
+                            s.clone()
+                                .detach()
+                                .into_data()
+                                .try_into_vec::<f32>()
+                                .expect("f32")
+                        })
+                        .collect()
+                } else {
+                    Vec::new()
+                };
+                EpochResult {
+                    cost: scalar(&cost),
+                    per_instance: terms.iter().map(scalar).collect(),
+                    clouds,
+                    grads: GradientsParams::from_grads(cost.backward(), net),
+                }
+            }
+        }
+    }
 }
 
 /// The value of a 1-element tensor.

@@ -84,7 +84,7 @@ impl ObstacleSpec {
     }
 
     /// The parry3d shape and its pose. The plane is z = 0; shapes extend
-    /// ±[`Z_EXTENT`] along z so a point at z = 0 is inside exactly when its
+    /// ±`Z_EXTENT` (20) along z so a point at z = 0 is inside exactly when its
     /// (x, y) is, and its nearest boundary point lies on a side, not a cap.
     pub fn shape(&self) -> Option<(SharedShape, Pose)> {
         match self {
@@ -125,7 +125,32 @@ impl ObstacleSpec {
         }
     }
 
-    /// Whether the planar point (x, y) lies inside (or on) the obstacle.
+    /// Signed planar distance (exact, f64) from (x, y) to the footprint's
+    /// boundary: negative inside. What clearances are measured with (initial
+    /// poses, the target); whether a point is *inside* is [`Self::contains`]'s
+    /// answer everywhere, so that a point on a boundary gets one verdict.
+    pub fn signed_distance(&self, x: f64, y: f64) -> f64 {
+        match self {
+            ObstacleSpec::Ball { center, radius } => (x - center[0]).hypot(y - center[1]) - radius,
+            ObstacleSpec::Cuboid {
+                center,
+                half_extents,
+                yaw,
+            } => {
+                let (s, c) = yaw.sin_cos();
+                let (dx, dy) = (x - center[0], y - center[1]);
+                // Into the rectangle's frame.
+                let qx = (c * dx + s * dy).abs() - half_extents[0];
+                let qy = (-s * dx + c * dy).abs() - half_extents[1];
+                qx.max(0.0).hypot(qy.max(0.0)) + qx.max(qy).min(0.0)
+            }
+            ObstacleSpec::ConvexPolygon { points } => super::polygon_distance(points, x, y),
+        }
+    }
+
+    /// Whether the planar point (x, y) lies inside (or on) the obstacle: the
+    /// one inside test of the crate (training's forward process and slides,
+    /// the slide filter, the kinematic twins' pass-through check, validation).
     pub fn contains(&self, x: f64, y: f64) -> bool {
         match self.shape() {
             Some((shape, pose)) => {
@@ -138,14 +163,19 @@ impl ObstacleSpec {
 
 /// A set of obstacles with their shapes built once.
 pub struct ObstacleField {
-    shapes: Vec<(SharedShape, Pose)>,
+    /// (index in the specs, shape, pose).
+    shapes: Vec<(usize, SharedShape, Pose)>,
 }
 
 impl ObstacleField {
     /// Build the shapes of `specs` (invalid ones were refused by validation).
     pub fn new(specs: &[ObstacleSpec]) -> Self {
         Self {
-            shapes: specs.iter().filter_map(|s| s.shape()).collect(),
+            shapes: specs
+                .iter()
+                .enumerate()
+                .filter_map(|(i, s)| s.shape().map(|(shape, pose)| (i, shape, pose)))
+                .collect(),
         }
     }
 
@@ -181,8 +211,8 @@ impl ObstacleField {
         let p = Vector::new(x as f32, y as f32, 0.0);
         self.shapes
             .iter()
-            .filter(|(s, pose)| s.contains_point(pose, p))
-            .map(|(s, pose)| {
+            .filter(|(_, s, pose)| s.contains_point(pose, p))
+            .map(|(_, s, pose)| {
                 let b = s.project_point(pose, p, false).point;
                 [b.x as f64, b.y as f64]
             })
@@ -191,9 +221,16 @@ impl ObstacleField {
 
     /// Whether (x, y) is inside any obstacle.
     pub fn blocked(&self, x: f64, y: f64) -> bool {
+        self.first_containing(x, y).is_some()
+    }
+
+    /// The index (in the specs the field was built from) of the first
+    /// obstacle that contains (x, y).
+    pub fn first_containing(&self, x: f64, y: f64) -> Option<usize> {
         let p = Vector::new(x as f32, y as f32, 0.0);
         self.shapes
             .iter()
-            .any(|(s, pose)| s.contains_point(pose, p))
+            .find(|(_, s, pose)| s.contains_point(pose, p))
+            .map(|(i, _, _)| *i)
     }
 }

@@ -5,15 +5,17 @@
 //! - [`world`]: the rapier world: ground, parry3d obstacles, the fleet.
 //! - [`drive`]: (v, ω) → wheel speeds with saturation; the ideal unicycle.
 //! - [`runner`]: the closed loop (one batched policy call per control tick),
-//!   the kinematic mode beside it, observers, the report.
+//!   the kinematic mode beside it, observers, the report; [`setup`] builds
+//!   what it runs, [`commander`] turns states into commands, [`events`]
+//!   detects what happened each tick.
 //! - [`safety`]: the slide filter, the training model's obstacle contact on
 //!   a unicycle (optional, `[safety]`).
-//! - [`bench`]: `husky-sim bench physics|run`.
 //!
 //! Only [`crate::control::policy::Policy`] is used from the learning side.
 
 pub mod commander;
 pub mod drive;
+pub mod events;
 pub mod observe;
 pub mod robot;
 pub mod runner;

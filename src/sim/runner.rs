@@ -17,26 +17,24 @@
 //! 6. observers get the frame, then the tick's events.
 
 pub use crate::sim::commander::{Commander, ConstantCommander, PolicyCommander};
+pub use crate::sim::events::TIP_OVER_UP_Z;
 pub use crate::sim::setup::{
     bounds_note, build, check_policy, initial_poses, prepare, robot_params,
     target_reference_median, RunSetup,
 };
 
-use crate::config::scenario::{footprint_distance, Scenario};
+use crate::config::scenario::Scenario;
 use crate::error::Result;
 use crate::geom::wrap_angle;
 use crate::interrupt;
 use crate::report::{ReportBuilder, ReportMeta, RunReport, TargetReport, Timing};
 use crate::sim::drive::unicycle_step;
+use crate::sim::events::EventDetector;
 use crate::sim::observe::{RobotFrame, RunEvent, RunObserver, TickFrame, UnicycleState};
 use crate::sim::safety::SlideFilter;
 use crate::sim::world::SimWorld;
 use std::path::Path;
 use std::time::Instant;
-
-/// A robot counts as tipped over when its up axis' world-Z component drops
-/// below this (60° from vertical).
-pub const TIP_OVER_UP_Z: f64 = 0.5;
 
 /// Options of [`run_loop`].
 #[derive(Debug, Clone, Copy)]
@@ -122,6 +120,14 @@ pub fn run_loop(
     })
 }
 
+/// One row of the batched policy call: a physical robot (its yaw unwrapped
+/// over time, so the policy sees a continuous heading) or a kinematic twin.
+#[derive(Debug, Clone, Copy)]
+enum Row {
+    Robot { yaw_unwrapped: f64 },
+    Twin(UnicycleState),
+}
+
 fn run_inner(
     setup: &mut RunSetup,
     commander: &mut dyn Commander,
@@ -134,62 +140,70 @@ fn run_inner(
     let world = &mut setup.world;
     let scene = &setup.scene;
     let target = sc.file.target.mean_m;
-    let radius = sc.file.target.success_radius_m;
     let period = sc.control_dt();
     let steps_per_tick = sc.steps_per_tick;
     let ticks = sc.ticks;
-    let n_obs = world.obstacle_count();
+    let has_obstacles = world.obstacle_count() > 0;
     let drive = world.drive;
 
-    let rows = if opts.kinematic { 2 * n } else { n };
-    let mut states = vec![0.0f64; rows * 3];
-    let mut controls = vec![0.0f64; rows * 2];
-    let mut yaw_cont: Vec<f64> = setup.initial.iter().map(|p| p[2]).collect();
-    let mut kin: Vec<UnicycleState> = if opts.kinematic {
-        setup
-            .initial
-            .iter()
-            .map(|p| UnicycleState {
+    // Robots first, then (in kinematic mode) their twins in the same order.
+    let mut rows: Vec<Row> = setup
+        .initial
+        .iter()
+        .map(|p| Row::Robot {
+            yaw_unwrapped: p[2],
+        })
+        .collect();
+    if opts.kinematic {
+        rows.extend(setup.initial.iter().map(|p| {
+            Row::Twin(UnicycleState {
                 x: p[0],
                 y: p[1],
                 theta: p[2],
             })
+        }));
+    }
+    let twins = |rows: &[Row]| -> Vec<UnicycleState> {
+        rows.iter()
+            .filter_map(|r| match r {
+                Row::Twin(u) => Some(*u),
+                Row::Robot { .. } => None,
+            })
             .collect()
-    } else {
-        Vec::new()
     };
-    let mut frames: Vec<RobotFrame> = Vec::with_capacity(n);
-    let mut touching = vec![false; n * n_obs];
-    let mut was_touching = vec![false; n * n_obs];
-    let mut succeeded = vec![false; n];
-    let mut tipped = vec![false; n];
-    let mut met_footprint = vec![false; n];
-    // Per kinematic unicycle: it has been inside an obstacle's footprint.
-    let mut kin_inside = vec![false; kin.len()];
-    // Per row (robots, then kinematic unicycles): the filter changed this tick's command.
-    let mut filtered = vec![false; rows];
+    let mut states = vec![0.0f64; rows.len() * 3];
+    let mut controls = vec![0.0f64; rows.len() * 2];
+    let mut filtered = vec![false; rows.len()];
+    let mut detector = EventDetector::new(
+        n,
+        rows.len() - n,
+        &sc.file.obstacles,
+        world.obstacles.iter().map(|o| o.name.clone()).collect(),
+        sc.file.target.success_radius_m,
+    );
     let mut events: Vec<RunEvent> = Vec::new();
 
-    let dist = |x: f64, y: f64| (x - target[0]).hypot(y - target[1]);
-    let read_frame = |world: &SimWorld, i: usize, cmd: (f64, f64), speeds: [f64; 4]| {
+    let read_frame = |world: &SimWorld, i: usize, cmd: (f64, f64), speeds: [f64; 4], filtered| {
         let pose = world.base_pose3(i);
+        let [x, y, _] = pose.translation;
         RobotFrame {
             base: pose,
             wheel_angles: world.wheel_angles(i),
             cmd_v: cmd.0,
             cmd_omega: cmd.1,
             wheel_speeds: speeds,
-            distance_to_target: dist(pose.translation[0], pose.translation[1]),
-            filtered: false,
+            distance_to_target: (x - target[0]).hypot(y - target[1]),
+            filtered,
         }
     };
     let filter = SlideFilter::new(&sc.file.safety, &sc.file.obstacles);
 
     // Tick 0.
-    for i in 0..n {
-        frames.push(read_frame(world, i, (0.0, 0.0), [0.0; 4]));
-        succeeded[i] = frames[i].distance_to_target <= radius;
-    }
+    let mut frames: Vec<RobotFrame> = (0..n)
+        .map(|i| read_frame(world, i, (0.0, 0.0), [0.0; 4], false))
+        .collect();
+    detector.start(&frames);
+    let mut twin_states = twins(&rows);
     notify_all(observers, builder, |o| {
         o.on_start(
             scene,
@@ -197,25 +211,12 @@ fn run_inner(
                 tick: 0,
                 time_s: 0.0,
                 robots: &frames,
-                kinematic: &kin,
+                kinematic: &twin_states,
             },
         )
     })?;
 
-    let progress = if opts.progress {
-        let pb = indicatif::ProgressBar::new(ticks);
-        pb.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{spinner} {msg} [{bar:30}] {pos}/{len} ticks, {elapsed} (eta {eta})",
-            )
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        pb.set_message(sc.name.clone());
-        Some(pb)
-    } else {
-        None
-    };
-
+    let progress = opts.progress.then(|| progress_bar(ticks, &sc.name));
     let start = Instant::now();
     let mut steps_done: u64 = 0;
     let mut interrupted = false;
@@ -226,129 +227,66 @@ fn run_inner(
         }
         let t = k as f64 * period;
         // 1. observe.
-        for i in 0..n {
-            let (x, y, yaw, _) = world.planar(i);
-            yaw_cont[i] += wrap_angle(yaw - yaw_cont[i]);
-            states[3 * i] = x;
-            states[3 * i + 1] = y;
-            states[3 * i + 2] = yaw_cont[i];
-        }
-        for (j, u) in kin.iter().enumerate() {
-            let r = n + j;
-            states[3 * r] = u.x;
-            states[3 * r + 1] = u.y;
-            states[3 * r + 2] = u.theta;
+        for (i, (row, s)) in rows.iter_mut().zip(states.chunks_exact_mut(3)).enumerate() {
+            match row {
+                Row::Robot { yaw_unwrapped } => {
+                    let (x, y, yaw, _) = world.planar(i);
+                    *yaw_unwrapped += wrap_angle(yaw - *yaw_unwrapped);
+                    s.copy_from_slice(&[x, y, *yaw_unwrapped]);
+                }
+                Row::Twin(u) => s.copy_from_slice(&[u.x, u.y, u.theta]),
+            }
         }
         // 2. one batched call.
         commander.command(t, &states, &mut controls);
         // 3-4. saturate (and with the slide filter, filter and saturate
         // again: its turn may ask for more than the limit), map, motors.
         // `controls` then holds the commands every row is driven with.
-        for (r, changed) in filtered.iter_mut().enumerate() {
-            let (mut v, mut w) = drive.saturate(controls[2 * r], controls[2 * r + 1]);
+        for ((c, s), changed) in controls
+            .chunks_exact_mut(2)
+            .zip(states.chunks_exact(3))
+            .zip(&mut filtered)
+        {
+            let (mut v, mut w) = drive.saturate(c[0], c[1]);
             if let Some(f) = &filter {
-                let pose = [states[3 * r], states[3 * r + 1], states[3 * r + 2]];
-                let (fv, fw, c) = f.apply(pose, v, w);
+                let (fv, fw, hit) = f.apply([s[0], s[1], s[2]], v, w);
                 (v, w) = drive.saturate(fv, fw);
-                *changed = c;
+                *changed = hit;
             }
-            controls[2 * r] = v;
-            controls[2 * r + 1] = w;
+            c.copy_from_slice(&[v, w]);
         }
-        for i in 0..n {
+        for (i, f) in frames.iter_mut().enumerate() {
             let (v, w) = (controls[2 * i], controls[2 * i + 1]);
             let speeds = world.set_command(i, v, w);
-            frames[i].cmd_v = v;
-            frames[i].cmd_omega = w;
-            frames[i].wheel_speeds = speeds;
-            frames[i].filtered = filtered[i];
+            (f.cmd_v, f.cmd_omega, f.wheel_speeds, f.filtered) = (v, w, speeds, filtered[i]);
         }
-        // 5. physics.
+        // 5. physics, and the twins over the same period.
         for _ in 0..steps_per_tick {
             world.step();
-            if n_obs > 0 {
-                world.mark_obstacle_contacts(&mut touching);
+            if has_obstacles {
+                world.mark_obstacle_contacts(detector.contacts_mut());
             }
         }
         steps_done += steps_per_tick as u64;
-        for (u, c) in kin.iter_mut().zip(controls[2 * n..].chunks_exact(2)) {
-            let s = unicycle_step([u.x, u.y, u.theta], c[0], c[1], period);
-            *u = UnicycleState {
-                x: s[0],
-                y: s[1],
-                theta: s[2],
-            };
+        for (row, c) in rows.iter_mut().zip(controls.chunks_exact(2)) {
+            if let Row::Twin(u) = row {
+                let [x, y, theta] = unicycle_step([u.x, u.y, u.theta], c[0], c[1], period);
+                *u = UnicycleState { x, y, theta };
+            }
         }
         // 6. frames and events.
         let time_s = (k + 1) as f64 * period;
-        events.clear();
-        for (j, u) in kin.iter().enumerate() {
-            if kin_inside[j] {
-                continue;
-            }
-            // The centre at the tick's end, against the exact footprint.
-            let inside = sc
-                .file
-                .obstacles
-                .iter()
-                .zip(&world.obstacles)
-                .find(|(o, _)| footprint_distance(o, u.x, u.y) < 0.0);
-            if let Some((_, info)) = inside {
-                kin_inside[j] = true;
-                events.push(RunEvent::KinematicInsideObstacle {
-                    robot: j,
-                    obstacle: info.name.clone(),
-                    time_s,
-                });
-            }
+        for (i, f) in frames.iter_mut().enumerate() {
+            *f = read_frame(world, i, (f.cmd_v, f.cmd_omega), f.wheel_speeds, f.filtered);
         }
-        for i in 0..n {
-            let f = RobotFrame {
-                filtered: frames[i].filtered,
-                ..read_frame(
-                    world,
-                    i,
-                    (frames[i].cmd_v, frames[i].cmd_omega),
-                    frames[i].wheel_speeds,
-                )
-            };
-            frames[i] = f;
-            if !succeeded[i] && f.distance_to_target <= radius {
-                succeeded[i] = true;
-                events.push(RunEvent::EnteredSuccessRadius { robot: i, time_s });
-            }
-            if !met_footprint[i] && f.filtered {
-                met_footprint[i] = true;
-                // At the start of the tick whose command it changed.
-                events.push(RunEvent::SlideFilterEngaged {
-                    robot: i,
-                    time_s: t,
-                });
-            }
-            if !tipped[i] && world.planar(i).3 < TIP_OVER_UP_Z {
-                tipped[i] = true;
-                events.push(RunEvent::TippedOver { robot: i, time_s });
-            }
-            for o in 0..n_obs {
-                let idx = i * n_obs + o;
-                if touching[idx] && !was_touching[idx] {
-                    events.push(RunEvent::ObstacleContact {
-                        robot: i,
-                        obstacle: world.obstacles[o].name.clone(),
-                        time_s,
-                    });
-                }
-            }
-        }
-        if n_obs > 0 {
-            std::mem::swap(&mut touching, &mut was_touching);
-            touching.iter_mut().for_each(|b| *b = false);
-        }
+        twin_states = twins(&rows);
+        let up_z = |i: usize| world.planar(i).3;
+        detector.detect(t, time_s, &frames, up_z, &twin_states, &mut events);
         let frame = TickFrame {
             tick: k + 1,
             time_s,
             robots: &frames,
-            kinematic: &kin,
+            kinematic: &twin_states,
         };
         notify_all(observers, builder, |o| o.on_tick(&frame))?;
         for e in &events {
@@ -376,6 +314,19 @@ fn run_inner(
             real_time_factor: sim_s / wall_s.max(1e-12),
         },
     ))
+}
+
+/// A terminal progress bar over the run's ticks.
+fn progress_bar(ticks: u64, name: &str) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::new(ticks);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} {msg} [{bar:30}] {pos}/{len} ticks, {elapsed} (eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    pb.set_message(name.to_string());
+    pb
 }
 
 /// Load a scenario (with an optional seed override), its policy, check that

@@ -253,17 +253,7 @@ pub struct RunSetup {
 
 /// Robot parameters from a scenario.
 pub fn robot_params(scenario: &Scenario) -> RobotParams {
-    let r = &scenario.file.robot;
-    RobotParams {
-        wheel_joints: r.wheel_joints.clone(),
-        friction: r.wheel_friction,
-        linear_damping: r.linear_damping,
-        angular_damping: r.angular_damping,
-        mass_scale: r.mass_scale,
-        motor_max_torque_nm: r.motor_max_torque_nm,
-        motor_factor: r.motor_factor,
-        robot_collisions: scenario.file.world.robot_collisions,
-    }
+    RobotParams::of(&scenario.file.robot, &scenario.file.world)
 }
 
 /// Load the robot model, build the world and place the fleet.

@@ -10,11 +10,11 @@
 
 mod table;
 
-pub use table::{describe, table, table_csv, table_text, DistanceStats, VariantRow};
+pub use crate::report::DistanceStats;
+pub use table::{describe, table, table_csv, table_text, VariantRow};
 
 use crate::config::scenario::{Scenario, ScenarioFile};
 use crate::error::{Error, Result};
-use crate::report::median;
 use crate::sim::runner::{prepare, run_loop, RunOptions};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

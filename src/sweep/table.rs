@@ -2,46 +2,7 @@
 //! over all robots of all seeds (physics and kinematic), as CSV, JSON and text.
 
 use super::*;
-
-/// Statistics of one set of final distances.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct DistanceStats {
-    /// Mean (m).
-    pub mean_m: f64,
-    /// Median (m).
-    pub median_m: f64,
-    /// 95th percentile (nearest rank) (m).
-    pub p95_m: f64,
-    /// Maximum (m).
-    pub max_m: f64,
-    /// Fraction within the success radius.
-    pub success_fraction: f64,
-}
-
-impl DistanceStats {
-    /// Statistics of `d` (NaN when empty).
-    pub fn of(d: &[f64], radius: f64) -> Self {
-        if d.is_empty() {
-            return Self {
-                mean_m: f64::NAN,
-                median_m: f64::NAN,
-                p95_m: f64::NAN,
-                max_m: f64::NAN,
-                success_fraction: f64::NAN,
-            };
-        }
-        let mut s = d.to_vec();
-        s.sort_by(|a, b| a.total_cmp(b));
-        let rank = ((0.95 * s.len() as f64).ceil() as usize).clamp(1, s.len());
-        Self {
-            mean_m: s.iter().sum::<f64>() / s.len() as f64,
-            median_m: median(&s),
-            p95_m: s[rank - 1],
-            max_m: s[s.len() - 1],
-            success_fraction: s.iter().filter(|&&x| x <= radius).count() as f64 / s.len() as f64,
-        }
-    }
-}
+use crate::report::DistanceStats;
 
 /// One row of the sweep table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

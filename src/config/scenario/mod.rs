@@ -58,18 +58,19 @@ pub struct ScenarioFile {
     pub name: Option<String>,
     /// Simulated duration (s).
     pub duration_s: f64,
-    /// Control ticks per second (Hz). The control period must be a whole
-    /// number of physics timesteps.
+    /// Control ticks per second, Hz (default: 20). The control period must
+    /// be a whole number of physics timesteps.
     #[serde(default = "default_control_rate")]
     pub control_rate_hz: f64,
     /// Seed of every random draw of the run (initial poses, reference
-    /// samples of the target). `--seed` overrides it.
+    /// samples of the target; default: 0). `--seed` overrides it.
     #[serde(default)]
     pub seed: u64,
     /// Physics world.
     #[serde(default)]
     pub world: WorldConfig,
-    /// The robot model and its drive.
+    /// The robot model and its drive (default: the shipped Husky).
+    #[serde(default)]
     pub robot: RobotConfig,
     /// How many robots and where they start.
     pub fleet: FleetConfig,
@@ -93,6 +94,10 @@ fn default_control_rate() -> f64 {
     20.0
 }
 
+fn one() -> f64 {
+    1.0
+}
+
 /// rapier's friction model.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "lowercase")]
@@ -109,25 +114,25 @@ pub enum FrictionModelConfig {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct WorldConfig {
-    /// Gravity (m/s²), world frame Z-up.
+    /// Gravity, m/s², world frame Z-up (default: `[0, 0, -9.81]`).
     pub gravity_mps2: [f64; 3],
-    /// Physics timestep (s), one rapier step.
+    /// Physics timestep, s, one rapier step (default: 1/240).
     pub timestep_s: f64,
     /// rapier solver substeps per timestep (`num_solver_iterations`; rapier's
     /// TGS-soft solver integrates positions once per substep). Default 2: the
     /// drive, turn and obstacle tests hold at 2 and 4; 4 costs ~1.5x more.
     pub substeps: usize,
     /// Projected Gauss–Seidel iterations per substep
-    /// (`num_internal_pgs_iterations`).
+    /// (`num_internal_pgs_iterations`; default: 1).
     pub solver_iterations: usize,
-    /// Friction coefficient of the ground. rapier combines it with the
-    /// robot's by the average.
+    /// Friction coefficient of the ground (default: 1.0). rapier combines
+    /// it with the robot's by the average.
     pub ground_friction: f64,
-    /// rapier's friction model: `simplified` or `coulomb`.
+    /// rapier's friction model: `simplified` (the default) or `coulomb`.
     pub friction_model: FrictionModelConfig,
-    /// Half-size of the square ground plane (m).
+    /// Half-size of the square ground plane, m (default: 100).
     pub ground_half_extent_m: f64,
-    /// Whether robots collide with each other. The paper's experiment drives
+    /// Whether robots collide with each other (default: true). The paper's experiment drives
     /// each robot individually to p_target; several Huskies (1 m long) cannot
     /// all sit inside N(0, 0.2 I) at once, so the transfer experiment turns
     /// robot–robot contact off (ground and obstacles always collide).
@@ -149,67 +154,63 @@ impl Default for WorldConfig {
     }
 }
 
-/// `[robot]`.
+/// `[robot]`: the robot model and its drive. Every field has a default (the
+/// shipped Husky on the default world), so `[robot]` may be left out.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct RobotConfig {
-    /// URDF file, relative to the scenario file's directory.
+    /// URDF file, relative to the scenario file's directory (default:
+    /// `../assets/husky/husky.urdf`, the shipped Husky seen from `scenarios/`).
     pub urdf: PathBuf,
     /// Names of the four wheel joints (default: the URDF's continuous joints).
-    #[serde(default)]
     pub wheel_joints: Option<Vec<String>>,
-    /// Friction coefficient of the robot's colliders (wheels and chassis).
-    #[serde(default = "one")]
+    /// Friction coefficient of the robot's colliders, wheels and chassis
+    /// (default: 1.0).
     pub wheel_friction: f64,
-    /// Linear damping of every link (1/s).
-    #[serde(default)]
+    /// Linear damping of every link, 1/s (default: 0).
     pub linear_damping: f64,
-    /// Angular damping of every link (1/s).
-    #[serde(default)]
+    /// Angular damping of every link, 1/s (default: 0).
     pub angular_damping: f64,
-    /// Multiplies every link's mass and inertia from the URDF.
-    #[serde(default = "one")]
+    /// Multiplies every link's mass and inertia from the URDF (default: 1.0).
     pub mass_scale: f64,
-    /// Torque limit of each wheel motor (N·m).
-    #[serde(default = "default_torque")]
+    /// Torque limit of each wheel motor, N·m (default: 100).
     pub motor_max_torque_nm: f64,
-    /// Stiffness of rapier's velocity motor (its `factor`; 1e5 holds the
-    /// wheel speed within 0.5 %, 1e3 does not).
-    #[serde(default = "default_motor_factor")]
+    /// Stiffness of rapier's velocity motor, its `factor` (default: 1e5,
+    /// which holds the wheel speed within 0.5 %; 1e3 does not).
     pub motor_factor: f64,
-    /// Forward speed limit |v| (m/s); commands are saturated here.
-    #[serde(default = "one")]
+    /// Forward speed limit |v|, m/s; commands are saturated here (default: 1.0).
     pub max_speed_mps: f64,
-    /// Yaw rate limit |ω| (rad/s); commands are saturated here.
-    #[serde(default = "default_yaw_rate")]
+    /// Yaw rate limit |ω|, rad/s; commands are saturated here (default: 2.0).
     pub max_yaw_rate_rps: f64,
     /// Effective track = URDF track × this factor, used in the diff-drive
-    /// mapping to compensate for skid-steer scrubbing (calibrated: see
-    /// `tests/sim_drive.rs`).
-    #[serde(default = "default_track_factor")]
+    /// mapping to compensate for skid-steer scrubbing (default:
+    /// [`DEFAULT_EFFECTIVE_TRACK_FACTOR`], calibrated in `tests/sim_drive.rs`).
     pub effective_track_factor: f64,
 }
 
-fn one() -> f64 {
-    1.0
+impl Default for RobotConfig {
+    fn default() -> Self {
+        Self {
+            urdf: PathBuf::from("../assets/husky/husky.urdf"),
+            wheel_joints: None,
+            wheel_friction: 1.0,
+            linear_damping: 0.0,
+            angular_damping: 0.0,
+            mass_scale: 1.0,
+            motor_max_torque_nm: 100.0,
+            motor_factor: 1e5,
+            max_speed_mps: 1.0,
+            max_yaw_rate_rps: 2.0,
+            effective_track_factor: DEFAULT_EFFECTIVE_TRACK_FACTOR,
+        }
+    }
 }
-fn default_torque() -> f64 {
-    100.0
-}
-fn default_motor_factor() -> f64 {
-    1e5
-}
-fn default_yaw_rate() -> f64 {
-    2.0
-}
+
 /// The calibrated effective-track factor for the shipped URDF on the default
 /// world (cylinder wheels, friction 1.0, `simplified` friction model, 2
 /// substeps; 1.74 is best at 4 substeps). `tests/sim_drive.rs` holds turn
 /// rates within 5 % with it and prints the calibration sweep.
 pub const DEFAULT_EFFECTIVE_TRACK_FACTOR: f64 = 1.75;
-fn default_track_factor() -> f64 {
-    DEFAULT_EFFECTIVE_TRACK_FACTOR
-}
 
 /// `[fleet]`: `count` robots, either drawn uniformly (`uniform`) or listed
 /// (`poses`), exactly one of the two.
@@ -224,8 +225,8 @@ pub struct FleetConfig {
     /// Listed initial poses `[x m, y m, yaw rad]`, one per robot.
     #[serde(default)]
     pub poses: Option<Vec<[f64; 3]>>,
-    /// Minimum distance between two robots' initial positions (m), enforced
-    /// by re-drawing (uniform) or checked (listed).
+    /// Minimum distance between two robots' initial positions, m (default:
+    /// 1.5), enforced by re-drawing (uniform) or checked (listed).
     #[serde(default = "default_separation")]
     pub min_separation_m: f64,
 }
@@ -242,7 +243,7 @@ pub struct UniformBox {
     pub x_m: [f64; 2],
     /// y range `[low, high]` (m).
     pub y_m: [f64; 2],
-    /// Heading range `[low, high]` (rad).
+    /// Heading range `[low, high]`, rad (default: `[-π, π]`).
     #[serde(default = "full_turn")]
     pub yaw_rad: [f64; 2],
 }
@@ -256,13 +257,13 @@ fn full_turn() -> [f64; 2] {
 #[serde(deny_unknown_fields, default)]
 pub struct PolicyConfig {
     /// Policy file written by `husky-sim train`, relative to the scenario
-    /// file's directory.
+    /// file's directory (default: `../assets/policies/husky.json`).
     pub file: PathBuf,
-    /// Robot metres per policy length unit (1.0: trained in metres). The
+    /// Robot metres per policy length unit (default: 1.0, trained in metres). The
     /// policy sees `(x / s, y / s, θ)`; its speed becomes `v · s · k` (m/s).
     pub position_scale: f64,
-    /// Policy seconds per robot second `k`: the policy's time input is
-    /// `t · k`, and its yaw rate becomes `ω · k`.
+    /// Policy seconds per robot second `k` (default: 1.0): the policy's time
+    /// input is `t · k`, and its yaw rate becomes `ω · k`.
     pub time_scale: f64,
 }
 
@@ -325,10 +326,10 @@ pub struct ObstacleConfig {
     pub points_m: Option<Vec<[f64; 2]>>,
     /// Position of the shape's centre in the world (m).
     pub position_m: [f64; 3],
-    /// Rotation about the world Z axis (rad).
+    /// Rotation about the world Z axis, rad (default: 0).
     #[serde(default)]
     pub yaw_rad: f64,
-    /// Friction coefficient.
+    /// Friction coefficient (default: 1.0).
     #[serde(default = "one")]
     pub friction: f64,
 }
@@ -389,11 +390,13 @@ pub struct SafetyConfig {
     /// the motors unchanged).
     pub slide_filter: bool,
     /// The footprints the robots keep out of: every obstacle's grown by this
-    /// much (m). Use the policy's training inflation (`obstacles_from.inflate_m`).
+    /// much, m (default: 0.9). Use the policy's training inflation
+    /// (`obstacles_from.inflate_m`).
     pub inflate_m: f64,
-    /// How far ahead (s, at the commanded velocity) the filter looks.
+    /// How far ahead the filter looks, s at the commanded velocity
+    /// (default: 0.5).
     pub lookahead_s: f64,
-    /// Time constant (s) of the turn onto the boundary's tangent.
+    /// Time constant of the turn onto the boundary's tangent, s (default: 0.25).
     pub turn_time_s: f64,
 }
 
@@ -523,26 +526,7 @@ pub fn missing_file(path: &Path, field: &str, target: &Path) -> Error {
 /// (its shape projected on the ground plane; a ball counts with its full
 /// radius). Negative inside. Used to keep initial poses clear of obstacles.
 pub fn footprint_distance(o: &ObstacleConfig, x: f64, y: f64) -> f64 {
-    let (c, s) = (o.yaw_rad.cos(), o.yaw_rad.sin());
-    let dx = x - o.position_m[0];
-    let dy = y - o.position_m[1];
-    // Into the obstacle's frame.
-    let lx = c * dx + s * dy;
-    let ly = -s * dx + c * dy;
-    match o.shape {
-        ObstacleShape::Ball | ObstacleShape::Cylinder => lx.hypot(ly) - o.radius_m.unwrap_or(0.0),
-        ObstacleShape::Cuboid => {
-            let h = o.half_extents_m.unwrap_or([0.0; 3]);
-            let qx = lx.abs() - h[0];
-            let qy = ly.abs() - h[1];
-            let outside = qx.max(0.0).hypot(qy.max(0.0));
-            outside + qx.max(qy).min(0.0)
-        }
-        ObstacleShape::Prism => {
-            let p = o.points_m.as_deref().unwrap_or(&[]);
-            crate::geom::polygon_distance(p, lx, ly)
-        }
-    }
+    o.footprint().signed_distance(x, y)
 }
 
 /// Clearance (m) an initial position keeps from every obstacle footprint:

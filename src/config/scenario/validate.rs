@@ -207,7 +207,7 @@ impl ScenarioFile {
                     ));
                 }
             }
-            if footprint_distance(o, t.mean_m[0], t.mean_m[1]) <= 0.0 {
+            if o.footprint().contains(t.mean_m[0], t.mean_m[1]) {
                 return Err(v.fail(
                     "target.mean_m",
                     format!("a target mean outside every obstacle, it is inside obstacles[{i}]"),

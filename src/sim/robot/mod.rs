@@ -12,6 +12,7 @@ mod checks;
 
 use checks::check_urdf;
 
+use crate::config::scenario::{RobotConfig, WorldConfig};
 use crate::error::{Error, Result};
 use crate::sim::observe::{PlacedShape, Pose3, RobotGeometry, VisualShape};
 use rapier3d::glamx::EulerRot;
@@ -44,16 +45,25 @@ pub struct RobotParams {
 }
 
 impl Default for RobotParams {
+    /// The parameters of a default `[robot]` on a default `[world]`.
     fn default() -> Self {
+        let (r, w) = (RobotConfig::default(), WorldConfig::default());
+        Self::of(&r, &w)
+    }
+}
+
+impl RobotParams {
+    /// The parameters a scenario's `[robot]` and `[world]` give.
+    pub fn of(robot: &RobotConfig, world: &WorldConfig) -> Self {
         Self {
-            wheel_joints: None,
-            friction: 1.0,
-            linear_damping: 0.0,
-            angular_damping: 0.0,
-            mass_scale: 1.0,
-            motor_max_torque_nm: 100.0,
-            motor_factor: 1e5,
-            robot_collisions: true,
+            wheel_joints: robot.wheel_joints.clone(),
+            friction: robot.wheel_friction,
+            linear_damping: robot.linear_damping,
+            angular_damping: robot.angular_damping,
+            mass_scale: robot.mass_scale,
+            motor_max_torque_nm: robot.motor_max_torque_nm,
+            motor_factor: robot.motor_factor,
+            robot_collisions: world.robot_collisions,
         }
     }
 }

@@ -1,0 +1,257 @@
+//! Results of a run: per robot and for the fleet, for the physics engine and
+//! for the ideal unicycle (kinematic mode) side by side, so every report
+//! shows the transfer gap. Serialisable both ways so sweeps and regression
+//! suites can read reports back.
+//!
+//! [`ReportBuilder`] is a [`crate::sim::observe::RunObserver`]:
+//! the runner feeds it like any other observer and asks it for the
+//! [`RunReport`] at the end. [`stats`] holds the statistics that the report,
+//! the sweep tables and the regression suite share.
+
+mod builder;
+pub mod stats;
+
+pub use builder::ReportBuilder;
+pub use stats::{median, DistanceStats};
+
+use serde::{Deserialize, Serialize};
+
+/// Format tag of report files.
+pub const REPORT_FORMAT: &str = "husky-sim-run-report";
+/// Version of the report layout.
+pub const REPORT_FORMAT_VERSION: u32 = 2;
+
+/// A planar pose.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlanarPose {
+    /// x (m).
+    pub x_m: f64,
+    /// y (m).
+    pub y_m: f64,
+    /// Heading (rad), wrapped to (-π, π].
+    pub yaw_rad: f64,
+}
+
+/// One physical robot's outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotReport {
+    /// Robot name, e.g. `husky_0`.
+    pub name: String,
+    /// Pose at t = 0.
+    pub initial: PlanarPose,
+    /// Pose at the end.
+    pub final_pose: PlanarPose,
+    /// Height of the base at the end (m).
+    pub final_z_m: f64,
+    /// Final planar distance to the target mean (m).
+    pub final_distance_m: f64,
+    /// Planar path length, summed over control ticks (m).
+    pub path_length_m: f64,
+    /// First time within the success radius (s), `None` if never.
+    pub time_to_success_s: Option<f64>,
+    /// Number of times the robot started touching an obstacle.
+    pub obstacle_contacts: u32,
+    /// Whether it ever touched an obstacle.
+    pub touched_obstacle: bool,
+    /// Control ticks whose command the slide filter (`[safety]`) changed.
+    #[serde(default)]
+    pub filtered_ticks: u32,
+    /// Whether its up axis ever tilted more than 60° from vertical.
+    pub tipped_over: bool,
+    /// Largest |v| commanded (after saturation), m/s.
+    pub max_cmd_speed_mps: f64,
+    /// Largest |ω| commanded (after saturation), rad/s.
+    pub max_cmd_yaw_rate_rps: f64,
+    /// Largest planar speed over a control tick (displacement / period), m/s.
+    pub max_ground_speed_mps: f64,
+}
+
+/// The ideal unicycle from the same initial state under the same policy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct KinematicRobotReport {
+    /// Final state.
+    pub final_pose: PlanarPose,
+    /// Final distance to the target mean (m).
+    pub final_distance_m: f64,
+    /// Path length (m).
+    pub path_length_m: f64,
+    /// First time within the success radius (s), `None` if never.
+    pub time_to_success_s: Option<f64>,
+    /// Whether its centre was ever inside an obstacle's footprint (the ideal
+    /// unicycle has no contacts: it drives through).
+    #[serde(default)]
+    pub passed_through_obstacle: bool,
+}
+
+/// Physics vs kinematic.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TransferGap {
+    /// Physics mean final distance − kinematic mean final distance (m).
+    pub mean_final_distance_gap_m: f64,
+    /// Physics median − kinematic median (m).
+    pub median_final_distance_gap_m: f64,
+    /// Mean distance between each robot's physical and kinematic final positions (m).
+    pub mean_final_position_gap_m: f64,
+    /// Physics success fraction − kinematic success fraction.
+    pub success_fraction_gap: f64,
+}
+
+/// The fleet's outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FleetReport {
+    /// Final distances in the physics engine.
+    pub physics: DistanceStats,
+    /// Final distances of the ideal unicycles (`None` when the kinematic
+    /// mode was off).
+    pub kinematic: Option<DistanceStats>,
+    /// The gap between the two (`None` when the kinematic mode was off).
+    pub transfer_gap: Option<TransferGap>,
+    /// Largest |v| commanded to any physical robot (m/s).
+    pub max_cmd_speed_mps: f64,
+    /// Number of robots that touched an obstacle.
+    pub robots_touching_obstacles: usize,
+    /// Number of kinematic-mode unicycles that drove through an obstacle.
+    #[serde(default)]
+    pub kinematic_through_obstacles: usize,
+    /// Number of robots that tipped over.
+    pub robots_tipped_over: usize,
+}
+
+/// Wall-clock figures (not reproducible; everything else is).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Timing {
+    /// Wall time of the closed loop (s).
+    pub wall_s: f64,
+    /// Physics steps taken.
+    pub physics_steps: u64,
+    /// Physics steps per wall second.
+    pub steps_per_s: f64,
+    /// Robot-steps per wall second (steps/s × robots).
+    pub robot_steps_per_s: f64,
+    /// Simulated seconds per wall second.
+    pub real_time_factor: f64,
+}
+
+/// Reference figures of the target itself.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TargetReport {
+    /// Target mean (m).
+    pub mean_m: [f64; 2],
+    /// Target covariance (m²).
+    pub covariance_m2: [[f64; 2]; 2],
+    /// Success radius (m).
+    pub success_radius_m: f64,
+    /// Median distance to the mean of samples from the target itself (m):
+    /// what a perfect controller would reach.
+    pub reference_median_distance_m: f64,
+}
+
+/// The whole report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunReport {
+    /// Always [`REPORT_FORMAT`].
+    pub format: String,
+    /// [`REPORT_FORMAT_VERSION`].
+    pub format_version: u32,
+    /// Scenario name.
+    pub scenario: String,
+    /// Scenario file.
+    pub scenario_path: String,
+    /// Policy file (or a description of the command source).
+    pub policy: String,
+    /// Seed used.
+    pub seed: u64,
+    /// False when the run was interrupted; the figures are then partial.
+    pub completed: bool,
+    /// Simulated time reached (s).
+    pub simulated_s: f64,
+    /// Control rate (Hz).
+    pub control_rate_hz: f64,
+    /// Physics timestep (s).
+    pub timestep_s: f64,
+    /// Effective-track factor used.
+    pub effective_track_factor: f64,
+    /// Target.
+    pub target: TargetReport,
+    /// Fleet figures.
+    pub fleet: FleetReport,
+    /// Per physical robot.
+    pub robots: Vec<RobotReport>,
+    /// Per kinematic unicycle, same order (empty when off).
+    pub kinematic: Vec<KinematicRobotReport>,
+    /// Wall-clock figures.
+    pub timing: Timing,
+}
+
+impl RunReport {
+    /// A short human summary (a few lines).
+    pub fn summary(&self) -> String {
+        let p = &self.fleet.physics;
+        let mut s = format!(
+            "{}: {} robots, {:.1} s simulated{}\n  physics:   mean {:.3} m, median {:.3} m, p95 {:.3} m, max {:.3} m, success {:.0}% (r = {} m)\n",
+            self.scenario,
+            self.robots.len(),
+            self.simulated_s,
+            if self.completed { "" } else { " (INTERRUPTED)" },
+            p.mean_m,
+            p.median_m,
+            p.p95_m,
+            p.max_m,
+            100.0 * p.success_fraction,
+            self.target.success_radius_m
+        );
+        if let (Some(k), Some(g)) = (&self.fleet.kinematic, &self.fleet.transfer_gap) {
+            s += &format!(
+                "  kinematic: mean {:.3} m, median {:.3} m, p95 {:.3} m, max {:.3} m, success {:.0}%{}\n  transfer gap: mean {:+.3} m, median {:+.3} m, final positions {:.3} m apart on average\n",
+                k.mean_m,
+                k.median_m,
+                k.p95_m,
+                k.max_m,
+                100.0 * k.success_fraction,
+                match self.fleet.kinematic_through_obstacles {
+                    0 => String::new(),
+                    c => format!(" ({c} of them drove through an obstacle)"),
+                },
+                g.mean_final_distance_gap_m,
+                g.median_final_distance_gap_m,
+                g.mean_final_position_gap_m
+            );
+        }
+        s += &format!(
+            "  max commanded speed {:.3} m/s; {} touched obstacles; {} steered by the slide filter; {} tipped over; target median {:.3} m\n  {:.0} robot-steps/s, {:.1}x real time",
+            self.fleet.max_cmd_speed_mps,
+            self.fleet.robots_touching_obstacles,
+            self.robots.iter().filter(|r| r.filtered_ticks > 0).count(),
+            self.fleet.robots_tipped_over,
+            self.target.reference_median_distance_m,
+            self.timing.robot_steps_per_s,
+            self.timing.real_time_factor
+        );
+        s
+    }
+}
+
+/// What the report needs beyond the observer calls.
+#[derive(Debug, Clone)]
+pub struct ReportMeta {
+    /// Scenario name.
+    pub scenario: String,
+    /// Scenario file.
+    pub scenario_path: String,
+    /// Policy description.
+    pub policy: String,
+    /// Seed.
+    pub seed: u64,
+    /// Whether the run finished.
+    pub completed: bool,
+    /// Control rate (Hz).
+    pub control_rate_hz: f64,
+    /// Physics timestep (s).
+    pub timestep_s: f64,
+    /// Effective-track factor.
+    pub effective_track_factor: f64,
+    /// Target figures.
+    pub target: TargetReport,
+    /// Wall-clock figures.
+    pub timing: Timing,
+}
