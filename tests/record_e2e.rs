@@ -109,6 +109,7 @@ fn expected_from_report(
         "/plots/distance",
         "/plots/cmd_v",
         "/plots/cmd_omega",
+        "/plots/speed_reversals",
         "/plots/wheel_speed",
         "/events",
     ]
@@ -117,6 +118,7 @@ fn expected_from_report(
     .map(|s| (*s).to_owned())
     .collect();
     let mut filtered = serde_json::Map::new();
+    let mut reversals = serde_json::Map::new();
     for r in robots {
         let name = r["name"].as_str().unwrap();
         let f = &r["final_pose"];
@@ -131,6 +133,7 @@ fn expected_from_report(
         entities.push(format!("/world/{name}"));
         entities.push(format!("/world/{name}/chassis"));
         filtered.insert(name.into(), r["filtered_ticks"].clone());
+        reversals.insert(name.into(), r["speed_reversals"].clone());
     }
     let filter_plot = "/plots/slide_filter".to_owned();
     let absent = if slide_filter {
@@ -149,6 +152,7 @@ fn expected_from_report(
         "entities": entities,
         "absent": absent,
         "position_tol_m": 1e-3,
+        "speed_reversals": reversals,
     });
     if slide_filter {
         v["filtered_ticks"] = serde_json::Value::Object(filtered);

@@ -87,3 +87,61 @@ fn same_seed_same_report() {
     b.timing = c.timing;
     assert_ne!(b.robots[0].initial, c.robots[0].initial);
 }
+
+/// Drives straight at ±0.6 m/s, flipping the sign every `flip_s` seconds
+/// (forwards first).
+struct Shuttle {
+    flip_s: f64,
+}
+
+impl runner::Commander for Shuttle {
+    fn describe(&self) -> String {
+        "shuttle".into()
+    }
+    fn command(&mut self, t_s: f64, _states: &[f64], controls: &mut [f64]) {
+        let forwards = ((t_s / self.flip_s).floor() as i64) % 2 == 0;
+        for c in controls.chunks_exact_mut(2) {
+            c[0] = if forwards { 0.6 } else { -0.6 };
+            c[1] = 0.0;
+        }
+    }
+}
+
+#[test]
+fn drive_quality_figures_of_known_motions() {
+    let sc = scenario(2, 12.0);
+    // Straight ahead: no reversal, never backwards, a path as long as the chord.
+    let mut setup = runner::build(&sc, 3).unwrap();
+    let mut straight = Shuttle { flip_s: 1e9 };
+    let r = runner::run_loop(&mut setup, &mut straight, &mut [], RunOptions::default())
+        .unwrap()
+        .report;
+    for robot in &r.robots {
+        let d = &robot.drive;
+        assert_eq!(d.speed_reversals, 0, "{}", robot.name);
+        assert_eq!(d.backward_fraction, 0.0);
+        let ratio = d.path_ratio.expect("7 m driven");
+        assert!((1.0..1.02).contains(&ratio), "straight path ratio {ratio}");
+    }
+    // Flipping every 3 s over 12 s: three reversals, half the ticks backwards,
+    // and back where it started (no chord, so no path ratio).
+    let mut setup = runner::build(&sc, 3).unwrap();
+    let mut shuttle = Shuttle { flip_s: 3.0 };
+    let r = runner::run_loop(&mut setup, &mut shuttle, &mut [], RunOptions::default())
+        .unwrap()
+        .report;
+    for robot in &r.robots {
+        let d = &robot.drive;
+        assert_eq!(d.speed_reversals, 3, "{}", robot.name);
+        assert!(
+            (d.backward_fraction - 0.5).abs() < 0.01,
+            "{}",
+            d.backward_fraction
+        );
+        assert_eq!(d.path_ratio, None, "a shuttle ends where it began");
+    }
+    let fleet = &r.fleet.drive;
+    let reversals = fleet.speed_reversals.unwrap();
+    assert_eq!((reversals.median, reversals.of), (3.0, 2));
+    assert_eq!(fleet.robots_stuck, 0);
+}

@@ -2,9 +2,11 @@
 //! robot and per kinematic twin, and builds the [`RunReport`].
 
 use super::{
-    DistanceStats, FleetReport, KinematicRobotReport, PlanarPose, ReportMeta, RobotReport,
-    RunReport, TransferGap, REPORT_FORMAT, REPORT_FORMAT_VERSION,
+    DistanceStats, DriveStats, FleetReport, KinematicRobotReport, PlanarPose, ReportMeta,
+    RobotDrive, RobotReport, RunReport, TransferGap, MIN_PATH_RATIO_CHORD_M, REPORT_FORMAT,
+    REPORT_FORMAT_VERSION,
 };
+use crate::sim::events::REVERSAL_DEAD_BAND_MPS;
 use crate::sim::observe::{RunEvent, RunObserver, SceneInfo, TickFrame};
 
 #[derive(Debug, Clone, Default)]
@@ -21,6 +23,21 @@ struct Acc {
     max_v: f64,
     max_w: f64,
     max_ground: f64,
+    final_entry: Option<f64>,
+    left_radius: u32,
+    reversals: u32,
+    ticks: u32,
+    backward_ticks: u32,
+    stuck_s: Option<f64>,
+    stuck_now: bool,
+}
+
+impl Acc {
+    fn path_ratio(&self) -> Option<f64> {
+        let (a, b) = (self.initial?, self.last?);
+        let chord = (b.x_m - a.x_m).hypot(b.y_m - a.y_m);
+        (chord >= MIN_PATH_RATIO_CHORD_M).then(|| self.path / chord)
+    }
 }
 
 /// Builds a [`RunReport`] from the observer calls.
@@ -61,10 +78,16 @@ impl ReportBuilder {
             }
             if initial {
                 a.initial = Some(p);
+                if r.distance_to_target <= self.radius {
+                    a.final_entry = Some(frame.time_s);
+                }
             } else {
                 a.max_v = a.max_v.max(r.cmd_v.abs());
                 a.filtered_ticks += u32::from(r.filtered);
                 a.max_w = a.max_w.max(r.cmd_omega.abs());
+                a.ticks += 1;
+                a.backward_ticks += u32::from(r.cmd_v < -REVERSAL_DEAD_BAND_MPS);
+                a.reversals = r.speed_reversals;
             }
             a.last = Some(p);
             a.last_z = r.base.translation[2];
@@ -121,7 +144,16 @@ impl ReportBuilder {
                 final_z_m: a.last_z,
                 final_distance_m: a.last_distance,
                 path_length_m: a.path,
-                time_to_success_s: a.success_t,
+                drive: RobotDrive {
+                    time_to_success_s: a.success_t,
+                    final_entry_s: a.final_entry,
+                    left_success_radius: a.left_radius,
+                    speed_reversals: a.reversals,
+                    backward_fraction: f64::from(a.backward_ticks) / f64::from(a.ticks.max(1)),
+                    path_ratio: a.path_ratio(),
+                    stuck_s: a.stuck_s,
+                    stuck_at_end: a.stuck_now,
+                },
                 obstacle_contacts: a.contacts,
                 touched_obstacle: a.contacts > 0,
                 filtered_ticks: a.filtered_ticks,
@@ -181,6 +213,7 @@ impl ReportBuilder {
                 .filter(|k| k.passed_through_obstacle)
                 .count(),
             robots_tipped_over: robots.iter().filter(|r| r.tipped_over).count(),
+            drive: DriveStats::of(&robots.iter().map(|r| r.drive).collect::<Vec<_>>()),
         };
         RunReport {
             format: REPORT_FORMAT.into(),
@@ -229,7 +262,21 @@ impl RunObserver for ReportBuilder {
                     a.contacts += 1;
                 }
             }
-            RunEvent::EnteredSuccessRadius { .. } | RunEvent::SlideFilterEngaged { .. } => {}
+            RunEvent::EnteredSuccessRadius { robot, time_s } => {
+                self.robots[*robot].final_entry = Some(*time_s);
+            }
+            RunEvent::LeftSuccessRadius { robot, .. } => {
+                let a = &mut self.robots[*robot];
+                a.left_radius += 1;
+                a.final_entry = None;
+            }
+            RunEvent::Stuck { robot, time_s } => {
+                let a = &mut self.robots[*robot];
+                a.stuck_s.get_or_insert(*time_s);
+                a.stuck_now = true;
+            }
+            RunEvent::Unstuck { robot, .. } => self.robots[*robot].stuck_now = false,
+            RunEvent::SlideFilterEngaged { .. } => {}
         }
         Ok(())
     }

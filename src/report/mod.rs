@@ -12,7 +12,7 @@ mod builder;
 pub mod stats;
 
 pub use builder::ReportBuilder;
-pub use stats::{median, DistanceStats};
+pub use stats::{median, DistanceStats, Spread};
 
 use serde::{Deserialize, Serialize};
 
@@ -47,8 +47,10 @@ pub struct RobotReport {
     pub final_distance_m: f64,
     /// Planar path length, summed over control ticks (m).
     pub path_length_m: f64,
-    /// First time within the success radius (s), `None` if never.
-    pub time_to_success_s: Option<f64>,
+    /// How it drove: reversals, backward ticks, path ratio, entries into
+    /// the success radius, being stuck (flattened into the robot's entry).
+    #[serde(flatten)]
+    pub drive: RobotDrive,
     /// Number of times the robot started touching an obstacle.
     pub obstacle_contacts: u32,
     /// Whether it ever touched an obstacle.
@@ -66,6 +68,37 @@ pub struct RobotReport {
     pub max_ground_speed_mps: f64,
 }
 
+/// One robot's drive-quality figures.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RobotDrive {
+    /// First time within the success radius (s), `None` if never.
+    pub time_to_success_s: Option<f64>,
+    /// The time (s) of the entry into the success radius it stayed in until
+    /// the end, `None` if it ends outside.
+    #[serde(default)]
+    pub final_entry_s: Option<f64>,
+    /// How often it left the success radius after entering it.
+    #[serde(default)]
+    pub left_success_radius: u32,
+    /// Sign changes of the commanded speed beyond a dead band of
+    /// [`crate::sim::events::REVERSAL_DEAD_BAND_MPS`].
+    #[serde(default)]
+    pub speed_reversals: u32,
+    /// Fraction of control ticks commanded backwards (v below minus the dead band).
+    #[serde(default)]
+    pub backward_fraction: f64,
+    /// Path length over the straight line from start to end, `None` when
+    /// the two are less than [`MIN_PATH_RATIO_CHORD_M`] apart.
+    #[serde(default)]
+    pub path_ratio: Option<f64>,
+    /// When the robot first became stuck ([`crate::sim::observe::RunEvent::Stuck`]), `None` if never.
+    #[serde(default)]
+    pub stuck_s: Option<f64>,
+    /// Whether it was still stuck at the end.
+    #[serde(default)]
+    pub stuck_at_end: bool,
+}
+
 /// The ideal unicycle from the same initial state under the same policy.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct KinematicRobotReport {
@@ -81,6 +114,49 @@ pub struct KinematicRobotReport {
     /// unicycle has no contacts: it drives through).
     #[serde(default)]
     pub passed_through_obstacle: bool,
+}
+
+/// Path ratios are reported for robots whose start and end are at least this
+/// far apart (m); closer, the ratio says nothing about the path.
+pub const MIN_PATH_RATIO_CHORD_M: f64 = 1.0;
+
+/// How the fleet drove (physics robots): the spread of each per-robot
+/// drive-quality figure, and counts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DriveStats {
+    /// Reversals of the commanded speed per robot.
+    pub speed_reversals: Option<Spread>,
+    /// Fraction of ticks driven backwards per robot.
+    pub backward_fraction: Option<Spread>,
+    /// Path length over straight line, of the robots that have one.
+    pub path_ratio: Option<Spread>,
+    /// First entry into the success radius (s), of the robots that entered.
+    pub time_to_success_s: Option<Spread>,
+    /// Final entry into the success radius (s), of the robots that end inside.
+    pub final_entry_s: Option<Spread>,
+    /// Robots that left the success radius after entering it.
+    pub robots_left_success_radius: usize,
+    /// Robots that were ever stuck.
+    pub robots_stuck: usize,
+    /// Robots still stuck at the end.
+    pub robots_stuck_at_end: usize,
+}
+
+impl DriveStats {
+    /// The fleet's figures from its robots' (or a sweep's robots').
+    pub fn of(robots: &[RobotDrive]) -> Self {
+        let spread = |f: fn(&RobotDrive) -> Option<f64>| Spread::of_some(robots.iter().map(f));
+        Self {
+            speed_reversals: spread(|r| Some(f64::from(r.speed_reversals))),
+            backward_fraction: spread(|r| Some(r.backward_fraction)),
+            path_ratio: spread(|r| r.path_ratio),
+            time_to_success_s: spread(|r| r.time_to_success_s),
+            final_entry_s: spread(|r| r.final_entry_s),
+            robots_left_success_radius: robots.iter().filter(|r| r.left_success_radius > 0).count(),
+            robots_stuck: robots.iter().filter(|r| r.stuck_s.is_some()).count(),
+            robots_stuck_at_end: robots.iter().filter(|r| r.stuck_at_end).count(),
+        }
+    }
 }
 
 /// Physics vs kinematic.
@@ -115,6 +191,8 @@ pub struct FleetReport {
     pub kinematic_through_obstacles: usize,
     /// Number of robots that tipped over.
     pub robots_tipped_over: usize,
+    /// Drive quality of the physics robots.
+    pub drive: DriveStats,
 }
 
 /// Wall-clock figures (not reproducible; everything else is).
@@ -217,6 +295,22 @@ impl RunReport {
                 g.mean_final_position_gap_m
             );
         }
+        let d = &self.fleet.drive;
+        let median =
+            |x: &Option<Spread>, f: fn(f64) -> String| x.map_or("-".into(), |x| f(x.median));
+        let p95 = |x: &Option<Spread>, f: fn(f64) -> String| x.map_or("-".into(), |x| f(x.p95));
+        s += &format!(
+            "  drive: reversals median {} (p95 {}), backwards {} of ticks (median), path {} the straight line (median, p95 {}), success reached after {} (median); {} left the radius again, {} stuck ({} at the end)\n",
+            median(&d.speed_reversals, |v| format!("{v:.0}")),
+            p95(&d.speed_reversals, |v| format!("{v:.0}")),
+            median(&d.backward_fraction, |v| format!("{:.0}%", 100.0 * v)),
+            median(&d.path_ratio, |v| format!("{v:.2}x")),
+            p95(&d.path_ratio, |v| format!("{v:.2}x")),
+            median(&d.time_to_success_s, |v| format!("{v:.1} s")),
+            d.robots_left_success_radius,
+            d.robots_stuck,
+            d.robots_stuck_at_end,
+        );
         s += &format!(
             "  max commanded speed {:.3} m/s; {} touched obstacles; {} steered by the slide filter; {} tipped over; target median {:.3} m\n  {:.0} robot-steps/s, {:.1}x real time",
             self.fleet.max_cmd_speed_mps,

@@ -43,6 +43,46 @@ impl DistanceStats {
     }
 }
 
+/// Spread of one per-robot figure over a fleet (or a sweep's robots): the
+/// robots that have the figure (e.g. a time of entry) are counted in `of`;
+/// with none there is no spread (`None`, so reports stay comparable).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Spread {
+    /// Robots that have the figure.
+    pub of: usize,
+    /// Mean.
+    pub mean: f64,
+    /// Median.
+    pub median: f64,
+    /// 95th percentile (nearest rank).
+    pub p95: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+impl Spread {
+    /// The spread of `values` (`None` when empty).
+    pub fn of(values: &[f64]) -> Option<Self> {
+        if values.is_empty() {
+            return None;
+        }
+        let s = sorted(values);
+        Some(Self {
+            of: s.len(),
+            mean: mean(&s),
+            median: median(&s),
+            p95: percentile(&s, 0.95),
+            max: s[s.len() - 1],
+        })
+    }
+
+    /// The spread of the values that are there.
+    pub fn of_some(values: impl IntoIterator<Item = Option<f64>>) -> Option<Self> {
+        let v: Vec<f64> = values.into_iter().flatten().collect();
+        Self::of(&v)
+    }
+}
+
 fn sorted(values: &[f64]) -> Vec<f64> {
     let mut v = values.to_vec();
     v.sort_by(|a, b| a.total_cmp(b));
@@ -88,5 +128,11 @@ mod tests {
         assert_eq!(s.success_fraction, 0.25);
         assert!(DistanceStats::of(&[], 1.0).mean_m.is_nan());
         assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        let sp = Spread::of_some([Some(4.0), None, Some(2.0)]).unwrap();
+        assert_eq!(
+            (sp.of, sp.mean, sp.median, sp.p95, sp.max),
+            (2, 3.0, 3.0, 4.0, 4.0)
+        );
+        assert_eq!(Spread::of(&[]), None);
     }
 }

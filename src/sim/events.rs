@@ -1,7 +1,8 @@
 //! The run loop's event detection: what each robot has done so far (entered
-//! the success radius, tipped over, met the slide filter, touched which
-//! obstacle), and the [`RunEvent`]s of a tick from the change. The loop owns
-//! the physics; this unit only compares a tick's frames with the past.
+//! or left the success radius, reversed its commanded speed, tipped over, met
+//! the slide filter or been held by it, touched which obstacle), and the
+//! [`RunEvent`]s of a tick from the change. The loop owns the physics; this
+//! unit only compares a tick's frames with the past.
 
 use crate::config::scenario::ObstacleConfig;
 use crate::geom::obstacles::{ObstacleField, ObstacleSpec};
@@ -11,13 +12,57 @@ use crate::sim::observe::{RobotFrame, RunEvent, UnicycleState};
 /// below this (60° from vertical).
 pub const TIP_OVER_UP_Z: f64 = 0.5;
 
-/// What one physical robot has done so far (each event fires once, except
-/// obstacle contacts, which fire at every new touch).
+/// Commanded speeds within this of zero (m/s) have no direction: a reversal
+/// is a change of sign between two commands beyond it, and a tick counts as
+/// driven backwards when its command is below minus it.
+pub const REVERSAL_DEAD_BAND_MPS: f64 = 0.05;
+
+/// How long (s) a robot must stay near one spot, outside the success radius
+/// and mostly steered by the slide filter, to count as stuck.
+pub const STUCK_AFTER_S: f64 = 10.0;
+
+/// How near (m) to the spot where it is held a stuck robot stays.
+pub const STUCK_RADIUS_M: f64 = 1.0;
+
+/// What one physical robot has done so far. Tipping over and the slide
+/// filter's first action fire once; entering and leaving the radius, being
+/// stuck and freed, and obstacle contacts at every change.
 #[derive(Debug, Clone, Default)]
 struct RobotTrack {
-    succeeded: bool,
+    inside: bool,
     tipped: bool,
     filter_engaged: bool,
+    /// Sign (±1) of the last command beyond the dead band, 0 before one.
+    direction: i8,
+    reversals: u32,
+    /// Where the current hold window started, and its ticks (all, and those
+    /// the filter changed).
+    anchor: [f64; 2],
+    anchor_s: f64,
+    window_ticks: u32,
+    window_filtered: u32,
+    stuck: bool,
+}
+
+impl RobotTrack {
+    fn restart_window(&mut self, at: [f64; 2], time_s: f64) {
+        self.anchor = at;
+        self.anchor_s = time_s;
+        self.window_ticks = 0;
+        self.window_filtered = 0;
+    }
+
+    /// Count a reversal if `v` points against the last directed command.
+    fn observe_speed(&mut self, v: f64) {
+        if v.abs() <= REVERSAL_DEAD_BAND_MPS {
+            return;
+        }
+        let sign = if v > 0.0 { 1 } else { -1 };
+        if self.direction != 0 && sign != self.direction {
+            self.reversals += 1;
+        }
+        self.direction = sign;
+    }
 }
 
 /// The detector of one run: `n` robots, their kinematic twins and the
@@ -60,11 +105,13 @@ impl EventDetector {
         }
     }
 
-    /// Robots that start inside the success radius have succeeded already
-    /// (no event).
+    /// Robots that start inside the success radius are inside already (no
+    /// event); every hold window starts at the initial position.
     pub fn start(&mut self, frames: &[RobotFrame]) {
         for (track, f) in self.robots.iter_mut().zip(frames) {
-            track.succeeded = f.distance_to_target <= self.radius;
+            track.inside = f.distance_to_target <= self.radius;
+            let [x, y, _] = f.base.translation;
+            track.restart_window([x, y], 0.0);
         }
     }
 
@@ -75,13 +122,14 @@ impl EventDetector {
     }
 
     /// The events of the tick from `tick_start_s` to `time_s`, given the
-    /// robots' frames at its end (with the tick's command and filter flag),
-    /// their up axes' world-Z components and the twins' states.
+    /// robots' frames at its end (with the tick's command and filter flag;
+    /// their reversal counts are filled in here), their up axes' world-Z
+    /// components and the twins' states.
     pub fn detect(
         &mut self,
         tick_start_s: f64,
         time_s: f64,
-        frames: &[RobotFrame],
+        frames: &mut [RobotFrame],
         up_z: impl Fn(usize) -> f64,
         twins: &[UnicycleState],
         events: &mut Vec<RunEvent>,
@@ -102,11 +150,19 @@ impl EventDetector {
             }
         }
         let n_obs = self.obstacle_names.len();
-        for (i, (track, f)) in self.robots.iter_mut().zip(frames).enumerate() {
-            if !track.succeeded && f.distance_to_target <= self.radius {
-                track.succeeded = true;
-                events.push(RunEvent::EnteredSuccessRadius { robot: i, time_s });
+        for (i, (track, f)) in self.robots.iter_mut().zip(frames.iter_mut()).enumerate() {
+            track.observe_speed(f.cmd_v);
+            f.speed_reversals = track.reversals;
+            let inside = f.distance_to_target <= self.radius;
+            if inside != track.inside {
+                track.inside = inside;
+                events.push(if inside {
+                    RunEvent::EnteredSuccessRadius { robot: i, time_s }
+                } else {
+                    RunEvent::LeftSuccessRadius { robot: i, time_s }
+                });
             }
+            Self::detect_hold(self.radius, i, track, f, time_s, events);
             if !track.filter_engaged && f.filtered {
                 track.filter_engaged = true;
                 // At the start of the tick whose command it changed.
@@ -132,5 +188,136 @@ impl EventDetector {
         }
         std::mem::swap(&mut self.touching, &mut self.was_touching);
         self.touching.fill(false);
+    }
+
+    /// The hold window: it restarts whenever the robot gets more than
+    /// [`STUCK_RADIUS_M`] from where it started (or is inside the success
+    /// radius); a window [`STUCK_AFTER_S`] long in which the filter changed
+    /// at least half of the commands makes the robot stuck.
+    fn detect_hold(
+        radius: f64,
+        robot: usize,
+        track: &mut RobotTrack,
+        f: &RobotFrame,
+        time_s: f64,
+        events: &mut Vec<RunEvent>,
+    ) {
+        let [x, y, _] = f.base.translation;
+        let moved = (x - track.anchor[0]).hypot(y - track.anchor[1]) > STUCK_RADIUS_M;
+        if moved || f.distance_to_target <= radius {
+            if track.stuck {
+                track.stuck = false;
+                events.push(RunEvent::Unstuck { robot, time_s });
+            }
+            track.restart_window([x, y], time_s);
+            return;
+        }
+        track.window_ticks += 1;
+        track.window_filtered += u32::from(f.filtered);
+        let held = 2 * track.window_filtered >= track.window_ticks;
+        if !track.stuck && held && time_s - track.anchor_s >= STUCK_AFTER_S - 1e-9 {
+            track.stuck = true;
+            events.push(RunEvent::Stuck { robot, time_s });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::observe::Pose3;
+
+    fn frame(x: f64, v: f64, filtered: bool) -> RobotFrame {
+        RobotFrame {
+            base: Pose3 {
+                translation: [x, 0.0, 0.1],
+                ..Pose3::IDENTITY
+            },
+            wheel_angles: [0.0; 4],
+            cmd_v: v,
+            cmd_omega: 0.0,
+            wheel_speeds: [0.0; 4],
+            distance_to_target: x.abs(),
+            filtered,
+            speed_reversals: 0,
+        }
+    }
+
+    /// Feed one robot `(x, v, filtered)` per tick of 0.05 s; the events and
+    /// the last frame.
+    fn run(ticks: &[(f64, f64, bool)]) -> (Vec<RunEvent>, RobotFrame) {
+        let mut d = EventDetector::new(1, 0, &[], Vec::new(), 1.0);
+        let (x0, _, _) = ticks[0];
+        d.start(&[frame(x0, 0.0, false)]);
+        let mut all = Vec::new();
+        let mut events = Vec::new();
+        let mut last = frame(x0, 0.0, false);
+        for (k, &(x, v, f)) in ticks.iter().enumerate() {
+            let mut frames = [frame(x, v, f)];
+            let t = 0.05 * k as f64;
+            d.detect(t, t + 0.05, &mut frames, |_| 1.0, &[], &mut events);
+            all.extend(events.iter().cloned());
+            last = frames[0];
+        }
+        (all, last)
+    }
+
+    #[test]
+    fn reversals_count_sign_changes_beyond_the_dead_band() {
+        // +, small -, +, -, (zero), -, +: two reversals (+ to -, - to +);
+        // the small negative command is inside the dead band, so + to +.
+        let vs = [0.5, -0.04, 0.6, -0.3, 0.0, -0.2, 0.8];
+        let ticks: Vec<_> = vs.iter().map(|&v| (10.0, v, false)).collect();
+        let (_, last) = run(&ticks);
+        assert_eq!(last.speed_reversals, 2);
+    }
+
+    #[test]
+    fn entering_and_leaving_the_radius_are_events() {
+        let (events, _) = run(&[
+            (3.0, 1.0, false),
+            (0.5, 1.0, false),
+            (1.5, 1.0, false),
+            (0.2, 1.0, false),
+        ]);
+        let kinds: Vec<&str> = events
+            .iter()
+            .map(|e| match e {
+                RunEvent::EnteredSuccessRadius { .. } => "in",
+                RunEvent::LeftSuccessRadius { .. } => "out",
+                _ => "other",
+            })
+            .collect();
+        assert_eq!(kinds, ["in", "out", "in"]);
+    }
+
+    #[test]
+    fn a_robot_held_by_the_filter_is_stuck_and_freed_when_it_moves_away() {
+        let hold = (STUCK_AFTER_S / 0.05).round() as usize;
+        // Held at x = 9 (wobbling 0.3 m) with the filter acting on 2 of 3
+        // ticks; then it drives off.
+        let mut ticks: Vec<_> = (0..hold + 10)
+            .map(|k| (9.0 + 0.3 * (k as f64 * 0.7).sin(), 0.5, k % 3 != 0))
+            .collect();
+        ticks.extend((1..=30).map(|k| (9.0 - 0.1 * k as f64, 0.5, false)));
+        let (events, _) = run(&ticks);
+        let stuck: Vec<f64> = events
+            .iter()
+            .filter_map(|e| match e {
+                RunEvent::Stuck { time_s, .. } => Some(*time_s),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(stuck.len(), 1, "{events:?}");
+        assert!(
+            (stuck[0] - STUCK_AFTER_S).abs() < 0.06,
+            "stuck at {}",
+            stuck[0]
+        );
+        assert!(events.iter().any(|e| matches!(e, RunEvent::Unstuck { .. })));
+        // The same wobble without the filter is only slow, not stuck.
+        let free: Vec<_> = ticks.iter().map(|&(x, v, _)| (x, v, false)).collect();
+        let (events, _) = run(&free);
+        assert!(!events.iter().any(|e| matches!(e, RunEvent::Stuck { .. })));
     }
 }

@@ -124,6 +124,9 @@ pub struct RobotFrame {
     pub distance_to_target: f64,
     /// Whether the slide filter (`[safety]`) changed this tick's command.
     pub filtered: bool,
+    /// Reversals of the commanded speed so far: sign changes of `cmd_v`
+    /// between commands beyond [`crate::sim::events::REVERSAL_DEAD_BAND_MPS`].
+    pub speed_reversals: u32,
 }
 
 /// The ideal unicycle's state at one tick (kinematic mode).
@@ -154,8 +157,34 @@ pub struct TickFrame<'a> {
 /// Something that happened to one robot.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub enum RunEvent {
-    /// The robot came within the success radius for the first time.
+    /// The robot came within the success radius (for the first time, or
+    /// again after [`RunEvent::LeftSuccessRadius`]).
     EnteredSuccessRadius {
+        /// Index in the fleet.
+        robot: usize,
+        /// Simulated time (s).
+        time_s: f64,
+    },
+    /// The robot left the success radius it had entered.
+    LeftSuccessRadius {
+        /// Index in the fleet.
+        robot: usize,
+        /// Simulated time (s).
+        time_s: f64,
+    },
+    /// The robot is held: it has stayed within
+    /// [`crate::sim::events::STUCK_RADIUS_M`] of one spot for
+    /// [`crate::sim::events::STUCK_AFTER_S`] outside the success radius,
+    /// while the slide filter changed at least half of its commands.
+    Stuck {
+        /// Index in the fleet.
+        robot: usize,
+        /// Simulated time (s) at which it had been held that long.
+        time_s: f64,
+    },
+    /// A stuck robot got more than [`crate::sim::events::STUCK_RADIUS_M`]
+    /// away from where it was held (or reached the success radius).
+    Unstuck {
         /// Index in the fleet.
         robot: usize,
         /// Simulated time (s).

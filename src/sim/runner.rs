@@ -194,6 +194,7 @@ fn run_inner(
             wheel_speeds: speeds,
             distance_to_target: (x - target[0]).hypot(y - target[1]),
             filtered,
+            speed_reversals: 0,
         }
     };
     let filter = SlideFilter::new(&sc.file.safety, &sc.file.obstacles);
@@ -276,12 +277,13 @@ fn run_inner(
         }
         // 6. frames and events.
         let time_s = (k + 1) as f64 * period;
+        // (`detect` fills in the reversal counts.)
         for (i, f) in frames.iter_mut().enumerate() {
             *f = read_frame(world, i, (f.cmd_v, f.cmd_omega), f.wheel_speeds, f.filtered);
         }
         twin_states = twins(&rows);
         let up_z = |i: usize| world.planar(i).3;
-        detector.detect(t, time_s, &frames, up_z, &twin_states, &mut events);
+        detector.detect(t, time_s, &mut frames, up_z, &twin_states, &mut events);
         let frame = TickFrame {
             tick: k + 1,
             time_s,

@@ -10,7 +10,8 @@
 
 mod table;
 
-pub use crate::report::DistanceStats;
+use crate::report::RobotDrive;
+pub use crate::report::{DistanceStats, DriveStats};
 pub use table::{describe, table, table_csv, table_text, VariantRow};
 
 use crate::config::scenario::{Scenario, ScenarioFile};
@@ -162,6 +163,10 @@ pub struct SweepRun {
     /// Obstacle contacts of every robot (physics).
     #[serde(default)]
     pub obstacle_contacts: Vec<u32>,
+    /// How every robot drove (physics; empty in run lists written before
+    /// the drive figures existed).
+    #[serde(default)]
+    pub drive: Vec<RobotDrive>,
     /// Success radius (m).
     pub success_radius_m: f64,
 }
@@ -238,8 +243,9 @@ impl SweepRuns {
                 || r.kinematic_m.len() != r.physics_m.len()
                 || !(r.obstacle_contacts.is_empty()
                     || r.obstacle_contacts.len() == r.physics_m.len())
+                || !(r.drive.is_empty() || r.drive.len() == r.physics_m.len())
             {
-                return Err(Error::invalid(path, field("physics_m"), "one final distance per robot, the same number in kinematic_m and obstacle_contacts"));
+                return Err(Error::invalid(path, field("physics_m"), "one final distance per robot, the same number in kinematic_m, obstacle_contacts and drive"));
             }
             if let Some(d) = r
                 .physics_m
@@ -352,6 +358,7 @@ pub fn run_sweep(
                             physics_m: f.physics_m,
                             kinematic_m: f.kinematic_m,
                             obstacle_contacts: f.obstacle_contacts,
+                            drive: f.drive,
                             success_radius_m: f.success_radius_m,
                         }),
                     // A run cut short by Ctrl-C is not a result.
@@ -399,6 +406,8 @@ pub struct FinalDistances {
     pub kinematic_m: Vec<f64>,
     /// Obstacle contacts of every robot (physics).
     pub obstacle_contacts: Vec<u32>,
+    /// How every robot drove (physics).
+    pub drive: Vec<RobotDrive>,
     /// Success radius (m).
     pub success_radius_m: f64,
 }
@@ -420,6 +429,7 @@ pub fn final_distances(scenario: &Scenario, seed: u64) -> Result<FinalDistances>
         physics_m: r.robots.iter().map(|x| x.final_distance_m).collect(),
         kinematic_m: r.kinematic.iter().map(|x| x.final_distance_m).collect(),
         obstacle_contacts: r.robots.iter().map(|x| x.obstacle_contacts).collect(),
+        drive: r.robots.iter().map(|x| x.drive).collect(),
         success_radius_m: r.target.success_radius_m,
     })
 }

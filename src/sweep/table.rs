@@ -2,7 +2,7 @@
 //! over all robots of all seeds (physics and kinematic), as CSV, JSON and text.
 
 use super::*;
-use crate::report::DistanceStats;
+use crate::report::{DistanceStats, DriveStats, Spread};
 
 /// One row of the sweep table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -20,6 +20,9 @@ pub struct VariantRow {
     /// Fraction of robots that touched an obstacle (physics).
     #[serde(default)]
     pub touched_fraction: f64,
+    /// How the robots drove (physics; `None` for run lists without the figures).
+    #[serde(default)]
+    pub drive: Option<DriveStats>,
 }
 
 /// The per-variant table of a run list.
@@ -42,7 +45,9 @@ pub fn table(runs: &SweepRuns) -> Vec<VariantRow> {
             .flat_map(|r| r.obstacle_contacts.iter())
             .filter(|&&c| c > 0)
             .count();
+        let drive: Vec<_> = of.iter().flat_map(|r| r.drive.iter().copied()).collect();
         rows.push(VariantRow {
+            drive: (drive.len() == phys.len() && !drive.is_empty()).then(|| DriveStats::of(&drive)),
             touched_fraction: touched as f64 / phys.len().max(1) as f64,
             assignment: first.assignment.clone(),
             runs: of.len(),
@@ -67,11 +72,11 @@ pub fn describe(a: &Assignment) -> String {
 
 /// The table as CSV.
 pub fn table_csv(rows: &[VariantRow]) -> String {
-    let mut s = String::from("variant,runs,robots,mean_m,median_m,p95_m,max_m,success_fraction,kin_mean_m,kin_median_m,kin_p95_m,kin_max_m,kin_success_fraction,touched_fraction\n");
+    let mut s = String::from("variant,runs,robots,mean_m,median_m,p95_m,max_m,success_fraction,kin_mean_m,kin_median_m,kin_p95_m,kin_max_m,kin_success_fraction,touched_fraction,reversals_median,reversals_p95,backward_fraction_median,path_ratio_median,path_ratio_p95,time_to_success_median_s,robots_left_radius,robots_stuck\n");
     for r in rows {
         let (p, k) = (&r.physics, &r.kinematic);
         s.push_str(&format!(
-            "\"{}\",{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}\n",
+            "\"{}\",{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{}\n",
             describe(&r.assignment),
             r.runs,
             r.robots,
@@ -85,7 +90,26 @@ pub fn table_csv(rows: &[VariantRow]) -> String {
             k.p95_m,
             k.max_m,
             k.success_fraction,
-            r.touched_fraction
+            r.touched_fraction,
+            match &r.drive {
+                Some(d) => {
+                    let f = |x: Option<f64>, digits: usize| {
+                        x.map_or(String::new(), |v| format!("{v:.digits$}"))
+                    };
+                    format!(
+                        "{},{},{},{},{},{},{},{}",
+                        f(d.speed_reversals.map(|x| x.median), 1),
+                        f(d.speed_reversals.map(|x| x.p95), 1),
+                        f(d.backward_fraction.map(|x| x.median), 4),
+                        f(d.path_ratio.map(|x| x.median), 4),
+                        f(d.path_ratio.map(|x| x.p95), 4),
+                        f(d.time_to_success_s.map(|x| x.median), 2),
+                        d.robots_left_success_radius,
+                        d.robots_stuck
+                    )
+                }
+                None => ",,,,,,,".into(),
+            }
         ));
     }
     s
@@ -94,7 +118,7 @@ pub fn table_csv(rows: &[VariantRow]) -> String {
 /// The table for a terminal.
 pub fn table_text(rows: &[VariantRow]) -> String {
     let mut s = format!(
-        "{:<40} {:>6} {:>7} {:>7} {:>7} {:>7} {:>6} {:>7} | {:>7} {:>7} {:>6}\n",
+        "{:<40} {:>6} {:>7} {:>7} {:>7} {:>7} {:>6} {:>7} | {:>7} {:>7} {:>6} | {:>5} {:>5} {:>5} {:>6} {:>5}\n",
         "variant",
         "robots",
         "mean",
@@ -105,12 +129,35 @@ pub fn table_text(rows: &[VariantRow]) -> String {
         "touched",
         "k.mean",
         "k.med",
-        "k.succ"
+        "k.succ",
+        "rev",
+        "back",
+        "path",
+        "t_succ",
+        "stuck"
     );
     for r in rows {
         let (p, k) = (&r.physics, &r.kinematic);
+        let drive = match &r.drive {
+            Some(d) => {
+                let f = |x: Option<Spread>, width: usize, digits: usize| {
+                    x.map_or(format!("{:>width$}", "-"), |v| {
+                        format!("{:>width$.digits$}", v.median)
+                    })
+                };
+                format!(
+                    "{} {} {} {} {:>5}",
+                    f(d.speed_reversals, 5, 1),
+                    f(d.backward_fraction, 5, 3),
+                    f(d.path_ratio, 5, 2),
+                    f(d.time_to_success_s, 6, 1),
+                    d.robots_stuck
+                )
+            }
+            None => format!("{:>5} {:>5} {:>5} {:>6} {:>5}", "-", "-", "-", "-", "-"),
+        };
         s.push_str(&format!(
-            "{:<40} {:>6} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>6.3} {:>7.3} | {:>7.3} {:>7.3} {:>6.3}\n",
+            "{:<40} {:>6} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>6.3} {:>7.3} | {:>7.3} {:>7.3} {:>6.3} | {drive}\n",
             describe(&r.assignment),
             r.robots,
             p.mean_m,
@@ -124,5 +171,6 @@ pub fn table_text(rows: &[VariantRow]) -> String {
             k.success_fraction
         ));
     }
+    s.push_str("drive (medians): rev = speed reversals per robot, back = fraction of ticks driven backwards, path = path length / straight line, t_succ = first entry into the success radius (s); stuck = robots held by the slide filter\n");
     s
 }

@@ -216,6 +216,7 @@ pub fn robot_frame(i: usize, k: u64, rate_hz: f64) -> RobotFrame {
         distance_to_target: x.hypot(y),
         // The slide filter acts on every robot for one tick in seven.
         filtered: (k + i as u64).is_multiple_of(7),
+        speed_reversals: (k / 50) as u32,
     }
 }
 

@@ -265,6 +265,21 @@ pub fn assert_run(rrd: &Path, expected: &Path) {
             format!("plots/distance last row {last:?} == {want:?}"),
         );
     }
+    if let Some(reversals) = exp.get("speed_reversals") {
+        let rows = rec.rows("/plots/speed_reversals", "Scalars:scalars", "tick");
+        let last = rows.last().map(|(_, v)| f64s(v)).unwrap_or_default();
+        let want: Vec<f64> = robots
+            .iter()
+            .map(|r| reversals[*r].as_f64().unwrap())
+            .collect();
+        c.check(
+            rows.len() == control_ticks + 1 && last == want,
+            format!(
+                "plots/speed_reversals: {} rows, last {last:?} == the report's {want:?}",
+                rows.len()
+            ),
+        );
+    }
     if let Some(filtered) = exp.get("filtered_ticks") {
         let rows: Vec<Vec<f64>> = rec
             .rows("/plots/slide_filter", "Scalars:scalars", "tick")

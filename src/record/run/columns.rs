@@ -40,6 +40,7 @@ impl RunRecorder {
             b.dist.push(r.distance_to_target);
             b.cmd_v.push(r.cmd_v);
             b.cmd_w.push(r.cmd_omega);
+            b.reversals.push(f64::from(r.speed_reversals));
             if layout.slide_filter {
                 b.filtered.push(if r.filtered { 1.0 } else { 0.0 });
             }
@@ -128,6 +129,7 @@ impl RunRecorder {
             ("plots/distance", &b.dist, n),
             ("plots/cmd_v", &b.cmd_v, n),
             ("plots/cmd_omega", &b.cmd_w, n),
+            ("plots/speed_reversals", &b.reversals, n),
             ("plots/wheel_speed", &b.wheel_speed, n * nw),
             (
                 "plots/slide_filter",

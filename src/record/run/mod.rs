@@ -36,8 +36,9 @@
 //! | `plots/cmd_v` | Scalars (one per robot) | commanded forward speed (m/s) |
 //! | `plots/cmd_omega` | Scalars (one per robot) | commanded yaw rate (rad/s) |
 //! | `plots/wheel_speed` | Scalars (wheels × robots, robot-major) | commanded wheel speeds (rad/s) |
+//! | `plots/speed_reversals` | Scalars (one per robot) | reversals of the commanded speed so far (sign changes beyond a 0.05 m/s dead band) |
 //! | `plots/slide_filter` | Scalars (one per robot), only with the slide filter on | at tick k: 1 where the filter changed the command the robot drove with since tick k − 1, else 0 |
-//! | `events` | TextLog | entered the success radius (INFO), first action of the slide filter (DEBUG), a kinematic unicycle inside an obstacle (DEBUG), obstacle contact (WARN), tipped over (ERROR), run end |
+//! | `events` | TextLog | entered the success radius (INFO), left it (WARN), first action of the slide filter (DEBUG), stuck (WARN) and free again (INFO), a kinematic unicycle inside an obstacle (DEBUG), obstacle contact (WARN), tipped over (ERROR), run end |
 //!
 //! The trajectories are logged as one segment per tick, not the whole path per
 //! tick (which grows quadratically); the blueprint's 3-D view shows everything
@@ -216,6 +217,8 @@ struct Buffer {
     dist_kin: Vec<f64>,
     cmd_v: Vec<f64>,
     cmd_w: Vec<f64>,
+    /// Reversals so far, one per robot per row.
+    reversals: Vec<f64>,
     /// `[row * n * nw + robot * nw + wheel]`.
     wheel_speed: Vec<f64>,
     /// 1 where the slide filter acted (only with it on).
@@ -239,6 +242,7 @@ impl Buffer {
             dist_kin: Vec::with_capacity(self.dist_kin.capacity()),
             cmd_v: Vec::with_capacity(self.cmd_v.capacity()),
             cmd_w: Vec::with_capacity(self.cmd_w.capacity()),
+            reversals: Vec::with_capacity(self.reversals.capacity()),
             wheel_speed: Vec::with_capacity(self.wheel_speed.capacity()),
             filtered: Vec::with_capacity(self.filtered.capacity()),
         };
@@ -366,6 +370,29 @@ impl RunObserver for RunRecorder {
                     layout.success_radius,
                     time_s
                 ),
+                TextLogLevel::INFO,
+            ),
+            RunEvent::LeftSuccessRadius { robot, time_s } => (
+                *time_s,
+                format!(
+                    "{} left the success radius at t = {time_s:.2} s",
+                    name(*robot)
+                ),
+                TextLogLevel::WARN,
+            ),
+            RunEvent::Stuck { robot, time_s } => (
+                *time_s,
+                format!(
+                    "{} is stuck at t = {time_s:.2} s: held by the slide filter within {} m of one spot for {} s",
+                    name(*robot),
+                    crate::sim::events::STUCK_RADIUS_M,
+                    crate::sim::events::STUCK_AFTER_S
+                ),
+                TextLogLevel::WARN,
+            ),
+            RunEvent::Unstuck { robot, time_s } => (
+                *time_s,
+                format!("{} got free at t = {time_s:.2} s", name(*robot)),
                 TextLogLevel::INFO,
             ),
             RunEvent::ObstacleContact {
@@ -496,6 +523,7 @@ mod tests {
             wheel_speeds: [0.0; 4],
             distance_to_target: x.hypot(y),
             filtered: false,
+            speed_reversals: 0,
         }
     }
 

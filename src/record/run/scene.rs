@@ -171,6 +171,7 @@ impl RunRecorder {
             ("plots/distance_kinematic", &ghost),
             ("plots/cmd_v", &colors),
             ("plots/cmd_omega", &colors),
+            ("plots/speed_reversals", &colors),
         ];
         if layout.slide_filter {
             series.push(("plots/slide_filter", &colors));
@@ -217,8 +218,9 @@ impl RunRecorder {
             plot("commanded v (m/s)", &["+ $origin/cmd_v"]).with_legend(false),
             plot("commanded ω (rad/s)", &["+ $origin/cmd_omega"]).with_legend(false),
             plot("wheel speeds (rad/s)", &["+ $origin/wheel_speed"]).with_legend(false),
+            plot("speed reversals so far", &["+ $origin/speed_reversals"]).with_legend(false),
         ];
-        let mut plot_weights = vec![3.0, 2.0, 2.0, 2.0];
+        let mut plot_weights = vec![3.0, 2.0, 2.0, 2.0, 1.5];
         if layout.slide_filter {
             plots.push(
                 plot("slide filter acting (1 = yes)", &["+ $origin/slide_filter"])
