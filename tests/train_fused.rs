@@ -85,7 +85,7 @@ fn norm(v: &[f32]) -> f64 {
 /// initialised network; returns the worst relative errors (cost, gradient).
 fn compare(config: &TrainConfig, engine: &mut FusedEngine, seed: u64) -> (f64, f64) {
     let problem = Problem::new(config).unwrap();
-    let mut widths = vec![problem.meta.state_dim + 1];
+    let mut widths = vec![husky_sim::control::policy::input_width(&problem.meta)];
     widths.extend(&config.policy.hidden);
     widths.push(problem.meta.control_dim);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -212,6 +212,50 @@ fn fused_epoch_matches_burn_with_bounds_and_angles() {
     let mut portable = FusedEngine::portable();
     let (c, g) = compare(&config, &mut portable, 2);
     eprintln!("husky, portable: cost {c:.1e}, gradient {g:.1e}");
+}
+
+#[test]
+fn fused_epoch_matches_burn_with_the_running_cost_on_the_controls() {
+    // The reversing and effort terms (issue 14) and the log divergence, on the bounded Husky task
+    // and on the unbounded notebook one; the terms must matter, or the
+    // comparison checks nothing new.
+    let mut config = husky_small(100);
+    config.cost.reverse_weight = 0.5;
+    config.cost.effort_weight = 0.2;
+    let (c, g) = compare(&config, &mut FusedEngine::new(), 2);
+    eprintln!("husky with drive cost: cost {c:.1e}, gradient {g:.1e}");
+    // And with the divergences compared on a log scale, and the heading
+    // fed as (cos θ, sin θ).
+    config.cost.log_divergence = true;
+    let (c, g) = compare(&config, &mut FusedEngine::new(), 2);
+    eprintln!("husky with drive cost and log divergence: cost {c:.1e}, gradient {g:.1e}");
+    config.policy.cos_sin_angles = true;
+    let (c, g) = compare(&config, &mut FusedEngine::new(), 2);
+    eprintln!("husky, all of it and cos/sin headings: cost {c:.1e}, gradient {g:.1e}");
+    let (c, g) = compare(&config, &mut FusedEngine::portable(), 3);
+    eprintln!("the same, portable: cost {c:.1e}, gradient {g:.1e}");
+    let mut notebook = bench_config(120);
+    notebook.cost.reverse_weight = 0.3;
+    notebook.cost.effort_weight = 0.1;
+    let (c, g) = compare(&notebook, &mut FusedEngine::new(), 2);
+    eprintln!("notebook with drive cost: cost {c:.1e}, gradient {g:.1e}");
+    let plain = bench_config(120);
+    let net = Mlp::init(
+        &[4, 100, 50, 2],
+        &mut ChaCha8Rng::seed_from_u64(9),
+        &Device::flex(),
+    )
+    .to_weights();
+    let (with_drive, without) = (
+        Problem::new(&notebook).unwrap(),
+        Problem::new(&plain).unwrap(),
+    );
+    let with = FusedEngine::new().epoch(&with_drive, &net, false).cost;
+    let without = FusedEngine::new().epoch(&without, &net, false).cost;
+    assert!(
+        with > without + 1e-3,
+        "the running cost adds to the cost: {with} vs {without}"
+    );
 }
 
 #[test]

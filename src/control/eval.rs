@@ -81,6 +81,8 @@ pub fn evaluate(
         // the clearance-grown obstacles.
         clearance: None,
         contact: config.cost.obstacle_contact,
+        // Nor the running cost on the controls.
+        drive: None,
         steps: config.steps(),
         dt_s: config.forward.dt_s,
     };

@@ -49,7 +49,8 @@ pub struct PolicyMeta {
     pub time_scale_s: f64,
     /// Integration step used in training, in seconds.
     pub dt_s: f64,
-    /// Network input is `(x - state_offset) / state_scale` per coordinate.
+    /// Network input is `(x - state_offset) / state_scale` per coordinate
+    /// (an angle wrapped first), except with `cos_sin_angles`.
     pub state_offset: Vec<f64>,
     /// See `state_offset`.
     pub state_scale: Vec<f64>,
@@ -71,6 +72,44 @@ pub struct PolicyMeta {
     /// written before it was recorded).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trained_on: Option<super::provenance::Provenance>,
+    /// Whether each angle coordinate enters the network as (cos θ, sin θ)
+    /// instead of its wrapped, scaled value: cos θ in the angle's own input
+    /// slot, sin θ in slot `state_dim + j` for the j-th of `angle_dims`, then
+    /// the time input (see [`network_inputs`]). Default false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub cos_sin_angles: bool,
+}
+
+/// Width of the network's input for `meta`: the state features, then time.
+pub fn input_width(meta: &PolicyMeta) -> usize {
+    state_features(meta) + 1
+}
+
+/// Number of state features (time excluded).
+pub fn state_features(meta: &PolicyMeta) -> usize {
+    meta.state_dim
+        + if meta.cos_sin_angles {
+            meta.angle_dims.len()
+        } else {
+            0
+        }
+}
+
+/// The network's state features of one state `x` into `out` (length
+/// [`state_features`]).
+pub fn network_inputs(x: &[f64], meta: &PolicyMeta, out: &mut [f32]) {
+    let d = meta.state_dim;
+    for i in 0..d {
+        let angle = meta.angle_dims.iter().position(|&a| a == i);
+        out[i] = match angle {
+            Some(j) if meta.cos_sin_angles => {
+                out[d + j] = x[i].sin() as f32;
+                x[i].cos() as f32
+            }
+            Some(_) => ((wrap_angle(x[i]) - meta.state_offset[i]) / meta.state_scale[i]) as f32,
+            None => ((x[i] - meta.state_offset[i]) / meta.state_scale[i]) as f32,
+        };
+    }
 }
 
 /// One dense layer, `y = x W + b` with `W` stored row-major `[inputs][outputs]`
@@ -247,7 +286,7 @@ impl Policy {
                 net.activation
             )));
         }
-        let mut width = d + 1;
+        let mut width = input_width(&file.meta);
         for (i, l) in net.layers.iter().enumerate() {
             if l.inputs != width
                 || l.weight.len() != l.inputs * l.outputs
@@ -343,17 +382,10 @@ impl Policy {
         let t_in = time_input(t_s, &self.meta) as f32;
         let mut a = vec![0f32; self.widest];
         let mut b = vec![0f32; self.widest];
+        let features = state_features(&self.meta);
         for r in 0..n {
-            let x = &states[r * d..(r + 1) * d];
-            for i in 0..d {
-                let xi = if self.meta.angle_dims.contains(&i) {
-                    wrap_angle(x[i])
-                } else {
-                    x[i]
-                };
-                a[i] = ((xi - self.meta.state_offset[i]) / self.meta.state_scale[i]) as f32;
-            }
-            a[d] = t_in;
+            network_inputs(&states[r * d..(r + 1) * d], &self.meta, &mut a);
+            a[features] = t_in;
             let last = self.network.layers.len() - 1;
             for (k, layer) in self.network.layers.iter().enumerate() {
                 b[..layer.outputs].copy_from_slice(&layer.bias);

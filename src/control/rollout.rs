@@ -28,10 +28,58 @@ pub struct Rollout<'a> {
     pub clearance: Option<&'a ObstacleField>,
     /// What a step into an obstacle does.
     pub contact: ObstacleContact,
+    /// The running cost on the controls, if any.
+    pub drive: Option<DriveCost>,
     /// Number of steps of dt.
     pub steps: usize,
     /// Step (s).
     pub dt_s: f64,
+}
+
+/// The running cost on the controls (`cost.reverse_weight`,
+/// `cost.effort_weight`): Σ_k dt × mean over samples of
+/// `reverse · min(u_0, 0)² + effort · Σ_j (u_j / scale_j)²`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DriveCost {
+    /// Weight of the squared backward speed (control 0).
+    pub reverse: f64,
+    /// Weight of the normalised control energy.
+    pub effort: f64,
+    /// Per control: the bound it is normalised by (1 without bounds).
+    pub scale: Vec<f64>,
+}
+
+impl DriveCost {
+    /// The running cost of a training config and its policy's bounds
+    /// (`None` when both weights are 0).
+    pub fn of(config: &crate::config::train::TrainConfig, meta: &PolicyMeta) -> Option<Self> {
+        let c = &config.cost;
+        (c.reverse_weight > 0.0 || c.effort_weight > 0.0).then(|| Self {
+            reverse: c.reverse_weight,
+            effort: c.effort_weight,
+            scale: meta
+                .control_bounds
+                .clone()
+                .unwrap_or_else(|| vec![1.0; meta.control_dim]),
+        })
+    }
+
+    /// Its value for controls `u: [M, m]` over one step of `dt` (`[1]`).
+    fn step(&self, u: &Tensor<2>, dt: f64) -> Tensor<1> {
+        let device = u.device();
+        let [n, m] = u.dims();
+        let mut per_sample = Tensor::<2>::zeros([n, 1], &device);
+        if self.effort > 0.0 {
+            let inv: Vec<f64> = self.scale.iter().map(|s| 1.0 / s).collect();
+            let scaled = u.clone() * row(&inv, &device);
+            per_sample = per_sample + (scaled.clone() * scaled).sum_dim(1).mul_scalar(self.effort);
+        }
+        if self.reverse > 0.0 && m > 0 {
+            let back = u.clone().narrow(1, 0, 1).clamp_max(0.0);
+            per_sample = per_sample + (back.clone() * back).mul_scalar(self.reverse);
+        }
+        per_sample.reshape([n]).mean().mul_scalar(dt).reshape([1])
+    }
 }
 
 /// How far outside an obstacle's boundary a sliding sample is put (state
@@ -49,8 +97,12 @@ impl Rollout<'_> {
     pub fn controls(&self, net: &Mlp, x: Tensor<2>, t_s: f64, device: &Device) -> Tensor<2> {
         let m = &self.meta;
         let [n, _] = x.dims();
-        let x = self.wrap_angles(x);
-        let xn = (x - row(&m.state_offset, device)) / row(&m.state_scale, device);
+        let xn = if m.cos_sin_angles {
+            self.cos_sin_features(x, device)
+        } else {
+            let x = self.wrap_angles(x);
+            (x - row(&m.state_offset, device)) / row(&m.state_scale, device)
+        };
         let t = super::policy::time_input(t_s, m);
         let tcol = Tensor::<2>::full([n, 1], t as f32, device);
         let raw = net.forward(Tensor::cat(vec![xn, tcol], 1));
@@ -58,6 +110,27 @@ impl Rollout<'_> {
             Some(b) => raw.tanh() * row(b, device),
             None => raw,
         }
+    }
+
+    /// [`super::policy::network_inputs`] on tensors: cos θ in each angle's
+    /// column, the other columns scaled, then sin θ of each angle.
+    fn cos_sin_features(&self, x: Tensor<2>, device: &Device) -> Tensor<2> {
+        let m = &self.meta;
+        let [_, d] = x.dims();
+        let mut cols: Vec<Tensor<2>> = (0..d)
+            .map(|i| {
+                let c = x.clone().narrow(1, i, 1);
+                if m.angle_dims.contains(&i) {
+                    c.cos()
+                } else {
+                    let (off, scale) = (m.state_offset[i] as f32, m.state_scale[i] as f32);
+                    c.sub_scalar(off).div_scalar(scale)
+                }
+            })
+            .collect();
+        cols.extend(m.angle_dims.iter().map(|&i| x.clone().narrow(1, i, 1).sin()));
+        let _ = device;
+        Tensor::cat(cols, 1)
     }
 
     fn wrap_angles(&self, x: Tensor<2>) -> Tensor<2> {
@@ -105,6 +178,7 @@ impl Rollout<'_> {
         let [n, d] = x0.dims();
         let mut out: Vec<Option<Tensor<2>>> = vec![None; keep.len()];
         let mut intrusion = Tensor::<1>::zeros([1], &device);
+        let mut drive = Tensor::<1>::zeros([1], &device);
         let mut blocked_ever = vec![false; n];
         let mut x = x0;
         let mut store = |step: usize, x: &Tensor<2>| {
@@ -118,6 +192,9 @@ impl Rollout<'_> {
         for step in 0..self.steps {
             let t = step as f64 * self.dt_s;
             let u = self.controls(net, x.clone(), t, &device);
+            if let Some(cost) = &self.drive {
+                drive = drive + cost.step(&u, self.dt_s);
+            }
             let xdot = self.system.velocity(x.clone(), u);
             let mut next = x.clone() + xdot.mul_scalar(self.dt_s);
             if !self.obstacles.is_empty() {
@@ -189,6 +266,7 @@ impl Rollout<'_> {
                 .map(|s| s.expect("every kept step is within 0..=steps"))
                 .collect(),
             intrusion,
+            drive,
             blocked: blocked_ever,
         }
     }
@@ -202,6 +280,9 @@ pub struct Trajectories {
     /// policy tried to move samples into obstacles; differentiable, so a cost
     /// can teach the policy to steer clear instead of being stopped.
     pub intrusion: Tensor<1>,
+    /// The running cost on the controls ([`DriveCost`], weights included;
+    /// 0 without one).
+    pub drive: Tensor<1>,
     /// Per sample: whether any of its steps ran into an obstacle (and slid,
     /// stopped or, with `pass`, went in).
     pub blocked: Vec<bool>,

@@ -13,7 +13,7 @@ use super::eval::{evaluate, EvalReport};
 use super::network::Mlp;
 use super::policy::{MlpWeights, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION};
 use super::provenance::Provenance;
-use super::rollout::Rollout;
+use super::rollout::{DriveCost, Rollout};
 use super::system::{self, ControlAffine};
 use crate::config::train::{CostKind, Engine, InputScaling, TrainConfig};
 use crate::error::{Error, Result};
@@ -117,6 +117,7 @@ pub fn policy_meta(config: &TrainConfig, system: &dyn ControlAffine) -> Result<P
         metrics: serde_json::Value::Null,
         crate_version: env!("CARGO_PKG_VERSION").into(),
         trained_on: None,
+        cos_sin_angles: config.policy.cos_sin_angles,
     })
 }
 
@@ -243,6 +244,7 @@ impl<'a> Problem<'a> {
             obstacles: &self.obstacles,
             clearance: self.clearance.as_ref(),
             contact: self.config.cost.obstacle_contact,
+            drive: DriveCost::of(self.config, &self.meta),
             steps: self.config.steps(),
             dt_s: self.config.forward.dt_s,
         }
@@ -267,15 +269,29 @@ impl<'a> Problem<'a> {
                 divergence(self.config, select_dims(x.clone(), &dims), f.clone(), h)
             })
             .collect();
+        let log = self.config.cost.log_divergence;
         let cost = terms
             .iter()
             .zip(&self.weights)
-            .map(|(t, &w)| t.clone().mul_scalar(w))
+            .map(|(t, &w)| {
+                let t = if log {
+                    // ln(1 + max(D, −1/2)), as the fused engine's.
+                    t.clone().clamp_min(-0.5).add_scalar(1.0).log()
+                } else {
+                    t.clone()
+                };
+                t.mul_scalar(w)
+            })
             .reduce(|a, b| a + b)
             .expect("at least one instance");
         let w = self.config.cost.obstacle_weight;
         let cost = if w > 0.0 {
             cost + run.intrusion.mul_scalar(w)
+        } else {
+            cost
+        };
+        let cost = if self.rollout().drive.is_some() {
+            cost + run.drive
         } else {
             cost
         };
@@ -316,7 +332,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
     let device = Device::flex().autodiff();
     let mut problem = Problem::new(config)?;
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed_0001);
-    let mut widths = vec![problem.meta.state_dim + 1];
+    let mut widths = vec![super::policy::input_width(&problem.meta)];
     widths.extend(&config.policy.hidden);
     widths.push(problem.meta.control_dim);
     let mut net = match &config.policy.init_from {

@@ -200,6 +200,28 @@ pub struct CostConfig {
     /// constraint that trains the policy's field inside the obstacles too).
     #[serde(default)]
     pub obstacle_contact: ObstacleContact,
+    /// Compare ln(1 + D_i) instead of D_i at each instance. Far from the
+    /// target the late instances' divergences are thousands of times the
+    /// early ones' and their gradient drowns everything else; the logarithm
+    /// weighs every instance by how far it is from its own floor, and near
+    /// convergence (D_i small) it is D_i again. Default false.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub log_divergence: bool,
+    /// Weight of the reversing term (unicycle only): Σ_k dt × the mean over
+    /// samples of min(v, 0)² (v in control units). The KL does not care in
+    /// which direction a unicycle drives, so without it the field flips the
+    /// commanded speed whenever the heading points away from where the cloud
+    /// goes; with it the policy pays for each second driven backwards and
+    /// learns to turn first. 0 (default) leaves it out.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub reverse_weight: f64,
+    /// Weight of the control-effort term: Σ_k dt × the mean over samples of
+    /// Σ_j (u_j / u_max_j)² (u_max the control bounds, 1 without them), the
+    /// kinetic energy a Schrödinger bridge minimises beside the density
+    /// constraint: a calm field over one that sits at its limits. 0 (default)
+    /// leaves it out.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub effort_weight: f64,
     /// Bandwidth δ (state units) of the kernel KL that `eval` reports
     /// (default: the training kernel at the target). Fixing it keeps reported
     /// figures comparable when the training kernel changes.
@@ -239,6 +261,12 @@ pub struct PolicyConfig {
     /// notebooks).
     #[serde(default)]
     pub input_scaling: InputScaling,
+    /// Feed each of `domain.angle_dims` to the network as (cos θ, sin θ)
+    /// instead of its wrapped value, which jumps at ±π: the network then sees
+    /// a heading the way the dynamics do (a unicycle's velocity is linear in
+    /// cos θ and sin θ). Default false.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub cos_sin_angles: bool,
     /// Start from the weights of this policy file (relative to the config's
     /// directory; resolved on load) instead of a random initialisation, e.g.
     /// to teach an obstacle-free policy to go round obstacles. Its layer
@@ -302,6 +330,10 @@ pub struct OptimConfig {
     /// draw; the average smooths the last ~1/(1 − d) epochs' noise instead.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub ema_decay: f64,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 fn is_zero(x: &f64) -> bool {
@@ -426,12 +458,16 @@ impl TrainConfig {
                 obstacle_weight: 0.0,
                 obstacle_clearance: 0.0,
                 obstacle_contact: ObstacleContact::Slide,
+                log_divergence: false,
+                reverse_weight: 0.0,
+                effort_weight: 0.0,
                 eval_bandwidth: None,
             },
             policy: PolicyConfig {
                 hidden: hidden.to_vec(),
                 control_bounds: None,
                 input_scaling: InputScaling::Domain,
+                cos_sin_angles: false,
                 init_from: None,
             },
             optim: OptimConfig {

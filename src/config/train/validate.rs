@@ -141,6 +141,17 @@ impl TrainConfig {
         v.positive("cost.bandwidth", c.bandwidth)?;
         v.non_negative("cost.obstacle_weight", c.obstacle_weight)?;
         v.non_negative("cost.obstacle_clearance", c.obstacle_clearance)?;
+        v.non_negative("cost.effort_weight", c.effort_weight)?;
+        v.non_negative("cost.reverse_weight", c.reverse_weight)?;
+        if c.reverse_weight > 0.0 && self.system != "unicycle" {
+            return Err(v.fail(
+                "cost.reverse_weight",
+                format!(
+                    "0 for the system {:?}: only the unicycle has a forward speed to keep positive",
+                    self.system
+                ),
+            ));
+        }
         if let Some(h) = c.eval_bandwidth {
             v.positive("cost.eval_bandwidth", h)?;
         }

@@ -15,6 +15,7 @@ pub(super) fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>
         g.1.fill(0.0);
     }
     c.adj.fill(0.0);
+    c.drive_cost = 0.0;
     let last = s.layers.len() - 1;
     for k in (0..s.steps).rev() {
         // What the next step back reads was stored long ago (DRAM by now):
@@ -47,6 +48,9 @@ pub(super) fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>
                 generic_backward(sys, x, y, &c.adj, &mut c.adjx, &mut c.ga, s, cw)
             }
         }
+        if let Some(drive) = &s.drive {
+            c.drive_cost += drive_backward(drive, y, &mut c.ga, s, cw, c.n);
+        }
         raw_backward::<S>(y, &mut c.ga, s, cw);
         // The network, top down; the gradient ping-pongs between ga and gb.
         let hs = c.hs[k * s.hsz * cw..].as_ptr();
@@ -63,7 +67,8 @@ pub(super) fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>
             unsafe {
                 // Layer 0: the state rows, and the time row from the bias sums.
                 let (ni, time_row) = if l == 0 {
-                    (d, Some((dw.as_mut_ptr().add(d * layer.no), s.t_in[k])))
+                    let n_in = s.n_in;
+                    (n_in, Some((dw.as_mut_ptr().add(n_in * layer.no), s.t_in[k])))
                 } else {
                     (layer.ni, None)
                 };
@@ -99,7 +104,7 @@ pub(super) fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>
                         layer.ni,
                         layer.no,
                         std::ptr::null(),
-                        d,
+                        s.n_in,
                         c.ga.as_ptr(),
                         c.gb.as_mut_ptr(),
                         std::ptr::null(),
@@ -109,8 +114,26 @@ pub(super) fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>
             }
         }
         if k > 0 {
-            // Through the input normalisation (the wrap has derivative 1).
+            // Through the input normalisation (the wrap has derivative 1),
+            // or through (cos θ, sin θ).
+            let x = &c.xs[k * d * cw..(k + 1) * d * cw];
             for i in 0..d {
+                if let Some(sin_row) = s.sin_row[i] {
+                    for v in 0..cw / LANES {
+                        let o = i * cw + v * LANES;
+                        // SAFETY: rows i and sin_row lie within (n_in + 1) × cw.
+                        unsafe {
+                            let (sn, cs) = super::simd::sincos::<S>(S::load(x.as_ptr().add(o)));
+                            let g_cos = S::load(c.gb.as_ptr().add(o));
+                            let g_sin = S::load(c.gb.as_ptr().add(sin_row * cw + v * LANES));
+                            // d cos = −sin dθ, d sin = cos dθ.
+                            let gx = S::sub(S::mul(g_sin, cs), S::mul(g_cos, sn));
+                            let a = S::add(S::load(c.adjx.as_ptr().add(o)), gx);
+                            S::store(c.adj.as_mut_ptr().add(o), a);
+                        }
+                    }
+                    continue;
+                }
                 let scale = S::splat(s.scale[i]);
                 for v in 0..cw / LANES {
                     let o = i * cw + v * LANES;
@@ -124,6 +147,34 @@ pub(super) fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>
             }
         }
     }
+}
+
+/// One step of the running cost on the controls: adds its gradient to the
+/// controls' adjoint `g` (real lanes only) and returns its value.
+pub(super) fn drive_backward(
+    drive: &Drive,
+    y: &[f32],
+    g: &mut [f32],
+    s: &Setup,
+    cw: usize,
+    n: usize,
+) -> f64 {
+    let mut value = 0.0;
+    let w = drive.per_sample_step;
+    for j in 0..s.m {
+        for lane in 0..n {
+            let u = control(y[j * cw + lane], s, j) as f64;
+            let mut phi = drive.effort * u * u * drive.inv_scale2[j];
+            let mut dphi = 2.0 * drive.effort * u * drive.inv_scale2[j];
+            if j == 0 && u < 0.0 {
+                phi += drive.reverse * u * u;
+                dphi += 2.0 * drive.reverse * u;
+            }
+            value += w * phi;
+            g[j * cw + lane] += (w * dphi) as f32;
+        }
+    }
+    value
 }
 
 /// Prefetch every cache line of `block`.

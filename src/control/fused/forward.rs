@@ -17,6 +17,18 @@ pub(super) fn build_input<S: Simd>(xs: &[f32], xin: &mut [f32], s: &Setup, cw: u
         let off = S::splat(s.off[i]);
         let scale = S::splat(s.scale[i]);
         let src = &xs[i * cw..(i + 1) * cw];
+        if let Some(sin_row) = s.sin_row[i] {
+            // (cos θ, sin θ): cos in the angle's row, sin in its extra row.
+            for v in 0..cw / LANES {
+                // SAFETY: v * LANES + 8 <= cw, both rows within (n_in + 1) × cw.
+                unsafe {
+                    let (sn, cs) = super::simd::sincos::<S>(S::load(src.as_ptr().add(v * LANES)));
+                    S::store(xin.as_mut_ptr().add(i * cw + v * LANES), cs);
+                    S::store(xin.as_mut_ptr().add(sin_row * cw + v * LANES), sn);
+                }
+            }
+            continue;
+        }
         let dst = &mut xin[i * cw..(i + 1) * cw];
         for v in 0..cw / LANES {
             // SAFETY: v * LANES + 8 <= cw.
@@ -64,11 +76,11 @@ pub(super) fn network_forward<S: Simd>(c: &mut Chunk, s: &Setup, k: usize, only_
         // The time input is the same for every sample: fold it into the bias.
         let (b, kn) = if l == 0 {
             let t = s.t_in[k];
-            let wt = &layer.w[s.d * layer.no..(s.d + 1) * layer.no];
+            let wt = &layer.w[s.n_in * layer.no..(s.n_in + 1) * layer.no];
             for ((b0, &b), &w) in c.bias0.iter_mut().zip(layer.b).zip(wt) {
                 *b0 = b + t * w;
             }
-            (c.bias0.as_ptr(), s.d)
+            (c.bias0.as_ptr(), s.n_in)
         } else {
             (layer.b.as_ptr(), layer.ni)
         };

@@ -29,6 +29,8 @@ pub(super) struct Kl {
     pub(super) size_correction: f64,
     /// Row ranges of the self-term blocks (even starts).
     pub(super) blocks: Vec<(usize, usize)>,
+    /// The cost takes ln(1 + KL) per instance (`cost.log_divergence`).
+    pub(super) log_divergence: bool,
 }
 
 /// The cross term of one row: `−ln Σ_j K(q_i − r_j)` and the softmax-weighted
@@ -100,6 +102,7 @@ impl Kl {
             coef,
             size_correction: (mr as f64 / m as f64).ln(),
             blocks,
+            log_divergence: problem.config.cost.log_divergence,
         }
     }
 
@@ -150,7 +153,12 @@ impl Kl {
             .collect();
         let mut grad = vec![vec![0.0f32; dc * m8]; n];
         for (k, g) in grad.iter_mut().enumerate() {
-            let coef = self.coef[k] / self.s[k];
+            let chain = if self.log_divergence {
+                log_divergence_slope(values[k])
+            } else {
+                1.0
+            };
+            let coef = chain * self.coef[k] / self.s[k];
             for dd in 0..dc {
                 for i in 0..m {
                     let mut gs = 0.0f32;
@@ -163,6 +171,22 @@ impl Kl {
             }
         }
         (values, grad)
+    }
+}
+
+/// With `cost.log_divergence`, an instance costs ln(1 + KL), floored where
+/// the estimate dips below −1/2 (it is an estimate: slightly negative near
+/// the floor).
+pub(super) fn log_divergence(kl: f64) -> f64 {
+    (1.0 + kl.max(-0.5)).ln()
+}
+
+/// The slope of [`log_divergence`].
+pub(super) fn log_divergence_slope(kl: f64) -> f64 {
+    if kl < -0.5 {
+        0.0
+    } else {
+        1.0 / (1.0 + kl)
     }
 }
 

@@ -11,7 +11,9 @@
 //!   explicit Euler step and the clamp to the domain, whose gradient is zero
 //!   where a coordinate was clamped (as burn's `max_pair`/`min_pair`);
 //! - the kernel KL of [`super::divergence::kernel_kl`] at every instance,
-//!   with the instance's bandwidth, over the cost coordinates, weighted.
+//!   with the instance's bandwidth, over the cost coordinates, weighted;
+//! - the running cost on the controls ([`super::rollout::DriveCost`]), whose
+//!   gradient joins the controls' adjoint at every step.
 //!
 //! Samples are independent until the cost, so the rollout runs in chunks of
 //! up to 512 samples (at least two) on the rayon pool, each keeping what its
@@ -188,12 +190,20 @@ impl FusedEngine {
         let cost = per_instance
             .iter()
             .zip(&problem.weights)
-            .map(|(v, w)| v * w)
-            .sum();
+            .map(|(&v, w)| {
+                w * if problem.config.cost.log_divergence {
+                    log_divergence(v)
+                } else {
+                    v
+                }
+            })
+            .sum::<f64>();
         let m8 = kl.m8;
         self.chunks
             .par_iter_mut()
             .for_each(|c| run_chunk_backward(c, &setup, &grad, m8));
+        // The running cost on the controls, summed in chunk order.
+        let cost = cost + self.chunks.iter().map(|c| c.drive_cost).sum::<f64>();
         let mut grads: Vec<(Vec<f32>, Vec<f32>)> = setup
             .layers
             .iter()
@@ -235,7 +245,7 @@ impl FusedEngine {
             resize(&mut c.xs, (steps + 1) * s.d * cw);
             resize(&mut c.hs, steps * s.hsz * cw);
             resize(&mut c.ys, steps * s.m * cw);
-            resize(&mut c.xin, (s.d + 1) * cw);
+            resize(&mut c.xin, (s.n_in + 1) * cw);
             resize(&mut c.h1, s.layers[0].no * cw);
             resize(&mut c.bias0, s.layers[0].no);
             resize(&mut c.raw, s.m * cw);
@@ -306,6 +316,11 @@ struct Setup<'a> {
     low: Vec<f32>,
     high: Vec<f32>,
     angle: Vec<bool>,
+    /// Per state coordinate: the input row of its sin θ when angles enter as
+    /// (cos θ, sin θ) (`PolicyMeta::cos_sin_angles`), else `None`.
+    sin_row: Vec<Option<usize>>,
+    /// The network's state feature rows (the time row comes after them).
+    n_in: usize,
     bounds: Option<Vec<f32>>,
     dynamics: Dynamics<'a>,
     layers: Vec<LayerRef<'a>>,
@@ -319,7 +334,20 @@ struct Setup<'a> {
     /// Instances measured after each step index 0 ..= steps.
     inst_at: Vec<Vec<usize>>,
     cost_dims: Vec<usize>,
+    /// The running cost on the controls, if any.
+    drive: Option<Drive>,
     isa: Isa,
+}
+
+/// [`super::rollout::DriveCost`] in the kernels' terms: the gradient of
+/// Σ_k dt/M Σ_i [reverse · min(u_0, 0)² + effort · Σ_j u_j² / scale_j²]
+/// with respect to each control.
+struct Drive {
+    reverse: f64,
+    effort: f64,
+    inv_scale2: Vec<f64>,
+    /// dt / M.
+    per_sample_step: f64,
 }
 
 impl<'a> Setup<'a> {
@@ -360,7 +388,14 @@ impl<'a> Setup<'a> {
             })
             .collect();
         assert!(layers.len() >= 2, "the fused epoch needs a hidden layer");
-        assert_eq!(layers[0].ni, d + 1, "network input width");
+        let n_in = super::policy::state_features(meta);
+        assert_eq!(layers[0].ni, n_in + 1, "network input width");
+        let mut sin_row = vec![None; d];
+        if meta.cos_sin_angles {
+            for (j, &i) in meta.angle_dims.iter().enumerate() {
+                sin_row[i] = Some(d + j);
+            }
+        }
         let mut hoff = vec![0; layers.len()];
         let mut hsz = 0;
         for l in 1..layers.len() - 1 {
@@ -384,6 +419,8 @@ impl<'a> Setup<'a> {
             low,
             high,
             angle,
+            sin_row,
+            n_in,
             bounds: meta
                 .control_bounds
                 .as_ref()
@@ -400,6 +437,12 @@ impl<'a> Setup<'a> {
             instance_steps: problem.instance_steps.clone(),
             inst_at,
             cost_dims: problem.config.cost_dims(),
+            drive: super::rollout::DriveCost::of(problem.config, meta).map(|c| Drive {
+                reverse: c.reverse,
+                effort: c.effort,
+                inv_scale2: c.scale.iter().map(|v| 1.0 / (v * v)).collect(),
+                per_sample_step: dt_s / problem.forward_final.len() as f64,
+            }),
             isa,
         }
     }
@@ -429,4 +472,6 @@ struct Chunk {
     adj: Vec<f32>,
     adjx: Vec<f32>,
     grads: Vec<(Vec<f32>, Vec<f32>)>,
+    /// This chunk's share of the running cost on the controls.
+    drive_cost: f64,
 }
