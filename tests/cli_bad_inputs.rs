@@ -301,7 +301,10 @@ fn bad_policies_are_refused_before_anything_runs() {
         let toml = v["meta"]["train_config_toml"]
             .as_str()
             .unwrap()
-            .replace("system = \"unicycle\"", "system = \"brockett\"");
+            .replace("system = \"unicycle\"", "system = \"brockett\"")
+            // (Else the config is refused first: the reversing cost is the
+            // unicycle's.)
+            .replace("reverse_weight = 0.3\n", "");
         v["meta"]["train_config_toml"] = serde_json::json!(toml);
     });
     c.refused(&["eval", "p.json"], &["p.json", "does not match"]);

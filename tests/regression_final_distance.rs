@@ -14,7 +14,7 @@
 use husky_sim::config::train::TrainConfig;
 use husky_sim::control::policy::PolicyFile;
 use husky_sim::control::train::{train, TrainObserver};
-use husky_sim::sweep::{final_distances, scenario_with, Assignment, DistanceStats};
+use husky_sim::sweep::{final_distances, scenario_with, Assignment, DistanceStats, DriveStats};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -49,6 +49,21 @@ struct Bar {
     max_mean_final_distance_m: f64,
     /// Robots that may touch an obstacle, over all seeds.
     max_robots_touching_obstacles: usize,
+    /// How the robots may drive, over all seeds (none: not checked).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    drive: Option<DriveBar>,
+}
+
+/// Bars on the drive-quality medians (`report.fleet.drive`).
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DriveBar {
+    /// Median reversals of the commanded speed per robot.
+    max_median_speed_reversals: f64,
+    /// Median fraction of ticks driven backwards.
+    max_median_backward_fraction: f64,
+    /// Median path length over the start–end chord.
+    max_median_path_ratio: f64,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -77,6 +92,7 @@ fn compare(golden_name: &str, assignment: &Assignment, update: bool) -> Vec<Stri
     let mut radius = 0.0;
     let mut failures = Vec::new();
     let mut touching = Vec::new();
+    let mut drive = Vec::new();
     for run in &mut golden.runs {
         let run_result = final_distances(&scenario, run.seed).unwrap();
         radius = run_result.success_radius_m;
@@ -85,6 +101,7 @@ fn compare(golden_name: &str, assignment: &Assignment, update: bool) -> Vec<Stri
                 touching.push(format!("seed {} robot {i} ({c} contacts)", run.seed));
             }
         }
+        drive.extend(run_result.drive.iter().copied());
         let physics = run_result.physics_m;
         if !update {
             assert_eq!(
@@ -131,6 +148,36 @@ fn compare(golden_name: &str, assignment: &Assignment, update: bool) -> Vec<Stri
             "success fraction {success:.3} is below the bar of {}",
             golden.bar.min_success_fraction
         ));
+    }
+    if let Some(bar) = &golden.bar.drive {
+        let d = DriveStats::of(&drive);
+        let median = |s: Option<husky_sim::report::Spread>| s.map_or(f64::NAN, |s| s.median);
+        let (rev, back, path) = (
+            median(d.speed_reversals),
+            median(d.backward_fraction),
+            median(d.path_ratio),
+        );
+        eprintln!(
+            "{golden_name} {assignment:?}: drive medians: reversals {rev}, backwards {back:.3}, path ratio {path:.3}"
+        );
+        for (what, value, max) in [
+            (
+                "median speed reversals",
+                rev,
+                bar.max_median_speed_reversals,
+            ),
+            (
+                "median backward fraction",
+                back,
+                bar.max_median_backward_fraction,
+            ),
+            ("median path ratio", path, bar.max_median_path_ratio),
+        ] {
+            // NaN (no robot has the figure) fails too.
+            if value.is_nan() || value > max {
+                failures.push(format!("{what} {value:.3} is beyond the bar of {max}"));
+            }
+        }
     }
     if touching.len() > golden.bar.max_robots_touching_obstacles {
         failures.push(format!(
@@ -289,6 +336,30 @@ fn a_flipped_yaw_rate_sign_fails_the_bar() {
             "policy.file",
             toml::Value::String(policy.display().to_string()),
         ),
+    );
+}
+
+#[test]
+fn the_spinning_policy_of_the_first_recipe_fails_the_drive_bar() {
+    // husky_wrapped.json reaches the target as well (success 1.0) but spins
+    // at its yaw limit and flips v with the heading: only the drive bars
+    // tell it from the shipped policy.
+    let policy = root().join("assets/policies/husky_wrapped.json");
+    let failures = compare(
+        "four_husky.json",
+        &set(
+            "policy.file",
+            toml::Value::String(policy.display().to_string()),
+        ),
+        false,
+    );
+    let drive: Vec<&String> = failures
+        .iter()
+        .filter(|f| f.starts_with("median") && f.contains("the bar"))
+        .collect();
+    assert!(
+        drive.len() >= 2,
+        "reversals and backward driving should both miss their bars: {failures:#?}"
     );
 }
 

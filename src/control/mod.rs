@@ -3,6 +3,7 @@
 
 pub mod diffusion;
 pub mod divergence;
+mod epoch;
 pub mod eval;
 pub mod fused;
 pub mod network;

@@ -98,7 +98,7 @@ impl Rollout<'_> {
         let m = &self.meta;
         let [n, _] = x.dims();
         let xn = if m.cos_sin_angles {
-            self.cos_sin_features(x, device)
+            self.cos_sin_features(x)
         } else {
             let x = self.wrap_angles(x);
             (x - row(&m.state_offset, device)) / row(&m.state_scale, device)
@@ -114,7 +114,7 @@ impl Rollout<'_> {
 
     /// [`super::policy::network_inputs`] on tensors: cos θ in each angle's
     /// column, the other columns scaled, then sin θ of each angle.
-    fn cos_sin_features(&self, x: Tensor<2>, device: &Device) -> Tensor<2> {
+    fn cos_sin_features(&self, x: Tensor<2>) -> Tensor<2> {
         let m = &self.meta;
         let [_, d] = x.dims();
         let mut cols: Vec<Tensor<2>> = (0..d)
@@ -128,8 +128,11 @@ impl Rollout<'_> {
                 }
             })
             .collect();
-        cols.extend(m.angle_dims.iter().map(|&i| x.clone().narrow(1, i, 1).sin()));
-        let _ = device;
+        cols.extend(
+            m.angle_dims
+                .iter()
+                .map(|&i| x.clone().narrow(1, i, 1).sin()),
+        );
         Tensor::cat(cols, 1)
     }
 

@@ -9,6 +9,7 @@
 
 use super::diffusion::{run_forward, sample_target, Samples};
 use super::divergence::{kernel_kl, moment_distance};
+use super::epoch::EpochEngine;
 use super::eval::{evaluate, EvalReport};
 use super::network::Mlp;
 use super::policy::{MlpWeights, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION};
@@ -18,7 +19,7 @@ use super::system::{self, ControlAffine};
 use crate::config::train::{CostKind, Engine, InputScaling, TrainConfig};
 use crate::error::{Error, Result};
 use crate::geom::obstacles::ObstacleField;
-use burn::optim::{decay::WeightDecayConfig, AdamConfig, GradientsParams};
+use burn::optim::{decay::WeightDecayConfig, AdamConfig};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -225,7 +226,7 @@ impl<'a> Problem<'a> {
 
     /// The forward clouds as tensors: the reverse start and, per instance,
     /// the cost coordinates of the cloud it is compared with.
-    fn forward_tensors(&self, device: &Device) -> (Tensor<2>, Vec<Tensor<2>>) {
+    pub(super) fn forward_tensors(&self, device: &Device) -> (Tensor<2>, Vec<Tensor<2>>) {
         let dims = self.config.cost_dims();
         let start = samples_tensor(&self.forward_final, device);
         let forward = self
@@ -475,104 +476,6 @@ fn blend_weights(avg: &mut MlpWeights, w: &MlpWeights, decay: f64) {
             .chain(a.bias.iter_mut().zip(&l.bias))
         {
             *x = d * *x + e * y;
-        }
-    }
-}
-
-/// What an epoch gives the training loop, whichever engine computed it.
-struct EpochResult {
-    /// The cost (Σ w_i D_i plus the obstacle term).
-    cost: f64,
-    /// D_i per measurement instance.
-    per_instance: Vec<f64>,
-    /// The reverse cloud at each instance (flat f32), when asked for.
-    clouds: Vec<Vec<f32>>,
-    /// The gradient of the cost with respect to the network.
-    grads: GradientsParams,
-}
-
-/// How one epoch's cost and gradient are computed (`optim.engine`): the
-/// fused engine's hand-written rollout and reverse pass, or burn's autodiff
-/// over the rollout (which keeps the forward samples as tensors).
-#[allow(clippy::large_enum_variant)]
-enum EpochEngine {
-    Fused {
-        engine: super::fused::FusedEngine,
-        /// The device burn's own gradients live on (the autodiff device's inner one).
-        grad_device: Device,
-    },
-    Burn {
-        start: Tensor<2>,
-        forward: Vec<Tensor<2>>,
-    },
-}
-
-impl EpochEngine {
-    fn new(config: &TrainConfig, problem: &Problem, device: &Device) -> Self {
-        if uses_fused(config) {
-            Self::Fused {
-                engine: super::fused::FusedEngine::new(),
-                grad_device: device.clone().inner(),
-            }
-        } else {
-            let (start, forward) = problem.forward_tensors(device);
-            Self::Burn { start, forward }
-        }
-    }
-
-    /// Which engine this is.
-    fn kind(&self) -> Engine {
-        match self {
-            Self::Fused { .. } => Engine::Fused,
-            Self::Burn { .. } => Engine::Burn,
-        }
-    }
-
-    /// The problem drew a fresh forward process.
-    fn forward_redrawn(&mut self, problem: &Problem, device: &Device) {
-        if let Self::Burn { start, forward } = self {
-            (*start, *forward) = problem.forward_tensors(device);
-        }
-    }
-
-    fn epoch(&mut self, problem: &Problem, net: &Mlp, want_clouds: bool) -> EpochResult {
-        match self {
-            Self::Fused {
-                engine,
-                grad_device,
-            } => {
-                let e = engine.epoch(problem, &net.to_weights(), want_clouds);
-                let grads = net.gradients_from(&e.grads, grad_device);
-                EpochResult {
-                    cost: e.cost,
-                    per_instance: e.per_instance,
-                    clouds: if want_clouds { e.states } else { Vec::new() },
-                    grads,
-                }
-            }
-            Self::Burn { start, forward } => {
-                let (cost, terms, states) = problem.cost(net, start.clone(), forward);
-                let clouds = if want_clouds {
-                    states
-                        .iter()
-                        .map(|s| {
-                            s.clone()
-                                .detach()
-                                .into_data()
-                                .try_into_vec::<f32>()
-                                .expect("f32")
-                        })
-                        .collect()
-                } else {
-                    Vec::new()
-                };
-                EpochResult {
-                    cost: scalar(&cost),
-                    per_instance: terms.iter().map(scalar).collect(),
-                    clouds,
-                    grads: GradientsParams::from_grads(cost.backward(), net),
-                }
-            }
         }
     }
 }

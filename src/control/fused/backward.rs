@@ -68,7 +68,10 @@ pub(super) fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>
                 // Layer 0: the state rows, and the time row from the bias sums.
                 let (ni, time_row) = if l == 0 {
                     let n_in = s.n_in;
-                    (n_in, Some((dw.as_mut_ptr().add(n_in * layer.no), s.t_in[k])))
+                    (
+                        n_in,
+                        Some((dw.as_mut_ptr().add(n_in * layer.no), s.t_in[k])),
+                    )
                 } else {
                     (layer.ni, None)
                 };
