@@ -70,6 +70,11 @@ pub struct EvalArgs {
     /// Seed for the test states.
     #[arg(long, default_value_t = 12345)]
     pub seed: u64,
+    /// Independent draws of test states (seeds seed, seed + 1, …): the
+    /// report gives the first draw's figures and the spread over all, so a
+    /// figure is read with its own noise.
+    #[arg(long, default_value_t = 4)]
+    pub draws: usize,
     /// Directory for the report and plots.
     #[arg(long, default_value = "out/eval")]
     pub out: PathBuf,

@@ -265,3 +265,47 @@ fn resampled_training_is_repeatable_and_differs_from_a_fixed_forward_set() {
     assert_eq!(costs(&a)[..2], costs(&fixed)[..2]);
     assert_ne!(costs(&a)[2], costs(&fixed)[2]);
 }
+
+#[test]
+fn eval_reports_the_spread_over_independent_draws() {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let policy = root.join("assets/policies/notebook.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+        .args([
+            "eval",
+            policy.to_str().unwrap(),
+            "--samples",
+            "400",
+            "--draws",
+            "3",
+        ])
+        .args(["--seed", "7", "--out", dir.path().to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("over 3 draws (seeds 7–9)"), "{stdout}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("eval.json")).unwrap())
+            .unwrap();
+    let d = &v["draws"];
+    assert_eq!(d["seeds"], serde_json::json!([7, 8, 9]));
+    let dist: Vec<f64> = serde_json::from_value(d["mean_xy_distance"].clone()).unwrap();
+    // The first draw is the report's own figure; the others are other draws.
+    assert_eq!(dist[0], v["mean_xy_distance"].as_f64().unwrap());
+    assert!(dist[1] != dist[0] && dist[2] != dist[1], "{dist:?}");
+    // Three draws of 400 states of the notebook policy: all near 0.33.
+    assert!(dist.iter().all(|x| (0.25..0.45).contains(x)), "{dist:?}");
+    let spread = &d["mean_xy_distance_spread"];
+    assert_eq!(spread["of"], 3);
+    let max = dist.iter().copied().fold(f64::MIN, f64::max);
+    assert_eq!(spread["max"].as_f64().unwrap(), max);
+    let (code, stderr) = husky_sim(&["eval", policy.to_str().unwrap(), "--draws", "0"]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("--draws"), "{stderr}");
+}

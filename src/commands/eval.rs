@@ -3,15 +3,38 @@
 
 use crate::cli::EvalArgs;
 use crate::config::train::TrainConfig;
-use crate::control::eval::{evaluate, EvalReport};
+use crate::control::eval::{evaluate, EvalReport, EvalSummary};
 use crate::control::policy::Policy;
 use crate::error::{Error, Result};
 use crate::geom::obstacles::ObstacleSpec;
 use crate::plot::{Cloud, Outline};
+use crate::report::Spread;
+use serde::Serialize;
 use std::path::Path;
 
 /// Most test states of one evaluation (the kernel KL is M × M).
 const MAX_EVAL_SAMPLES: usize = 100_000;
+
+/// Most draws of one evaluation.
+const MAX_DRAWS: usize = 64;
+
+/// `eval.json`: the first draw's figures, and the spread over every draw.
+#[derive(Debug, Serialize)]
+struct EvalFile<'a> {
+    #[serde(flatten)]
+    first: &'a EvalSummary,
+    draws: Draws,
+}
+
+/// The figures of every draw (seeds `seed`, `seed + 1`, …), and their spread.
+#[derive(Debug, Serialize)]
+struct Draws {
+    seeds: Vec<u64>,
+    final_divergence: Vec<f64>,
+    mean_xy_distance: Vec<f64>,
+    final_divergence_spread: Option<Spread>,
+    mean_xy_distance_spread: Option<Spread>,
+}
 
 /// Execute `husky-sim eval`.
 pub fn execute(args: &EvalArgs) -> Result<()> {
@@ -25,8 +48,35 @@ pub fn execute(args: &EvalArgs) -> Result<()> {
     let policy = Policy::load(&args.policy)?;
     let config = config_of(&policy, &args.policy)?;
     crate::io::check_output_dir(&args.out, crate::io::Origin::Flag("--out"))?;
+    if !(1..=MAX_DRAWS).contains(&args.draws) {
+        return Err(Error::arg(
+            "--draws",
+            args.draws,
+            format!("1 to {MAX_DRAWS} draws of test states"),
+        ));
+    }
     let report = evaluate(&policy, &config, args.samples, args.seed)?;
-    let json = serde_json::to_string_pretty(&report.summary).expect("plain data");
+    let mut draws = Draws {
+        seeds: vec![args.seed],
+        final_divergence: vec![report.summary.final_divergence],
+        mean_xy_distance: vec![report.summary.mean_xy_distance],
+        final_divergence_spread: None,
+        mean_xy_distance_spread: None,
+    };
+    for k in 1..args.draws as u64 {
+        let seed = args.seed.wrapping_add(k);
+        let other = evaluate(&policy, &config, args.samples, seed)?.summary;
+        draws.seeds.push(seed);
+        draws.final_divergence.push(other.final_divergence);
+        draws.mean_xy_distance.push(other.mean_xy_distance);
+    }
+    draws.final_divergence_spread = Spread::of(&draws.final_divergence);
+    draws.mean_xy_distance_spread = Spread::of(&draws.mean_xy_distance);
+    let file = EvalFile {
+        first: &report.summary,
+        draws,
+    };
+    let json = serde_json::to_string_pretty(&file).expect("plain data");
     crate::io::write_atomic(&args.out.join("eval.json"), json.as_bytes())?;
     write_figures(&args.out, &config, &report)?;
     let s = &report.summary;
@@ -45,6 +95,21 @@ pub fn execute(args: &EvalArgs) -> Result<()> {
         s.trajectories_hitting_obstacles,
         args.out.display()
     );
+    let range = |v: &[f64]| {
+        let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        format!("{lo:.3}–{hi:.3}")
+    };
+    if file.draws.seeds.len() > 1 {
+        println!(
+            "  over {} draws (seeds {}–{}): final divergence {}, mean xy distance {}",
+            file.draws.seeds.len(),
+            file.draws.seeds[0],
+            file.draws.seeds[file.draws.seeds.len() - 1],
+            range(&file.draws.final_divergence),
+            range(&file.draws.mean_xy_distance)
+        );
+    }
     Ok(())
 }
 
