@@ -107,15 +107,24 @@ impl runner::Commander for Shuttle {
     }
 }
 
+/// The report of a [`Shuttle`] run at seed 3.
+fn shuttle(sc: &Scenario, flip_s: f64) -> husky_sim::report::RunReport {
+    let mut setup = runner::build(sc, 3).unwrap();
+    runner::run_loop(
+        &mut setup,
+        &mut Shuttle { flip_s },
+        &mut [],
+        RunOptions::default(),
+    )
+    .unwrap()
+    .report
+}
+
 #[test]
 fn drive_quality_figures_of_known_motions() {
     let sc = scenario(2, 12.0);
     // Straight ahead: no reversal, never backwards, a path as long as the chord.
-    let mut setup = runner::build(&sc, 3).unwrap();
-    let mut straight = Shuttle { flip_s: 1e9 };
-    let r = runner::run_loop(&mut setup, &mut straight, &mut [], RunOptions::default())
-        .unwrap()
-        .report;
+    let r = shuttle(&sc, 1e9);
     for robot in &r.robots {
         let d = &robot.drive;
         assert_eq!(d.speed_reversals, 0, "{}", robot.name);
@@ -125,11 +134,7 @@ fn drive_quality_figures_of_known_motions() {
     }
     // Flipping every 3 s over 12 s: three reversals, half the ticks backwards,
     // and back where it started (no chord, so no path ratio).
-    let mut setup = runner::build(&sc, 3).unwrap();
-    let mut shuttle = Shuttle { flip_s: 3.0 };
-    let r = runner::run_loop(&mut setup, &mut shuttle, &mut [], RunOptions::default())
-        .unwrap()
-        .report;
+    let r = shuttle(&sc, 3.0);
     for robot in &r.robots {
         let d = &robot.drive;
         assert_eq!(d.speed_reversals, 3, "{}", robot.name);

@@ -75,7 +75,8 @@ impl EpochEngine {
                 EpochResult {
                     cost: e.cost,
                     per_instance: e.per_instance,
-                    clouds: if want_clouds { e.states } else { Vec::new() },
+                    // Empty unless asked for.
+                    clouds: e.states,
                     grads,
                 }
             }

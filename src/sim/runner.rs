@@ -120,14 +120,6 @@ pub fn run_loop(
     })
 }
 
-/// One row of the batched policy call: a physical robot (its yaw unwrapped
-/// over time, so the policy sees a continuous heading) or a kinematic twin.
-#[derive(Debug, Clone, Copy)]
-enum Row {
-    Robot { yaw_unwrapped: f64 },
-    Twin(UnicycleState),
-}
-
 fn run_inner(
     setup: &mut RunSetup,
     commander: &mut dyn Commander,
@@ -146,37 +138,30 @@ fn run_inner(
     let has_obstacles = world.obstacle_count() > 0;
     let drive = world.drive;
 
-    // Robots first, then (in kinematic mode) their twins in the same order.
-    let mut rows: Vec<Row> = setup
-        .initial
-        .iter()
-        .map(|p| Row::Robot {
-            yaw_unwrapped: p[2],
-        })
-        .collect();
-    if opts.kinematic {
-        rows.extend(setup.initial.iter().map(|p| {
-            Row::Twin(UnicycleState {
+    // Rows of the batched call: the robots, then (in kinematic mode) their
+    // twins in the same order. Each robot's yaw is unwrapped over time, so
+    // the policy sees a continuous heading.
+    let mut yaw_unwrapped: Vec<f64> = setup.initial.iter().map(|p| p[2]).collect();
+    let mut twins: Vec<UnicycleState> = if opts.kinematic {
+        setup
+            .initial
+            .iter()
+            .map(|p| UnicycleState {
                 x: p[0],
                 y: p[1],
                 theta: p[2],
             })
-        }));
-    }
-    let twins = |rows: &[Row]| -> Vec<UnicycleState> {
-        rows.iter()
-            .filter_map(|r| match r {
-                Row::Twin(u) => Some(*u),
-                Row::Robot { .. } => None,
-            })
             .collect()
+    } else {
+        Vec::new()
     };
-    let mut states = vec![0.0f64; rows.len() * 3];
-    let mut controls = vec![0.0f64; rows.len() * 2];
-    let mut filtered = vec![false; rows.len()];
+    let rows = n + twins.len();
+    let mut states = vec![0.0f64; rows * 3];
+    let mut controls = vec![0.0f64; rows * 2];
+    let mut filtered = vec![false; rows];
     let mut detector = EventDetector::new(
         n,
-        rows.len() - n,
+        twins.len(),
         &sc.file.obstacles,
         world.obstacles.iter().map(|o| o.name.clone()).collect(),
         sc.file.target.success_radius_m,
@@ -204,7 +189,6 @@ fn run_inner(
         .map(|i| read_frame(world, i, (0.0, 0.0), [0.0; 4], false))
         .collect();
     detector.start(&frames);
-    let mut twin_states = twins(&rows);
     notify_all(observers, builder, |o| {
         o.on_start(
             scene,
@@ -212,7 +196,7 @@ fn run_inner(
                 tick: 0,
                 time_s: 0.0,
                 robots: &frames,
-                kinematic: &twin_states,
+                kinematic: &twins,
             },
         )
     })?;
@@ -228,15 +212,18 @@ fn run_inner(
         }
         let t = k as f64 * period;
         // 1. observe.
-        for (i, (row, s)) in rows.iter_mut().zip(states.chunks_exact_mut(3)).enumerate() {
-            match row {
-                Row::Robot { yaw_unwrapped } => {
-                    let (x, y, yaw, _) = world.planar(i);
-                    *yaw_unwrapped += wrap_angle(yaw - *yaw_unwrapped);
-                    s.copy_from_slice(&[x, y, *yaw_unwrapped]);
-                }
-                Row::Twin(u) => s.copy_from_slice(&[u.x, u.y, u.theta]),
-            }
+        let (robot_rows, twin_rows) = states.split_at_mut(3 * n);
+        for (i, (yaw_c, s)) in yaw_unwrapped
+            .iter_mut()
+            .zip(robot_rows.chunks_exact_mut(3))
+            .enumerate()
+        {
+            let (x, y, yaw, _) = world.planar(i);
+            *yaw_c += wrap_angle(yaw - *yaw_c);
+            s.copy_from_slice(&[x, y, *yaw_c]);
+        }
+        for (u, s) in twins.iter().zip(twin_rows.chunks_exact_mut(3)) {
+            s.copy_from_slice(&[u.x, u.y, u.theta]);
         }
         // 2. one batched call.
         commander.command(t, &states, &mut controls);
@@ -269,11 +256,9 @@ fn run_inner(
             }
         }
         steps_done += steps_per_tick as u64;
-        for (row, c) in rows.iter_mut().zip(controls.chunks_exact(2)) {
-            if let Row::Twin(u) = row {
-                let [x, y, theta] = unicycle_step([u.x, u.y, u.theta], c[0], c[1], period);
-                *u = UnicycleState { x, y, theta };
-            }
+        for (u, c) in twins.iter_mut().zip(controls[2 * n..].chunks_exact(2)) {
+            let [x, y, theta] = unicycle_step([u.x, u.y, u.theta], c[0], c[1], period);
+            *u = UnicycleState { x, y, theta };
         }
         // 6. frames and events.
         let time_s = (k + 1) as f64 * period;
@@ -281,14 +266,13 @@ fn run_inner(
         for (i, f) in frames.iter_mut().enumerate() {
             *f = read_frame(world, i, (f.cmd_v, f.cmd_omega), f.wheel_speeds, f.filtered);
         }
-        twin_states = twins(&rows);
         let up_z = |i: usize| world.planar(i).3;
-        detector.detect(t, time_s, &mut frames, up_z, &twin_states, &mut events);
+        detector.detect(t, time_s, &mut frames, up_z, &twins, &mut events);
         let frame = TickFrame {
             tick: k + 1,
             time_s,
             robots: &frames,
-            kinematic: &twin_states,
+            kinematic: &twins,
         };
         notify_all(observers, builder, |o| o.on_tick(&frame))?;
         for e in &events {
