@@ -30,7 +30,7 @@ fn four_husky_is_the_papers_setup() {
     assert!(sc.policy_path.ends_with("assets/policies/husky.json"));
     assert_eq!(sc.report_path, Path::new("out/four_husky/report.json"));
     let setup = runner::build(&sc, f.seed).unwrap();
-    assert_eq!(setup.world.robots.len(), 4);
+    assert_eq!(setup.world.robot_count(), 4);
     for p in &setup.initial {
         assert!(p[0].abs() <= 20.0 && p[1].abs() <= 20.0);
     }
@@ -55,7 +55,7 @@ fn obstacles_scenario_starts_clear() {
     let setup = runner::build(&sc, sc.file.seed).unwrap();
     assert_eq!(setup.scene.obstacles.len(), sc.file.obstacles.len());
     // Nobody touches anything at rest.
-    for i in 0..setup.world.robots.len() {
+    for i in 0..setup.world.robot_count() {
         for k in 0..setup.world.obstacle_count() {
             assert!(setup.world.obstacle_distance(i, k) > 0.2);
         }

@@ -1,14 +1,18 @@
 //! `husky-sim bench physics` and `husky-sim bench run`.
 //!
-//! - **physics**: for 4, 64 and 256 Huskies on flat ground at 240 Hz (2
-//!   rapier substeps, the default; 4 and 256 also at 4 substeps),
-//!   (a) bare physics steps with fixed wheel commands, and (b) the whole
-//!   closed loop of [`runner::run_loop`] with a policy at 20 Hz (batched
-//!   inference, diff-drive mapping, motors, the kinematic unicycles, the
-//!   report observer). The policy is `assets/policies/husky.json` when it
+//! - **physics**: Huskies on flat ground at 240 Hz (2 rapier substeps, the
+//!   default; 256 also at 4), with robot collisions off (4, 64, 256, 1024
+//!   robots: the fleet split into worlds of
+//!   [`crate::sim::world::ROBOTS_PER_WORLD`], stepped in parallel) and on
+//!   (256 robots: one world, the separation layer), each on 1 thread and on
+//!   all of rayon's: (a) bare physics steps with fixed wheel commands, and
+//!   (b) the whole closed loop of [`runner::run_loop`] with a policy at 20 Hz
+//!   (batched inference, diff-drive mapping, motors, the kinematic unicycles,
+//!   the report observer). The policy is `assets/policies/husky.json` when it
 //!   exists, else a synthetic MLP of the training architecture
 //!   (4 → 100 → 50 → 2, ReLU, tanh bounds [1, 2]) with seeded random weights;
-//!   the output names which.
+//!   the output names which. The side-by-side MuJoCo figure comes from
+//!   `docs/bench/mujoco_husky.py`.
 //! - **run**: the whole `husky-sim run scenarios/four_husky.toml` (setup,
 //!   closed loop, report), without and with the `.rrd` recording.
 //!
@@ -197,6 +201,7 @@ pub fn flat_scenario(n: usize, duration_s: f64) -> Result<Scenario> {
         },
         obstacles: Vec::new(),
         safety: Default::default(),
+        separation: Default::default(),
         output: Default::default(),
     };
     Scenario::from_file(file, Path::new("<bench>"))
@@ -221,13 +226,33 @@ fn row(mode: &str, robots: usize, steps: u64, times: &[(f64, Option<f64>)], dt: 
     }
 }
 
+/// Measure, print and keep one row; the calling thread's CPU time means
+/// nothing for a multi-threaded row, so it is left out there.
+fn push_row(
+    rows: &mut Vec<BenchRow>,
+    mode: &str,
+    robots: usize,
+    steps: u64,
+    times: &[(f64, Option<f64>)],
+    dt: f64,
+    threads: usize,
+) {
+    let times: Vec<(f64, Option<f64>)> = times
+        .iter()
+        .map(|&(w, c)| (w, c.filter(|_| threads == 1)))
+        .collect();
+    let r = row(mode, robots, steps, &times, dt);
+    print_row(&r);
+    rows.push(r);
+}
+
 fn print_row(r: &BenchRow) {
     let cpu = match (r.cpu_s, r.robot_steps_per_cpu_s) {
         (Some(c), Some(x)) => format!(" | cpu {c:.3} s, {x:.0} robot-steps/cpu-s"),
         _ => String::new(),
     };
     println!(
-        "{:<34} {:>4} robots {:>6} steps {:>7.3} s {:>9.1} steps/s {:>8.0} robot-steps/s {:>6.2}x real time{cpu}",
+        "{:<50} {:>4} robots {:>6} steps {:>7.3} s {:>9.1} steps/s {:>8.0} robot-steps/s {:>6.2}x real time{cpu}",
         r.mode, r.robots, r.steps, r.wall_s, r.steps_per_s, r.robot_steps_per_s, r.real_time_factor
     );
 }
@@ -244,66 +269,95 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
     } else {
         (synthetic_policy(1), "synthetic 4-100-50-2 MLP".to_string())
     };
-    println!("husky-sim bench physics: 240 Hz, impulse joints, flat ground, one thread");
+    let cores = rayon::current_num_threads();
+    println!(
+        "husky-sim bench physics: 240 Hz, impulse joints, flat ground; on 1 thread and on {cores}"
+    );
     println!("policy in the loop: {policy_name}, 20 Hz, with the kinematic unicycles");
+    println!(
+        "robot collisions off: the fleet is split into worlds of {} robots, stepped in parallel; \
+         on: one world, with the separation layer",
+        crate::sim::world::ROBOTS_PER_WORLD
+    );
     let mut rows = Vec::new();
-    // (substeps, robots, simulated seconds); the default world has 2 substeps.
-    let configs: &[(usize, usize, f64)] = &[
-        (2, 4, 20.0),
-        (2, 64, 10.0),
-        (2, 256, 5.0),
-        (4, 4, 20.0),
-        (4, 256, 5.0),
+    // (substeps, robots, robot collisions, simulated seconds); the default
+    // world has 2 substeps.
+    let configs: &[(usize, usize, bool, f64)] = &[
+        (2, 4, false, 20.0),
+        (2, 64, false, 10.0),
+        (2, 256, false, 5.0),
+        (2, 1024, false, 2.0),
+        (2, 256, true, 5.0),
+        (4, 256, false, 5.0),
     ];
-    for &(substeps, n, duration) in configs {
+    let mut thread_counts = vec![1];
+    if cores > 1 {
+        thread_counts.push(cores);
+    }
+    for &(substeps, n, collisions, duration) in configs {
         let mut sc = flat_scenario(n, duration)?;
         sc.file.world.substeps = substeps;
+        sc.file.world.robot_collisions = collisions;
         let dt = sc.file.world.timestep_s;
         let steps = sc.ticks * sc.steps_per_tick as u64;
-        // (a) bare physics, wheel commands set once.
-        let mut walls = Vec::new();
-        for _ in 0..reps {
-            let mut setup = runner::build(&sc, sc.file.seed)?;
-            for i in 0..n {
-                setup.world.set_command(i, 0.5, 0.2);
-            }
-            walls.push(timed(|| {
-                for _ in 0..steps {
-                    setup.world.step();
+        let label = format!(
+            "{substeps} substeps, collisions {}",
+            if collisions { "on" } else { "off" }
+        );
+        for &threads in &thread_counts {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| Error::Runtime(format!("bench: a thread pool of {threads}: {e}")))?;
+            // (a) bare physics, wheel commands set once.
+            let mut walls = Vec::new();
+            for _ in 0..reps {
+                let mut setup = runner::build(&sc, sc.file.seed)?;
+                for i in 0..n {
+                    setup.world.set_command(i, 0.5, 0.2);
                 }
-                Ok(())
-            })?);
+                walls.push(pool.install(|| {
+                    timed(|| {
+                        setup.world.advance(steps as usize, None);
+                        Ok(())
+                    })
+                })?);
+            }
+            push_row(
+                &mut rows,
+                &format!("{label}, physics only, {threads} thr"),
+                n,
+                steps,
+                &walls,
+                dt,
+                threads,
+            );
+            // (b) the closed loop with the policy.
+            let mut walls = Vec::new();
+            for _ in 0..reps {
+                let mut setup = runner::build(&sc, sc.file.seed)?;
+                let mut cmd = PolicyCommander::new(policy.clone(), policy_path.clone(), 1.0, 1.0);
+                walls.push(pool.install(|| {
+                    timed(|| {
+                        runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default())
+                            .map(|_| ())
+                    })
+                })?);
+            }
+            push_row(
+                &mut rows,
+                &format!("{label}, loop + policy, {threads} thr"),
+                n,
+                steps,
+                &walls,
+                dt,
+                threads,
+            );
         }
-        let r = row(
-            &format!("{substeps} substeps, physics only"),
-            n,
-            steps,
-            &walls,
-            dt,
-        );
-        print_row(&r);
-        rows.push(r);
-        // (b) the closed loop with the policy.
-        let mut walls = Vec::new();
-        for _ in 0..reps {
-            let mut setup = runner::build(&sc, sc.file.seed)?;
-            let mut cmd = PolicyCommander::new(policy.clone(), policy_path.clone(), 1.0, 1.0);
-            walls.push(timed(|| {
-                runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default()).map(|_| ())
-            })?);
-        }
-        let r = row(
-            &format!("{substeps} substeps, closed loop + policy"),
-            n,
-            steps,
-            &walls,
-            dt,
-        );
-        print_row(&r);
-        rows.push(r);
     }
     // The runner's overhead alone: constant commands through the loop.
-    let sc = flat_scenario(256, 5.0)?;
+    let mut sc = flat_scenario(256, 5.0)?;
+    sc.file.world.robot_collisions = false;
     let steps = sc.ticks * sc.steps_per_tick as u64;
     let mut walls = Vec::new();
     for _ in 0..reps {
@@ -313,15 +367,18 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
             runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default()).map(|_| ())
         })?);
     }
-    let r = row(
-        "2 substeps, closed loop, constant",
+    push_row(
+        &mut rows,
+        &format!(
+            "2 substeps, collisions off, loop, constant, {} thr",
+            rayon::current_num_threads()
+        ),
         256,
         steps,
         &walls,
         sc.file.world.timestep_s,
+        rayon::current_num_threads(),
     );
-    print_row(&r);
-    rows.push(r);
     write_rows("physics", &rows)?;
     Ok(rows)
 }

@@ -2,9 +2,9 @@
 //! robot and per kinematic twin, and builds the [`RunReport`].
 
 use super::{
-    DistanceStats, DriveStats, FleetReport, KinematicRobotReport, PlanarPose, ReportMeta,
-    RobotDrive, RobotReport, RunReport, TransferGap, MIN_PATH_RATIO_CHORD_M, REPORT_FORMAT,
-    REPORT_FORMAT_VERSION,
+    DistanceStats, DistributionMatch, DriveStats, FleetInteraction, FleetReport,
+    KinematicRobotReport, PlanarPose, ReportMeta, RobotDrive, RobotReport, RunReport, TransferGap,
+    MIN_PATH_RATIO_CHORD_M, REPORT_FORMAT, REPORT_FORMAT_VERSION,
 };
 use crate::sim::events::REVERSAL_DEAD_BAND_MPS;
 use crate::sim::observe::{RunEvent, RunObserver, SceneInfo, TickFrame};
@@ -30,6 +30,9 @@ struct Acc {
     backward_ticks: u32,
     stuck_s: Option<f64>,
     stuck_now: bool,
+    separation_ticks: u32,
+    robot_contacts: u32,
+    robot_contact_ticks: u32,
 }
 
 impl Acc {
@@ -84,6 +87,8 @@ impl ReportBuilder {
             } else {
                 a.max_v = a.max_v.max(r.cmd_v.abs());
                 a.filtered_ticks += u32::from(r.filtered);
+                a.separation_ticks += u32::from(r.separated);
+                a.robot_contact_ticks += u32::from(r.touching_robot);
                 a.max_w = a.max_w.max(r.cmd_omega.abs());
                 a.ticks += 1;
                 a.backward_ticks += u32::from(r.cmd_v < -REVERSAL_DEAD_BAND_MPS);
@@ -157,6 +162,9 @@ impl ReportBuilder {
                 obstacle_contacts: a.contacts,
                 touched_obstacle: a.contacts > 0,
                 filtered_ticks: a.filtered_ticks,
+                separation_ticks: a.separation_ticks,
+                robot_contacts: a.robot_contacts,
+                robot_contact_ticks: a.robot_contact_ticks,
                 tipped_over: a.tipped,
                 max_cmd_speed_mps: a.max_v,
                 max_cmd_yaw_rate_rps: a.max_w,
@@ -214,6 +222,21 @@ impl ReportBuilder {
                 .count(),
             robots_tipped_over: robots.iter().filter(|r| r.tipped_over).count(),
             drive: DriveStats::of(&robots.iter().map(|r| r.drive).collect::<Vec<_>>()),
+            interaction: FleetInteraction {
+                robot_contacts: robots.iter().map(|r| r.robot_contacts).sum::<u32>() / 2,
+                robots_touching_robots: robots.iter().filter(|r| r.robot_contacts > 0).count(),
+                robots_separated: robots.iter().filter(|r| r.separation_ticks > 0).count(),
+                separation_ticks: robots.iter().map(|r| u64::from(r.separation_ticks)).sum(),
+                distribution: DistributionMatch::of(
+                    &robots
+                        .iter()
+                        .map(|r| [r.final_pose.x_m, r.final_pose.y_m])
+                        .collect::<Vec<_>>(),
+                    meta.target.mean_m,
+                    meta.target.covariance_m2,
+                    meta.seed,
+                ),
+            },
         };
         RunReport {
             format: REPORT_FORMAT.into(),
@@ -276,6 +299,10 @@ impl RunObserver for ReportBuilder {
                 a.stuck_now = true;
             }
             RunEvent::Unstuck { robot, .. } => self.robots[*robot].stuck_now = false,
+            RunEvent::RobotContact { robot, other, .. } => {
+                self.robots[*robot].robot_contacts += 1;
+                self.robots[*other].robot_contacts += 1;
+            }
             RunEvent::SlideFilterEngaged { .. } => {}
         }
         Ok(())

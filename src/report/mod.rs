@@ -9,9 +9,11 @@
 //! the sweep tables and the regression suite share.
 
 mod builder;
+pub mod distribution;
 pub mod stats;
 
 pub use builder::ReportBuilder;
+pub use distribution::DistributionMatch;
 pub use stats::{median, DistanceStats, Spread};
 
 use serde::{Deserialize, Serialize};
@@ -58,6 +60,16 @@ pub struct RobotReport {
     /// Control ticks whose command the slide filter (`[safety]`) changed.
     #[serde(default)]
     pub filtered_ticks: u32,
+    /// Control ticks whose command the separation layer (`[separation]`)
+    /// changed.
+    #[serde(default)]
+    pub separation_ticks: u32,
+    /// Number of times it started touching another robot.
+    #[serde(default)]
+    pub robot_contacts: u32,
+    /// Control ticks during which it touched another robot.
+    #[serde(default)]
+    pub robot_contact_ticks: u32,
     /// Whether its up axis ever tilted more than 60° from vertical.
     pub tipped_over: bool,
     /// Largest |v| commanded (after saturation), m/s.
@@ -193,6 +205,25 @@ pub struct FleetReport {
     pub robots_tipped_over: usize,
     /// Drive quality of the physics robots.
     pub drive: DriveStats,
+    /// What happened between the robots, and how the fleet's final
+    /// positions match p_target.
+    #[serde(default)]
+    pub interaction: FleetInteraction,
+}
+
+/// What happened between a fleet's robots (physics robots).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct FleetInteraction {
+    /// Robot–robot contacts: times a pair of robots started touching.
+    pub robot_contacts: u32,
+    /// Robots that touched another robot.
+    pub robots_touching_robots: usize,
+    /// Robots whose command the separation layer changed at least once.
+    pub robots_separated: usize,
+    /// Control ticks the separation layer changed, summed over the robots.
+    pub separation_ticks: u64,
+    /// The final positions against p_target as a distribution.
+    pub distribution: Option<DistributionMatch>,
 }
 
 /// Wall-clock figures (not reproducible; everything else is).
@@ -311,6 +342,20 @@ impl RunReport {
             d.robots_stuck,
             d.robots_stuck_at_end,
         );
+        let i = &self.fleet.interaction;
+        if let Some(m) = &i.distribution {
+            s += &format!(
+                "  between robots: {} contacts ({} robots), {} steered by the separation layer ({} ticks); final positions vs p_target: energy distance {:.3} m (floor {:.3} m, p95 {:.3} m{})\n",
+                i.robot_contacts,
+                i.robots_touching_robots,
+                i.robots_separated,
+                i.separation_ticks,
+                m.energy_distance_m,
+                m.floor_mean_m,
+                m.floor_p95_m,
+                if m.within_floor() { ": within the floor" } else { "" }
+            );
+        }
         s += &format!(
             "  max commanded speed {:.3} m/s; {} touched obstacles; {} steered by the slide filter; {} tipped over; target median {:.3} m\n  {:.0} robot-steps/s, {:.1}x real time",
             self.fleet.max_cmd_speed_mps,

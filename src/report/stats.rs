@@ -108,7 +108,7 @@ pub fn median(values: &[f64]) -> f64 {
 }
 
 /// The nearest-rank `q`-quantile (0 < q ≤ 1) of a sorted, non-empty list.
-fn percentile(sorted: &[f64], q: f64) -> f64 {
+pub(crate) fn percentile(sorted: &[f64], q: f64) -> f64 {
     let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
     sorted[rank - 1]
 }

@@ -79,6 +79,10 @@ pub struct EventDetector {
     /// during the last one.
     touching: Vec<bool>,
     was_touching: Vec<bool>,
+    /// Upper-triangle `n × n` flags of robot pairs touching during this tick
+    /// and the last one (empty until robots can touch).
+    robots_touching: Vec<bool>,
+    robots_were_touching: Vec<bool>,
 }
 
 impl EventDetector {
@@ -102,6 +106,8 @@ impl EventDetector {
             obstacle_names,
             touching: vec![false; cells],
             was_touching: vec![false; cells],
+            robots_touching: Vec::new(),
+            robots_were_touching: Vec::new(),
         }
     }
 
@@ -119,6 +125,17 @@ impl EventDetector {
     /// ([`crate::sim::world::SimWorld::mark_obstacle_contacts`]).
     pub fn contacts_mut(&mut self) -> &mut [bool] {
         &mut self.touching
+    }
+
+    /// The flags the physics marks this tick's robot–robot contacts in
+    /// ([`crate::sim::world::SimWorld::mark_robot_contacts`]).
+    pub fn robot_contacts_mut(&mut self) -> &mut [bool] {
+        let cells = self.robots.len() * self.robots.len();
+        if self.robots_touching.len() != cells {
+            self.robots_touching = vec![false; cells];
+            self.robots_were_touching = vec![false; cells];
+        }
+        &mut self.robots_touching
     }
 
     /// The events of the tick from `tick_start_s` to `time_s`, given the
@@ -188,6 +205,40 @@ impl EventDetector {
         }
         std::mem::swap(&mut self.touching, &mut self.was_touching);
         self.touching.fill(false);
+        self.detect_robot_contacts(time_s, frames, events);
+    }
+
+    /// Robot pairs that started touching this tick, and which robots touch
+    /// any other.
+    fn detect_robot_contacts(
+        &mut self,
+        time_s: f64,
+        frames: &mut [RobotFrame],
+        events: &mut Vec<RunEvent>,
+    ) {
+        let n = self.robots.len();
+        if self.robots_touching.is_empty() {
+            return;
+        }
+        for a in 0..n {
+            for b in a + 1..n {
+                let idx = a * n + b;
+                if !self.robots_touching[idx] {
+                    continue;
+                }
+                frames[a].touching_robot = true;
+                frames[b].touching_robot = true;
+                if !self.robots_were_touching[idx] {
+                    events.push(RunEvent::RobotContact {
+                        robot: a,
+                        other: b,
+                        time_s,
+                    });
+                }
+            }
+        }
+        std::mem::swap(&mut self.robots_touching, &mut self.robots_were_touching);
+        self.robots_touching.fill(false);
     }
 
     /// The hold window: it restarts whenever the robot gets more than
@@ -240,6 +291,8 @@ mod tests {
             distance_to_target: x.abs(),
             filtered,
             speed_reversals: 0,
+            separated: false,
+            touching_robot: false,
         }
     }
 

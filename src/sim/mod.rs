@@ -2,7 +2,8 @@
 //!
 //! - [`robot`]: a skid-steer robot model from URDF (rapier3d-urdf), instanced
 //!   with impulse joints and wheel velocity motors.
-//! - [`world`]: the rapier world: ground, parry3d obstacles, the fleet.
+//! - [`world`]: the rapier world: ground, parry3d obstacles, the fleet
+//!   (split into worlds stepped in parallel where robots cannot touch).
 //! - [`drive`]: (v, ω) → wheel speeds with saturation; the ideal unicycle.
 //! - [`runner`]: the closed loop (one batched policy call per control tick),
 //!   the kinematic mode beside it, observers, the report; [`setup`] builds
@@ -10,6 +11,8 @@
 //!   detects what happened each tick.
 //! - [`safety`]: the slide filter, the training model's obstacle contact on
 //!   a unicycle (optional, `[safety]`).
+//! - [`separation`]: the robot–robot safety layer, a control barrier function
+//!   on every two footprints (on where robots collide, `[separation]`).
 //!
 //! Only [`crate::control::policy::Policy`] is used from the learning side.
 
@@ -20,5 +23,6 @@ pub mod observe;
 pub mod robot;
 pub mod runner;
 pub mod safety;
+pub mod separation;
 pub mod setup;
 pub mod world;

@@ -105,6 +105,8 @@ pub struct SceneInfo {
     /// Whether the slide filter (`[safety]`) is on: recorders then plot, per
     /// tick, which robots it steered.
     pub slide_filter: bool,
+    /// Whether the separation layer (`[separation]`) is on.
+    pub separation: bool,
 }
 
 /// One robot at one control tick.
@@ -124,6 +126,10 @@ pub struct RobotFrame {
     pub distance_to_target: f64,
     /// Whether the slide filter (`[safety]`) changed this tick's command.
     pub filtered: bool,
+    /// Whether the separation layer (`[separation]`) changed it.
+    pub separated: bool,
+    /// Whether the robot touched another robot during this tick.
+    pub touching_robot: bool,
     /// Reversals of the commanded speed so far: sign changes of `cmd_v`
     /// between commands beyond [`crate::sim::events::REVERSAL_DEAD_BAND_MPS`].
     pub speed_reversals: u32,
@@ -196,6 +202,15 @@ pub enum RunEvent {
         robot: usize,
         /// Obstacle name.
         obstacle: String,
+        /// Simulated time (s).
+        time_s: f64,
+    },
+    /// Two robots started touching (`robot` < `other`).
+    RobotContact {
+        /// Index in the fleet.
+        robot: usize,
+        /// The other robot's index.
+        other: usize,
         /// Simulated time (s).
         time_s: f64,
     },

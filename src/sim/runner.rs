@@ -32,6 +32,7 @@ use crate::sim::drive::unicycle_step;
 use crate::sim::events::EventDetector;
 use crate::sim::observe::{RobotFrame, RunEvent, RunObserver, TickFrame, UnicycleState};
 use crate::sim::safety::SlideFilter;
+use crate::sim::separation::{Footprint, SeparationFilter};
 use crate::sim::world::SimWorld;
 use std::path::Path;
 use std::time::Instant;
@@ -168,26 +169,49 @@ fn run_inner(
     );
     let mut events: Vec<RunEvent> = Vec::new();
 
-    let read_frame = |world: &SimWorld, i: usize, cmd: (f64, f64), speeds: [f64; 4], filtered| {
+    // Robot i's pose at a tick's end, with the tick's command (and the
+    // layers' flags) kept from `commanded`; the detector fills in the rest.
+    let read_frame = |world: &SimWorld, i: usize, commanded: &RobotFrame| {
         let pose = world.base_pose3(i);
         let [x, y, _] = pose.translation;
         RobotFrame {
             base: pose,
             wheel_angles: world.wheel_angles(i),
-            cmd_v: cmd.0,
-            cmd_omega: cmd.1,
-            wheel_speeds: speeds,
             distance_to_target: (x - target[0]).hypot(y - target[1]),
-            filtered,
             speed_reversals: 0,
+            touching_robot: false,
+            ..*commanded
         }
     };
+    let at_rest = RobotFrame {
+        base: crate::sim::observe::Pose3::IDENTITY,
+        wheel_angles: [0.0; 4],
+        cmd_v: 0.0,
+        cmd_omega: 0.0,
+        wheel_speeds: [0.0; 4],
+        distance_to_target: 0.0,
+        filtered: false,
+        speed_reversals: 0,
+        separated: false,
+        touching_robot: false,
+    };
     let filter = SlideFilter::new(&sc.file.safety, &sc.file.obstacles);
+    let robots_collide = sc.file.world.robot_collisions;
+    // One layer for the robots and one for the twins (each keeps which of
+    // its robots are backing off).
+    let mut separation = (n > 0 && sc.file.separation.active(robots_collide)).then(|| {
+        let layer = SeparationFilter::new(
+            &sc.file.separation,
+            Footprint::of_extent(world.planar_extent(0)),
+            [drive.max_speed_mps, drive.max_yaw_rate_rps],
+            period,
+        );
+        (layer.clone(), layer)
+    });
+    let mut separated = vec![false; rows];
 
     // Tick 0.
-    let mut frames: Vec<RobotFrame> = (0..n)
-        .map(|i| read_frame(world, i, (0.0, 0.0), [0.0; 4], false))
-        .collect();
+    let mut frames: Vec<RobotFrame> = (0..n).map(|i| read_frame(world, i, &at_rest)).collect();
     detector.start(&frames);
     notify_all(observers, builder, |o| {
         o.on_start(
@@ -243,17 +267,32 @@ fn run_inner(
             }
             c.copy_from_slice(&[v, w]);
         }
+        // The robots yield to each other, and the twins to each other.
+        if let Some((robot_layer, twin_layer)) = &mut separation {
+            let (robot_states, twin_states) = states.split_at(3 * n);
+            let (robot_controls, twin_controls) = controls.split_at_mut(2 * n);
+            let (robot_flags, twin_flags) = separated.split_at_mut(n);
+            robot_layer.apply(robot_states, robot_controls, robot_flags);
+            twin_layer.apply(twin_states, twin_controls, twin_flags);
+        }
         for (i, f) in frames.iter_mut().enumerate() {
             let (v, w) = (controls[2 * i], controls[2 * i + 1]);
             let speeds = world.set_command(i, v, w);
-            (f.cmd_v, f.cmd_omega, f.wheel_speeds, f.filtered) = (v, w, speeds, filtered[i]);
+            (f.cmd_v, f.cmd_omega, f.wheel_speeds) = (v, w, speeds);
+            (f.filtered, f.separated) = (filtered[i], separated[i]);
         }
         // 5. physics, and the twins over the same period.
-        for _ in 0..steps_per_tick {
-            world.step();
-            if has_obstacles {
-                world.mark_obstacle_contacts(detector.contacts_mut());
+        if robots_collide && n > 1 {
+            // One world: step it and look for robot-robot contacts each step.
+            for _ in 0..steps_per_tick {
+                world.advance(1, has_obstacles.then(|| detector.contacts_mut()));
+                world.mark_robot_contacts(detector.robot_contacts_mut());
             }
+        } else {
+            world.advance(
+                steps_per_tick,
+                has_obstacles.then(|| detector.contacts_mut()),
+            );
         }
         steps_done += steps_per_tick as u64;
         for (u, c) in twins.iter_mut().zip(controls[2 * n..].chunks_exact(2)) {
@@ -264,7 +303,7 @@ fn run_inner(
         let time_s = (k + 1) as f64 * period;
         // (`detect` fills in the reversal counts.)
         for (i, f) in frames.iter_mut().enumerate() {
-            *f = read_frame(world, i, (f.cmd_v, f.cmd_omega), f.wheel_speeds, f.filtered);
+            *f = read_frame(world, i, f);
         }
         let up_z = |i: usize| world.planar(i).3;
         detector.detect(t, time_s, &mut frames, up_z, &twins, &mut events);

@@ -5,6 +5,7 @@
 use crate::config::scenario::{footprint_distance, Scenario, INITIAL_OBSTACLE_CLEARANCE_M};
 use crate::control::policy::Policy;
 use crate::error::{Error, Result};
+use crate::report::distribution::gaussian_samples;
 use crate::sim::commander::PolicyCommander;
 use crate::sim::drive::DiffDrive;
 use crate::sim::observe::SceneInfo;
@@ -219,20 +220,10 @@ pub fn initial_poses(scenario: &Scenario, seed: u64) -> Result<Vec<[f64; 3]>> {
 /// Median distance to the mean of `n` samples from the target Gaussian.
 pub fn target_reference_median(scenario: &Scenario, seed: u64, n: usize) -> f64 {
     let t = &scenario.file.target;
-    let c = t.covariance_m2;
-    // Cholesky of [[a, b], [b, d]].
-    let l11 = c[0][0].sqrt();
-    let l21 = c[0][1] / l11;
-    let l22 = (c[1][1] - l21 * l21).max(0.0).sqrt();
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7a26_e7a2_d15c_0001);
-    let d: Vec<f64> = (0..n)
-        .map(|_| {
-            let z1: f64 = rng.sample(rand_distr::StandardNormal);
-            let z2: f64 = rng.sample(rand_distr::StandardNormal);
-            let dx = l11 * z1;
-            let dy = l21 * z1 + l22 * z2;
-            dx.hypot(dy)
-        })
+    let d: Vec<f64> = gaussian_samples([0.0, 0.0], t.covariance_m2, n, &mut rng)
+        .iter()
+        .map(|p| p[0].hypot(p[1]))
         .collect();
     crate::report::median(&d)
 }
@@ -281,7 +272,7 @@ pub fn build(scenario: &Scenario, seed: u64) -> Result<RunSetup> {
         world.add_obstacle(o, name, &scenario.path, &format!("obstacles[{i}]"))?;
     }
     for p in &initial {
-        world.spawn_robot(p[0], p[1], p[2]);
+        world.spawn_robot(p[0], p[1], p[2])?;
     }
     let name = world.model.name.clone();
     let scene = SceneInfo {
@@ -295,6 +286,10 @@ pub fn build(scenario: &Scenario, seed: u64) -> Result<RunSetup> {
         control_rate_hz: scenario.file.control_rate_hz,
         ticks: scenario.ticks,
         slide_filter: scenario.file.safety.slide_filter,
+        separation: scenario
+            .file
+            .separation
+            .active(scenario.file.world.robot_collisions),
     };
     Ok(RunSetup {
         scenario: scenario.clone(),

@@ -1,5 +1,12 @@
 //! The rapier world of a run: ground, fixed obstacles, and a fleet of robots
 //! with wheel motors.
+//!
+//! Robots that cannot touch each other (`world.robot_collisions = false`)
+//! are split into rapier worlds of [`ROBOTS_PER_WORLD`] robots each, every
+//! one with its own ground and copy of the obstacles, and the worlds are
+//! stepped in parallel (rayon, one world per task). The split depends only
+//! on the fleet size, never on the number of threads, so results do not
+//! depend on it. Robots that can collide share one world.
 
 use crate::config::scenario::{FrictionModelConfig, ObstacleConfig, ObstacleShape, WorldConfig};
 use crate::error::{Error, Result};
@@ -13,25 +20,67 @@ use std::path::Path;
 /// A contact closer than this (m) counts as touching an obstacle.
 pub const CONTACT_DISTANCE_M: f64 = 1e-3;
 
+/// Robots per rapier world when robots cannot touch each other. Fixed, so
+/// the split (and every result) is the same on any number of threads; large
+/// enough that a world's fixed cost per step is small against its robots'.
+pub const ROBOTS_PER_WORLD: usize = 32;
+
+/// One rapier world: ground, obstacles and some of the robots.
+struct Part {
+    physics: PhysicsWorld,
+    robots: Vec<RobotHandles>,
+    obstacle_colliders: Vec<ColliderHandle>,
+    /// The fleet index of its first robot.
+    first_robot: usize,
+}
+
 /// The physics world and everything in it.
 pub struct SimWorld {
-    /// rapier's bundle of sets and pipelines.
-    pub physics: PhysicsWorld,
     /// The robot model every robot is an instance of.
     pub model: RobotModel,
     /// The (v, ω) → wheel-speed mapping.
     pub drive: DiffDrive,
-    /// One entry per robot, fleet order.
-    pub robots: Vec<RobotHandles>,
     /// Obstacles as built.
     pub obstacles: Vec<ObstacleInfo>,
-    obstacle_colliders: Vec<ColliderHandle>,
+    /// The rapier worlds; robot i lives in `parts[i / robots_per_part]`.
+    parts: Vec<Part>,
+    robots_per_part: usize,
+    robot_count: usize,
+    config: WorldConfig,
+    obstacle_specs: Vec<(ObstacleConfig, String)>,
     motor_factor: Real,
 }
+
+// The worlds are stepped on rayon's threads.
+const _: () = {
+    const fn assert_send<T: Send>() {}
+    assert_send::<Part>();
+};
 
 impl SimWorld {
     /// An empty world with flat ground (the plane z = 0).
     pub fn new(cfg: &WorldConfig, model: RobotModel, drive: DiffDrive) -> Self {
+        let motor_factor = model.params().motor_factor as Real;
+        Self {
+            model,
+            drive,
+            obstacles: Vec::new(),
+            parts: Vec::new(),
+            robots_per_part: if cfg.robot_collisions {
+                usize::MAX
+            } else {
+                ROBOTS_PER_WORLD
+            },
+            robot_count: 0,
+            config: cfg.clone(),
+            obstacle_specs: Vec::new(),
+            motor_factor,
+        }
+    }
+
+    /// A new rapier world with the ground and every obstacle so far.
+    fn new_part(&self) -> Result<Part> {
+        let cfg = &self.config;
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vector::new(
             cfg.gravity_mps2[0] as Real,
@@ -52,19 +101,22 @@ impl SimWorld {
             .friction(cfg.ground_friction as Real)
             .build();
         physics.colliders.insert(ground);
-        let motor_factor = model.params().motor_factor as Real;
-        Self {
+        let mut part = Part {
             physics,
-            model,
-            drive,
             robots: Vec::new(),
-            obstacles: Vec::new(),
             obstacle_colliders: Vec::new(),
-            motor_factor,
+            first_robot: self.robot_count,
+        };
+        for (o, field) in &self.obstacle_specs {
+            let (collider, _) = obstacle_collider(o, Path::new(""), field)?;
+            part.obstacle_colliders
+                .push(part.physics.colliders.insert(collider));
         }
+        Ok(part)
     }
 
-    /// Add a fixed obstacle; `path` is the scenario file (for messages).
+    /// Add a fixed obstacle (before the robots); `path` is the scenario
+    /// file (for messages).
     pub fn add_obstacle(
         &mut self,
         o: &ObstacleConfig,
@@ -72,93 +124,114 @@ impl SimWorld {
         path: &Path,
         field: &str,
     ) -> Result<()> {
-        let p = o.position_m;
-        let pose = Pose::from_parts(
-            Vector::new(p[0] as Real, p[1] as Real, p[2] as Real),
-            Rotation::from_rotation_z(o.yaw_rad as Real),
-        );
-        let (shape, collider_pose, visual) = match o.shape {
-            ObstacleShape::Cuboid => {
-                let h = o.half_extents_m.unwrap_or([0.5; 3]);
-                (
-                    SharedShape::cuboid(h[0] as Real, h[1] as Real, h[2] as Real),
-                    pose,
-                    VisualShape::Cuboid { half_extents: h },
-                )
-            }
-            ObstacleShape::Ball => {
-                let r = o.radius_m.unwrap_or(0.5);
-                (
-                    SharedShape::ball(r as Real),
-                    pose,
-                    VisualShape::Ball { radius: r },
-                )
-            }
-            ObstacleShape::Cylinder => {
-                let r = o.radius_m.unwrap_or(0.5);
-                let hh = o.half_height_m.unwrap_or(0.5);
-                // rapier's cylinder is along Y; turn it to the obstacle's Z.
-                (
-                    SharedShape::cylinder(hh as Real, r as Real),
-                    pose * Pose::rotation(Vector::X * std::f32::consts::FRAC_PI_2),
-                    VisualShape::Cylinder {
-                        radius: r,
-                        half_height: hh,
-                    },
-                )
-            }
-            ObstacleShape::Prism => {
-                let mut pts = o.points_m.clone().unwrap_or_default();
-                let hh = o.half_height_m.unwrap_or(0.5);
-                if crate::geom::signed_area(&pts) < 0.0 {
-                    pts.reverse();
-                }
-                let verts: Vec<Vector> = pts
-                    .iter()
-                    .flat_map(|q| {
-                        [
-                            Vector::new(q[0] as Real, q[1] as Real, -hh as Real),
-                            Vector::new(q[0] as Real, q[1] as Real, hh as Real),
-                        ]
-                    })
-                    .collect();
-                let shape = SharedShape::convex_hull(&verts).ok_or_else(|| {
-                    Error::invalid(
-                        path,
-                        format!("{field}.points_m"),
-                        "a polygon with a non-degenerate convex hull",
-                    )
-                })?;
-                (
-                    shape,
-                    pose,
-                    VisualShape::ConvexPrism {
-                        points: pts,
-                        half_height: hh,
-                    },
-                )
-            }
-        };
-        let collider = ColliderBuilder::new(shape)
-            .position(collider_pose)
-            .friction(o.friction as Real)
-            .build();
-        let h = self.physics.colliders.insert(collider);
-        self.obstacle_colliders.push(h);
-        self.obstacles.push(ObstacleInfo {
-            name,
-            placed: PlacedShape {
-                shape: visual,
-                pose: pose3(&pose),
-            },
-        });
+        let (_, placed) = obstacle_collider(o, path, field)?;
+        self.obstacle_specs.push((o.clone(), field.to_string()));
+        for part in &mut self.parts {
+            let (collider, _) = obstacle_collider(o, path, field)?;
+            part.obstacle_colliders
+                .push(part.physics.colliders.insert(collider));
+        }
+        self.obstacles.push(ObstacleInfo { name, placed });
         Ok(())
     }
+}
 
+/// The collider of obstacle `o` and its drawing.
+fn obstacle_collider(
+    o: &ObstacleConfig,
+    path: &Path,
+    field: &str,
+) -> Result<(Collider, PlacedShape)> {
+    let p = o.position_m;
+    let pose = Pose::from_parts(
+        Vector::new(p[0] as Real, p[1] as Real, p[2] as Real),
+        Rotation::from_rotation_z(o.yaw_rad as Real),
+    );
+    let (shape, collider_pose, visual) = match o.shape {
+        ObstacleShape::Cuboid => {
+            let h = o.half_extents_m.unwrap_or([0.5; 3]);
+            (
+                SharedShape::cuboid(h[0] as Real, h[1] as Real, h[2] as Real),
+                pose,
+                VisualShape::Cuboid { half_extents: h },
+            )
+        }
+        ObstacleShape::Ball => {
+            let r = o.radius_m.unwrap_or(0.5);
+            (
+                SharedShape::ball(r as Real),
+                pose,
+                VisualShape::Ball { radius: r },
+            )
+        }
+        ObstacleShape::Cylinder => {
+            let r = o.radius_m.unwrap_or(0.5);
+            let hh = o.half_height_m.unwrap_or(0.5);
+            // rapier's cylinder is along Y; turn it to the obstacle's Z.
+            (
+                SharedShape::cylinder(hh as Real, r as Real),
+                pose * Pose::rotation(Vector::X * std::f32::consts::FRAC_PI_2),
+                VisualShape::Cylinder {
+                    radius: r,
+                    half_height: hh,
+                },
+            )
+        }
+        ObstacleShape::Prism => {
+            let mut pts = o.points_m.clone().unwrap_or_default();
+            let hh = o.half_height_m.unwrap_or(0.5);
+            if crate::geom::signed_area(&pts) < 0.0 {
+                pts.reverse();
+            }
+            let verts: Vec<Vector> = pts
+                .iter()
+                .flat_map(|q| {
+                    [
+                        Vector::new(q[0] as Real, q[1] as Real, -hh as Real),
+                        Vector::new(q[0] as Real, q[1] as Real, hh as Real),
+                    ]
+                })
+                .collect();
+            let shape = SharedShape::convex_hull(&verts).ok_or_else(|| {
+                Error::invalid(
+                    path,
+                    format!("{field}.points_m"),
+                    "a polygon with a non-degenerate convex hull",
+                )
+            })?;
+            (
+                shape,
+                pose,
+                VisualShape::ConvexPrism {
+                    points: pts,
+                    half_height: hh,
+                },
+            )
+        }
+    };
+    let collider = ColliderBuilder::new(shape)
+        .position(collider_pose)
+        .friction(o.friction as Real)
+        .build();
+    Ok((
+        collider,
+        PlacedShape {
+            shape: visual,
+            pose: pose3(&pose),
+        },
+    ))
+}
+
+impl SimWorld {
     /// Add a robot on the ground at `(x, y)` heading `yaw`; returns its index.
-    pub fn spawn_robot(&mut self, x: f64, y: f64, yaw: f64) -> usize {
-        let i = self.robots.len();
-        let p = &mut self.physics;
+    pub fn spawn_robot(&mut self, x: f64, y: f64, yaw: f64) -> Result<usize> {
+        let i = self.robot_count;
+        if i / self.robots_per_part.max(1) >= self.parts.len() {
+            let part = self.new_part()?;
+            self.parts.push(part);
+        }
+        let part = self.parts.last_mut().expect("a world for the robot");
+        let p = &mut part.physics;
         let h = self.model.spawn(
             &mut p.bodies,
             &mut p.colliders,
@@ -169,8 +242,25 @@ impl SimWorld {
             0.002,
             i,
         );
-        self.robots.push(h);
-        i
+        part.robots.push(h);
+        self.robot_count += 1;
+        Ok(i)
+    }
+
+    /// Number of robots.
+    pub fn robot_count(&self) -> usize {
+        self.robot_count
+    }
+
+    /// Number of rapier worlds the fleet is split into.
+    pub fn world_count(&self) -> usize {
+        self.parts.len()
+    }
+
+    /// Robot `i`'s world and its handles there.
+    fn slot(&self, i: usize) -> (&Part, &RobotHandles) {
+        let part = &self.parts[i / self.robots_per_part];
+        (part, &part.robots[i % self.robots_per_part])
     }
 
     /// Set robot `i`'s wheel motors from a command that is already saturated;
@@ -190,8 +280,10 @@ impl SimWorld {
 
     /// Set robot `i`'s four wheel motor targets (rad/s, model wheel order).
     pub fn set_wheel_speeds(&mut self, i: usize, speeds: &[f64; 4]) {
-        let joints = &mut self.physics.impulse_joints;
-        for (k, &h) in self.robots[i].wheel_joints.iter().enumerate() {
+        let per = self.robots_per_part;
+        let part = &mut self.parts[i / per];
+        let joints = &mut part.physics.impulse_joints;
+        for (k, &h) in part.robots[i % per].wheel_joints.iter().enumerate() {
             if let Some(j) = joints.get_mut(h, true) {
                 j.data
                     .set_motor_velocity(JointAxis::AngX, speeds[k] as Real, self.motor_factor);
@@ -201,12 +293,41 @@ impl SimWorld {
 
     /// One physics step.
     pub fn step(&mut self) {
-        self.physics.step();
+        self.advance(1, None);
+    }
+
+    /// `steps` physics steps of every world, in parallel. With
+    /// `obstacle_contacts`, every step marks the robots touching obstacles
+    /// in it (see [`Self::mark_obstacle_contacts`]).
+    pub fn advance(&mut self, steps: usize, obstacle_contacts: Option<&mut [bool]>) {
+        use rayon::prelude::*;
+        let n_obs = self.obstacles.len();
+        let cells = self.robots_per_part.saturating_mul(n_obs.max(1));
+        let mut slices: Vec<Option<&mut [bool]>> = match obstacle_contacts {
+            Some(t) if n_obs > 0 => t.chunks_mut(cells).map(Some).collect(),
+            _ => Vec::new(),
+        };
+        slices.resize_with(self.parts.len(), || None);
+        let run = |(part, touching): (&mut Part, Option<&mut [bool]>)| {
+            let mut touching = touching;
+            for _ in 0..steps {
+                part.physics.step();
+                if let Some(t) = touching.as_deref_mut() {
+                    part.mark_obstacle_contacts(t);
+                }
+            }
+        };
+        if self.parts.len() == 1 {
+            self.parts.iter_mut().zip(slices).for_each(run);
+        } else {
+            self.parts.par_iter_mut().zip(slices).for_each(run);
+        }
     }
 
     /// Robot `i`'s base pose in the world.
     pub fn base_pose(&self, i: usize) -> &Pose {
-        self.physics.bodies[self.robots[i].base].position()
+        let (part, r) = self.slot(i);
+        part.physics.bodies[r.base].position()
     }
 
     /// Robot `i`'s base pose as plain data.
@@ -227,32 +348,65 @@ impl SimWorld {
 
     /// Wheel angles of robot `i` about their axles (rad), model wheel order.
     pub fn wheel_angles(&self, i: usize) -> [f64; 4] {
-        let b = &self.physics.bodies;
-        let base = b[self.robots[i].base].position().rotation;
-        std::array::from_fn(|k| {
-            wheel_angle(
-                &base,
-                &b[self.robots[i].wheel_bodies[k]].position().rotation,
-            )
-        })
+        let (part, r) = self.slot(i);
+        let b = &part.physics.bodies;
+        let base = b[r.base].position().rotation;
+        std::array::from_fn(|k| wheel_angle(&base, &b[r.wheel_bodies[k]].position().rotation))
     }
 
     /// Planar speed of robot `i`'s base (m/s) and its yaw rate (rad/s).
     pub fn base_velocity(&self, i: usize) -> (f64, f64) {
-        let b = &self.physics.bodies[self.robots[i].base];
+        let (part, r) = self.slot(i);
+        let b = &part.physics.bodies[r.base];
         let v = b.linvel();
         ((v.x as f64).hypot(v.y as f64), b.angvel().z as f64)
     }
 
+    /// The extent of robot `i`'s colliders in its base frame, seen from
+    /// above: `[x_min, x_max, y_min, y_max]` (m).
+    pub fn planar_extent(&self, i: usize) -> [f64; 4] {
+        let base = self.base_pose(i);
+        let (part, r) = self.slot(i);
+        let cs = &part.physics.colliders;
+        let mut e = [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for &h in &r.colliders {
+            let c = &cs[h];
+            let aabb = c.shape().compute_aabb(&base.inv_mul(c.position()));
+            e[0] = e[0].min(aabb.mins.x as f64);
+            e[1] = e[1].max(aabb.maxs.x as f64);
+            e[2] = e[2].min(aabb.mins.y as f64);
+            e[3] = e[3].max(aabb.maxs.y as f64);
+        }
+        e
+    }
+
     /// Number of obstacles.
     pub fn obstacle_count(&self) -> usize {
-        self.obstacle_colliders.len()
+        self.obstacles.len()
     }
 
     /// Mark `touching[robot * obstacles + obstacle] = true` for every robot
     /// collider closer than [`CONTACT_DISTANCE_M`] to an obstacle (exact
     /// parry distance, for the pairs rapier's broad phase reports).
     pub fn mark_obstacle_contacts(&self, touching: &mut [bool]) {
+        let cells = self
+            .robots_per_part
+            .saturating_mul(self.obstacles.len().max(1));
+        for (part, t) in self.parts.iter().zip(touching.chunks_mut(cells)) {
+            part.mark_obstacle_contacts(t);
+        }
+    }
+}
+
+impl Part {
+    /// [`SimWorld::mark_obstacle_contacts`] for this world's robots, with
+    /// `touching` its robots' rows.
+    fn mark_obstacle_contacts(&self, touching: &mut [bool]) {
         let n_obs = self.obstacle_colliders.len();
         let np = &self.physics.narrow_phase;
         let cs = &self.physics.colliders;
@@ -267,7 +421,7 @@ impl SimWorld {
                 if c.user_data == 0 {
                     continue;
                 }
-                let robot = (c.user_data - 1) as usize;
+                let robot = (c.user_data - 1) as usize - self.first_robot;
                 // The manifold's `dist` goes stale while rapier recycles a
                 // pair's contacts, so measure the pair exactly (only pairs
                 // whose bounding volumes overlap get here: few, and cheap).
@@ -278,15 +432,45 @@ impl SimWorld {
             }
         }
     }
+}
+
+impl SimWorld {
+    /// Mark `touching[a * n + b] = true` (a < b, n robots) for every pair of
+    /// robots whose colliders are closer than [`CONTACT_DISTANCE_M`] (exact
+    /// parry distance, for the pairs rapier's broad phase reports).
+    pub fn mark_robot_contacts(&self, touching: &mut [bool]) {
+        let n = self.robot_count;
+        // Robots that can touch share one world.
+        let Some(part) = self.parts.first().filter(|_| self.parts.len() == 1) else {
+            return;
+        };
+        let cs = &part.physics.colliders;
+        for pair in part.physics.narrow_phase.contact_pairs() {
+            let (Some(c1), Some(c2)) = (cs.get(pair.collider1), cs.get(pair.collider2)) else {
+                continue;
+            };
+            if c1.user_data == 0 || c2.user_data == 0 || c1.user_data == c2.user_data {
+                continue;
+            }
+            let (a, b) = (
+                c1.user_data.min(c2.user_data),
+                c1.user_data.max(c2.user_data),
+            );
+            let idx = (a - 1) as usize * n + (b - 1) as usize;
+            if !touching[idx] && parry_distance(c1, c2) <= CONTACT_DISTANCE_M {
+                touching[idx] = true;
+            }
+        }
+    }
 
     /// Exact distance (m) between robot `i`'s colliders and obstacle `k`
     /// (negative when penetrating), by a parry query. For tests and checks,
     /// not the hot loop.
     pub fn obstacle_distance(&self, i: usize, k: usize) -> f64 {
-        let cs = &self.physics.colliders;
-        let o = &cs[self.obstacle_colliders[k]];
-        self.robots[i]
-            .colliders
+        let (part, r) = self.slot(i);
+        let cs = &part.physics.colliders;
+        let o = &cs[part.obstacle_colliders[k]];
+        r.colliders
             .iter()
             .map(|&h| {
                 let c = &cs[h];

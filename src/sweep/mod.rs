@@ -167,8 +167,37 @@ pub struct SweepRun {
     /// the drive figures existed).
     #[serde(default)]
     pub drive: Vec<RobotDrive>,
+    /// Where every robot ended and what happened between robots (physics;
+    /// empty in run lists written before these figures existed).
+    #[serde(default)]
+    pub fleet: Vec<RobotOutcome>,
+    /// The target distribution, for the pooled distribution match.
+    #[serde(default)]
+    pub target: Option<TargetShape>,
     /// Success radius (m).
     pub success_radius_m: f64,
+}
+
+/// One robot's end and its encounters with the other robots.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RobotOutcome {
+    /// Final (x, y), m.
+    pub final_xy_m: [f64; 2],
+    /// Whether it tipped over.
+    pub tipped_over: bool,
+    /// Times it started touching another robot.
+    pub robot_contacts: u32,
+    /// Ticks the separation layer changed its command.
+    pub separation_ticks: u32,
+}
+
+/// p_target's mean (m) and covariance (m²).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TargetShape {
+    /// Mean, m.
+    pub mean_m: [f64; 2],
+    /// Covariance, m².
+    pub covariance_m2: [[f64; 2]; 2],
 }
 
 /// The run list a sweep (or a shard of one) writes.
@@ -244,8 +273,9 @@ impl SweepRuns {
                 || !(r.obstacle_contacts.is_empty()
                     || r.obstacle_contacts.len() == r.physics_m.len())
                 || !(r.drive.is_empty() || r.drive.len() == r.physics_m.len())
+                || !(r.fleet.is_empty() || r.fleet.len() == r.physics_m.len())
             {
-                return Err(Error::invalid(path, field("physics_m"), "one final distance per robot, the same number in kinematic_m, obstacle_contacts and drive"));
+                return Err(Error::invalid(path, field("physics_m"), "one final distance per robot, the same number in kinematic_m, obstacle_contacts, drive and fleet"));
             }
             if let Some(d) = r
                 .physics_m
@@ -359,6 +389,8 @@ pub fn run_sweep(
                             kinematic_m: f.kinematic_m,
                             obstacle_contacts: f.obstacle_contacts,
                             drive: f.drive,
+                            fleet: f.fleet,
+                            target: Some(f.target),
                             success_radius_m: f.success_radius_m,
                         }),
                     // A run cut short by Ctrl-C is not a result.
@@ -408,6 +440,10 @@ pub struct FinalDistances {
     pub obstacle_contacts: Vec<u32>,
     /// How every robot drove (physics).
     pub drive: Vec<RobotDrive>,
+    /// Where every robot ended, and its encounters with the others.
+    pub fleet: Vec<RobotOutcome>,
+    /// The target distribution.
+    pub target: TargetShape,
     /// Success radius (m).
     pub success_radius_m: f64,
 }
@@ -430,6 +466,20 @@ pub fn final_distances(scenario: &Scenario, seed: u64) -> Result<FinalDistances>
         kinematic_m: r.kinematic.iter().map(|x| x.final_distance_m).collect(),
         obstacle_contacts: r.robots.iter().map(|x| x.obstacle_contacts).collect(),
         drive: r.robots.iter().map(|x| x.drive).collect(),
+        fleet: r
+            .robots
+            .iter()
+            .map(|x| RobotOutcome {
+                final_xy_m: [x.final_pose.x_m, x.final_pose.y_m],
+                tipped_over: x.tipped_over,
+                robot_contacts: x.robot_contacts,
+                separation_ticks: x.separation_ticks,
+            })
+            .collect(),
+        target: TargetShape {
+            mean_m: r.target.mean_m,
+            covariance_m2: r.target.covariance_m2,
+        },
         success_radius_m: r.target.success_radius_m,
     })
 }

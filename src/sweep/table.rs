@@ -2,7 +2,7 @@
 //! over all robots of all seeds (physics and kinematic), as CSV, JSON and text.
 
 use super::*;
-use crate::report::{DistanceStats, DriveStats, Spread};
+use crate::report::{DistanceStats, DistributionMatch, DriveStats, Spread};
 
 /// One row of the sweep table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -23,6 +23,19 @@ pub struct VariantRow {
     /// How the robots drove (physics; `None` for run lists without the figures).
     #[serde(default)]
     pub drive: Option<DriveStats>,
+    /// Robots that tipped over.
+    #[serde(default)]
+    pub tipped: usize,
+    /// Robots that touched another robot.
+    #[serde(default)]
+    pub robots_touching_robots: usize,
+    /// Robots whose command the separation layer changed.
+    #[serde(default)]
+    pub robots_separated: usize,
+    /// The final positions of all runs pooled, against p_target (`None`
+    /// for run lists without them).
+    #[serde(default)]
+    pub distribution: Option<DistributionMatch>,
 }
 
 /// The per-variant table of a run list.
@@ -46,7 +59,20 @@ pub fn table(runs: &SweepRuns) -> Vec<VariantRow> {
             .filter(|&&c| c > 0)
             .count();
         let drive: Vec<_> = of.iter().flat_map(|r| r.drive.iter().copied()).collect();
+        let fleet: Vec<_> = of.iter().flat_map(|r| r.fleet.iter().copied()).collect();
+        let count = |f: fn(&RobotOutcome) -> bool| fleet.iter().filter(|o| f(o)).count();
+        let finals: Vec<[f64; 2]> = fleet.iter().map(|o| o.final_xy_m).collect();
+        let distribution = match first.target {
+            Some(t) if fleet.len() == phys.len() => {
+                DistributionMatch::of(&finals, t.mean_m, t.covariance_m2, first.seed)
+            }
+            _ => None,
+        };
         rows.push(VariantRow {
+            tipped: count(|o| o.tipped_over),
+            robots_touching_robots: count(|o| o.robot_contacts > 0),
+            robots_separated: count(|o| o.separation_ticks > 0),
+            distribution,
             drive: (drive.len() == phys.len() && !drive.is_empty()).then(|| DriveStats::of(&drive)),
             touched_fraction: touched as f64 / phys.len().max(1) as f64,
             assignment: first.assignment.clone(),
@@ -72,11 +98,11 @@ pub fn describe(a: &Assignment) -> String {
 
 /// The table as CSV.
 pub fn table_csv(rows: &[VariantRow]) -> String {
-    let mut s = String::from("variant,runs,robots,mean_m,median_m,p95_m,max_m,success_fraction,kin_mean_m,kin_median_m,kin_p95_m,kin_max_m,kin_success_fraction,touched_fraction,reversals_median,reversals_p95,backward_fraction_median,path_ratio_median,path_ratio_p95,time_to_success_median_s,robots_left_radius,robots_stuck\n");
+    let mut s = String::from("variant,runs,robots,mean_m,median_m,p95_m,max_m,success_fraction,kin_mean_m,kin_median_m,kin_p95_m,kin_max_m,kin_success_fraction,touched_fraction,reversals_median,reversals_p95,backward_fraction_median,path_ratio_median,path_ratio_p95,time_to_success_median_s,robots_left_radius,robots_stuck,tipped,robots_touching_robots,robots_separated,energy_distance_m,energy_floor_p95_m\n");
     for r in rows {
         let (p, k) = (&r.physics, &r.kinematic);
         s.push_str(&format!(
-            "\"{}\",{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{}\n",
+            "\"{}\",{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{},{},{}\n",
             describe(&r.assignment),
             r.runs,
             r.robots,
@@ -109,7 +135,12 @@ pub fn table_csv(rows: &[VariantRow]) -> String {
                     )
                 }
                 None => ",,,,,,,".into(),
-            }
+            },
+            r.tipped,
+            r.robots_touching_robots,
+            r.robots_separated,
+            r.distribution
+                .map_or(",".into(), |m| format!("{:.4},{:.4}", m.energy_distance_m, m.floor_p95_m))
         ));
     }
     s
@@ -118,7 +149,7 @@ pub fn table_csv(rows: &[VariantRow]) -> String {
 /// The table for a terminal.
 pub fn table_text(rows: &[VariantRow]) -> String {
     let mut s = format!(
-        "{:<40} {:>6} {:>7} {:>7} {:>7} {:>7} {:>6} {:>7} | {:>7} {:>7} {:>6} | {:>5} {:>5} {:>5} {:>6} {:>5}\n",
+        "{:<40} {:>6} {:>7} {:>7} {:>7} {:>7} {:>6} {:>7} | {:>7} {:>7} {:>6} | {:>5} {:>5} {:>5} {:>6} {:>5} | {:>4} {:>5} {:>6} {:>6}\n",
         "variant",
         "robots",
         "mean",
@@ -134,7 +165,11 @@ pub fn table_text(rows: &[VariantRow]) -> String {
         "back",
         "path",
         "t_succ",
-        "stuck"
+        "stuck",
+        "tip",
+        "touch",
+        "E",
+        "E.p95"
     );
     for r in rows {
         let (p, k) = (&r.physics, &r.kinematic);
@@ -157,7 +192,7 @@ pub fn table_text(rows: &[VariantRow]) -> String {
             None => format!("{:>5} {:>5} {:>5} {:>6} {:>5}", "-", "-", "-", "-", "-"),
         };
         s.push_str(&format!(
-            "{:<40} {:>6} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>6.3} {:>7.3} | {:>7.3} {:>7.3} {:>6.3} | {drive}\n",
+            "{:<40} {:>6} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>6.3} {:>7.3} | {:>7.3} {:>7.3} {:>6.3} | {drive} | {:>4} {:>5} {}\n",
             describe(&r.assignment),
             r.robots,
             p.mean_m,
@@ -168,9 +203,15 @@ pub fn table_text(rows: &[VariantRow]) -> String {
             r.touched_fraction,
             k.mean_m,
             k.median_m,
-            k.success_fraction
+            k.success_fraction,
+            r.tipped,
+            r.robots_touching_robots,
+            r.distribution.map_or(format!("{:>6} {:>6}", "-", "-"), |m| format!(
+                "{:>6.3} {:>6.3}",
+                m.energy_distance_m, m.floor_p95_m
+            ))
         ));
     }
-    s.push_str("drive (medians): rev = speed reversals per robot, back = fraction of ticks driven backwards, path = path length / straight line, t_succ = first entry into the success radius (s); stuck = robots held by the slide filter\n");
+    s.push_str("drive (medians): rev = speed reversals per robot, back = fraction of ticks driven backwards, path = path length / straight line, t_succ = first entry into the success radius (s); stuck = robots held by the slide filter; tip = robots tipped over, touch = robots that touched another robot; E = energy distance of the pooled final positions to p_target (m), E.p95 = the 95th percentile of the same statistic for as many samples of p_target (at or below it: indistinguishable)\n");
     s
 }

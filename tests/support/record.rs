@@ -193,6 +193,7 @@ pub fn scene(n: usize, rate_hz: f64, ticks: u64) -> SceneInfo {
         control_rate_hz: rate_hz,
         ticks,
         slide_filter: true,
+        separation: true,
     }
 }
 
@@ -217,6 +218,9 @@ pub fn robot_frame(i: usize, k: u64, rate_hz: f64) -> RobotFrame {
         // The slide filter acts on every robot for one tick in seven.
         filtered: (k + i as u64).is_multiple_of(7),
         speed_reversals: (k / 50) as u32,
+        // The separation layer on one tick in five; no robot contacts.
+        separated: (k + i as u64).is_multiple_of(5),
+        touching_robot: false,
     }
 }
 

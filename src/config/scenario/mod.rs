@@ -85,6 +85,9 @@ pub struct ScenarioFile {
     /// A safety layer between the policy and the motors (off by default).
     #[serde(default)]
     pub safety: SafetyConfig,
+    /// Robots yield to each other (on by default when robots collide).
+    #[serde(default)]
+    pub separation: SeparationConfig,
     /// Output paths.
     #[serde(default)]
     pub output: OutputConfig,
@@ -408,6 +411,41 @@ impl Default for SafetyConfig {
             lookahead_s: 0.5,
             turn_time_s: 0.25,
         }
+    }
+}
+
+/// `[separation]`: the robot–robot safety layer (see
+/// [`crate::sim::separation`]), which keeps robots that can collide apart
+/// by changing a command only where two robots are about to meet.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SeparationConfig {
+    /// Whether the layer is on (default: on exactly when
+    /// `world.robot_collisions` is; robots that cannot touch need no layer).
+    pub enabled: Option<bool>,
+    /// The gap kept between two robots' footprints, m (default: 0.1). Each
+    /// footprint is covered by two discs on the robot's axis, sized from the
+    /// URDF's collision shapes.
+    pub margin_m: f64,
+    /// The barrier's rate γ, 1/s (default: 2): two robots may close their gap
+    /// h at most at γ·h, so they slow down smoothly as they meet.
+    pub rate_hz: f64,
+}
+
+impl Default for SeparationConfig {
+    fn default() -> Self {
+        Self {
+            enabled: None,
+            margin_m: 0.1,
+            rate_hz: 2.0,
+        }
+    }
+}
+
+impl SeparationConfig {
+    /// Whether the layer acts in a world with `robot_collisions`.
+    pub fn active(&self, robot_collisions: bool) -> bool {
+        self.enabled.unwrap_or(robot_collisions)
     }
 }
 

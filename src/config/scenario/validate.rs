@@ -176,6 +176,23 @@ impl ScenarioFile {
             ));
         }
 
+        // [separation]
+        let sep = &self.separation;
+        v.non_negative("separation.margin_m", sep.margin_m)?;
+        v.positive("separation.rate_hz", sep.rate_hz)?;
+        if sep.rate_hz > 0.5 * self.control_rate_hz {
+            // The barrier is enforced once per tick: a faster rate would let
+            // a gap close by more than half of itself in one tick.
+            return Err(v.fail(
+                "separation.rate_hz",
+                format!(
+                    "at most half the control rate ({} 1/s), found {}",
+                    0.5 * self.control_rate_hz,
+                    sep.rate_hz
+                ),
+            ));
+        }
+
         // [target]
         let t = &self.target;
         v.all_finite("target.mean_m", &t.mean_m)?;

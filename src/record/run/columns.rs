@@ -44,6 +44,9 @@ impl RunRecorder {
             if layout.slide_filter {
                 b.filtered.push(if r.filtered { 1.0 } else { 0.0 });
             }
+            if layout.separation {
+                b.separated.push(if r.separated { 1.0 } else { 0.0 });
+            }
             for w in 0..layout.nw {
                 b.wheel_angle
                     .push(shapes::wrap_pi(r.wheel_angles[w]) as f32);
@@ -135,6 +138,11 @@ impl RunRecorder {
                 "plots/slide_filter",
                 &b.filtered,
                 if layout.slide_filter { n } else { 0 },
+            ),
+            (
+                "plots/separation",
+                &b.separated,
+                if layout.separation { n } else { 0 },
             ),
         ] {
             if per_row == 0 {

@@ -38,6 +38,7 @@
 //! | `plots/wheel_speed` | Scalars (wheels × robots, robot-major) | commanded wheel speeds (rad/s) |
 //! | `plots/speed_reversals` | Scalars (one per robot) | reversals of the commanded speed so far (sign changes beyond a 0.05 m/s dead band) |
 //! | `plots/slide_filter` | Scalars (one per robot), only with the slide filter on | at tick k: 1 where the filter changed the command the robot drove with since tick k − 1, else 0 |
+//! | `plots/separation` | Scalars (one per robot), only with the separation layer on | the same for the separation layer (robots yielding to each other) |
 //! | `events` | TextLog | entered the success radius (INFO), left it (WARN), first action of the slide filter (DEBUG), stuck (WARN) and free again (INFO), a kinematic unicycle inside an obstacle (DEBUG), obstacle contact (WARN), tipped over (ERROR), run end |
 //!
 //! The trajectories are logged as one segment per tick, not the whole path per
@@ -180,6 +181,8 @@ struct Layout {
     nw: usize,
     /// Whether `plots/slide_filter` is logged.
     slide_filter: bool,
+    /// Whether `plots/separation` is logged.
+    separation: bool,
     names: Vec<String>,
     robot_paths: Vec<EntityPath>,
     /// `[robot * nw + wheel]`: the wheel link (static joint origin).
@@ -223,6 +226,8 @@ struct Buffer {
     wheel_speed: Vec<f64>,
     /// 1 where the slide filter acted (only with it on).
     filtered: Vec<f64>,
+    /// 1 where the separation layer acted (only with it on).
+    separated: Vec<f64>,
 }
 
 impl Buffer {
@@ -245,6 +250,7 @@ impl Buffer {
             reversals: Vec::with_capacity(self.reversals.capacity()),
             wheel_speed: Vec::with_capacity(self.wheel_speed.capacity()),
             filtered: Vec::with_capacity(self.filtered.capacity()),
+            separated: Vec::with_capacity(self.separated.capacity()),
         };
     }
 }
@@ -325,6 +331,7 @@ impl RunObserver for RunRecorder {
             nk: initial.kinematic.len(),
             nw,
             slide_filter: scene.slide_filter,
+            separation: scene.separation,
             names,
             robot_paths,
             wheel_paths,
@@ -404,6 +411,19 @@ impl RunObserver for RunRecorder {
                 format!(
                     "{} touched obstacle `{obstacle}` at t = {time_s:.2} s",
                     name(*robot)
+                ),
+                TextLogLevel::WARN,
+            ),
+            RunEvent::RobotContact {
+                robot,
+                other,
+                time_s,
+            } => (
+                *time_s,
+                format!(
+                    "{} and {} touched at t = {time_s:.2} s",
+                    name(*robot),
+                    name(*other)
                 ),
                 TextLogLevel::WARN,
             ),
@@ -508,6 +528,7 @@ mod tests {
             control_rate_hz: 20.0,
             ticks: 10,
             slide_filter: false,
+            separation: false,
         }
     }
 
@@ -524,6 +545,8 @@ mod tests {
             distance_to_target: x.hypot(y),
             filtered: false,
             speed_reversals: 0,
+            separated: false,
+            touching_robot: false,
         }
     }
 

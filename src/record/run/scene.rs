@@ -176,6 +176,9 @@ impl RunRecorder {
         if layout.slide_filter {
             series.push(("plots/slide_filter", &colors));
         }
+        if layout.separation {
+            series.push(("plots/separation", &colors));
+        }
         for (ent, cols) in series {
             rec.log_static(
                 ent,
@@ -225,6 +228,16 @@ impl RunRecorder {
             plots.push(
                 plot("slide filter acting (1 = yes)", &["+ $origin/slide_filter"])
                     .with_legend(false),
+            );
+            plot_weights.push(1.5);
+        }
+        if layout.separation {
+            plots.push(
+                plot(
+                    "separation layer acting (1 = yes)",
+                    &["+ $origin/separation"],
+                )
+                .with_legend(false),
             );
             plot_weights.push(1.5);
         }

@@ -1,0 +1,571 @@
+//! The separation layer: robots that can collide yield to each other instead
+//! of pushing.
+//!
+//! The policy is one robot's feedback law and knows nothing of the others:
+//! a fleet sent to one target crowds it, and Huskies that push each other at
+//! full torque climb onto each other and tip over. This layer changes a
+//! command only where two robots are about to meet.
+//!
+//! Each robot's footprint is its URDF collision shapes' extent seen from
+//! above, a rectangle in the base frame. Two disjoint rectangles are nearest
+//! at a corner of one of them, so for every corner p of robot i and the
+//! rectangle of robot j (and the other way round), the gap
+//! h = sd_j(p) − `separation.margin_m` (sd_j the signed distance to j's
+//! rectangle, negative inside) is a control barrier function: the pair must
+//! keep ḣ ≥ −γ h, so a gap closes at most exponentially and never below
+//! zero. With q the nearest point of j's rectangle and n the unit normal
+//! from q to p, ḣ = n · (ṗ − q̇), and a body point w of a robot at (x, y, θ)
+//! moves at v e + ω J (w − (x, y)) (e the heading, J the quarter turn),
+//! linear in the command (v, ω). The pair's budget is split evenly, the
+//! reciprocal, decentralised form of the safety barrier certificates of
+//! Wang, Ames and Egerstedt (IEEE T-RO 2017): robot i keeps n · ṗ ≥ −γ h / 2
+//! and robot j keeps −n · q̇ ≥ −γ h / 2, which needs only the other robot's
+//! pose, not its command; when both keep theirs, ḣ ≥ −γ h. A robot parked
+//! at the target takes no share, and the other then stops short of it on
+//! its own.
+//!
+//! The command is the one closest to the policy's, in units of the speed
+//! limits, that keeps every constraint and the limits: a small quadratic
+//! programme in two variables, solved exactly (the unconstrained optimum, the
+//! projections on each constraint line and the lines' crossings, the nearest
+//! feasible one). Where no command keeps them all (robots already closer
+//! than the margin, pressed from several sides), the constraints relax to
+//! "do not close in", which standing still always meets.
+//!
+//! A barrier alone can deadlock: a robot blocked head-on has no constraint
+//! that a turn would relieve, so it stops and waits for ever, and two or
+//! three robots that meet on their way to the target hold each other far
+//! from it, and two side by side can hold each other's turn towards the
+//! target for ever. A robot whose command the layer has changed by more than
+//! half of it therefore takes the nearest command that turns it right at half the
+//! yaw-rate limit or more (left when reversing; often backing off a little
+//! to swing its nose clear), where one keeps the constraints, and so slides
+//! along what blocks it: the right-hand rule,
+//! the same for every robot, so they pass each other and flow round a
+//! crowd until they find room. Where no turn is free (two robots alongside:
+//! either turn swings a corner into the other), the one later in fleet
+//! order backs off for a second, which makes room for the earlier one to
+//! turn.
+
+use crate::config::scenario::SeparationConfig;
+
+/// A robot's footprint: a rectangle in its base frame (x forward, y left).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Footprint {
+    /// `[x_min, y_min]`, m.
+    pub min: [f64; 2],
+    /// `[x_max, y_max]`, m.
+    pub max: [f64; 2],
+}
+
+impl Footprint {
+    /// The footprint of extent `[x_min, x_max, y_min, y_max]` (m), as
+    /// [`crate::sim::world::SimWorld::planar_extent`] gives it.
+    pub fn of_extent(e: [f64; 4]) -> Self {
+        Self {
+            min: [e[0], e[2]],
+            max: [e[1].max(e[0]), e[3].max(e[2])],
+        }
+    }
+
+    /// The corners in the base frame.
+    fn corners(&self) -> [[f64; 2]; 4] {
+        let (a, b) = (self.min, self.max);
+        [[a[0], a[1]], [b[0], a[1]], [b[0], b[1]], [a[0], b[1]]]
+    }
+
+    /// The largest distance of a corner from the base origin, m.
+    fn reach(&self) -> f64 {
+        self.corners()
+            .iter()
+            .map(|c| c[0].hypot(c[1]))
+            .fold(0.0, f64::max)
+    }
+
+    /// The signed distance of the base-frame point `p` to the rectangle
+    /// (negative inside), the nearest boundary point and the outward unit
+    /// normal there (from that point towards `p`).
+    fn signed_distance(&self, p: [f64; 2]) -> (f64, [f64; 2], [f64; 2]) {
+        let centre = [
+            0.5 * (self.min[0] + self.max[0]),
+            0.5 * (self.min[1] + self.max[1]),
+        ];
+        let half = [
+            0.5 * (self.max[0] - self.min[0]),
+            0.5 * (self.max[1] - self.min[1]),
+        ];
+        let local = [p[0] - centre[0], p[1] - centre[1]];
+        let over = [local[0].abs() - half[0], local[1].abs() - half[1]];
+        if over[0] > 0.0 || over[1] > 0.0 {
+            let q = [
+                local[0].clamp(-half[0], half[0]),
+                local[1].clamp(-half[1], half[1]),
+            ];
+            let d = [local[0] - q[0], local[1] - q[1]];
+            let dist = d[0].hypot(d[1]);
+            let n = [d[0] / dist, d[1] / dist];
+            return (dist, [q[0] + centre[0], q[1] + centre[1]], n);
+        }
+        // Inside: out through the nearest side.
+        let axis = usize::from(over[1] > over[0]);
+        let side = if local[axis] >= 0.0 { 1.0 } else { -1.0 };
+        let mut q = local;
+        q[axis] = side * half[axis];
+        let mut n = [0.0, 0.0];
+        n[axis] = side;
+        (over[axis], [q[0] + centre[0], q[1] + centre[1]], n)
+    }
+}
+
+/// A robot at one tick: its pose and heading.
+#[derive(Debug, Clone, Copy)]
+struct Placed {
+    origin: [f64; 2],
+    cos: f64,
+    sin: f64,
+}
+
+impl Placed {
+    fn new(s: &[f64]) -> Self {
+        let (sin, cos) = s[2].sin_cos();
+        Self {
+            origin: [s[0], s[1]],
+            cos,
+            sin,
+        }
+    }
+
+    fn world_point(&self, b: [f64; 2]) -> [f64; 2] {
+        [
+            self.origin[0] + self.cos * b[0] - self.sin * b[1],
+            self.origin[1] + self.sin * b[0] + self.cos * b[1],
+        ]
+    }
+
+    fn body_point(&self, w: [f64; 2]) -> [f64; 2] {
+        let d = [w[0] - self.origin[0], w[1] - self.origin[1]];
+        [
+            self.cos * d[0] + self.sin * d[1],
+            -self.sin * d[0] + self.cos * d[1],
+        ]
+    }
+
+    fn rotate(&self, b: [f64; 2]) -> [f64; 2] {
+        [
+            self.cos * b[0] - self.sin * b[1],
+            self.sin * b[0] + self.cos * b[1],
+        ]
+    }
+
+    /// How fast `n · w` changes per unit of each normalised command
+    /// component, for the world point `w` carried by this robot.
+    fn rate_along(&self, n: [f64; 2], w: [f64; 2], limits: [f64; 2]) -> [f64; 2] {
+        let r = [w[0] - self.origin[0], w[1] - self.origin[1]];
+        [
+            limits[0] * (n[0] * self.cos + n[1] * self.sin),
+            limits[1] * (n[1] * r[0] - n[0] * r[1]),
+        ]
+    }
+}
+
+/// A command smaller than this (in units of the limits) is not blocked: it
+/// was not going anywhere.
+const BLOCKED_MIN_COMMAND: f64 = 0.05;
+
+/// How fast (a fraction of the speed limit) a robot that must yield backs
+/// off.
+const YIELD_SPEED: f64 = 0.3;
+
+/// How long (s) a robot that must yield backs off.
+const YIELD_S: f64 = 1.0;
+
+/// The least turn (a fraction of the yaw-rate limit) of a blocked robot, in
+/// a fixed sense for every robot, so two robots that block each other turn
+/// the same way and pass (the right-hand rule of traffic).
+const DEADLOCK_TURN: f64 = 0.5;
+
+/// One linear constraint `a · u ≥ b` on a command in units of the limits,
+/// u = (v / v_max, ω / ω_max).
+type HalfPlane = ([f64; 2], f64);
+
+/// The layer of one run, for a group of robots that can meet each other.
+#[derive(Debug, Clone)]
+pub struct SeparationFilter {
+    footprint: Footprint,
+    margin_m: f64,
+    rate: f64,
+    limits: [f64; 2],
+    /// Base origins farther apart than this cannot constrain each other
+    /// within the limits (m).
+    range_m: f64,
+    /// Control ticks a robot that yields keeps backing off.
+    yield_ticks: u32,
+    /// Per row: ticks of backing off left, and in which sense (+1: it was
+    /// driving forwards).
+    backing_off: Vec<(u32, f64)>,
+}
+
+impl SeparationFilter {
+    /// The layer for robots of `footprint` with the speed and yaw-rate
+    /// limits `limits` (m/s, rad/s), applied once per control period
+    /// `period_s`.
+    pub fn new(
+        config: &SeparationConfig,
+        footprint: Footprint,
+        limits: [f64; 2],
+        period_s: f64,
+    ) -> Self {
+        let reach = footprint.reach();
+        // |n · ṗ| ≤ v_max + ω_max · reach, so a gap wider than this never binds.
+        let binding_gap = 2.0 * (limits[0] + limits[1] * reach) / config.rate_hz;
+        Self {
+            footprint,
+            margin_m: config.margin_m,
+            rate: config.rate_hz,
+            limits,
+            range_m: 2.0 * reach + config.margin_m + binding_gap,
+            yield_ticks: (YIELD_S / period_s).round().max(1.0) as u32,
+            backing_off: Vec::new(),
+        }
+    }
+
+    /// Filter the commands (`controls`, rows × (v, ω), already within the
+    /// limits) of robots at `states` (rows × (x, y, θ)); `changed[i]` tells
+    /// whether row i's command changed.
+    pub fn apply(&mut self, states: &[f64], controls: &mut [f64], changed: &mut [bool]) {
+        let rows = states.len() / 3;
+        self.backing_off.resize(rows, (0, 1.0));
+        let placed: Vec<Placed> = states.chunks_exact(3).map(Placed::new).collect();
+        // Neighbours by a sweep along x (deterministic order).
+        let mut order: Vec<usize> = (0..rows).collect();
+        order.sort_by(|&a, &b| states[3 * a].total_cmp(&states[3 * b]).then(a.cmp(&b)));
+        let mut constraints: Vec<Vec<HalfPlane>> = vec![Vec::new(); rows];
+        // Whether a robot earlier in the fleet constrains this one.
+        let mut yields = vec![false; rows];
+        for (k, &i) in order.iter().enumerate() {
+            for &j in &order[k + 1..] {
+                let dx = states[3 * j] - states[3 * i];
+                if dx > self.range_m {
+                    break;
+                }
+                let dy = states[3 * j + 1] - states[3 * i + 1];
+                if dx.hypot(dy) > self.range_m {
+                    continue;
+                }
+                let before = constraints[i].len() + constraints[j].len();
+                self.corner_constraints(&placed, i, j, &mut constraints);
+                self.corner_constraints(&placed, j, i, &mut constraints);
+                if constraints[i].len() + constraints[j].len() > before {
+                    yields[i.max(j)] = true;
+                }
+            }
+        }
+        for (row, ((c, cons), flag)) in controls
+            .chunks_exact_mut(2)
+            .zip(&constraints)
+            .zip(changed.iter_mut())
+            .enumerate()
+        {
+            *flag = false;
+            let backing = &mut self.backing_off[row];
+            if cons.is_empty() {
+                backing.0 = 0;
+                continue;
+            }
+            let u0 = [c[0] / self.limits[0], c[1] / self.limits[1]];
+            let mut u = solve(u0, cons);
+            let asked = u0[0].hypot(u0[1]);
+            if backing.0 > 0 {
+                backing.0 -= 1;
+                u = solve([-backing.1 * YIELD_SPEED, u0[1]], cons);
+            } else if asked > BLOCKED_MIN_COMMAND
+                && (u[0] - u0[0]).hypot(u[1] - u0[1]) > 0.5 * asked
+            {
+                // Blocked: the nearest command that turns right (left when
+                // reversing) at least `DEADLOCK_TURN`, where one keeps the
+                // constraints (see the module doc).
+                let sense = if u0[0] < 0.0 { -1.0 } else { 1.0 };
+                let mut turning = cons.clone();
+                turning.push(([0.0, -sense], DEADLOCK_TURN));
+                if let Some(t) = closest_feasible(u0, &turning) {
+                    u = t;
+                } else if yields[row] {
+                    // No turn is free (alongside another robot, either turn
+                    // swings a corner into it): the later robot in fleet
+                    // order backs off for `YIELD_S` and makes room for the
+                    // earlier one.
+                    *backing = (self.yield_ticks, sense);
+                    u = solve([-sense * YIELD_SPEED, u0[1]], cons);
+                }
+            }
+            if (u[0] - u0[0]).abs() > 1e-12 || (u[1] - u0[1]).abs() > 1e-12 {
+                *flag = true;
+                c[0] = u[0] * self.limits[0];
+                c[1] = u[1] * self.limits[1];
+            }
+        }
+    }
+
+    /// The constraints from robot `a`'s corners against robot `b`'s
+    /// rectangle, on both rows, unless no command within the limits could
+    /// break them.
+    fn corner_constraints(
+        &self,
+        placed: &[Placed],
+        a: usize,
+        b: usize,
+        constraints: &mut [Vec<HalfPlane>],
+    ) {
+        let (pa, pb) = (&placed[a], &placed[b]);
+        for corner in self.footprint.corners() {
+            let p = pa.world_point(corner);
+            let (sd, q_body, n_body) = self.footprint.signed_distance(pb.body_point(p));
+            let h = sd - self.margin_m;
+            let bound = -0.5 * self.rate * h;
+            let n = pb.rotate(n_body);
+            let q = pb.world_point(q_body);
+            let rate_a = pa.rate_along(n, p, self.limits);
+            let rate_b = pb.rate_along(n, q, self.limits);
+            for (row, coeff) in [(a, rate_a), (b, [-rate_b[0], -rate_b[1]])] {
+                // Over the box |u| ≤ 1, coeff · u ≥ -(|coeff_0| + |coeff_1|).
+                if bound > -(coeff[0].abs() + coeff[1].abs()) {
+                    constraints[row].push((coeff, bound));
+                }
+            }
+        }
+    }
+}
+
+/// The nearest command to `u0` that keeps the constraints `cons`, else the
+/// nearest one that does not close in, else standing still.
+fn solve(u0: [f64; 2], cons: &[HalfPlane]) -> [f64; 2] {
+    closest_feasible(u0, cons).unwrap_or_else(|| {
+        let relaxed: Vec<HalfPlane> = cons.iter().map(|&(a, b)| (a, b.min(0.0))).collect();
+        closest_feasible(u0, &relaxed).unwrap_or([0.0, 0.0])
+    })
+}
+
+/// The point of {u : |u_0| ≤ 1, |u_1| ≤ 1, a · u ≥ b for every constraint}
+/// nearest `u0`, or `None` when that set is empty. Exact: the nearest point
+/// of a convex polygon is `u0` itself, the projection on one of its edges'
+/// lines, or one of its vertices, all of which are candidates.
+fn closest_feasible(u0: [f64; 2], cons: &[HalfPlane]) -> Option<[f64; 2]> {
+    const TOL: f64 = 1e-9;
+    let mut all: Vec<HalfPlane> = vec![
+        ([1.0, 0.0], -1.0),
+        ([-1.0, 0.0], -1.0),
+        ([0.0, 1.0], -1.0),
+        ([0.0, -1.0], -1.0),
+    ];
+    all.extend(cons.iter().filter(|(a, _)| a[0].hypot(a[1]) > 1e-12));
+    // A constraint with no direction holds for every command or for none.
+    if cons
+        .iter()
+        .any(|(a, b)| a[0].hypot(a[1]) <= 1e-12 && *b > TOL)
+    {
+        return None;
+    }
+    let feasible = |u: [f64; 2]| {
+        all.iter()
+            .all(|(a, b)| a[0] * u[0] + a[1] * u[1] >= b - TOL)
+    };
+    if feasible(u0) {
+        return Some(u0);
+    }
+    let mut best: Option<([f64; 2], f64)> = None;
+    let mut consider = |u: [f64; 2]| {
+        if feasible(u) {
+            let gap = (u[0] - u0[0]).powi(2) + (u[1] - u0[1]).powi(2);
+            if best.is_none_or(|(_, g)| gap < g) {
+                best = Some((u, gap));
+            }
+        }
+    };
+    for (k, (a, b)) in all.iter().enumerate() {
+        let norm2 = a[0] * a[0] + a[1] * a[1];
+        let excess = (b - (a[0] * u0[0] + a[1] * u0[1])) / norm2;
+        consider([u0[0] + excess * a[0], u0[1] + excess * a[1]]);
+        for (a2, b2) in &all[k + 1..] {
+            let det = a[0] * a2[1] - a[1] * a2[0];
+            if det.abs() < 1e-12 {
+                continue;
+            }
+            consider([(b * a2[1] - a[1] * b2) / det, (a[0] * b2 - b * a2[0]) / det]);
+        }
+    }
+    best.map(|(u, _)| u)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A Husky-like footprint: 1.0 m long, 0.7 m wide, centred on the base;
+    /// margin 0.1 m, γ = 2 /s, limits 1 m/s and 2 rad/s.
+    fn filter() -> SeparationFilter {
+        let footprint = Footprint::of_extent([-0.5, 0.5, -0.35, 0.35]);
+        SeparationFilter::new(&SeparationConfig::default(), footprint, [1.0, 2.0], 0.05)
+    }
+
+    /// Two robots on the x axis, `gap` m between their noses, facing each
+    /// other, commanded `(v, ω)` each.
+    fn nose_to_nose(gap: f64, v: f64, w: f64) -> ([f64; 4], [bool; 2]) {
+        let half = 0.5 + 0.5 * gap;
+        let states = [-half, 0.0, 0.0, half, 0.0, std::f64::consts::PI];
+        let mut controls = [v, w, v, w];
+        let mut changed = [false; 2];
+        filter().apply(&states, &mut controls, &mut changed);
+        (controls, changed)
+    }
+
+    #[test]
+    fn the_footprint_signed_distance_is_exact() {
+        let f = Footprint::of_extent([-0.5, 0.5, -0.35, 0.35]);
+        // Beside the long side, past a corner, and inside near the nose.
+        let (d, q, n) = f.signed_distance([0.2, 1.35]);
+        assert!((d - 1.0).abs() < 1e-12 && q == [0.2, 0.35] && n == [0.0, 1.0]);
+        let (d, q, n) = f.signed_distance([0.8, -0.75]);
+        assert!((d - 0.5).abs() < 1e-12 && q == [0.5, -0.35]);
+        assert!((n[0] - 0.6).abs() < 1e-12 && (n[1] + 0.8).abs() < 1e-12);
+        let (d, q, n) = f.signed_distance([0.45, 0.1]);
+        assert!((d + 0.05).abs() < 1e-12 && q == [0.5, 0.1] && n == [1.0, 0.0]);
+        assert!((f.reach() - 0.5f64.hypot(0.35)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn robots_far_apart_are_left_alone() {
+        let mut f = filter();
+        let states = [0.0, 0.0, 0.0, 10.0, 0.0, std::f64::consts::PI];
+        let mut controls = [1.0, 0.3, 1.0, -0.2];
+        let mut changed = [true; 2];
+        f.apply(&states, &mut controls, &mut changed);
+        assert_eq!(controls, [1.0, 0.3, 1.0, -0.2]);
+        assert_eq!(changed, [false, false]);
+    }
+
+    #[test]
+    fn head_on_robots_slow_to_the_barrier_rate() {
+        // Each robot's share: n · ṗ ≥ -γ h / 2 with h = gap - margin, so at
+        // full speed v ≤ γ h / 2 = h: at a 1.2 m gap (h = 1.1) full speed is
+        // allowed; at 0.7 m (h = 0.6) it is cut to 0.6 m/s, straight on.
+        assert_eq!(
+            nose_to_nose(1.2, 1.0, 0.0),
+            ([1.0, 0.0, 1.0, 0.0], [false, false])
+        );
+        let (c, changed) = nose_to_nose(0.7, 1.0, 0.0);
+        assert_eq!(changed, [true, true]);
+        for r in 0..2 {
+            assert!(
+                (c[2 * r] - 0.6).abs() < 1e-9 && c[2 * r + 1].abs() < 1e-9,
+                "{c:?}"
+            );
+        }
+        // Backing away is always allowed.
+        assert_eq!(
+            nose_to_nose(0.3, -1.0, 0.5),
+            ([-1.0, 0.5, -1.0, 0.5], [false, false])
+        );
+    }
+
+    #[test]
+    fn a_blocked_robot_turns_right() {
+        // At a 0.3 m gap (h = 0.2) straight on would be cut to 0.2 m/s: both
+        // turn right (ω < 0), the same way, and so pass each other.
+        let (c, changed) = nose_to_nose(0.3, 1.0, 0.0);
+        assert_eq!(changed, [true, true]);
+        for r in 0..2 {
+            assert!(c[2 * r + 1] < -0.1, "{c:?}");
+            assert!(c[2 * r] <= 0.2 + 1e-9, "{c:?}");
+        }
+    }
+
+    /// The nearest approach of two footprints: the least signed distance of
+    /// a corner of one to the other.
+    fn footprint_gap(f: &SeparationFilter, a: &[f64], b: &[f64]) -> f64 {
+        let (pa, pb) = (Placed::new(a), Placed::new(b));
+        let one_way = |p: &Placed, q: &Placed| {
+            f.footprint
+                .corners()
+                .iter()
+                .map(|&c| f.footprint.signed_distance(q.body_point(p.world_point(c))).0)
+                .fold(f64::INFINITY, f64::min)
+        };
+        one_way(&pa, &pb).min(one_way(&pb, &pa))
+    }
+
+    #[test]
+    fn robots_driven_at_each_other_keep_the_margin_and_pass() {
+        // Two unicycles commanded straight at each other's start, stepped
+        // with the layer at 20 Hz: their footprints never come nearer than
+        // the margin (less one tick's first-order error), they do come near
+        // it, and they get past each other.
+        let mut f = filter();
+        for angle in [0.0, 0.2, -0.3] {
+            let mut s = [-4.0, 0.0, angle, 4.0, 0.0, std::f64::consts::PI + angle];
+            let mut nearest = f64::INFINITY;
+            for _ in 0..600 {
+                let mut controls = [1.0, 0.0, 1.0, 0.0];
+                for r in 0..2 {
+                    // Each heads for the other's start.
+                    let goal = if r == 0 { 4.0 } else { -4.0 };
+                    let want = (0.0 - s[3 * r + 1]).atan2(goal - s[3 * r]);
+                    let err = crate::geom::wrap_angle(want - s[3 * r + 2]);
+                    controls[2 * r + 1] = (2.0 * err).clamp(-2.0, 2.0);
+                    if (goal - s[3 * r]).abs() < 0.2 {
+                        controls[2 * r] = 0.0;
+                    }
+                }
+                let mut changed = [false; 2];
+                f.apply(&s, &mut controls, &mut changed);
+                for r in 0..2 {
+                    let [v, w] = [controls[2 * r], controls[2 * r + 1]];
+                    let th = s[3 * r + 2];
+                    s[3 * r] += 0.05 * v * th.cos();
+                    s[3 * r + 1] += 0.05 * v * th.sin();
+                    s[3 * r + 2] += 0.05 * w;
+                }
+                nearest = nearest.min(footprint_gap(&f, &s[..3], &s[3..]));
+            }
+            assert!(nearest > 0.1 - 0.02, "angle {angle}: nearest {nearest}");
+            assert!(nearest < 0.1 + 0.3, "angle {angle}: nearest {nearest}");
+            assert!(
+                s[0] > 2.0 && s[3] < -2.0,
+                "angle {angle}: they did not pass: {s:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_nearest_feasible_command_is_exact() {
+        // One constraint u_0 + u_1 ≥ 1 from u0 = (0, 0): the projection
+        // (0.5, 0.5).
+        let u = closest_feasible([0.0, 0.0], &[([1.0, 1.0], 1.0)]).unwrap();
+        assert!((u[0] - 0.5).abs() < 1e-12 && (u[1] - 0.5).abs() < 1e-12);
+        // With u_1 ≤ 0.2 as well: the vertex (0.8, 0.2).
+        let u = closest_feasible([0.0, 0.0], &[([1.0, 1.0], 1.0), ([0.0, -1.0], -0.2)]).unwrap();
+        assert!((u[0] - 0.8).abs() < 1e-12 && (u[1] - 0.2).abs() < 1e-12);
+        // u_0 ≥ 1.5 leaves the box: no command.
+        assert!(closest_feasible([0.0, 0.0], &[([1.0, 0.0], 1.5)]).is_none());
+    }
+
+    #[test]
+    fn robots_pressed_together_may_only_move_apart() {
+        // Three in a row, nose to tail and touching (0.1 m inside the
+        // margin). The rear robot must back off at γ · 0.1 / 2 = 0.1 m/s;
+        // the middle one, pressed from both sides, cannot satisfy both and
+        // may only not close in (it stops); the front one drives on.
+        let mut f = filter();
+        let states = [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0];
+        let mut controls = [1.0, 0.0, 1.0, 0.0, 1.0, 0.0];
+        let mut changed = [false; 3];
+        f.apply(&states, &mut controls, &mut changed);
+        // (Blocked, the rear robot also turns right at half the limit, which
+        // swings a front corner 0.35 m/s forwards: it backs off that much
+        // more.)
+        assert!((controls[0] + 0.45).abs() < 1e-9, "rear robot {controls:?}");
+        assert!((controls[1] + 1.0).abs() < 1e-9, "rear robot {controls:?}");
+        assert!(controls[2].abs() < 1e-9, "middle robot {controls:?}");
+        assert_eq!(&controls[4..], &[1.0, 0.0], "front robot");
+        assert_eq!(changed, [true, true, false]);
+    }
+}

@@ -1,0 +1,134 @@
+//! Fleets: robots that can meet each other, and physics split over worlds.
+//!
+//! - fleet16.toml / fleet64.toml (robot collisions on, the separation layer
+//!   on, the paper's target, far too small for the fleet): no robot tips
+//!   over or touches another, the fleet packs around the target;
+//! - with the separation layer off, the same robots do collide (the layer is
+//!   what keeps them apart);
+//! - robots that cannot touch are split over several rapier worlds and
+//!   stepped in parallel: results are the same on 1 and 2 threads, and a
+//!   robot's run does not depend on the other robots of its world.
+
+use husky_sim::config::scenario::Scenario;
+use husky_sim::report::RunReport;
+use husky_sim::sim::runner::{self, RunOptions};
+use husky_sim::sweep::scenario_with;
+use std::path::{Path, PathBuf};
+
+fn scenario_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios")
+        .join(name)
+}
+
+fn with(name: &str, fields: &[(&str, toml::Value)]) -> Scenario {
+    let assignment = fields
+        .iter()
+        .map(|(f, v)| (f.to_string(), v.clone()))
+        .collect();
+    scenario_with(&scenario_path(name), &assignment).unwrap()
+}
+
+fn run(scenario: &Scenario, seed: u64) -> RunReport {
+    let (mut setup, mut commander) = runner::prepare(scenario, Some(seed)).unwrap();
+    runner::run_loop(&mut setup, &mut commander, &mut [], RunOptions::default())
+        .unwrap()
+        .report
+}
+
+fn max_distance(r: &RunReport) -> f64 {
+    r.fleet.physics.max_m
+}
+
+#[test]
+fn sixteen_huskies_pack_around_the_target_without_tipping_or_touching() {
+    let scenario = Scenario::load(&scenario_path("fleet16.toml")).unwrap();
+    for seed in [1, 2, 3] {
+        let r = run(&scenario, seed);
+        println!("seed {seed}:\n{}", r.summary());
+        let i = &r.fleet.interaction;
+        assert_eq!(r.fleet.robots_tipped_over, 0, "seed {seed}");
+        assert_eq!(i.robots_touching_robots, 0, "seed {seed}");
+        // Every robot met the others (the layer acted on all of them) ...
+        assert_eq!(i.robots_separated, 16, "seed {seed}");
+        // ... and still packed near the target: a perfect hexagonal packing
+        // of 16 footprints (with the margin) has a radius of about 2.1 m.
+        assert!(max_distance(&r) <= 4.5, "seed {seed}: {}", max_distance(&r));
+        assert!(r.fleet.physics.median_m <= 2.7, "seed {seed}");
+        // Far too many robots for the target: the distribution match tells.
+        let m = i.distribution.unwrap();
+        assert!(m.energy_distance_m > 5.0 * m.floor_p95_m, "{m:?}");
+    }
+}
+
+#[test]
+fn without_the_separation_layer_the_same_robots_collide() {
+    let scenario = with("fleet16.toml", &[("separation.enabled", false.into())]);
+    let r = run(&scenario, 1);
+    println!("{}", r.summary());
+    let i = &r.fleet.interaction;
+    assert_eq!(i.robots_separated, 0);
+    assert!(i.robots_touching_robots >= 8, "{i:?}");
+    assert!(i.robot_contacts >= 8, "{i:?}");
+}
+
+#[test]
+fn sixty_four_huskies_pack_around_the_target_without_tipping() {
+    let scenario = Scenario::load(&scenario_path("fleet64.toml")).unwrap();
+    let r = run(&scenario, 1);
+    println!("{}", r.summary());
+    assert_eq!(r.fleet.robots_tipped_over, 0);
+    assert_eq!(r.fleet.interaction.robots_touching_robots, 0);
+    assert!(r.fleet.physics.p95_m <= 8.0, "{:?}", r.fleet.physics);
+    assert!(r.fleet.physics.median_m <= 4.6, "{:?}", r.fleet.physics);
+}
+
+/// 40 Huskies that cannot touch, 10 s: two rapier worlds (32 + 8).
+fn split_fleet() -> Scenario {
+    with(
+        "four_husky.toml",
+        &[("fleet.count", 40i64.into()), ("duration_s", 10.0.into())],
+    )
+}
+
+#[test]
+fn a_split_fleet_gives_the_same_results_on_one_and_two_threads() {
+    let scenario = split_fleet();
+    let (setup, _) = runner::prepare(&scenario, Some(5)).unwrap();
+    assert_eq!(setup.world.world_count(), 2);
+    let on = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| run(&scenario, 5))
+    };
+    let (one, two) = (on(1), on(2));
+    assert_eq!(one.robots, two.robots);
+    assert_eq!(one.kinematic, two.kinematic);
+}
+
+#[test]
+fn a_robot_alone_drives_exactly_as_in_a_split_fleet() {
+    // Robot 35 is in the second world (with 7 others); run alone from the
+    // same pose, it ends at the same place to the bit.
+    let scenario = split_fleet();
+    let fleet = run(&scenario, 5);
+    let (setup, _) = runner::prepare(&scenario, Some(5)).unwrap();
+    let [x, y, yaw] = setup.initial[35];
+    // A degenerate start box is the pose itself.
+    let at = |v: f64| toml::Value::Array(vec![v.into(), v.into()]);
+    let alone = with(
+        "four_husky.toml",
+        &[
+            ("fleet.count", 1i64.into()),
+            ("duration_s", 10.0.into()),
+            ("fleet.uniform.x_m", at(x)),
+            ("fleet.uniform.y_m", at(y)),
+            ("fleet.uniform.yaw_rad", at(yaw)),
+        ],
+    );
+    let single = run(&alone, 5);
+    assert_eq!(single.robots[0].initial, fleet.robots[35].initial);
+    assert_eq!(single.robots[0].final_pose, fleet.robots[35].final_pose);
+}
