@@ -312,3 +312,24 @@ fn bad_safety_section() {
         &["safety.turn_time_s", "one control period"],
     );
 }
+
+#[test]
+fn bad_separation_section() {
+    Case::new().refused(
+        |s| s + "\n[separation]\nmargin_m = -0.1\n",
+        &["case.toml", "separation.margin_m", ">= 0"],
+    );
+    Case::new().refused(
+        |s| s + "\n[separation]\nrate_hz = 0.0\n",
+        &["separation.rate_hz", "> 0"],
+    );
+    // Enforced once per 0.05 s tick: a gap could close by more than half.
+    Case::new().refused(
+        |s| s + "\n[separation]\nrate_hz = 15.0\n",
+        &["separation.rate_hz", "half the control rate"],
+    );
+    Case::new().refused(
+        |s| s + "\n[separation]\nenabled = \"yes\"\n",
+        &["case.toml", "enabled"],
+    );
+}

@@ -487,7 +487,11 @@ mod tests {
             f.footprint
                 .corners()
                 .iter()
-                .map(|&c| f.footprint.signed_distance(q.body_point(p.world_point(c))).0)
+                .map(|&c| {
+                    f.footprint
+                        .signed_distance(q.body_point(p.world_point(c)))
+                        .0
+                })
                 .fold(f64::INFINITY, f64::min)
         };
         one_way(&pa, &pb).min(one_way(&pb, &pa))
