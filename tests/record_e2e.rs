@@ -80,9 +80,10 @@ dir = "{out}"
 }
 
 /// The expectations for tests/py/check_run_rrd.py from the report: the
-/// scenario's own entities plus `extra_entities`, and with `slide_filter` the
-/// filter's plot, which must then match the report's `filtered_ticks` (and
-/// must be absent without it).
+/// scenario's own entities plus `extra_entities`; the separation layer's plot
+/// (robot collisions are on), which must match the report's
+/// `separation_ticks`; and with `slide_filter` the filter's plot, which must
+/// then match `filtered_ticks` (and must be absent without it).
 fn expected_from_report(
     report: &serde_json::Value,
     dir: &Path,
@@ -118,6 +119,7 @@ fn expected_from_report(
     .map(|s| (*s).to_owned())
     .collect();
     let mut filtered = serde_json::Map::new();
+    let mut separated = serde_json::Map::new();
     let mut reversals = serde_json::Map::new();
     for r in robots {
         let name = r["name"].as_str().unwrap();
@@ -133,6 +135,7 @@ fn expected_from_report(
         entities.push(format!("/world/{name}"));
         entities.push(format!("/world/{name}/chassis"));
         filtered.insert(name.into(), r["filtered_ticks"].clone());
+        separated.insert(name.into(), r["separation_ticks"].clone());
         reversals.insert(name.into(), r["speed_reversals"].clone());
     }
     let filter_plot = "/plots/slide_filter".to_owned();
@@ -142,6 +145,16 @@ fn expected_from_report(
     } else {
         vec![filter_plot]
     };
+    // These scenarios leave robot collisions on, so the separation layer is.
+    entities.push("/plots/separation".to_owned());
+    let mut layers = vec![serde_json::json!({
+        "plot": "/plots/separation", "what": "separation layer", "ticks": separated
+    })];
+    if slide_filter {
+        layers.push(serde_json::json!({
+            "plot": "/plots/slide_filter", "what": "slide filter", "ticks": filtered
+        }));
+    }
     let mut v = serde_json::json!({
         "robots": names,
         "final_position": pos,
@@ -154,9 +167,7 @@ fn expected_from_report(
         "position_tol_m": 1e-3,
         "speed_reversals": reversals,
     });
-    if slide_filter {
-        v["filtered_ticks"] = serde_json::Value::Object(filtered);
-    }
+    v["layer_ticks"] = serde_json::Value::Array(layers);
     let p = dir.join("expected.json");
     std::fs::write(&p, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
     p

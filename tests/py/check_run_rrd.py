@@ -16,7 +16,8 @@ EXPECTED.json:
     "entities": ["/world", ...], # paths that must be present
     "absent": ["/plots/...", ...], # optional: paths that must not be
     "position_tol_m": 0.001,     # optional, default 1 mm
-    "filtered_ticks": {"husky_0": k, ...}  # optional: ticks plots/slide_filter is 1
+    "layer_ticks": [{"plot": "/plots/separation", "what": "...", "ticks": {"husky_0": k, ...}}]
+                 # optional: per safety layer, the ticks its 0/1 plot is 1
   }
 
 Prints one line per check and exits 1 if any failed. Binds only 127.0.0.1.
@@ -112,8 +113,8 @@ def main() -> int:
                 f"plots/distance last row {last} == {want}",
             )
 
-        if "filtered_ticks" in exp:
-            ent = "/plots/slide_filter"
+        for layer in exp.get("layer_ticks", []):
+            ent = layer["plot"]
             col = f"{ent}:Scalars:scalars"
             table = ds.filter_contents([ent]).reader(index="tick").to_arrow_table()
             rows = [
@@ -121,12 +122,12 @@ def main() -> int:
                 for t, v in zip(table.column("tick").to_pylist(), table.column(col).to_pylist())
                 if t is not None and v is not None
             ]
-            check(len(rows) == exp["control_ticks"] + 1, f"plots/slide_filter has one row per tick ({len(rows)})")
+            check(len(rows) == exp["control_ticks"] + 1, f"{ent} has one row per tick ({len(rows)})")
             for k, name in enumerate(exp["robots"]):
                 got = sum(1 for row in rows if row[k] == 1.0)
                 binary = all(row[k] in (0.0, 1.0) for row in rows)
-                want = exp["filtered_ticks"][name]
-                check(binary and got == want, f"{name}: slide filter acted on {got} ticks, the report says {want}")
+                want = layer["ticks"][name]
+                check(binary and got == want, f"{name}: the {layer['what']} acted on {got} ticks, the report says {want}")
 
         ent = "/world/trajectories"
         col = f"{ent}:LineStrips3D:strips"

@@ -280,25 +280,29 @@ pub fn assert_run(rrd: &Path, expected: &Path) {
             ),
         );
     }
-    if let Some(filtered) = exp.get("filtered_ticks") {
+    // The safety layers' 0/1 plots against the report's tick counts.
+    let layers = exp.get("layer_ticks").and_then(Value::as_array);
+    for layer in layers.into_iter().flatten() {
+        let plot = layer["plot"].as_str().unwrap();
+        let what = layer["what"].as_str().unwrap();
         let rows: Vec<Vec<f64>> = rec
-            .rows("/plots/slide_filter", "Scalars:scalars", "tick")
+            .rows(plot, "Scalars:scalars", "tick")
             .iter()
             .map(|(_, v)| f64s(v))
             .collect();
         c.check(
             rows.len() == control_ticks + 1,
-            format!("plots/slide_filter has one row per tick ({})", rows.len()),
+            format!("{plot} has one row per tick ({})", rows.len()),
         );
         for (k, name) in robots.iter().enumerate() {
             let got = rows.iter().filter(|r| r.get(k) == Some(&1.0)).count() as u64;
             let binary = rows
                 .iter()
                 .all(|r| matches!(r.get(k), Some(&x) if x == 0.0 || x == 1.0));
-            let want = filtered[*name].as_u64().unwrap();
+            let want = layer["ticks"][*name].as_u64().unwrap();
             c.check(
                 binary && got == want,
-                format!("{name}: slide filter acted on {got} ticks, the report says {want}"),
+                format!("{name}: the {what} acted on {got} ticks, the report says {want}"),
             );
         }
     }
