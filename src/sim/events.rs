@@ -122,7 +122,7 @@ impl EventDetector {
     }
 
     /// The flags the physics marks this tick's obstacle contacts in
-    /// ([`crate::sim::world::SimWorld::mark_obstacle_contacts`]).
+    /// ([`crate::sim::world::SimWorld::advance`]).
     pub fn contacts_mut(&mut self) -> &mut [bool] {
         &mut self.touching
     }

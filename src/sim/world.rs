@@ -297,8 +297,10 @@ impl SimWorld {
     }
 
     /// `steps` physics steps of every world, in parallel. With
-    /// `obstacle_contacts`, every step marks the robots touching obstacles
-    /// in it (see [`Self::mark_obstacle_contacts`]).
+    /// `obstacle_contacts`, every step marks
+    /// `touching[robot * obstacles + obstacle] = true` for every robot
+    /// collider closer than [`CONTACT_DISTANCE_M`] to an obstacle (exact
+    /// parry distance, for the pairs rapier's broad phase reports).
     pub fn advance(&mut self, steps: usize, obstacle_contacts: Option<&mut [bool]>) {
         use rayon::prelude::*;
         let n_obs = self.obstacles.len();
@@ -389,23 +391,11 @@ impl SimWorld {
     pub fn obstacle_count(&self) -> usize {
         self.obstacles.len()
     }
-
-    /// Mark `touching[robot * obstacles + obstacle] = true` for every robot
-    /// collider closer than [`CONTACT_DISTANCE_M`] to an obstacle (exact
-    /// parry distance, for the pairs rapier's broad phase reports).
-    pub fn mark_obstacle_contacts(&self, touching: &mut [bool]) {
-        let cells = self
-            .robots_per_part
-            .saturating_mul(self.obstacles.len().max(1));
-        for (part, t) in self.parts.iter().zip(touching.chunks_mut(cells)) {
-            part.mark_obstacle_contacts(t);
-        }
-    }
 }
 
 impl Part {
-    /// [`SimWorld::mark_obstacle_contacts`] for this world's robots, with
-    /// `touching` its robots' rows.
+    /// The obstacle contacts of [`SimWorld::advance`] for this world's
+    /// robots, with `touching` its robots' rows.
     fn mark_obstacle_contacts(&self, touching: &mut [bool]) {
         let n_obs = self.obstacle_colliders.len();
         let np = &self.physics.narrow_phase;
