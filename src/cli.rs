@@ -36,11 +36,23 @@ pub enum Command {
 #[command(allow_negative_numbers = true)]
 pub struct TrainArgs {
     /// Training config (TOML), e.g. scenarios/train_notebook.toml.
-    pub config: PathBuf,
-    /// Where the policy file goes (default: the config's `output.policy`).
+    #[arg(required_unless_present = "scenario", conflicts_with = "scenario")]
+    pub config: Option<PathBuf>,
+    /// Derive the training config from a run scenario instead (its start
+    /// region, target, speed limits and obstacles; the rest from the default
+    /// recipe) and train the policy its `[policy] file` names.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Print the training config (derived, or read and resolved) as TOML
+    /// and exit without training; the output is valid input for `train`.
+    #[arg(long)]
+    pub print_config: bool,
+    /// Where the policy file goes (default: the config's `output.policy`,
+    /// with --scenario the scenario's `policy.file`).
     #[arg(long)]
     pub policy: Option<PathBuf>,
-    /// Directory for the training log and plots (default: the config's `output.dir`).
+    /// Directory for the training log and plots (default: the config's
+    /// `output.dir`, with --scenario out/train_<name>).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Override the number of epochs.

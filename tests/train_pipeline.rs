@@ -309,3 +309,42 @@ fn eval_reports_the_spread_over_independent_draws() {
     assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("--draws"), "{stderr}");
 }
+
+/// A recipe that cannot learn (a learning rate of 1e-9) stops on its cost
+/// plateau after `optim.plateau_epochs`, and `train` refuses to ship the
+/// policy: exit 1, the reason, no file at the policy path, and the policy,
+/// log and plots kept in the output directory.
+#[test]
+fn a_stuck_recipe_stops_on_its_plateau_and_is_not_shipped() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("stuck.toml");
+    let text = short_toml();
+    assert!(text.contains("learning_rate = 0.01"));
+    let text = text.replacen(
+        "learning_rate = 0.01",
+        "learning_rate = 1e-9\nplateau_epochs = 5",
+        1,
+    );
+    std::fs::write(&path, text).unwrap();
+    let policy = dir.path().join("policy.json");
+    let out = dir.path().join("out");
+    let run = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+        .args(["train", path.to_str().unwrap(), "--policy"])
+        .arg(&policy)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("did not reach p_target") && err.contains("at epoch 6 of 40"),
+        "{err}"
+    );
+    assert!(!policy.exists(), "a stuck policy must not be shipped");
+    assert!(out.join("rejected_policy.json").is_file());
+    let log = std::fs::read_to_string(out.join("training_log.csv")).unwrap();
+    assert_eq!(log.lines().count(), 1 + 6, "header and epochs 1-6:\n{log}");
+    let kept = Policy::load(&out.join("rejected_policy.json")).unwrap();
+    assert_eq!(kept.meta.metrics["epochs"], 6);
+}

@@ -2,8 +2,10 @@
 //! log (CSV), the plots and the final evaluation.
 
 use crate::cli::TrainArgs;
+use crate::config::scenario::Scenario;
 use crate::config::train::TrainConfig;
-use crate::control::train::{train, EpochLog, TrainObserver};
+use crate::control::eval::MIN_LEARNED_FRACTION;
+use crate::control::train::{train, EpochLog, StopReason, TrainObserver};
 use crate::error::{Error, Result};
 use crate::io::Origin;
 use crate::record::TrainRecorder;
@@ -57,19 +59,37 @@ impl TrainObserver for Progress {
 
 /// Execute `husky-sim train`.
 pub fn execute(args: &TrainArgs) -> Result<()> {
-    let mut config = TrainConfig::load(&args.config)?;
+    let (mut config, source) = match (&args.config, &args.scenario) {
+        (Some(path), _) => (TrainConfig::load(path)?, path.clone()),
+        (None, Some(path)) => {
+            let scenario = Scenario::load(path)?;
+            let radius = crate::sim::setup::footprint_radius(&scenario)?;
+            (TrainConfig::from_scenario(&scenario, radius)?, path.clone())
+        }
+        (None, None) => unreachable!("clap requires a config or --scenario"),
+    };
     if let Some(e) = args.epochs {
         config.optim.epochs = e;
     }
     if let Some(s) = args.seed {
         config.seed = s;
     }
-    config.validate(&args.config)?;
-    crate::control::train::check_engine(&config, &args.config)?;
+    config.validate(&source)?;
+    crate::control::train::check_engine(&config, &source)?;
+    if args.print_config {
+        let text = toml::to_string(&config)
+            .map_err(|e| Error::Runtime(format!("cannot write the config as TOML: {e}")))?;
+        println!(
+            "# The training config of {} (husky-sim {}).\n{text}",
+            source.display(),
+            env!("CARGO_PKG_VERSION")
+        );
+        return Ok(());
+    }
     if let Some(init) = &config.policy.init_from {
         crate::control::policy::Policy::load(init).map_err(|e| {
             Error::invalid(
-                &args.config,
+                &source,
                 "policy.init_from",
                 format!("a valid policy file: {e}"),
             )
@@ -81,14 +101,29 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         if given {
             Origin::Flag(flag)
         } else {
-            Origin::Field(&args.config, field)
+            Origin::Field(&source, field)
         }
     };
     crate::io::check_output_file(
         &policy_path,
-        origin(args.policy.is_some(), "--policy", "output.policy"),
+        origin(
+            args.policy.is_some(),
+            "--policy",
+            if args.scenario.is_some() {
+                "policy.file"
+            } else {
+                "output.policy"
+            },
+        ),
     )?;
-    crate::io::check_output_dir(&out_dir, origin(args.out.is_some(), "--out", "output.dir"))?;
+    crate::io::check_output_dir(
+        &out_dir,
+        if args.out.is_some() || args.scenario.is_some() {
+            Origin::Flag("--out")
+        } else {
+            Origin::Field(&source, "output.dir")
+        },
+    )?;
     if let Some(rrd) = &args.rrd {
         crate::io::check_output_file(rrd, Origin::Flag("--rrd"))?;
     }
@@ -132,7 +167,15 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
     let outcome = outcome?;
     let json = serde_json::to_string_pretty(&outcome.policy)
         .map_err(|e| Error::Runtime(format!("cannot serialise the policy: {e}")))?;
-    crate::io::write_atomic(&policy_path, json.as_bytes())?;
+    // A policy that did not learn is kept for inspection, not shipped.
+    let learned = outcome.eval.summary.learned_fraction();
+    let rejected = learned.is_some_and(|f| f < MIN_LEARNED_FRACTION);
+    let written_to = if rejected {
+        out_dir.join("rejected_policy.json")
+    } else {
+        policy_path.clone()
+    };
+    crate::io::write_atomic(&written_to, json.as_bytes())?;
     write_log(&out_dir.join("training_log.csv"), &outcome.log)?;
     let eval_json = serde_json::to_string_pretty(&outcome.eval.summary).expect("plain data");
     crate::io::write_atomic(&out_dir.join("eval.json"), eval_json.as_bytes())?;
@@ -155,15 +198,42 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         false,
     )?;
     let s = &outcome.eval.summary;
+    if let StopReason::Plateau { .. } = outcome.stop {
+        eprintln!(
+            "note: training stopped {}",
+            outcome.stop.describe(config.optim.epochs)
+        );
+    }
+    if rejected {
+        return Err(Error::Runtime(format!(
+            "training did not reach p_target: on {} fresh test states the divergence is {:.3}, \
+             {:.0} % of the way (log scale) from p_initial's {:.3} to the floor {:.3}, below \
+             the {:.0} % a policy needs to be shipped (mean xy distance {:.3}). Training ended \
+             {}: change the recipe or the seed. {} was not written; the \
+             policy is in {} and the log and plots in {}",
+            s.samples,
+            s.final_divergence,
+            learned.unwrap_or(0.0) * 100.0,
+            s.initial_divergence,
+            s.target_floor_divergence,
+            MIN_LEARNED_FRACTION * 100.0,
+            s.mean_xy_distance,
+            outcome.stop.describe(config.optim.epochs),
+            policy_path.display(),
+            written_to.display(),
+            out_dir.display()
+        )));
+    }
     println!(
-        "trained {} for {} epochs in {:.1} s: final cost {:.4}; on {} fresh test states: divergence {:.3} (target floor {:.3}), mean xy distance {:.3}, final mean {:?}; policy -> {}, log and plots -> {}",
+        "trained {} for {} epochs in {:.1} s: final cost {:.4}; on {} fresh test states: divergence {:.3} (target floor {:.3}; {} of the way from p_initial), mean xy distance {:.3}, final mean {:?}; policy -> {}, log and plots -> {}",
         config.name,
-        config.optim.epochs,
+        outcome.log.len(),
         outcome.log.last().map_or(0.0, |l| l.seconds),
         outcome.log.last().map_or(f64::NAN, |l| l.cost),
         s.samples,
         s.final_divergence,
         s.target_floor_divergence,
+        learned.map_or("n/a".to_string(), |f| format!("{:.0} %", f * 100.0)),
         s.mean_xy_distance,
         s.final_mean.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
         policy_path.display(),

@@ -27,6 +27,10 @@ pub struct EvalSummary {
     /// The same divergence between two independent p_target sample sets: the
     /// estimator's floor at this sample size.
     pub target_floor_divergence: f64,
+    /// The same divergence for the test states at t = 0 (p_initial): where
+    /// an untrained policy leaves them. 0 in files written before it existed.
+    #[serde(default)]
+    pub initial_divergence: f64,
     /// Mean of the final states per coordinate.
     pub final_mean: Vec<f64>,
     /// Standard deviation of the final states per coordinate.
@@ -44,6 +48,39 @@ pub struct EvalSummary {
     #[serde(default)]
     pub trajectories_hitting_obstacles: usize,
 }
+
+impl EvalSummary {
+    /// How far the policy took the test states from p_initial towards
+    /// p_target, on a log scale of the divergence: 0 where an untrained
+    /// policy leaves them, 1 at the estimator's floor, clamped to [0, 1].
+    /// `None` where the initial divergence is not above the floor (nothing
+    /// to learn) or was not recorded.
+    pub fn learned_fraction(&self) -> Option<f64> {
+        let (d0, d, floor) = (
+            self.initial_divergence,
+            self.final_divergence,
+            self.target_floor_divergence,
+        );
+        // The estimators can dip below zero near their floor; compare with
+        // a small positive stand-in.
+        if ![d0, d, floor].iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let tiny = 1e-9;
+        let (d0, d, floor) = (d0.max(tiny), d.max(tiny), floor.max(tiny));
+        if d0 <= floor * 1.5 {
+            return None;
+        }
+        Some(((d0 / d).ln() / (d0 / floor).ln()).clamp(0.0, 1.0))
+    }
+}
+
+/// Below this [`EvalSummary::learned_fraction`], `husky-sim train` refuses to
+/// ship the policy: it left the test states nearer p_initial than p_target
+/// on the divergence's log scale. The Husky recipe stuck on its plateau
+/// (wrapped heading input, seeds 2 and 3) ends at 0.11–0.18; the shipped
+/// policies end at 0.52–0.96.
+pub const MIN_LEARNED_FRACTION: f64 = 0.35;
 
 /// An evaluation with its sample clouds (for plots).
 pub struct EvalReport {
@@ -140,7 +177,9 @@ pub fn evaluate(
         .eval_bandwidth
         .unwrap_or_else(|| bandwidth_for(config, &target));
     let final_divergence = scalar(&divergence(config, fin, tgt.clone(), h));
-    let target_floor_divergence = scalar(&divergence(config, tgt_b, tgt, h));
+    let target_floor_divergence = scalar(&divergence(config, tgt_b, tgt.clone(), h));
+    let init = select_dims(samples_tensor(&initial, &device), &dims);
+    let initial_divergence = scalar(&divergence(config, init, tgt, h));
     let (final_mean, final_std) = mean_std(&final_states);
     let mut distances: Vec<f64> = (0..samples)
         .map(|i| {
@@ -157,6 +196,7 @@ pub fn evaluate(
             seed,
             final_divergence,
             target_floor_divergence,
+            initial_divergence,
             final_mean,
             final_std,
             mean_xy_distance,
@@ -187,4 +227,42 @@ pub fn mean_std(s: &Samples) -> (Vec<f64>, Vec<f64>) {
         }
     }
     (mean, var.into_iter().map(f64::sqrt).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn summary(initial: f64, last: f64, floor: f64) -> EvalSummary {
+        EvalSummary {
+            samples: 2000,
+            seed: 0,
+            final_divergence: last,
+            target_floor_divergence: floor,
+            initial_divergence: initial,
+            final_mean: vec![],
+            final_std: vec![],
+            mean_xy_distance: 0.0,
+            median_xy_distance: 0.0,
+            max_abs_control: vec![],
+            trajectories_leaving_free_space: 0,
+            trajectories_hitting_obstacles: 0,
+        }
+    }
+
+    #[test]
+    fn the_learned_fraction_runs_on_a_log_scale_from_p_initial_to_the_floor() {
+        let f = |a, b, c| summary(a, b, c).learned_fraction();
+        // husky.json and the stuck seed-2 recipe (their eval figures).
+        assert!((f(6256.4, 0.508, 0.0335).unwrap() - 0.776).abs() < 1e-3);
+        assert!((f(6256.4, 1695.3, 0.0335).unwrap() - 0.108).abs() < 1e-3);
+        // Half way in logs: the geometric mean of the two ends.
+        assert!((f(100.0, 1.0, 0.01).unwrap() - 0.5).abs() < 1e-12);
+        // Clamped; below zero at the floor; nothing to learn; no record.
+        assert_eq!(f(100.0, 200.0, 0.01), Some(0.0));
+        assert_eq!(f(100.0, -0.01, 0.01), Some(1.0));
+        assert_eq!(f(0.012, 0.011, 0.01), None);
+        assert_eq!(f(0.0, 0.5, 0.03), None);
+        assert_eq!(f(100.0, f64::NAN, 0.01), None);
+    }
 }

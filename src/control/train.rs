@@ -16,7 +16,7 @@ use super::policy::{MlpWeights, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FO
 use super::provenance::Provenance;
 use super::rollout::{DriveCost, Rollout};
 use super::system::{self, ControlAffine};
-use crate::config::train::{CostKind, Engine, InputScaling, TrainConfig};
+use crate::config::train::{CostKind, Engine, InputScaling, TrainConfig, PLATEAU_IMPROVEMENT};
 use crate::error::{Error, Result};
 use crate::geom::obstacles::ObstacleField;
 use burn::optim::{decay::WeightDecayConfig, AdamConfig};
@@ -70,12 +70,74 @@ pub struct TrainOutcome {
     pub policy: PolicyFile,
     /// One entry per epoch.
     pub log: Vec<EpochLog>,
+    /// Why training ended.
+    pub stop: StopReason,
     /// The evaluation on fresh test states that went into the metadata.
     pub eval: EvalReport,
     /// The reverse starting cloud (final forward samples) and the target samples.
     pub forward_final: Samples,
     /// Samples of p_target used in training.
     pub target: Samples,
+}
+
+/// Why a training run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// It ran all `optim.epochs`.
+    Budget,
+    /// The lowest cost had not fallen by [`PLATEAU_IMPROVEMENT`] since epoch
+    /// `since`, so it stopped after `epoch` (`optim.plateau_epochs`).
+    Plateau {
+        /// The last epoch that lowered the cost by more than the tolerance.
+        since: usize,
+        /// The last epoch run.
+        epoch: usize,
+    },
+}
+
+impl StopReason {
+    /// One line for the metadata and the console.
+    pub fn describe(&self, budget: usize) -> String {
+        match *self {
+            StopReason::Budget => format!("after all {budget} epochs"),
+            StopReason::Plateau { since, epoch } => format!(
+                "at epoch {epoch} of {budget}: the lowest cost had not fallen by {:.0} % since \
+                 epoch {since} (optim.plateau_epochs = {})",
+                PLATEAU_IMPROVEMENT * 100.0,
+                epoch - since
+            ),
+        }
+    }
+}
+
+/// Detects a cost plateau: no fall of the lowest cost by more than
+/// [`PLATEAU_IMPROVEMENT`] (relative) in `patience` epochs.
+struct PlateauWatch {
+    patience: usize,
+    mark: f64,
+    mark_epoch: usize,
+}
+
+impl PlateauWatch {
+    fn new(patience: usize) -> Self {
+        Self {
+            patience,
+            mark: f64::INFINITY,
+            mark_epoch: 0,
+        }
+    }
+
+    /// Record `cost` at `epoch`; `Some(since)` once the cost has been on a
+    /// plateau since epoch `since` for `patience` epochs.
+    fn stalled(&mut self, epoch: usize, cost: f64) -> Option<usize> {
+        // The lowest cost may be negative (log terms, a KL estimate below
+        // its floor): progress is a fall by the tolerance of its magnitude.
+        if self.mark_epoch == 0 || cost < self.mark - PLATEAU_IMPROVEMENT * self.mark.abs() {
+            self.mark = cost;
+            self.mark_epoch = epoch;
+        }
+        (self.patience > 0 && epoch - self.mark_epoch >= self.patience).then_some(self.mark_epoch)
+    }
 }
 
 /// Number of fresh test states in the final evaluation stored in a policy.
@@ -327,7 +389,9 @@ pub fn check_engine(config: &TrainConfig, path: &std::path::Path) -> Result<()> 
 }
 
 /// Train a policy (Algorithm 1) and evaluate it on fresh test states. The
-/// policy returned is the network of the epoch with the lowest cost.
+/// policy returned is the network of the epoch with the lowest cost (or the
+/// average of the weights). Training ends after `optim.epochs`, or earlier
+/// on a cost plateau (`optim.plateau_epochs`).
 pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<TrainOutcome> {
     let started = Instant::now();
     let device = Device::flex().autodiff();
@@ -373,6 +437,8 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
     let every = config.forward.resample_every;
     let mut log = Vec::with_capacity(config.optim.epochs);
     let mut best: Option<(f64, usize, Mlp)> = None;
+    let mut plateau = PlateauWatch::new(config.optim.plateau_epochs);
+    let mut stop = StopReason::Budget;
     let ema_decay = config.optim.ema_decay;
     // Started from zero and divided by 1 − d^E at the end (Adam's bias
     // correction), so the untrained weights carry no share of the average.
@@ -418,11 +484,16 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         if crate::interrupt::requested() {
             return Err(Error::Interrupted);
         }
+        if let Some(since) = plateau.stalled(epoch, cost_value) {
+            stop = StopReason::Plateau { since, epoch };
+            break;
+        }
     }
+    let epochs_run = log.len();
     let (best_cost, best_epoch, best_net) = best.expect("at least one epoch");
     // The average when averaging, else the lowest-cost epoch's network.
     if let Some(avg) = average.as_mut() {
-        let updates = config.optim.epochs as i32;
+        let updates = epochs_run as i32;
         scale_weights(avg, 1.0 / (1.0 - ema_decay.powi(updates)));
     }
     let mut file = PolicyFile {
@@ -444,12 +515,14 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         "best_cost": best_cost,
         "best_epoch": best_epoch,
         "saved_network": if ema_decay > 0.0 { "ema" } else { "best_epoch" },
-        "epochs": config.optim.epochs,
+        "epochs": epochs_run,
+        "stopped": stop.describe(config.optim.epochs),
         "eval": eval.summary,
     });
     Ok(TrainOutcome {
         policy: file,
         log,
+        stop,
         eval,
         forward_final: problem.forward_final,
         target: problem.target,
@@ -500,6 +573,26 @@ mod tests {
             weight: vec![w, 2.0 * w],
             bias: vec![b],
         }])
+    }
+
+    #[test]
+    fn a_plateau_is_declared_after_patience_epochs_without_a_one_percent_fall() {
+        let mut w = PlateauWatch::new(3);
+        // 100 → 50 is progress; 49.8 and 49.6 are within 1 % of 50.
+        assert_eq!(w.stalled(1, 100.0), None);
+        assert_eq!(w.stalled(2, 50.0), None);
+        assert_eq!(w.stalled(3, 49.8), None);
+        assert_eq!(w.stalled(4, 49.6), None);
+        assert_eq!(w.stalled(5, 60.0), Some(2));
+        // Progress resets the count; a negative cost falls by |cost|.
+        let mut w = PlateauWatch::new(2);
+        for (e, c) in [(1, -1.0), (2, -1.005), (3, -1.2), (4, -1.21)] {
+            assert_eq!(w.stalled(e, c), None, "epoch {e}");
+        }
+        assert_eq!(w.stalled(5, -1.0), Some(3));
+        // Patience 0: never.
+        let mut w = PlateauWatch::new(0);
+        assert!((1..100).all(|e| w.stalled(e, 1.0).is_none()));
     }
 
     #[test]

@@ -102,22 +102,7 @@ pub fn check_policy(scenario: &Scenario, policy: &Policy, path: &Path) -> Result
         }
     }
     let s = scenario.file.policy.position_scale;
-    let f = &scenario.file.fleet;
-    let (lo, hi) = match (&f.uniform, &f.poses) {
-        (Some(b), _) => ([b.x_m[0], b.y_m[0]], [b.x_m[1], b.y_m[1]]),
-        (None, Some(p)) => {
-            let mut lo = [f64::INFINITY; 2];
-            let mut hi = [f64::NEG_INFINITY; 2];
-            for q in p {
-                for d in 0..2 {
-                    lo[d] = lo[d].min(q[d]);
-                    hi[d] = hi[d].max(q[d]);
-                }
-            }
-            (lo, hi)
-        }
-        (None, None) => unreachable!("validated"),
-    };
+    let (lo, hi) = scenario.file.fleet.start_box();
     for d in 0..2 {
         let (a, b) = (lo[d] / s, hi[d] / s);
         let tol = 1e-9 * (1.0 + m.domain_high[d].abs());
@@ -247,8 +232,18 @@ pub fn robot_params(scenario: &Scenario) -> RobotParams {
     RobotParams::of(&scenario.file.robot, &scenario.file.world)
 }
 
-/// Load the robot model, build the world and place the fleet.
-pub fn build(scenario: &Scenario, seed: u64) -> Result<RunSetup> {
+/// The radius (m) of the robot's footprint about its base origin: the
+/// farthest corner of its colliders' rectangle seen from above (the Husky:
+/// 0.60 m).
+pub fn footprint_radius(scenario: &Scenario) -> Result<f64> {
+    let mut world = empty_world(scenario)?;
+    world.spawn_robot(0.0, 0.0, 0.0)?;
+    let [x0, x1, y0, y1] = world.planar_extent(0);
+    Ok(x0.abs().max(x1.abs()).hypot(y0.abs().max(y1.abs())))
+}
+
+/// The scenario's world with its robot model loaded, without obstacles or robots.
+fn empty_world(scenario: &Scenario) -> Result<SimWorld> {
     if !scenario.urdf_path.is_file() {
         return Err(crate::config::scenario::missing_file(
             &scenario.path,
@@ -265,8 +260,13 @@ pub fn build(scenario: &Scenario, seed: u64) -> Result<RunSetup> {
         max_speed_mps: r.max_speed_mps,
         max_yaw_rate_rps: r.max_yaw_rate_rps,
     };
+    Ok(SimWorld::new(&scenario.file.world, model, drive))
+}
+
+/// Load the robot model, build the world and place the fleet.
+pub fn build(scenario: &Scenario, seed: u64) -> Result<RunSetup> {
     let initial = initial_poses(scenario, seed)?;
-    let mut world = SimWorld::new(&scenario.file.world, model, drive);
+    let mut world = empty_world(scenario)?;
     for (i, o) in scenario.file.obstacles.iter().enumerate() {
         let name = o.name.clone().unwrap_or_else(|| format!("obstacle_{i}"));
         world.add_obstacle(o, name, &scenario.path, &format!("obstacles[{i}]"))?;

@@ -238,6 +238,27 @@ fn default_separation() -> f64 {
     1.5
 }
 
+impl FleetConfig {
+    /// The box `([x_low, y_low], [x_high, y_high])` (m) the fleet starts
+    /// in: the uniform ranges, or the listed positions' bounding box.
+    pub fn start_box(&self) -> ([f64; 2], [f64; 2]) {
+        match (&self.uniform, &self.poses) {
+            (Some(b), _) => ([b.x_m[0], b.y_m[0]], [b.x_m[1], b.y_m[1]]),
+            (None, poses) => {
+                let mut lo = [f64::INFINITY; 2];
+                let mut hi = [f64::NEG_INFINITY; 2];
+                for q in poses.iter().flatten() {
+                    for d in 0..2 {
+                        lo[d] = lo[d].min(q[d]);
+                        hi[d] = hi[d].max(q[d]);
+                    }
+                }
+                (lo, hi)
+            }
+        }
+    }
+}
+
 /// A box of initial poses.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]

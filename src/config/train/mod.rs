@@ -3,8 +3,11 @@
 //! network and the optimiser. Every field is documented with its unit; the
 //! whole file is stored in the policy's metadata so a policy can be reproduced.
 
+mod from_scenario;
 mod notebook;
 mod validate;
+
+pub use from_scenario::{Recipe, DOMAIN_MARGIN_M, HORIZON_SHARE_OF_RUN, RECIPE};
 
 use super::scenario::{validate_obstacle, ScenarioFile};
 use super::Validator;
@@ -331,6 +334,28 @@ pub struct OptimConfig {
     /// draw; the average smooths the last ~1/(1 − d) epochs' noise instead.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub ema_decay: f64,
+    /// Stop early when the lowest cost so far has not fallen by more than
+    /// [`PLATEAU_IMPROVEMENT`] (relative) for this many epochs (default 100;
+    /// 0 trains every epoch). A stuck recipe then ends in minutes instead of
+    /// running out its budget, and `train` judges the policy it has (see
+    /// `EvalSummary::learned_fraction`).
+    #[serde(
+        default = "default_plateau_epochs",
+        skip_serializing_if = "is_default_plateau_epochs"
+    )]
+    pub plateau_epochs: usize,
+}
+
+/// The relative fall of the lowest cost that counts as progress for
+/// [`OptimConfig::plateau_epochs`].
+pub const PLATEAU_IMPROVEMENT: f64 = 0.01;
+
+fn default_plateau_epochs() -> usize {
+    100
+}
+
+fn is_default_plateau_epochs(n: &usize) -> bool {
+    *n == default_plateau_epochs()
 }
 
 fn is_false(b: &bool) -> bool {

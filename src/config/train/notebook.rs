@@ -71,6 +71,7 @@ impl TrainConfig {
                 adam_beta2: default_beta2(),
                 engine: Engine::Auto,
                 ema_decay: 0.0,
+                plateau_epochs: default_plateau_epochs(),
             },
             output: OutputConfig::default(),
         }

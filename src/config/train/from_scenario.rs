@@ -1,0 +1,276 @@
+//! `husky-sim train --scenario`: the training task a run scenario implies.
+//!
+//! The scenario gives the task: where the fleet starts (the domain), where
+//! it must end (p_target), how fast a robot may go (the control bounds and,
+//! through them, the noise schedule and the horizon) and what it must not
+//! enter (the obstacles, grown by the robot's footprint). Everything else is
+//! the recipe of `scenarios/train_husky.toml`, the one documented default
+//! ([`RECIPE`]); for `four_husky.toml` the derivation gives that file's
+//! schedule back to within a few per cent.
+//!
+//! The schedule is the geometric (variance-exploding) one of DESIGN.md §2:
+//! Var(t) = s0² e^{αt}, σ(t)² = α Var(t), whose reverse velocity is about
+//! (α/2)·x at a distance x from the target. α = 2 v_max / R puts the reverse
+//! velocity at the robot's speed limit at the farthest edge R of the domain;
+//! the horizon is the time the forward cloud needs to spread over the domain,
+//! capped at [`HORIZON_SHARE_OF_RUN`] of the scenario's duration (α then
+//! grows to mix within it) and never shorter than a robot needs to drive
+//! from the domain's farthest corner.
+
+use super::*;
+use crate::config::scenario::Scenario;
+use crate::error::Error;
+
+/// The recipe's fixed settings (those of `scenarios/train_husky.toml`).
+pub struct Recipe {
+    /// Forward samples M.
+    pub samples: usize,
+    /// Measurement instances N and their weights (the last ones decide
+    /// where the robots end).
+    pub instance_weights: [f64; 16],
+    /// Kernel bandwidth as a fraction of each forward cloud's spread.
+    pub relative_bandwidth: f64,
+    /// Weight of the seconds driven backwards.
+    pub reverse_weight: f64,
+    /// Weight of the control effort.
+    pub effort_weight: f64,
+    /// Hidden layer widths.
+    pub hidden: [usize; 2],
+    /// Adam: epochs, learning rate, gradient clip norm.
+    pub epochs: usize,
+    /// Adam's learning rate.
+    pub learning_rate: f64,
+    /// Gradient clip norm.
+    pub grad_clip_norm: f64,
+    /// Target integration step (s); the step count stays in
+    /// [`MIN_STEPS`, `MAX_DERIVED_STEPS`].
+    pub dt_s: f64,
+    /// σ's floor as a multiple of σ(0): the last seconds of the reverse
+    /// process keep the authority to correct a residual error.
+    pub sigma_floor_ratio: f64,
+    /// With obstacles: the intrusion cost's weight and clearance (m), and
+    /// the margin (m) added to the robot's footprint radius when growing them.
+    pub obstacle_weight: f64,
+    /// See `obstacle_weight`.
+    pub obstacle_clearance_m: f64,
+    /// See `obstacle_weight`.
+    pub obstacle_margin_m: f64,
+}
+
+/// The default recipe.
+pub const RECIPE: Recipe = Recipe {
+    samples: 500,
+    instance_weights: [
+        1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 3.0, 4.0,
+    ],
+    relative_bandwidth: 0.3,
+    reverse_weight: 0.3,
+    effort_weight: 0.02,
+    hidden: [100, 50],
+    epochs: 300,
+    learning_rate: 0.003,
+    grad_clip_norm: 1.0,
+    dt_s: 0.25,
+    sigma_floor_ratio: 2.12,
+    obstacle_weight: 100.0,
+    obstacle_clearance_m: 0.6,
+    obstacle_margin_m: 0.3,
+};
+
+/// The domain extends this far (m) beyond the start region on every side,
+/// so a robot that starts at its edge and swerves stays where the policy
+/// was trained.
+pub const DOMAIN_MARGIN_M: f64 = 1.0;
+/// The horizon takes at most this share of the run's `duration_s`; the rest
+/// is for arriving and settling.
+pub const HORIZON_SHARE_OF_RUN: f64 = 0.8;
+/// Fewest integration steps over the horizon.
+pub const MIN_STEPS: usize = 64;
+/// Most integration steps over the horizon (the cost of an epoch grows with it).
+pub const MAX_DERIVED_STEPS: usize = 1024;
+
+impl TrainConfig {
+    /// The training config of `scenario` (validated): see the module docs.
+    /// `footprint_radius_m` is the robot's footprint radius about its base
+    /// origin (from its URDF), by which the obstacles are grown.
+    pub fn from_scenario(scenario: &Scenario, footprint_radius_m: f64) -> Result<Self> {
+        let path = &scenario.path;
+        let f = &scenario.file;
+        let fail = |field: &str, expected: String| Error::invalid(path, field, expected);
+        for (field, value) in [
+            ("policy.position_scale", f.policy.position_scale),
+            ("policy.time_scale", f.policy.time_scale),
+        ] {
+            if value != 1.0 {
+                return Err(fail(
+                    field,
+                    format!(
+                        "1 for `train --scenario`, which trains in metres and seconds, \
+                         found {value}"
+                    ),
+                ));
+            }
+        }
+        let c = f.target.covariance_m2;
+        if c[0][1].abs() > 1e-9 * (c[0][0] + c[1][1]) {
+            return Err(fail(
+                "target.covariance_m2",
+                format!(
+                    "a diagonal covariance for `train --scenario` (training draws x and y \
+                     independently), found off-diagonal {}",
+                    c[0][1]
+                ),
+            ));
+        }
+        let (v_max, w_max) = (f.robot.max_speed_mps, f.robot.max_yaw_rate_rps);
+        let mean = f.target.mean_m;
+        let std = [c[0][0].sqrt(), c[1][1].sqrt()];
+        // The start region, with p_target's ±3σ box, grown by the margin.
+        let (lo, hi) = f.fleet.start_box();
+        let low: [f64; 2] =
+            std::array::from_fn(|d| lo[d].min(mean[d] - 3.0 * std[d]) - DOMAIN_MARGIN_M);
+        let high: [f64; 2] =
+            std::array::from_fn(|d| hi[d].max(mean[d] + 3.0 * std[d]) + DOMAIN_MARGIN_M);
+        let reach = (0..2)
+            .map(|d| (mean[d] - low[d]).max(high[d] - mean[d]))
+            .fold(0.0, f64::max);
+        // Second moment about the target mean of the uniform domain, per axis.
+        let spread = (0..2)
+            .map(|d| {
+                let w = high[d] - low[d];
+                w * w / 12.0 + (0.5 * (low[d] + high[d]) - mean[d]).powi(2)
+            })
+            .fold(0.0, f64::max);
+        let s0_sq = 0.5 * (c[0][0] + c[1][1]);
+        let log_ratio = (spread / s0_sq).ln().max(1.0);
+        let corner = (0..2)
+            .map(|d| (mean[d] - low[d]).max(high[d] - mean[d]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let drive_time = corner / v_max + std::f64::consts::PI / w_max;
+        let longest = HORIZON_SHARE_OF_RUN * f.duration_s;
+        if drive_time > longest {
+            return Err(fail(
+                "duration_s",
+                format!(
+                    "time for a robot to reach the target from the farthest corner of the \
+                     start region: {corner:.1} m at robot.max_speed_mps = {v_max} and a half \
+                     turn at robot.max_yaw_rate_rps = {w_max} take {drive_time:.1} s, more \
+                     than the policy's horizon can be ({:.0} % of duration_s = {} s)",
+                    HORIZON_SHARE_OF_RUN * 100.0,
+                    f.duration_s
+                ),
+            ));
+        }
+        let mixing = log_ratio / (2.0 * v_max / reach);
+        let horizon_s = mixing.min(longest).max(drive_time);
+        let alpha = log_ratio / horizon_s;
+        let steps = ((horizon_s / RECIPE.dt_s / 16.0).round() as usize * 16)
+            .clamp(MIN_STEPS, MAX_DERIVED_STEPS);
+        let sigma = (alpha * s0_sq).sqrt();
+        let inflate = footprint_radius_m + RECIPE.obstacle_margin_m;
+        let obstacles: Vec<ObstacleSpec> = f
+            .obstacles
+            .iter()
+            .map(|o| o.grown_footprint(inflate))
+            .collect();
+        if let Some(k) = obstacles
+            .iter()
+            .position(|o| o.signed_distance(mean[0], mean[1]) <= 0.0)
+        {
+            return Err(fail(
+                "target.mean_m",
+                format!(
+                    "a target mean outside every obstacle grown by the robot's footprint \
+                     ({inflate:.2} m): it is inside obstacles[{k}]"
+                ),
+            ));
+        }
+        let with_obstacles = !obstacles.is_empty();
+        let pi = std::f64::consts::PI;
+        let config = TrainConfig {
+            name: scenario.name.clone(),
+            seed: f.seed,
+            system: "unicycle".into(),
+            domain: DomainConfig {
+                low: vec![low[0], low[1], -pi],
+                high: vec![high[0], high[1], pi],
+                angle_dims: vec![2],
+            },
+            target: TargetConfig {
+                mean: vec![mean[0], mean[1], 0.0],
+                std: vec![std[0], std[1], 1.0],
+                uniform_dims: vec![2],
+            },
+            forward: ForwardConfig {
+                samples: RECIPE.samples,
+                sigma,
+                schedule: NoiseSchedule::Geometric,
+                alpha,
+                sigma_min: RECIPE.sigma_floor_ratio * sigma,
+                drift_k: 0.0,
+                horizon_s,
+                dt_s: horizon_s / steps as f64,
+                resample_every: usize::from(with_obstacles),
+                obstacle_margin: 0.0,
+            },
+            obstacles,
+            obstacles_from: None,
+            cost: CostConfig {
+                kind: CostKind::Kl,
+                instances: RECIPE.instance_weights.len(),
+                instance_weights: Some(RECIPE.instance_weights.to_vec()),
+                bandwidth: RECIPE.relative_bandwidth,
+                relative_bandwidth: true,
+                dims: None,
+                obstacle_weight: if with_obstacles {
+                    RECIPE.obstacle_weight
+                } else {
+                    0.0
+                },
+                obstacle_clearance: if with_obstacles {
+                    RECIPE.obstacle_clearance_m
+                } else {
+                    0.0
+                },
+                obstacle_contact: ObstacleContact::Slide,
+                log_divergence: true,
+                reverse_weight: RECIPE.reverse_weight,
+                effort_weight: RECIPE.effort_weight,
+                eval_bandwidth: None,
+            },
+            policy: PolicyConfig {
+                hidden: RECIPE.hidden.to_vec(),
+                control_bounds: Some(vec![v_max, w_max]),
+                input_scaling: InputScaling::Domain,
+                cos_sin_angles: true,
+                init_from: None,
+            },
+            optim: OptimConfig {
+                epochs: RECIPE.epochs,
+                learning_rate: RECIPE.learning_rate,
+                final_learning_rate: None,
+                weight_decay: 0.0,
+                grad_clip_norm: RECIPE.grad_clip_norm,
+                adam_beta1: default_beta1(),
+                adam_beta2: default_beta2(),
+                engine: Engine::Auto,
+                ema_decay: 0.0,
+                plateau_epochs: default_plateau_epochs(),
+            },
+            output: OutputConfig {
+                policy: Some(scenario.policy_path.clone()),
+                dir: Some(PathBuf::from("out").join(format!("train_{}", scenario.name))),
+            },
+        };
+        // The derivation must give a valid config; if not, that is a bug
+        // here, reported against the scenario it came from.
+        config.validate(path).map_err(|e| {
+            Error::Runtime(format!(
+                "the training config derived from {} is invalid ({e}); please report this",
+                path.display()
+            ))
+        })?;
+        Ok(config)
+    }
+}

@@ -1,0 +1,282 @@
+//! `husky-sim train --scenario`: the training task derived from a run
+//! scenario (domain, target, bounds, schedule, horizon, obstacles), printed
+//! with `--print-config` as valid training input, and bad scenarios refused
+//! with exit 2 and the field that makes them impossible. Runs the binary.
+
+use husky_sim::config::scenario::Scenario;
+use husky_sim::config::train::{TrainConfig, RECIPE};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn husky_sim(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+        .current_dir(root())
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// `four_husky.toml` with `edits` (from, to) applied, in `dir`, its URDF
+/// and policy paths made absolute.
+fn edited_four_husky(dir: &Path, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text = std::fs::read_to_string(root().join("scenarios/four_husky.toml")).unwrap();
+    let urdf = root().join("assets/husky/husky.urdf");
+    let policy = dir.join("policy.json");
+    let mut all = vec![
+        (
+            "urdf = \"../assets/husky/husky.urdf\"",
+            format!("urdf = \"{}\"", urdf.display()),
+        ),
+        (
+            "file = \"../assets/policies/husky.json\"",
+            format!("file = \"{}\"", policy.display()),
+        ),
+    ];
+    all.extend(edits.iter().map(|(a, b)| (*a, b.to_string())));
+    for (from, to) in all {
+        assert!(text.contains(from), "fixture edit {from:?}");
+        text = text.replacen(from, &to, 1);
+    }
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn derived(path: &Path) -> TrainConfig {
+    let (code, out, err) = husky_sim(&[
+        "train",
+        "--scenario",
+        path.to_str().unwrap(),
+        "--print-config",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    TrainConfig::from_toml_str(&out, Path::new("printed.toml")).expect("valid training input")
+}
+
+#[test]
+fn four_husky_derives_the_shipped_husky_recipe() {
+    let config = derived(&root().join("scenarios/four_husky.toml"));
+    let shipped = TrainConfig::load(&root().join("scenarios/train_husky.toml")).unwrap();
+    // The start box (-20, 20)² grown by 1 m; the heading wraps.
+    assert_eq!(config.domain.low, vec![-21.0, -21.0, -std::f64::consts::PI]);
+    assert_eq!(config.domain.high, vec![21.0, 21.0, std::f64::consts::PI]);
+    assert_eq!(config.target.mean, vec![0.0; 3]);
+    for d in 0..2 {
+        assert!((config.target.std[d] - 0.2f64.sqrt()).abs() < 1e-12);
+    }
+    assert_eq!(config.policy.control_bounds, Some(vec![1.0, 2.0]));
+    // The horizon is capped at 80 % of the 80 s run: 64 s, as shipped; α
+    // then mixes the 42 m box within it, 3 % above the shipped 0.1 /s.
+    assert_eq!(config.forward.horizon_s, shipped.forward.horizon_s);
+    assert_eq!(config.forward.dt_s, shipped.forward.dt_s);
+    let rel = |a: f64, b: f64| (a / b - 1.0).abs();
+    assert!(rel(config.forward.alpha, shipped.forward.alpha) < 0.05);
+    assert!(rel(config.forward.sigma, shipped.forward.sigma) < 0.03);
+    assert!(rel(config.forward.sigma_min, shipped.forward.sigma_min) < 0.03);
+    // The rest is the recipe, which is the shipped file's.
+    assert_eq!(config.cost, shipped.cost);
+    assert_eq!(config.policy.hidden, shipped.policy.hidden);
+    assert_eq!(config.forward.samples, RECIPE.samples);
+    assert!(config.obstacles.is_empty());
+    // The policy goes where the scenario reads it.
+    assert_eq!(
+        config.output.policy,
+        Some(root().join("scenarios/../assets/policies/husky.json"))
+    );
+}
+
+#[test]
+fn the_schedule_follows_the_start_region_the_target_and_the_limits() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = edited_four_husky(
+        dir.path(),
+        &[
+            ("duration_s = 80.0", "duration_s = 60.0"),
+            (
+                "uniform = { x_m = [-20.0, 20.0], y_m = [-20.0, 20.0], yaw_rad = [-3.141592653589793, 3.141592653589793] }",
+                "uniform = { x_m = [-6.0, 6.0], y_m = [-6.0, 6.0] }",
+            ),
+            ("mean_m = [0.0, 0.0]", "mean_m = [1.0, 1.0]"),
+            (
+                "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
+                "covariance_m2 = [[0.05, 0.0], [0.0, 0.05]]",
+            ),
+            ("max_speed_mps = 1.0", "max_speed_mps = 0.5"),
+            ("max_yaw_rate_rps = 2.0", "max_yaw_rate_rps = 1.0"),
+        ],
+    );
+    let c = derived(&path);
+    assert_eq!(c.domain.low[..2], [-7.0, -7.0]);
+    assert_eq!(c.domain.high[..2], [7.0, 7.0]);
+    assert_eq!(c.target.mean[..2], [1.0, 1.0]);
+    assert_eq!(c.policy.control_bounds, Some(vec![0.5, 1.0]));
+    // The farthest edge is 8 m from the target: α = 2 · 0.5 / 8 = 0.125 /s,
+    // and the cloud spreads over the 14 m box (second moment about the
+    // target 14²/12 + 1) from variance 0.05 in ln(346) / α = 46.8 s.
+    assert!((c.forward.alpha - 0.125).abs() < 1e-12);
+    let mixing = ((14.0f64 * 14.0 / 12.0 + 1.0) / 0.05).ln() / 0.125;
+    assert!((c.forward.horizon_s - mixing).abs() < 1e-9);
+    assert!((c.forward.sigma - (0.125f64 * 0.05).sqrt()).abs() < 1e-12);
+    let steps = (c.forward.horizon_s / c.forward.dt_s).round() as usize;
+    assert_eq!(steps % 16, 0, "the instances fall on steps");
+    assert!((0.2..=0.3).contains(&c.forward.dt_s));
+}
+
+#[test]
+fn listed_poses_and_obstacles_give_the_domain_and_the_grown_footprints() {
+    let scenario = Scenario::load(&root().join("scenarios/obstacles.toml")).unwrap();
+    let radius = husky_sim::sim::setup::footprint_radius(&scenario).unwrap();
+    // The Husky's colliders: 0.99 × 0.69 m about a centred base.
+    assert!((radius - 0.495f64.hypot(0.345)).abs() < 0.02, "{radius}");
+    let c = TrainConfig::from_scenario(&scenario, radius).unwrap();
+    assert_eq!(c.obstacles.len(), scenario.file.obstacles.len());
+    for (o, spec) in scenario.file.obstacles.iter().zip(&c.obstacles) {
+        let grown = o.grown_footprint(radius + RECIPE.obstacle_margin_m);
+        assert_eq!(&grown, spec);
+    }
+    assert!(c.cost.obstacle_weight > 0.0 && c.forward.resample_every == 1);
+
+    let dir = tempfile::tempdir().unwrap();
+    let path = edited_four_husky(
+        dir.path(),
+        &[(
+            "uniform = { x_m = [-20.0, 20.0], y_m = [-20.0, 20.0], yaw_rad = [-3.141592653589793, 3.141592653589793] }",
+            "poses = [[-10.0, 2.0, 0.0], [-4.0, 8.0, 1.0], [5.0, -3.0, 2.0], [-8.0, -6.0, 0.0]]",
+        )],
+    );
+    let c = derived(&path);
+    // The poses' bounding box (the target's ±3σ = ±1.34 m is inside) grown by 1 m.
+    assert_eq!(c.domain.low[..2], [-11.0, -7.0]);
+    assert_eq!(c.domain.high[..2], [6.0, 9.0]);
+}
+
+#[test]
+fn impossible_scenarios_are_refused_with_the_field_that_makes_them_so() {
+    let cases: &[(&str, &str, &str)] = &[
+        ("duration_s = 80.0", "duration_s = 30.0", "duration_s"),
+        (
+            "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
+            "covariance_m2 = [[0.2, 0.05], [0.05, 0.2]]",
+            "target.covariance_m2",
+        ),
+        (
+            "position_scale = 1.0",
+            "position_scale = 2.0",
+            "policy.position_scale",
+        ),
+        (
+            "max_speed_mps = 1.0",
+            "max_speed_mps = 0.0",
+            "robot.max_speed_mps",
+        ),
+        (
+            "# The pole at the origin",
+            "[[obstacles]]\nshape = \"cylinder\"\nradius_m = 0.5\nhalf_height_m = 0.5\nposition_m = [0.5, 0.0, 0.5]\n# The pole",
+            "target.mean_m",
+        ),
+    ];
+    for (from, to, field) in cases {
+        let dir = tempfile::tempdir().unwrap();
+        let path = edited_four_husky(dir.path(), &[(from, to)]);
+        let policy = dir.path().join("policy.json");
+        let (code, out, err) = husky_sim(&["train", "--scenario", path.to_str().unwrap()]);
+        assert_eq!(code, 2, "{field}: exit 2, got {code}: {err}");
+        assert!(
+            err.contains(field) && err.contains("scenario.toml"),
+            "{field}: the message names the file and the field: {err}"
+        );
+        assert!(out.is_empty(), "{field}: nothing on stdout: {out}");
+        assert!(!policy.exists(), "{field}: no policy may be written");
+    }
+    // A config and --scenario at once, or neither, is a usage error.
+    let (code, _, err) = husky_sim(&[
+        "train",
+        "scenarios/train_husky.toml",
+        "--scenario",
+        "scenarios/four_husky.toml",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    let (code, _, err) = husky_sim(&["train"]);
+    assert_eq!(code, 2, "{err}");
+}
+
+/// The whole path a user takes: a scenario of their own (another start
+/// region, target and speed limits), `train --scenario` alone, then runs of
+/// that scenario at seeds other than the training seed.
+#[test]
+fn a_policy_trained_from_a_scenario_drives_its_robots_to_the_target() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = edited_four_husky(
+        dir.path(),
+        &[
+            ("duration_s = 80.0", "duration_s = 60.0"),
+            ("count = 4", "count = 8"),
+            (
+                "uniform = { x_m = [-20.0, 20.0], y_m = [-20.0, 20.0], yaw_rad = [-3.141592653589793, 3.141592653589793] }",
+                "uniform = { x_m = [-6.0, 6.0], y_m = [-6.0, 6.0] }",
+            ),
+            ("mean_m = [0.0, 0.0]", "mean_m = [1.0, 1.0]"),
+            (
+                "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
+                "covariance_m2 = [[0.05, 0.0], [0.0, 0.05]]",
+            ),
+            ("success_radius_m = 1.0", "success_radius_m = 0.6"),
+            ("max_speed_mps = 1.0", "max_speed_mps = 0.5"),
+            ("max_yaw_rate_rps = 2.0", "max_yaw_rate_rps = 1.0"),
+        ],
+    );
+    let out = dir.path().join("train");
+    let (code, stdout, err) = husky_sim(&[
+        "train",
+        "--scenario",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(stdout.contains("trained"), "{stdout}");
+    assert!(
+        dir.path().join("policy.json").is_file(),
+        "the policy goes to the scenario's policy.file"
+    );
+    let mut distances = Vec::new();
+    let mut successes = 0usize;
+    for seed in ["11", "12", "13"] {
+        let run_dir = dir.path().join(format!("run{seed}"));
+        let (code, _, err) = husky_sim(&[
+            "run",
+            path.to_str().unwrap(),
+            "--seed",
+            seed,
+            "--no-record",
+            "--quiet",
+            "--out",
+            run_dir.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(run_dir.join("report.json")).unwrap())
+                .unwrap();
+        for r in report["robots"].as_array().unwrap() {
+            let d = r["final_distance_m"].as_f64().unwrap();
+            distances.push(d);
+            successes += usize::from(d <= 0.6);
+        }
+    }
+    distances.sort_by(f64::total_cmp);
+    let median = distances[distances.len() / 2];
+    let success = successes as f64 / distances.len() as f64;
+    // The target N((1, 1), 0.05 I) itself has a median distance of 0.26 m
+    // and 0.6 m of radius holds 97 % of it.
+    assert!(median <= 0.5, "median final distance {median:.3} m");
+    assert!(success >= 0.75, "success {success:.3} (radius 0.6 m)");
+}
