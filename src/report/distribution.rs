@@ -54,9 +54,15 @@ impl DistributionMatch {
                 - within_reference;
             e.max(0.0)
         };
-        let mut floor: Vec<f64> = (0..FLOOR_DRAWS)
-            .map(|_| score(&gaussian_samples(mean, cov, finals.len(), &mut rng)))
+        // The draws come from the one seeded stream, in order; their scores
+        // (n × 1000 and n × n distances each) are independent.
+        let draws: Vec<Vec<[f64; 2]>> = (0..FLOOR_DRAWS)
+            .map(|_| gaussian_samples(mean, cov, finals.len(), &mut rng))
             .collect();
+        let mut floor: Vec<f64> = {
+            use rayon::prelude::*;
+            draws.par_iter().map(|x| score(x)).collect()
+        };
         floor.sort_by(f64::total_cmp);
         Some(Self {
             samples: finals.len(),
@@ -99,7 +105,9 @@ fn mean_pair_distance(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
         .iter()
         .map(|p| {
             b.iter()
-                .map(|q| (p[0] - q[0]).hypot(p[1] - q[1]))
+                // Not `hypot`: the coordinates are metres, far from
+                // overflow, and libm's hypot is ~10× slower than this.
+                .map(|q| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt())
                 .sum::<f64>()
         })
         .sum();
