@@ -278,22 +278,28 @@ fn set(field: &str, value: toml::Value) -> Assignment {
     vec![(field.to_string(), value)]
 }
 
+/// The policy turns once and then drives straight (issue 14), so the
+/// skid-steer calibration, which only scales turns, no longer decides the
+/// transfer: the URDF track without the factor (turns too fast by 1.75×)
+/// still meets every bar. The spinning policies before it missed the bar
+/// with a factor of 1.3 (docs/regression.md).
 #[test]
-fn a_far_off_effective_track_fails_the_bar() {
-    // The URDF track without the skid-steer factor: turns come out too fast.
-    assert_misses_the_bar(
-        "effective_track_factor 1.0",
-        set("robot.effective_track_factor", toml::Value::Float(1.0)),
+fn a_miscalibrated_effective_track_still_meets_the_bar() {
+    let failures = compare(
+        "four_husky.json",
+        &set("robot.effective_track_factor", toml::Value::Float(1.0)),
+        false,
     );
+    let bar: Vec<&String> = failures.iter().filter(|f| f.contains("the bar")).collect();
+    assert!(bar.is_empty(), "effective_track_factor 1.0: {bar:#?}");
 }
 
-/// A modest regression: an effective track between the URDF's (1.0) and the
-/// calibrated 1.75, as a slightly mis-calibrated robot would have.
+/// A motor too weak for the Husky (10 N m instead of 100) misses the bar.
 #[test]
-fn a_modestly_wrong_effective_track_fails_the_bar() {
+fn a_weak_motor_fails_the_bar() {
     assert_misses_the_bar(
-        "effective_track_factor 1.3",
-        set("robot.effective_track_factor", toml::Value::Float(1.3)),
+        "motor_max_torque_nm 10",
+        set("robot.motor_max_torque_nm", toml::Value::Float(10.0)),
     );
 }
 
@@ -386,12 +392,12 @@ fn a_policy_trained_for_a_few_epochs_fails_the_bar() {
     );
 }
 
-/// A modest regression: a quarter of the shipped config's 300 epochs.
+/// A quarter of the shipped config's 600 epochs (the method needs most of them).
 #[test]
 fn a_policy_trained_for_a_quarter_of_its_epochs_fails_the_bar() {
-    let (_dir, policy) = undertrained(75);
+    let (_dir, policy) = undertrained(150);
     assert_misses_the_bar(
-        "75-epoch policy",
+        "150-epoch policy",
         set(
             "policy.file",
             toml::Value::String(policy.display().to_string()),

@@ -74,14 +74,21 @@ fn four_husky_derives_the_shipped_husky_recipe() {
         assert!((config.target.std[d] - 0.2f64.sqrt()).abs() < 1e-12);
     }
     assert_eq!(config.policy.control_bounds, Some(vec![1.0, 2.0]));
-    // The horizon is capped at 80 % of the 80 s run: 64 s, as shipped; α
-    // then mixes the 42 m box within it, 3 % above the shipped 0.1 /s.
-    assert_eq!(config.forward.horizon_s, shipped.forward.horizon_s);
-    assert_eq!(config.forward.dt_s, shipped.forward.dt_s);
+    // The 42 m box instead of the shipped 40 m: the schedule is a few per
+    // cent slower (37.7 s of driving instead of 36 s), on as many steps.
     let rel = |a: f64, b: f64| (a / b - 1.0).abs();
-    assert!(rel(config.forward.alpha, shipped.forward.alpha) < 0.05);
+    assert!(rel(config.forward.horizon_s, shipped.forward.horizon_s) < 0.05);
+    assert_eq!(config.steps(), shipped.steps());
+    assert_eq!(config.forward.hold_s, shipped.forward.hold_s);
+    assert!(rel(config.forward.alpha, shipped.forward.alpha) < 0.03);
+    assert!(rel(config.forward.std_rate, shipped.forward.std_rate) < 0.03);
     assert!(rel(config.forward.sigma, shipped.forward.sigma) < 0.03);
-    assert!(rel(config.forward.sigma_min, shipped.forward.sigma_min) < 0.03);
+    assert_eq!(config.forward.sigma_min, shipped.forward.sigma_min);
+    assert_eq!(config.optim.epochs, shipped.optim.epochs);
+    assert_eq!(
+        config.optim.final_learning_rate,
+        shipped.optim.final_learning_rate
+    );
     // The rest is the recipe, which is the shipped file's.
     assert_eq!(config.cost, shipped.cost);
     assert_eq!(config.policy.hidden, shipped.policy.hidden);
@@ -119,13 +126,20 @@ fn the_schedule_follows_the_start_region_the_target_and_the_limits() {
     assert_eq!(c.domain.high[..2], [7.0, 7.0]);
     assert_eq!(c.target.mean[..2], [1.0, 1.0]);
     assert_eq!(c.policy.control_bounds, Some(vec![0.5, 1.0]));
-    // The farthest edge is 8 m from the target: α = 2 · 0.5 / 8 = 0.125 /s,
-    // and the cloud spreads over the 14 m box (second moment about the
-    // target 14²/12 + 1) from variance 0.05 in ln(346) / α = 46.8 s.
-    assert!((c.forward.alpha - 0.125).abs() < 1e-12);
-    let mixing = ((14.0f64 * 14.0 / 12.0 + 1.0) / 0.05).ln() / 0.125;
-    assert!((c.forward.horizon_s - mixing).abs() < 1e-9);
-    assert!((c.forward.sigma - (0.125f64 * 0.05).sqrt()).abs() < 1e-12);
+    // The cloud's spread grows from s0 = √0.05 m geometrically to 5.5 s0,
+    // then linearly to S = √(14²/12 + 1) m, the 14 m box's about the target,
+    // at c: a sample at the farthest corner (8√2 m away) then reverses at
+    // c · 8√2 / S = 0.9 × 0.5 m/s, and the drive takes
+    // [s_c ln 5.5 + S − s_c] / c = 30.4 s, then 8 s at the target.
+    let (s0, spread) = (0.05f64.sqrt(), (14.0f64 * 14.0 / 12.0 + 1.0).sqrt());
+    let s_c = 5.5 * s0;
+    let rate = 0.9 * 0.5 * spread / (8.0 * 2f64.sqrt());
+    assert!((c.forward.std_rate - rate).abs() < 1e-12);
+    assert!((c.forward.alpha - 2.0 * rate / s_c).abs() < 1e-12);
+    let moving = (s_c * 5.5f64.ln() + spread - s_c) / rate;
+    assert!((moving - 30.4).abs() < 0.05, "{moving}");
+    assert!((c.forward.horizon_s - moving - 8.0).abs() < 1e-9);
+    assert!((c.forward.sigma - c.forward.alpha.sqrt() * s0).abs() < 1e-12);
     let steps = (c.forward.horizon_s / c.forward.dt_s).round() as usize;
     assert_eq!(steps % 16, 0, "the instances fall on steps");
     assert!((0.2..=0.3).contains(&c.forward.dt_s));

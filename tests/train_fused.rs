@@ -222,6 +222,8 @@ fn fused_epoch_matches_burn_with_the_running_cost_on_the_controls() {
     let mut config = husky_small(100);
     config.cost.reverse_weight = 0.5;
     config.cost.effort_weight = 0.2;
+    config.cost.turn_weight = 0.3;
+    config.cost.path_weight = 0.4;
     let (c, g) = compare(&config, &mut FusedEngine::new(), 2);
     eprintln!("husky with drive cost: cost {c:.1e}, gradient {g:.1e}");
     // And with the divergences compared on a log scale, and the heading

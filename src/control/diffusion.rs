@@ -160,11 +160,28 @@ pub fn sample_initial(config: &TrainConfig, rng: &mut ChaCha8Rng, m: usize) -> S
     Samples { dim: d, data }
 }
 
-/// The noise scale σ(t) at forward time `t_s`.
+/// The noise scale σ(t) at forward time `t_s`: 0 during `forward.hold_s`,
+/// then the schedule from its start.
 pub fn noise_scale(config: &TrainConfig, t_s: f64) -> f64 {
     let f = &config.forward;
+    if t_s < f.hold_s {
+        return 0.0;
+    }
+    let t_s = t_s - f.hold_s;
     let sigma = match f.schedule {
         NoiseSchedule::Constant => f.sigma,
+        NoiseSchedule::Geometric if f.std_rate > 0.0 => {
+            // s(t) = s0 e^{αt/2} until it grows by c per second, at s_c.
+            let (s0, c) = (f.sigma / f.alpha.sqrt(), f.std_rate);
+            let s_c = 2.0 * c / f.alpha;
+            let t_c = 2.0 / f.alpha * (s_c / s0).ln();
+            if s_c <= s0 || t_s >= t_c {
+                let s = s_c.max(s0) + c * (t_s - t_c.max(0.0));
+                (2.0 * c * s).sqrt()
+            } else {
+                f.sigma * (0.5 * f.alpha * t_s).exp()
+            }
+        }
         NoiseSchedule::Geometric => f.sigma * (0.5 * f.alpha * t_s).exp(),
     };
     sigma.max(f.sigma_min)
@@ -196,7 +213,12 @@ pub fn run_forward(
     store(0, &x);
     let mut proposal = vec![0.0; d];
     for step in 1..=config.steps() {
-        let sigma = noise_scale(config, (step - 1) as f64 * dt);
+        let t_s = (step - 1) as f64 * dt;
+        if t_s < config.forward.hold_s {
+            store(step, &x);
+            continue;
+        }
+        let sigma = noise_scale(config, t_s);
         let amp = sigma * dt.sqrt();
         for s in 0..x.len() {
             let row = &mut x.data[s * d..(s + 1) * d];

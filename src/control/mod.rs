@@ -7,6 +7,7 @@ mod epoch;
 pub mod eval;
 pub mod fused;
 pub mod network;
+mod plateau;
 pub mod policy;
 pub mod provenance;
 pub mod rollout;

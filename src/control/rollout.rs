@@ -36,27 +36,45 @@ pub struct Rollout<'a> {
     pub dt_s: f64,
 }
 
-/// The running cost on the controls (`cost.reverse_weight`,
-/// `cost.effort_weight`): Σ_k dt × mean over samples of
-/// `reverse · min(u_0, 0)² + effort · Σ_j (u_j / scale_j)²`.
+/// The running cost on the controls (`cost.reverse_weight`, `effort_weight`,
+/// `turn_weight`, `path_weight`): Σ_k dt × mean over samples of
+/// `reverse · min(u_0, 0)² + effort · Σ_j (u_j / scale_j)²` plus
+/// `turn · (u_1 / scale_1)² + path · |u_0 / scale_0|` (the absolute value
+/// smoothed within [`PATH_SMOOTHING`] of 0).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DriveCost {
     /// Weight of the squared backward speed (control 0).
     pub reverse: f64,
     /// Weight of the normalised control energy.
     pub effort: f64,
+    /// Weight of the normalised energy of control 1 alone (the yaw rate).
+    pub turn: f64,
+    /// Weight of the normalised magnitude of control 0 (the path length).
+    pub path: f64,
     /// Per control: the bound it is normalised by (1 without bounds).
     pub scale: Vec<f64>,
 }
+
+/// The path term's |a| is √(a² + ε²) − ε with this ε (a the normalised
+/// speed): smooth at 0, so the gradient does not chatter at a standstill.
+pub const PATH_SMOOTHING: f64 = 0.05;
 
 impl DriveCost {
     /// The running cost of a training config and its policy's bounds
     /// (`None` when both weights are 0).
     pub fn of(config: &crate::config::train::TrainConfig, meta: &PolicyMeta) -> Option<Self> {
         let c = &config.cost;
-        (c.reverse_weight > 0.0 || c.effort_weight > 0.0).then(|| Self {
+        let weights = [
+            c.reverse_weight,
+            c.effort_weight,
+            c.turn_weight,
+            c.path_weight,
+        ];
+        weights.iter().any(|&w| w > 0.0).then(|| Self {
             reverse: c.reverse_weight,
             effort: c.effort_weight,
+            turn: c.turn_weight,
+            path: c.path_weight,
             scale: meta
                 .control_bounds
                 .clone()
@@ -73,6 +91,19 @@ impl DriveCost {
             let inv: Vec<f64> = self.scale.iter().map(|s| 1.0 / s).collect();
             let scaled = u.clone() * row(&inv, &device);
             per_sample = per_sample + (scaled.clone() * scaled).sum_dim(1).mul_scalar(self.effort);
+        }
+        if self.turn > 0.0 && m > 1 {
+            let turn = u.clone().narrow(1, 1, 1).div_scalar(self.scale[1]);
+            per_sample = per_sample + (turn.clone() * turn).mul_scalar(self.turn);
+        }
+        if self.path > 0.0 && m > 0 {
+            let speed = u.clone().narrow(1, 0, 1).div_scalar(self.scale[0]);
+            let eps = PATH_SMOOTHING;
+            let magnitude = (speed.clone() * speed)
+                .add_scalar(eps * eps)
+                .sqrt()
+                .sub_scalar(eps);
+            per_sample = per_sample + magnitude.mul_scalar(self.path);
         }
         if self.reverse > 0.0 && m > 0 {
             let back = u.clone().narrow(1, 0, 1).clamp_max(0.0);

@@ -8,14 +8,18 @@
 //! ([`RECIPE`]); for `four_husky.toml` the derivation gives that file's
 //! schedule back to within a few per cent.
 //!
-//! The schedule is the geometric (variance-exploding) one of DESIGN.md §2:
-//! Var(t) = s0² e^{αt}, σ(t)² = α Var(t), whose reverse velocity is about
-//! (α/2)·x at a distance x from the target. α = 2 v_max / R puts the reverse
-//! velocity at the robot's speed limit at the farthest edge R of the domain;
-//! the horizon is the time the forward cloud needs to spread over the domain,
-//! capped at [`HORIZON_SHARE_OF_RUN`] of the scenario's duration (α then
-//! grows to mix within it) and never shorter than a robot needs to drive
-//! from the domain's farthest corner.
+//! The schedule is the capped geometric one (`forward.std_rate`): the
+//! forward cloud's standard deviation grows geometrically from the target's
+//! s0 to s_c = [`Recipe::steady_spread_ratio`] · s0, then linearly at c to
+//! the domain's spread S (the root of its second moment about the target
+//! mean). Its reverse velocity is c·x/s far from the target (a steady
+//! drive along a straight line) and (α/2)·x near it, α = 2c/s_c. The
+//! horizon is T = [s_c ln(s_c/s0) + S − s_c] / c; c puts the reverse speed
+//! of a sample at the domain's farthest corner at
+//! [`Recipe::corner_speed_share`] of the speed limit, unless T would then
+//! exceed [`HORIZON_SHARE_OF_RUN`] of the scenario's duration (c grows to
+//! fit) or be shorter than a drive from that corner plus a half turn. The
+//! horizon adds [`Recipe::hold_s`] at the target.
 
 use super::*;
 use crate::config::scenario::Scenario;
@@ -45,9 +49,21 @@ pub struct Recipe {
     /// Target integration step (s); the step count stays in
     /// [`MIN_STEPS`, `MAX_DERIVED_STEPS`].
     pub dt_s: f64,
-    /// σ's floor as a multiple of σ(0): the last seconds of the reverse
-    /// process keep the authority to correct a residual error.
-    pub sigma_floor_ratio: f64,
+    /// Weight of the squared yaw rate (the spin at the yaw limit).
+    pub turn_weight: f64,
+    /// Weight of the path length.
+    pub path_weight: f64,
+    /// The learning rate at the last epoch (cosine decay).
+    pub final_learning_rate: f64,
+    /// Where the schedule's growth turns linear, as a multiple of the
+    /// target's standard deviation.
+    pub steady_spread_ratio: f64,
+    /// The reverse speed at the domain's farthest corner, as a share of the
+    /// speed limit (the rest is room to turn).
+    pub corner_speed_share: f64,
+    /// Seconds at p_target at the end of the reverse process
+    /// (`forward.hold_s`), added to the horizon.
+    pub hold_s: f64,
     /// With obstacles: the intrusion cost's weight and clearance (m), and
     /// the margin (m) added to the robot's footprint radius when growing them.
     pub obstacle_weight: f64,
@@ -67,11 +83,16 @@ pub const RECIPE: Recipe = Recipe {
     reverse_weight: 0.3,
     effort_weight: 0.02,
     hidden: [100, 50],
-    epochs: 300,
+    epochs: 600,
     learning_rate: 0.003,
     grad_clip_norm: 1.0,
     dt_s: 0.25,
-    sigma_floor_ratio: 2.12,
+    turn_weight: 0.2,
+    path_weight: 0.15,
+    final_learning_rate: 0.0003,
+    steady_spread_ratio: 5.5,
+    corner_speed_share: 0.9,
+    hold_s: 8.0,
     obstacle_weight: 100.0,
     obstacle_clearance_m: 0.6,
     obstacle_margin_m: 0.3,
@@ -131,9 +152,6 @@ impl TrainConfig {
             std::array::from_fn(|d| lo[d].min(mean[d] - 3.0 * std[d]) - DOMAIN_MARGIN_M);
         let high: [f64; 2] =
             std::array::from_fn(|d| hi[d].max(mean[d] + 3.0 * std[d]) + DOMAIN_MARGIN_M);
-        let reach = (0..2)
-            .map(|d| (mean[d] - low[d]).max(high[d] - mean[d]))
-            .fold(0.0, f64::max);
         // Second moment about the target mean of the uniform domain, per axis.
         let spread = (0..2)
             .map(|d| {
@@ -142,13 +160,15 @@ impl TrainConfig {
             })
             .fold(0.0, f64::max);
         let s0_sq = 0.5 * (c[0][0] + c[1][1]);
-        let log_ratio = (spread / s0_sq).ln().max(1.0);
+        let s0 = s0_sq.sqrt();
+        // At least e^{1/2} s0, so the forward cloud always spreads.
+        let spread_std = spread.sqrt().max(s0 * 0.5f64.exp());
         let corner = (0..2)
             .map(|d| (mean[d] - low[d]).max(high[d] - mean[d]).powi(2))
             .sum::<f64>()
             .sqrt();
         let drive_time = corner / v_max + std::f64::consts::PI / w_max;
-        let longest = HORIZON_SHARE_OF_RUN * f.duration_s;
+        let longest = HORIZON_SHARE_OF_RUN * f.duration_s - RECIPE.hold_s;
         if drive_time > longest {
             return Err(fail(
                 "duration_s",
@@ -156,18 +176,25 @@ impl TrainConfig {
                     "time for a robot to reach the target from the farthest corner of the \
                      start region: {corner:.1} m at robot.max_speed_mps = {v_max} and a half \
                      turn at robot.max_yaw_rate_rps = {w_max} take {drive_time:.1} s, more \
-                     than the policy's horizon can be ({:.0} % of duration_s = {} s)",
+                     than the policy's horizon can be ({:.0} % of duration_s = {} s, less \
+                     {} s at the target)",
                     HORIZON_SHARE_OF_RUN * 100.0,
-                    f.duration_s
+                    f.duration_s,
+                    RECIPE.hold_s
                 ),
             ));
         }
-        let mixing = log_ratio / (2.0 * v_max / reach);
-        let horizon_s = mixing.min(longest).max(drive_time);
-        let alpha = log_ratio / horizon_s;
+        let s_c = (RECIPE.steady_spread_ratio * s0).min(spread_std);
+        // c · T for the schedule's shape: the geometric part, then the linear one.
+        let length = s_c * (s_c / s0).ln() + spread_std - s_c;
+        let steady = RECIPE.corner_speed_share * v_max * spread_std / corner;
+        let moving_s = (length / steady).min(longest).max(drive_time);
+        let std_rate = length / moving_s;
+        let horizon_s = moving_s + RECIPE.hold_s;
+        let alpha = 2.0 * std_rate / s_c;
         let steps = ((horizon_s / RECIPE.dt_s / 16.0).round() as usize * 16)
             .clamp(MIN_STEPS, MAX_DERIVED_STEPS);
-        let sigma = (alpha * s0_sq).sqrt();
+        let sigma = alpha.sqrt() * s0;
         let inflate = footprint_radius_m + RECIPE.obstacle_margin_m;
         let obstacles: Vec<ObstacleSpec> = f
             .obstacles
@@ -207,7 +234,9 @@ impl TrainConfig {
                 sigma,
                 schedule: NoiseSchedule::Geometric,
                 alpha,
-                sigma_min: RECIPE.sigma_floor_ratio * sigma,
+                std_rate,
+                sigma_min: 0.0,
+                hold_s: RECIPE.hold_s,
                 drift_k: 0.0,
                 horizon_s,
                 dt_s: horizon_s / steps as f64,
@@ -237,6 +266,8 @@ impl TrainConfig {
                 log_divergence: true,
                 reverse_weight: RECIPE.reverse_weight,
                 effort_weight: RECIPE.effort_weight,
+                turn_weight: RECIPE.turn_weight,
+                path_weight: RECIPE.path_weight,
                 eval_bandwidth: None,
             },
             policy: PolicyConfig {
@@ -249,14 +280,16 @@ impl TrainConfig {
             optim: OptimConfig {
                 epochs: RECIPE.epochs,
                 learning_rate: RECIPE.learning_rate,
-                final_learning_rate: None,
+                final_learning_rate: Some(RECIPE.final_learning_rate),
                 weight_decay: 0.0,
                 grad_clip_norm: RECIPE.grad_clip_norm,
                 adam_beta1: default_beta1(),
                 adam_beta2: default_beta2(),
                 engine: Engine::Auto,
                 ema_decay: 0.0,
-                plateau_epochs: default_plateau_epochs(),
+                // The cosine decay ends the run; a plateau stop would cut it
+                // short at one of its noisy early peaks.
+                plateau_epochs: 0,
             },
             output: OutputConfig {
                 policy: Some(scenario.policy_path.clone()),

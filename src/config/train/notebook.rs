@@ -30,7 +30,9 @@ impl TrainConfig {
                 sigma: 1.0,
                 schedule: NoiseSchedule::Constant,
                 alpha: 0.0,
+                std_rate: 0.0,
                 sigma_min: 0.0,
+                hold_s: 0.0,
                 drift_k: 0.0,
                 horizon_s: 5.0,
                 dt_s: 0.05,
@@ -52,6 +54,8 @@ impl TrainConfig {
                 log_divergence: false,
                 reverse_weight: 0.0,
                 effort_weight: 0.0,
+                turn_weight: 0.0,
+                path_weight: 0.0,
                 eval_bandwidth: None,
             },
             policy: PolicyConfig {

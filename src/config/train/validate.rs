@@ -68,6 +68,14 @@ impl TrainConfig {
         v.in_range("forward.samples", f.samples, 2, MAX_SAMPLES)?;
         v.non_negative("forward.sigma", f.sigma)?;
         v.non_negative("forward.alpha", f.alpha)?;
+        v.non_negative("forward.std_rate", f.std_rate)?;
+        v.non_negative("forward.hold_s", f.hold_s)?;
+        if f.hold_s >= f.horizon_s {
+            return Err(v.fail(
+                "forward.hold_s",
+                format!("less than forward.horizon_s = {} s", f.horizon_s),
+            ));
+        }
         v.non_negative("forward.sigma_min", f.sigma_min)?;
         v.non_negative("forward.drift_k", f.drift_k)?;
         v.non_negative("forward.obstacle_margin", f.obstacle_margin)?;
@@ -100,6 +108,12 @@ impl TrainConfig {
         }
         if f.schedule == NoiseSchedule::Geometric && f.alpha <= 0.0 {
             return Err(v.fail("forward.alpha", "a rate > 0 with schedule = \"geometric\""));
+        }
+        if f.std_rate > 0.0 && f.schedule != NoiseSchedule::Geometric {
+            return Err(v.fail(
+                "forward.std_rate",
+                "0 unless schedule = \"geometric\" (it caps that schedule's growth)",
+            ));
         }
         if self.target.uniform_dims.iter().any(|&i| i >= d) || self.target.uniform_dims.len() >= d {
             return Err(v.fail(
@@ -142,6 +156,8 @@ impl TrainConfig {
         v.non_negative("cost.obstacle_weight", c.obstacle_weight)?;
         v.non_negative("cost.obstacle_clearance", c.obstacle_clearance)?;
         v.non_negative("cost.effort_weight", c.effort_weight)?;
+        v.non_negative("cost.turn_weight", c.turn_weight)?;
+        v.non_negative("cost.path_weight", c.path_weight)?;
         v.non_negative("cost.reverse_weight", c.reverse_weight)?;
         if c.reverse_weight > 0.0 && self.system != "unicycle" {
             return Err(v.fail(

@@ -6,6 +6,7 @@
 
 use super::simd::{Simd, LANES};
 use super::*;
+use crate::control::rollout::PATH_SMOOTHING;
 
 #[inline(always)]
 pub(super) fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>], m8: usize) {
@@ -167,8 +168,14 @@ pub(super) fn drive_backward(
     for j in 0..s.m {
         for lane in 0..n {
             let u = control(y[j * cw + lane], s, j) as f64;
-            let mut phi = drive.effort * u * u * drive.inv_scale2[j];
-            let mut dphi = 2.0 * drive.effort * u * drive.inv_scale2[j];
+            let mut phi = drive.effort[j] * u * u * drive.inv_scale2[j];
+            let mut dphi = 2.0 * drive.effort[j] * u * drive.inv_scale2[j];
+            if j == 0 && drive.path > 0.0 {
+                let (a, eps) = (u / drive.scale0, PATH_SMOOTHING);
+                let r = (a * a + eps * eps).sqrt();
+                phi += drive.path * (r - eps);
+                dphi += drive.path * a / r / drive.scale0;
+            }
             if j == 0 && u < 0.0 {
                 phi += drive.reverse * u * u;
                 dphi += 2.0 * drive.reverse * u;

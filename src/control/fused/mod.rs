@@ -340,11 +340,14 @@ struct Setup<'a> {
 }
 
 /// [`super::rollout::DriveCost`] in the kernels' terms: the gradient of
-/// Σ_k dt/M Σ_i [reverse · min(u_0, 0)² + effort · Σ_j u_j² / scale_j²]
-/// with respect to each control.
+/// Σ_k dt/M Σ_i [reverse · min(u_0, 0)² + Σ_j effort_j · u_j² / scale_j² +
+/// path · |u_0 / scale_0|] with respect to each control (effort_j: the
+/// effort weight, plus the turn weight for control 1).
 struct Drive {
     reverse: f64,
-    effort: f64,
+    effort: Vec<f64>,
+    path: f64,
+    scale0: f64,
     inv_scale2: Vec<f64>,
     /// dt / M.
     per_sample_step: f64,
@@ -439,7 +442,11 @@ impl<'a> Setup<'a> {
             cost_dims: problem.config.cost_dims(),
             drive: super::rollout::DriveCost::of(problem.config, meta).map(|c| Drive {
                 reverse: c.reverse,
-                effort: c.effort,
+                effort: (0..c.scale.len())
+                    .map(|j| c.effort + if j == 1 { c.turn } else { 0.0 })
+                    .collect(),
+                path: c.path,
+                scale0: c.scale[0],
                 inv_scale2: c.scale.iter().map(|v| 1.0 / (v * v)).collect(),
                 per_sample_step: dt_s / problem.forward_final.len() as f64,
             }),
