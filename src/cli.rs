@@ -52,7 +52,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub policy: Option<PathBuf>,
     /// Directory for the training log and plots (default: the config's
-    /// `output.dir`, with --scenario out/train_<name>).
+    /// `output.dir`, with --scenario `out/train_<name>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Override the number of epochs.
