@@ -82,13 +82,17 @@ dir = "{out}"
 /// The expectations for tests/py/check_run_rrd.py from the report: the
 /// scenario's own entities plus `extra_entities`; the separation layer's plot
 /// (robot collisions are on), which must match the report's
-/// `separation_ticks`; and with `slide_filter` the filter's plot, which must
-/// then match `filtered_ticks` (and must be absent without it).
+/// `separation_ticks`; with `avoidance` the obstacle avoidance's plot,
+/// nonzero on the report's `avoided_ticks` (absent without it); and with
+/// `slide_filter` the
+/// filter's plot, which must then match `filtered_ticks` (and must be absent
+/// without it).
 fn expected_from_report(
     report: &serde_json::Value,
     dir: &Path,
     extra_entities: &[&str],
     slide_filter: bool,
+    avoidance: bool,
 ) -> PathBuf {
     let rate = report["control_rate_hz"].as_f64().unwrap();
     let ticks = (report["simulated_s"].as_f64().unwrap() * rate).round() as u64;
@@ -120,6 +124,7 @@ fn expected_from_report(
     .collect();
     let mut filtered = serde_json::Map::new();
     let mut separated = serde_json::Map::new();
+    let mut avoided = serde_json::Map::new();
     let mut reversals = serde_json::Map::new();
     for r in robots {
         let name = r["name"].as_str().unwrap();
@@ -136,6 +141,7 @@ fn expected_from_report(
         entities.push(format!("/world/{name}/chassis"));
         filtered.insert(name.into(), r["filtered_ticks"].clone());
         separated.insert(name.into(), r["separation_ticks"].clone());
+        avoided.insert(name.into(), r["avoided_ticks"].clone());
         reversals.insert(name.into(), r["speed_reversals"].clone());
     }
     let filter_plot = "/plots/slide_filter".to_owned();
@@ -150,6 +156,17 @@ fn expected_from_report(
     let mut layers = vec![serde_json::json!({
         "plot": "/plots/separation", "what": "separation layer", "ticks": separated
     })];
+    let avoidance_plot = "/plots/avoidance".to_owned();
+    let mut absent = absent;
+    if avoidance {
+        entities.push(avoidance_plot);
+        layers.push(serde_json::json!({
+            "plot": "/plots/avoidance", "what": "obstacle avoidance", "ticks": avoided,
+            "levels": [0, 1, 2]
+        }));
+    } else {
+        absent.push(avoidance_plot);
+    }
     if slide_filter {
         layers.push(serde_json::json!({
             "plot": "/plots/slide_filter", "what": "slide filter", "ticks": filtered
@@ -199,7 +216,7 @@ fn run_recording_matches_the_report() {
     // duration × control rate.
     assert!((report["simulated_s"].as_f64().unwrap() * 20.0 - 80.0).abs() < 1e-6);
 
-    let exp = expected_from_report(&report, dir.path(), &[], false);
+    let exp = expected_from_report(&report, dir.path(), &[], false, true);
     support::rrd::assert_run(&rrd, &exp);
     if let Some(rr) = Rerun::find() {
         rr.verify(&rrd);
@@ -227,9 +244,9 @@ fn run_recording_matches_the_report() {
 }
 
 /// A cross of two walls through the fleet's square (centred beside the
-/// target, which must stay outside every obstacle), and the slide filter on:
-/// robots circling (the constant policy) run into the grown walls.
-const CROSS_WITH_THE_SLIDE_FILTER: &str = r#"
+/// target, which must stay outside every obstacle): robots circling (the
+/// constant policy) run into the grown walls.
+const CROSS: &str = r#"
 [[obstacles]]
 name = "wall_x"
 shape = "cuboid"
@@ -241,15 +258,15 @@ name = "wall_y"
 shape = "cuboid"
 half_extents_m = [0.3, 6.0, 0.5]
 position_m = [2.0, 2.0, 0.5]
-
-[safety]
-slide_filter = true
 "#;
 
-#[test]
-fn slide_filter_ticks_are_recorded_as_the_report_counts_them() {
+/// Run 12 robots among [`CROSS`] with `layers` (TOML sections) added; the
+/// report's per-robot `ticks_field` must be nonzero on several robots, and
+/// the recording must agree with the report (the slide filter's plot with
+/// `slide_filter`, the avoidance's with `avoidance`).
+fn layer_ticks_are_recorded(layers: &str, ticks_field: &str, slide_filter: bool, avoidance: bool) {
     let dir = tempfile::tempdir().unwrap();
-    let scen = write_scenario(dir.path(), 12, 8.0, CROSS_WITH_THE_SLIDE_FILTER);
+    let scen = write_scenario(dir.path(), 12, 8.0, &format!("{CROSS}\n{layers}"));
     let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
         .args(["run", scen.to_str().unwrap(), "--quiet"])
         .output()
@@ -263,26 +280,41 @@ fn slide_filter_ticks_are_recorded_as_the_report_counts_them() {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap())
             .unwrap();
-    let filtered: Vec<u64> = report["robots"]
+    let ticks: Vec<u64> = report["robots"]
         .as_array()
         .unwrap()
         .iter()
-        .map(|r| r["filtered_ticks"].as_u64().unwrap())
+        .map(|r| r[ticks_field].as_u64().unwrap())
         .collect();
-    let steered = filtered.iter().filter(|&&t| t > 0).count();
+    let steered = ticks.iter().filter(|&&t| t > 0).count();
     assert!(
         steered >= 2,
-        "the walls should make the filter act on several robots: {filtered:?}"
+        "the walls should make the layer act on several robots: {ticks_field} {ticks:?}"
     );
 
     let rrd = out_dir.join("rec_e2e.rrd");
     let walls = ["/world/obstacles/wall_x", "/world/obstacles/wall_y"];
-    let exp = expected_from_report(&report, dir.path(), &walls, true);
+    let exp = expected_from_report(&report, dir.path(), &walls, slide_filter, avoidance);
     support::rrd::assert_run(&rrd, &exp);
     if let Some(rr) = Rerun::find() {
         rr.verify(&rrd);
         println!("{}", rr.script("check_run_rrd.py", &[&rrd, &exp]));
     }
+}
+
+#[test]
+fn slide_filter_ticks_are_recorded_as_the_report_counts_them() {
+    layer_ticks_are_recorded(
+        "[safety]\nslide_filter = true\n\n[avoidance]\nenabled = false\n",
+        "filtered_ticks",
+        true,
+        false,
+    );
+}
+
+#[test]
+fn avoidance_ticks_are_recorded_as_the_report_counts_them() {
+    layer_ticks_are_recorded("", "avoided_ticks", false, true);
 }
 
 #[test]
@@ -334,7 +366,7 @@ fn sigint_mid_run_leaves_a_recording_that_opens() {
     let simulated = report["simulated_s"].as_f64().unwrap();
     assert!(simulated > 0.0 && simulated < 600.0, "{simulated}");
 
-    let exp = expected_from_report(&report, dir.path(), &[], false);
+    let exp = expected_from_report(&report, dir.path(), &[], false, true);
     support::rrd::assert_run(&rrd, &exp);
     if let Some(rr) = Rerun::find() {
         rr.verify(&rrd);

@@ -49,6 +49,10 @@ struct Bar {
     max_mean_final_distance_m: f64,
     /// Robots that may touch an obstacle, over all seeds.
     max_robots_touching_obstacles: usize,
+    /// Robots that may ever be stuck (held near one spot by the safety
+    /// layers for `STUCK_AFTER_S`), over all seeds (none: not checked).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    max_robots_stuck: Option<usize>,
     /// How the robots may drive, over all seeds (none: not checked).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     drive: Option<DriveBar>,
@@ -177,6 +181,12 @@ fn compare(golden_name: &str, assignment: &Assignment, update: bool) -> Vec<Stri
             if value.is_nan() || value > max {
                 failures.push(format!("{what} {value:.3} is beyond the bar of {max}"));
             }
+        }
+    }
+    if let Some(bar) = golden.bar.max_robots_stuck {
+        let stuck = DriveStats::of(&drive).robots_stuck;
+        if stuck > bar {
+            failures.push(format!("{stuck} robots were stuck, the bar allows {bar}"));
         }
     }
     if touching.len() > golden.bar.max_robots_touching_obstacles {
@@ -410,24 +420,35 @@ fn four_husky_final_distances_match_golden() {
     check("four_husky.json");
 }
 
-/// obstacles.toml's bar is the goal: success >= 0.9 and no robot touching
-/// an obstacle (seeds 1-4, 64 robots), with the slide filter on. The far
-/// bound stays loose (20 m) because a robot may be held short of an
-/// obstacle, without touching it, where the policy's field points straight
-/// into it; those count against the success fraction.
+/// obstacles.toml's bar is the goal: success >= 0.9, no robot
+/// touching an obstacle and none stuck (seeds 1-8, 128 robots), with the
+/// obstacle avoidance and the obstacle-free policy.
 #[test]
 fn obstacles_final_distances_match_golden() {
     check("obstacles.json");
 }
 
+/// The avoidance alone meets the bar: the slide filter behind it is only
+/// the last resort.
 #[test]
-fn obstacles_without_the_slide_filter_fail_the_bar() {
-    // The policy relies on the training model's slide along the footprints:
-    // without the filter, robots drive into obstacles and stay there.
+fn obstacles_without_the_slide_filter_still_meet_the_bar() {
+    let failures = compare(
+        "obstacles.json",
+        &set("safety.slide_filter", toml::Value::Boolean(false)),
+        false,
+    );
+    let bar: Vec<&String> = failures.iter().filter(|f| f.contains("the bar")).collect();
+    assert!(bar.is_empty(), "slide filter off: {bar:#?}");
+}
+
+/// Without the avoidance the obstacle-free policy drives into the
+/// obstacles: the slide filter keeps robots off them but holds some there.
+#[test]
+fn obstacles_without_the_avoidance_fail_the_bar() {
     assert_misses_the_bar_of(
         "obstacles.json",
-        "slide filter off",
-        set("safety.slide_filter", toml::Value::Boolean(false)),
+        "avoidance off",
+        set("avoidance.enabled", toml::Value::Boolean(false)),
     );
 }
 

@@ -333,3 +333,32 @@ fn bad_separation_section() {
         &["case.toml", "enabled"],
     );
 }
+
+#[test]
+fn bad_avoidance_section() {
+    Case::new().refused(
+        |s| s + "\n[avoidance]\nrange_m = 0.0\n",
+        &["avoidance.range_m", "> 0"],
+    );
+    Case::new().refused(
+        |s| s + "\n[avoidance]\nmargin_m = -0.1\n",
+        &["avoidance.margin_m", ">= 0"],
+    );
+    // A robot must start following before it reaches the band's edge.
+    Case::new().refused(
+        |s| s + "\n[avoidance]\nrange_m = 1.0\nfollow_within_m = 1.5\n",
+        &["avoidance.follow_within_m", "less than avoidance.range_m"],
+    );
+    Case::new().refused(
+        |s| s + "\n[avoidance]\nturn_time_s = 0.01\n",
+        &["avoidance.turn_time_s", "one control period"],
+    );
+    Case::new().refused(
+        |s| s + "\n[avoidance]\nrate_hz = 11.0\n",
+        &["avoidance.rate_hz", "half the control rate"],
+    );
+    Case::new().refused(
+        |s| s + "\n[avoidance]\nenable = true\n",
+        &["case.toml", "enable"],
+    );
+}

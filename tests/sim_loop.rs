@@ -98,9 +98,9 @@ impl runner::Commander for Shuttle {
     fn describe(&self) -> String {
         "shuttle".into()
     }
-    fn command(&mut self, t_s: f64, _states: &[f64], controls: &mut [f64]) {
-        let forwards = ((t_s / self.flip_s).floor() as i64) % 2 == 0;
-        for c in controls.chunks_exact_mut(2) {
+    fn command(&mut self, times_s: &[f64], _states: &[f64], controls: &mut [f64]) {
+        for (c, t_s) in controls.chunks_exact_mut(2).zip(times_s) {
+            let forwards = ((t_s / self.flip_s).floor() as i64) % 2 == 0;
             c[0] = if forwards { 0.6 } else { -0.6 };
             c[1] = 0.0;
         }

@@ -71,6 +71,8 @@ fn scenario_with(poses: Vec<[f64; 3]>, obstacles: Vec<ObstacleConfig>) -> Scenar
     file.fleet.uniform = None;
     file.fleet.poses = Some(poses);
     file.obstacles = obstacles;
+    // These tests drive into obstacles on purpose: no avoidance.
+    file.avoidance.enabled = Some(false);
     Scenario::from_file(file, Path::new("<test>")).unwrap()
 }
 

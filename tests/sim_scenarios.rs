@@ -3,8 +3,8 @@
 //! - four_husky.toml: every Husky ends within 1.5 m of the origin, the mean
 //!   final distance is <= 1.0 m, no commanded speed exceeds 1.0 m/s; over
 //!   many seeds (ignored test, ~1 min) the median final distance is <= 0.8 m.
-//! - obstacles.toml: no robot touches an obstacle, success fraction >= 0.9
-//!   (with the scenario's slide filter).
+//! - obstacles.toml: no robot touches an obstacle, none is stuck, success
+//!   fraction >= 0.9 (with the obstacle avoidance, the obstacle-free policy).
 //!
 //! A scenario whose policy file is not in the tree yet is skipped with a note
 //! (the policies come from `husky-sim train`); once it is there these fail
@@ -71,44 +71,114 @@ fn four_husky_over_many_seeds() {
 }
 
 /// The goal at the scenario's own seed: no robot touches an
-/// obstacle, 90 % succeed (the slide filter is on in obstacles.toml), and the
-/// filter did act: at least two robots met a footprint and were turned along it.
+/// obstacle, none is stuck, 90 % succeed, with the obstacle-free policy and
+/// the obstacle avoidance; the avoidance did act (robots were turned, and
+/// some followed a boundary, each follow an event pair), and the slide filter
+/// behind it did not have to.
 #[test]
 fn obstacles_are_avoided() {
-    let Some(path) = scenario("obstacles.toml", "husky_obstacles.json") else {
+    let Some(path) = scenario("obstacles.toml", "husky.json") else {
         return;
     };
-    let mut events = FilterEvents::default();
+    let mut events = FollowEvents::default();
     let out = runner::run_scenario(&path, None, &mut [&mut events]).unwrap();
     let r = &out.report;
     println!("{}", r.summary());
     assert_eq!(r.fleet.robots_touching_obstacles, 0);
+    assert_eq!(r.fleet.drive.robots_stuck, 0);
     assert!(r.fleet.physics.success_fraction >= 0.9);
-    let filtered: Vec<usize> = (0..r.robots.len())
-        .filter(|&i| r.robots[i].filtered_ticks > 0)
-        .collect();
-    assert!(filtered.len() >= 2, "only {filtered:?} met a footprint");
-    // One event per robot the filter acted on, at its first action.
-    assert_eq!(events.robots, filtered);
+    let avoided = r.robots.iter().filter(|r| r.avoided_ticks > 0).count();
+    assert!(avoided >= 2, "only {avoided} robots were turned");
+    let follows: Vec<u32> = r.robots.iter().map(|r| r.boundary_follows).collect();
+    assert!(follows.iter().sum::<u32>() >= 1, "no boundary follow");
+    // Every follow is reported as an event, and every one ended (the
+    // robot got past) before the end of the run.
+    assert_eq!(events.started, follows);
+    assert_eq!(events.ended, follows);
+    let filtered = r.robots.iter().filter(|r| r.filtered_ticks > 0).count();
+    assert_eq!(filtered, 0, "the slide filter had to act");
 }
 
-/// Collects the robots of `SlideFilterEngaged` events, in order of robot.
+/// Counts `BoundaryFollowStarted` and `BoundaryFollowEnded` events per robot.
 #[derive(Default)]
-struct FilterEvents {
-    robots: Vec<usize>,
+struct FollowEvents {
+    started: Vec<u32>,
+    ended: Vec<u32>,
 }
 
-impl husky_sim::sim::observe::RunObserver for FilterEvents {
+impl husky_sim::sim::observe::RunObserver for FollowEvents {
+    fn on_start(
+        &mut self,
+        scene: &husky_sim::sim::observe::SceneInfo,
+        _initial: &husky_sim::sim::observe::TickFrame<'_>,
+    ) -> husky_sim::Result<()> {
+        assert!(scene.avoidance, "obstacles.toml turns the avoidance on");
+        self.started = vec![0; scene.robot_names.len()];
+        self.ended = vec![0; scene.robot_names.len()];
+        Ok(())
+    }
+
     fn on_event(
         &mut self,
         e: &husky_sim::sim::observe::RunEvent,
         _s: &husky_sim::sim::observe::SceneInfo,
     ) -> husky_sim::Result<()> {
-        if let husky_sim::sim::observe::RunEvent::SlideFilterEngaged { robot, .. } = e {
-            assert!(!self.robots.contains(robot), "robot {robot} reported twice");
-            self.robots.push(*robot);
-            self.robots.sort();
+        use husky_sim::sim::observe::RunEvent;
+        match e {
+            RunEvent::BoundaryFollowStarted { robot, .. } => self.started[*robot] += 1,
+            RunEvent::BoundaryFollowEnded { robot, .. } => self.ended[*robot] += 1,
+            _ => {}
         }
         Ok(())
     }
+}
+
+/// pocket.toml is a trap: without the avoidance most robots are held at the
+/// bottom of the U (stuck) or, without the slide filter too, drive into it.
+/// With the avoidance and without the filter, they follow the wall out and
+/// round, and reach the target untouched; none is stuck.
+#[test]
+fn robots_in_a_pocket_get_out() {
+    use husky_sim::sweep::{final_distances, scenario_with};
+    let Some(path) = scenario("pocket.toml", "husky.json") else {
+        return;
+    };
+    let with = |assignment: &[(&str, bool)]| {
+        let assignment: Vec<(String, toml::Value)> = assignment
+            .iter()
+            .map(|(f, v)| (f.to_string(), toml::Value::Boolean(*v)))
+            .collect();
+        final_distances(&scenario_with(&path, &assignment).unwrap(), 1).unwrap()
+    };
+    let free = with(&[("safety.slide_filter", false)]);
+    let reached = free.physics_m.iter().filter(|&&d| d <= 1.0).count();
+    assert!(
+        reached >= 7,
+        "{reached} of 8 reached the target: {:?}",
+        free.physics_m
+    );
+    assert!(
+        free.obstacle_contacts.iter().all(|&c| c == 0),
+        "{:?}",
+        free.obstacle_contacts
+    );
+    assert!(
+        free.drive.iter().all(|d| d.stuck_s.is_none()),
+        "a robot was stuck"
+    );
+
+    // Without the avoidance the slide filter keeps them off the wall but
+    // holds them at it; without either they drive into it.
+    let held = with(&[("avoidance.enabled", false), ("safety.slide_filter", true)]);
+    let stuck = held.drive.iter().filter(|d| d.stuck_s.is_some()).count();
+    assert!(
+        stuck >= 4,
+        "only {stuck} robots were held by the filter alone"
+    );
+    let bare = with(&[("avoidance.enabled", false)]);
+    let touching = bare.obstacle_contacts.iter().filter(|&&c| c > 0).count();
+    assert!(
+        touching >= 4,
+        "only {touching} robots touched the U without either layer"
+    );
 }

@@ -202,6 +202,7 @@ pub fn flat_scenario(n: usize, duration_s: f64) -> Result<Scenario> {
         obstacles: Vec::new(),
         safety: Default::default(),
         separation: Default::default(),
+        avoidance: Default::default(),
         output: Default::default(),
     };
     Scenario::from_file(file, Path::new("<bench>"))

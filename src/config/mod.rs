@@ -119,6 +119,40 @@ impl<'a> Validator<'a> {
         }
     }
 
+    /// A time constant of a turn enforced once per control tick must last at
+    /// least one control period, or each tick would overshoot the heading
+    /// error and the turn would oscillate.
+    pub fn at_least_one_period(&self, field: &str, value_s: f64, rate_hz: f64) -> Result<f64> {
+        if value_s * rate_hz >= 1.0 {
+            Ok(value_s)
+        } else {
+            Err(self.fail(
+                field,
+                format!(
+                    "at least one control period (1 / control_rate_hz = {:.3} s), found {value_s}",
+                    1.0 / rate_hz
+                ),
+            ))
+        }
+    }
+
+    /// A barrier's rate enforced once per control tick may be at most half
+    /// the control rate, or a gap could close by more than half of itself in
+    /// one tick.
+    pub fn at_most_half_rate(&self, field: &str, value_hz: f64, rate_hz: f64) -> Result<f64> {
+        if value_hz <= 0.5 * rate_hz {
+            Ok(value_hz)
+        } else {
+            Err(self.fail(
+                field,
+                format!(
+                    "at most half the control rate ({} 1/s), found {value_hz}",
+                    0.5 * rate_hz
+                ),
+            ))
+        }
+    }
+
     /// A count must be at least `min`.
     pub fn at_least(&self, field: &str, value: usize, min: usize) -> Result<usize> {
         if value >= min {

@@ -370,6 +370,26 @@ impl Policy {
     /// `controls` receives `n * control_dim` values in control units, already
     /// inside the bounds. Angles are wrapped before normalisation.
     pub fn act_batch(&self, states: &[f64], t_s: f64, controls: &mut [f64]) {
+        let t_in = time_input(t_s, &self.meta) as f32;
+        self.act_rows(states, |_| t_in, controls);
+    }
+
+    /// Like [`Self::act_batch`], with a time per row (`times_s[r]` for row
+    /// r): robots whose clocks run apart, one batched call.
+    pub fn act_batch_at(&self, states: &[f64], times_s: &[f64], controls: &mut [f64]) {
+        assert_eq!(
+            states.len(),
+            times_s.len() * self.meta.state_dim,
+            "one time per state row"
+        );
+        self.act_rows(
+            states,
+            |r| time_input(times_s[r], &self.meta) as f32,
+            controls,
+        );
+    }
+
+    fn act_rows(&self, states: &[f64], time_of_row: impl Fn(usize) -> f32, controls: &mut [f64]) {
         let d = self.meta.state_dim;
         let m = self.meta.control_dim;
         let n = states.len() / d;
@@ -379,13 +399,12 @@ impl Policy {
             n * m,
             "controls must be n * control_dim long"
         );
-        let t_in = time_input(t_s, &self.meta) as f32;
         let mut a = vec![0f32; self.widest];
         let mut b = vec![0f32; self.widest];
         let features = state_features(&self.meta);
         for r in 0..n {
             network_inputs(&states[r * d..(r + 1) * d], &self.meta, &mut a);
-            a[features] = t_in;
+            a[features] = time_of_row(r);
             let last = self.network.layers.len() - 1;
             for (k, layer) in self.network.layers.iter().enumerate() {
                 b[..layer.outputs].copy_from_slice(&layer.bias);

@@ -31,6 +31,8 @@ struct Acc {
     stuck_s: Option<f64>,
     stuck_now: bool,
     separation_ticks: u32,
+    avoided_ticks: u32,
+    boundary_follows: u32,
     robot_contacts: u32,
     robot_contact_ticks: u32,
 }
@@ -88,6 +90,7 @@ impl ReportBuilder {
                 a.max_v = a.max_v.max(r.cmd_v.abs());
                 a.filtered_ticks += u32::from(r.filtered);
                 a.separation_ticks += u32::from(r.separated);
+                a.avoided_ticks += u32::from(r.avoided);
                 a.robot_contact_ticks += u32::from(r.touching_robot);
                 a.max_w = a.max_w.max(r.cmd_omega.abs());
                 a.ticks += 1;
@@ -163,6 +166,8 @@ impl ReportBuilder {
                 touched_obstacle: a.contacts > 0,
                 filtered_ticks: a.filtered_ticks,
                 separation_ticks: a.separation_ticks,
+                avoided_ticks: a.avoided_ticks,
+                boundary_follows: a.boundary_follows,
                 robot_contacts: a.robot_contacts,
                 robot_contact_ticks: a.robot_contact_ticks,
                 tipped_over: a.tipped,
@@ -303,7 +308,10 @@ impl RunObserver for ReportBuilder {
                 self.robots[*robot].robot_contacts += 1;
                 self.robots[*other].robot_contacts += 1;
             }
-            RunEvent::SlideFilterEngaged { .. } => {}
+            RunEvent::BoundaryFollowStarted { robot, .. } => {
+                self.robots[*robot].boundary_follows += 1;
+            }
+            RunEvent::SlideFilterEngaged { .. } | RunEvent::BoundaryFollowEnded { .. } => {}
         }
         Ok(())
     }

@@ -64,6 +64,13 @@ pub struct RobotReport {
     /// changed.
     #[serde(default)]
     pub separation_ticks: u32,
+    /// Control ticks whose command the obstacle avoidance (`[avoidance]`)
+    /// changed.
+    #[serde(default)]
+    pub avoided_ticks: u32,
+    /// Times the avoidance took it along an obstacle's boundary.
+    #[serde(default)]
+    pub boundary_follows: u32,
     /// Number of times it started touching another robot.
     #[serde(default)]
     pub robot_contacts: u32,
@@ -357,9 +364,11 @@ impl RunReport {
             );
         }
         s += &format!(
-            "  max commanded speed {:.3} m/s; {} touched obstacles; {} steered by the slide filter; {} tipped over; target median {:.3} m\n  {:.0} robot-steps/s, {:.1}x real time",
+            "  max commanded speed {:.3} m/s; {} touched obstacles; {} steered round obstacles ({} boundary follows); {} steered by the slide filter; {} tipped over; target median {:.3} m\n  {:.0} robot-steps/s, {:.1}x real time",
             self.fleet.max_cmd_speed_mps,
             self.fleet.robots_touching_obstacles,
+            self.robots.iter().filter(|r| r.avoided_ticks > 0).count(),
+            self.robots.iter().map(|r| r.boundary_follows).sum::<u32>(),
             self.robots.iter().filter(|r| r.filtered_ticks > 0).count(),
             self.fleet.robots_tipped_over,
             self.target.reference_median_distance_m,

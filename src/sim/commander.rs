@@ -10,8 +10,10 @@ pub trait Commander {
     /// What to write in the report's `policy` field.
     fn describe(&self) -> String;
     /// Fill `controls` (rows of v m/s, ω rad/s, before saturation) for
-    /// `states` (rows of x m, y m, θ rad in the world) at time `t_s`.
-    fn command(&mut self, t_s: f64, states: &[f64], controls: &mut [f64]);
+    /// `states` (rows of x m, y m, θ rad in the world), row r at its own
+    /// clock `times_s[r]` (the run's time, except where the obstacle
+    /// avoidance held a robot's clock, see [`crate::sim::avoidance`]).
+    fn command(&mut self, times_s: &[f64], states: &[f64], controls: &mut [f64]);
 }
 
 /// A learned policy, with the scenario's coordinate and time mapping:
@@ -23,6 +25,7 @@ pub struct PolicyCommander {
     position_scale: f64,
     time_scale: f64,
     scaled: Vec<f64>,
+    times: Vec<f64>,
 }
 
 impl PolicyCommander {
@@ -34,6 +37,7 @@ impl PolicyCommander {
             position_scale,
             time_scale,
             scaled: Vec::new(),
+            times: Vec::new(),
         }
     }
 
@@ -48,7 +52,7 @@ impl Commander for PolicyCommander {
         self.path.display().to_string()
     }
 
-    fn command(&mut self, t_s: f64, states: &[f64], controls: &mut [f64]) {
+    fn command(&mut self, times_s: &[f64], states: &[f64], controls: &mut [f64]) {
         let s = self.position_scale;
         let k = self.time_scale;
         if self.scaled.len() != states.len() {
@@ -59,7 +63,14 @@ impl Commander for PolicyCommander {
             dst[1] = src[1] / s;
             dst[2] = src[2];
         }
-        self.policy.act_batch(&self.scaled, t_s * k, controls);
+        if self.times.len() != times_s.len() {
+            self.times.resize(times_s.len(), 0.0);
+        }
+        for (dst, t) in self.times.iter_mut().zip(times_s) {
+            *dst = t * k;
+        }
+        self.policy
+            .act_batch_at(&self.scaled, &self.times, controls);
         for u in controls.chunks_exact_mut(2) {
             u[0] *= s * k;
             u[1] *= k;
@@ -80,7 +91,7 @@ impl Commander for ConstantCommander {
     fn describe(&self) -> String {
         format!("constant v = {} m/s, omega = {} rad/s", self.v, self.omega)
     }
-    fn command(&mut self, _t_s: f64, _states: &[f64], controls: &mut [f64]) {
+    fn command(&mut self, _times_s: &[f64], _states: &[f64], controls: &mut [f64]) {
         for u in controls.chunks_exact_mut(2) {
             u[0] = self.v;
             u[1] = self.omega;

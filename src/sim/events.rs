@@ -18,7 +18,8 @@ pub const TIP_OVER_UP_Z: f64 = 0.5;
 pub const REVERSAL_DEAD_BAND_MPS: f64 = 0.05;
 
 /// How long (s) a robot must stay near one spot, outside the success radius
-/// and mostly steered by the slide filter, to count as stuck.
+/// and mostly steered by the slide filter or the obstacle avoidance, to
+/// count as stuck.
 pub const STUCK_AFTER_S: f64 = 10.0;
 
 /// How near (m) to the spot where it is held a stuck robot stays.
@@ -42,6 +43,7 @@ struct RobotTrack {
     window_ticks: u32,
     window_filtered: u32,
     stuck: bool,
+    following: bool,
 }
 
 impl RobotTrack {
@@ -180,6 +182,21 @@ impl EventDetector {
                 });
             }
             Self::detect_hold(self.radius, i, track, f, time_s, events);
+            if f.following != track.following {
+                track.following = f.following;
+                // At the start of the tick whose command it decided.
+                events.push(if f.following {
+                    RunEvent::BoundaryFollowStarted {
+                        robot: i,
+                        time_s: tick_start_s,
+                    }
+                } else {
+                    RunEvent::BoundaryFollowEnded {
+                        robot: i,
+                        time_s: tick_start_s,
+                    }
+                });
+            }
             if !track.filter_engaged && f.filtered {
                 track.filter_engaged = true;
                 // At the start of the tick whose command it changed.
@@ -264,7 +281,7 @@ impl EventDetector {
             return;
         }
         track.window_ticks += 1;
-        track.window_filtered += u32::from(f.filtered);
+        track.window_filtered += u32::from(f.filtered || f.avoided);
         let held = 2 * track.window_filtered >= track.window_ticks;
         if !track.stuck && held && time_s - track.anchor_s >= STUCK_AFTER_S - 1e-9 {
             track.stuck = true;
@@ -292,6 +309,8 @@ mod tests {
             filtered,
             speed_reversals: 0,
             separated: false,
+            avoided: false,
+            following: false,
             touching_robot: false,
         }
     }

@@ -9,6 +9,9 @@
 //!   the kinematic mode beside it, observers, the report; [`setup`] builds
 //!   what it runs, [`commander`] turns states into commands, [`events`]
 //!   detects what happened each tick.
+//! - [`avoidance`]: obstacle avoidance in the policy's stage: the field bent
+//!   around the obstacles, a barrier, boundary following out of pockets (on
+//!   where there are obstacles, `[avoidance]`).
 //! - [`safety`]: the slide filter, the training model's obstacle contact on
 //!   a unicycle (optional, `[safety]`).
 //! - [`separation`]: the robot–robot safety layer, a control barrier function
@@ -16,6 +19,7 @@
 //!
 //! Only [`crate::control::policy::Policy`] is used from the learning side.
 
+pub mod avoidance;
 pub mod commander;
 pub mod drive;
 pub mod events;

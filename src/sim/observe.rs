@@ -107,6 +107,8 @@ pub struct SceneInfo {
     pub slide_filter: bool,
     /// Whether the separation layer (`[separation]`) is on.
     pub separation: bool,
+    /// Whether the obstacle avoidance (`[avoidance]`) is on.
+    pub avoidance: bool,
 }
 
 /// One robot at one control tick.
@@ -124,6 +126,11 @@ pub struct RobotFrame {
     pub wheel_speeds: [f64; 4],
     /// Planar distance from the base to the target mean (m).
     pub distance_to_target: f64,
+    /// Whether the obstacle avoidance (`[avoidance]`) changed this tick's
+    /// command.
+    pub avoided: bool,
+    /// Whether the avoidance had the robot follow an obstacle's boundary.
+    pub following: bool,
     /// Whether the slide filter (`[safety]`) changed this tick's command.
     pub filtered: bool,
     /// Whether the separation layer (`[separation]`) changed it.
@@ -181,7 +188,8 @@ pub enum RunEvent {
     /// The robot is held: it has stayed within
     /// [`crate::sim::events::STUCK_RADIUS_M`] of one spot for
     /// [`crate::sim::events::STUCK_AFTER_S`] outside the success radius,
-    /// while the slide filter changed at least half of its commands.
+    /// while the slide filter or the obstacle avoidance changed at least
+    /// half of its commands.
     Stuck {
         /// Index in the fleet.
         robot: usize,
@@ -232,6 +240,22 @@ pub enum RunEvent {
         robot: usize,
         /// Obstacle name.
         obstacle: String,
+        /// Simulated time (s).
+        time_s: f64,
+    },
+    /// The obstacle avoidance began to take the robot along an obstacle's
+    /// boundary, the target being behind it (see [`crate::sim::avoidance`]).
+    BoundaryFollowStarted {
+        /// Index in the fleet.
+        robot: usize,
+        /// Simulated time (s).
+        time_s: f64,
+    },
+    /// The robot left the boundary, nearer the target, with the target on
+    /// the free side (or the boundary out of range).
+    BoundaryFollowEnded {
+        /// Index in the fleet.
+        robot: usize,
         /// Simulated time (s).
         time_s: f64,
     },

@@ -28,6 +28,7 @@ use crate::error::Result;
 use crate::geom::wrap_angle;
 use crate::interrupt;
 use crate::report::{ReportBuilder, ReportMeta, RunReport, TargetReport, Timing};
+use crate::sim::avoidance::ObstacleAvoidance;
 use crate::sim::drive::unicycle_step;
 use crate::sim::events::EventDetector;
 use crate::sim::observe::{RobotFrame, RunEvent, RunObserver, TickFrame, UnicycleState};
@@ -193,8 +194,27 @@ fn run_inner(
         filtered: false,
         speed_reversals: 0,
         separated: false,
+        avoided: false,
+        following: false,
         touching_robot: false,
     };
+    let mut avoidance = (n > 0)
+        .then(|| {
+            let [x0, x1, y0, y1] = world.planar_extent(0);
+            ObstacleAvoidance::new(
+                &sc.file.avoidance,
+                &sc.file.obstacles,
+                x0.abs().max(x1.abs()).hypot(y0.abs().max(y1.abs())),
+                target,
+                drive.max_speed_mps,
+                rows,
+            )
+        })
+        .flatten();
+    let mut avoided = vec![false; rows];
+    // Each row's policy clock: the run's time, held while the avoidance
+    // has the robot follow a boundary.
+    let mut clocks = vec![0.0f64; rows];
     let filter = SlideFilter::new(&sc.file.safety, &sc.file.obstacles);
     let robots_collide = sc.file.world.robot_collisions;
     // One layer for the robots and one for the twins (each keeps which of
@@ -250,16 +270,26 @@ fn run_inner(
             s.copy_from_slice(&[u.x, u.y, u.theta]);
         }
         // 2. one batched call.
-        commander.command(t, &states, &mut controls);
+        commander.command(&clocks, &states, &mut controls);
         // 3-4. saturate (and with the slide filter, filter and saturate
         // again: its turn may ask for more than the limit), map, motors.
         // `controls` then holds the commands every row is driven with.
-        for ((c, s), changed) in controls
+        for (row, ((c, s), changed)) in controls
             .chunks_exact_mut(2)
             .zip(states.chunks_exact(3))
             .zip(&mut filtered)
+            .enumerate()
         {
             let (mut v, mut w) = drive.saturate(c[0], c[1]);
+            clocks[row] += period;
+            if let Some(a) = &mut avoidance {
+                let out = a.apply(row, [s[0], s[1], s[2]], v, w);
+                (v, w) = drive.saturate(out.v, out.omega);
+                avoided[row] = out.changed;
+                if a.holds_clock(row) {
+                    clocks[row] -= period;
+                }
+            }
             if let Some(f) = &filter {
                 let (fv, fw, hit) = f.apply([s[0], s[1], s[2]], v, w);
                 (v, w) = drive.saturate(fv, fw);
@@ -280,6 +310,8 @@ fn run_inner(
             let speeds = world.set_command(i, v, w);
             (f.cmd_v, f.cmd_omega, f.wheel_speeds) = (v, w, speeds);
             (f.filtered, f.separated) = (filtered[i], separated[i]);
+            f.avoided = avoided[i];
+            f.following = avoidance.as_ref().is_some_and(|a| a.holds_clock(i));
         }
         // 5. physics, and the twins over the same period.
         if robots_collide && n > 1 {

@@ -290,6 +290,10 @@ pub fn build(scenario: &Scenario, seed: u64) -> Result<RunSetup> {
             .file
             .separation
             .active(scenario.file.world.robot_collisions),
+        avoidance: scenario
+            .file
+            .avoidance
+            .active(!scenario.file.obstacles.is_empty()),
     };
     Ok(RunSetup {
         scenario: scenario.clone(),

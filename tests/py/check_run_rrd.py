@@ -17,7 +17,8 @@ EXPECTED.json:
     "absent": ["/plots/...", ...], # optional: paths that must not be
     "position_tol_m": 0.001,     # optional, default 1 mm
     "layer_ticks": [{"plot": "/plots/separation", "what": "...", "ticks": {"husky_0": k, ...}}]
-                 # optional: per safety layer, the ticks its 0/1 plot is 1
+                 # optional: per safety layer, the ticks its plot is not 0; the
+                 # plot takes only the values in "levels" (default [0, 1])
   }
 
 Prints one line per check and exits 1 if any failed. Binds only 127.0.0.1.
@@ -123,11 +124,15 @@ def main() -> int:
                 if t is not None and v is not None
             ]
             check(len(rows) == exp["control_ticks"] + 1, f"{ent} has one row per tick ({len(rows)})")
+            levels = [float(x) for x in layer.get("levels", [0, 1])]
             for k, name in enumerate(exp["robots"]):
-                got = sum(1 for row in rows if row[k] == 1.0)
-                binary = all(row[k] in (0.0, 1.0) for row in rows)
+                got = sum(1 for row in rows if row[k] != 0.0)
+                known = all(row[k] in levels for row in rows)
                 want = layer["ticks"][name]
-                check(binary and got == want, f"{name}: the {layer['what']} acted on {got} ticks, the report says {want}")
+                check(
+                    known and got == want,
+                    f"{name}: the {layer['what']} acted on {got} ticks (values in {levels}: {known}), the report says {want}",
+                )
 
         ent = "/world/trajectories"
         col = f"{ent}:LineStrips3D:strips"

@@ -194,6 +194,7 @@ pub fn scene(n: usize, rate_hz: f64, ticks: u64) -> SceneInfo {
         ticks,
         slide_filter: true,
         separation: true,
+        avoidance: true,
     }
 }
 
@@ -220,6 +221,9 @@ pub fn robot_frame(i: usize, k: u64, rate_hz: f64) -> RobotFrame {
         speed_reversals: (k / 50) as u32,
         // The separation layer on one tick in five; no robot contacts.
         separated: (k + i as u64).is_multiple_of(5),
+        // The obstacle avoidance on one tick in three, following on one in six.
+        avoided: (k + i as u64).is_multiple_of(3),
+        following: (k + i as u64).is_multiple_of(6),
         touching_robot: false,
     }
 }

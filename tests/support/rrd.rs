@@ -294,14 +294,17 @@ pub fn assert_run(rrd: &Path, expected: &Path) {
             rows.len() == control_ticks + 1,
             format!("{plot} has one row per tick ({})", rows.len()),
         );
+        // The values the plot may take (default 0 and 1); it acted where
+        // it is not 0.
+        let levels = layer.get("levels").map_or(vec![0.0, 1.0], f64s);
         for (k, name) in robots.iter().enumerate() {
-            let got = rows.iter().filter(|r| r.get(k) == Some(&1.0)).count() as u64;
-            let binary = rows
+            let got = rows.iter().filter(|r| r.get(k) != Some(&0.0)).count() as u64;
+            let known = rows
                 .iter()
-                .all(|r| matches!(r.get(k), Some(&x) if x == 0.0 || x == 1.0));
+                .all(|r| matches!(r.get(k), Some(x) if levels.contains(x)));
             let want = layer["ticks"][*name].as_u64().unwrap();
             c.check(
-                binary && got == want,
+                known && got == want,
                 format!("{name}: the {what} acted on {got} ticks, the report says {want}"),
             );
         }

@@ -31,8 +31,10 @@
 //! success_radius_m = 1.0
 //! ```
 
+mod avoidance;
 mod validate;
 
+pub use avoidance::AvoidanceConfig;
 pub use validate::validate_obstacle;
 
 use crate::config::{load_toml, Validator};
@@ -88,6 +90,9 @@ pub struct ScenarioFile {
     /// Robots yield to each other (on by default when robots collide).
     #[serde(default)]
     pub separation: SeparationConfig,
+    /// Robots steer around obstacles (on by default when there are any).
+    #[serde(default)]
+    pub avoidance: AvoidanceConfig,
     /// Output paths.
     #[serde(default)]
     pub output: OutputConfig,

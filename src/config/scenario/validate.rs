@@ -163,35 +163,19 @@ impl ScenarioFile {
         v.non_negative("safety.inflate_m", self.safety.inflate_m)?;
         v.positive("safety.lookahead_s", self.safety.lookahead_s)?;
         v.positive("safety.turn_time_s", self.safety.turn_time_s)?;
-        if self.safety.turn_time_s * self.control_rate_hz < 1.0 {
-            // Shorter than a control period, each tick would overshoot the
-            // heading error and the turn would oscillate.
-            return Err(v.fail(
-                "safety.turn_time_s",
-                format!(
-                    "at least one control period (1 / control_rate_hz = {:.3} s), found {}",
-                    1.0 / self.control_rate_hz,
-                    self.safety.turn_time_s
-                ),
-            ));
-        }
+        v.at_least_one_period(
+            "safety.turn_time_s",
+            self.safety.turn_time_s,
+            self.control_rate_hz,
+        )?;
+
+        self.avoidance.validate(&v, self.control_rate_hz)?;
 
         // [separation]
         let sep = &self.separation;
         v.non_negative("separation.margin_m", sep.margin_m)?;
         v.positive("separation.rate_hz", sep.rate_hz)?;
-        if sep.rate_hz > 0.5 * self.control_rate_hz {
-            // The barrier is enforced once per tick: a faster rate would let
-            // a gap close by more than half of itself in one tick.
-            return Err(v.fail(
-                "separation.rate_hz",
-                format!(
-                    "at most half the control rate ({} 1/s), found {}",
-                    0.5 * self.control_rate_hz,
-                    sep.rate_hz
-                ),
-            ));
-        }
+        v.at_most_half_rate("separation.rate_hz", sep.rate_hz, self.control_rate_hz)?;
 
         // [target]
         let t = &self.target;

@@ -47,6 +47,10 @@ impl RunRecorder {
             if layout.separation {
                 b.separated.push(if r.separated { 1.0 } else { 0.0 });
             }
+            if layout.avoidance {
+                b.avoidance
+                    .push(f64::from(u8::from(r.avoided) + u8::from(r.following)));
+            }
             for w in 0..layout.nw {
                 b.wheel_angle
                     .push(shapes::wrap_pi(r.wheel_angles[w]) as f32);
@@ -143,6 +147,11 @@ impl RunRecorder {
                 "plots/separation",
                 &b.separated,
                 if layout.separation { n } else { 0 },
+            ),
+            (
+                "plots/avoidance",
+                &b.avoidance,
+                if layout.avoidance { n } else { 0 },
             ),
         ] {
             if per_row == 0 {

@@ -39,6 +39,7 @@
 //! | `plots/speed_reversals` | Scalars (one per robot) | reversals of the commanded speed so far (sign changes beyond a 0.05 m/s dead band) |
 //! | `plots/slide_filter` | Scalars (one per robot), only with the slide filter on | at tick k: 1 where the filter changed the command the robot drove with since tick k − 1, else 0 |
 //! | `plots/separation` | Scalars (one per robot), only with the separation layer on | the same for the separation layer (robots yielding to each other) |
+//! | `plots/avoidance` | Scalars (one per robot), only with the obstacle avoidance on | 0 where the policy's command passed, 1 where the avoidance bent it round an obstacle, 2 while the robot followed a boundary |
 //! | `events` | TextLog | entered the success radius (INFO), left it (WARN), first action of the slide filter (DEBUG), stuck (WARN) and free again (INFO), a kinematic unicycle inside an obstacle (DEBUG), obstacle contact (WARN), tipped over (ERROR), run end |
 //!
 //! The trajectories are logged as one segment per tick, not the whole path per
@@ -60,6 +61,7 @@
 //! temporary file is removed and nothing appears under the final name.
 
 mod columns;
+mod event_text;
 mod scene;
 
 use super::blueprint::{self, Node};
@@ -183,6 +185,8 @@ struct Layout {
     slide_filter: bool,
     /// Whether `plots/separation` is logged.
     separation: bool,
+    /// Whether `plots/avoidance` is logged.
+    avoidance: bool,
     names: Vec<String>,
     robot_paths: Vec<EntityPath>,
     /// `[robot * nw + wheel]`: the wheel link (static joint origin).
@@ -228,6 +232,9 @@ struct Buffer {
     filtered: Vec<f64>,
     /// 1 where the separation layer acted (only with it on).
     separated: Vec<f64>,
+    /// 0 free, 1 bent round an obstacle, 2 following its boundary (only
+    /// with the avoidance on).
+    avoidance: Vec<f64>,
 }
 
 impl Buffer {
@@ -251,6 +258,7 @@ impl Buffer {
             wheel_speed: Vec::with_capacity(self.wheel_speed.capacity()),
             filtered: Vec::with_capacity(self.filtered.capacity()),
             separated: Vec::with_capacity(self.separated.capacity()),
+            avoidance: Vec::with_capacity(self.avoidance.capacity()),
         };
     }
 }
@@ -332,6 +340,7 @@ impl RunObserver for RunRecorder {
             nw,
             slide_filter: scene.slide_filter,
             separation: scene.separation,
+            avoidance: scene.avoidance,
             names,
             robot_paths,
             wheel_paths,
@@ -368,91 +377,7 @@ impl RunObserver for RunRecorder {
                 .cloned()
                 .unwrap_or_else(|| format!("robot {i}"))
         };
-        let (t, text, level) = match event {
-            RunEvent::EnteredSuccessRadius { robot, time_s } => (
-                *time_s,
-                format!(
-                    "{} entered the success radius ({:.2} m) at t = {:.2} s",
-                    name(*robot),
-                    layout.success_radius,
-                    time_s
-                ),
-                TextLogLevel::INFO,
-            ),
-            RunEvent::LeftSuccessRadius { robot, time_s } => (
-                *time_s,
-                format!(
-                    "{} left the success radius at t = {time_s:.2} s",
-                    name(*robot)
-                ),
-                TextLogLevel::WARN,
-            ),
-            RunEvent::Stuck { robot, time_s } => (
-                *time_s,
-                format!(
-                    "{} is stuck at t = {time_s:.2} s: held by the slide filter within {} m of one spot for {} s",
-                    name(*robot),
-                    crate::sim::events::STUCK_RADIUS_M,
-                    crate::sim::events::STUCK_AFTER_S
-                ),
-                TextLogLevel::WARN,
-            ),
-            RunEvent::Unstuck { robot, time_s } => (
-                *time_s,
-                format!("{} got free at t = {time_s:.2} s", name(*robot)),
-                TextLogLevel::INFO,
-            ),
-            RunEvent::ObstacleContact {
-                robot,
-                obstacle,
-                time_s,
-            } => (
-                *time_s,
-                format!(
-                    "{} touched obstacle `{obstacle}` at t = {time_s:.2} s",
-                    name(*robot)
-                ),
-                TextLogLevel::WARN,
-            ),
-            RunEvent::RobotContact {
-                robot,
-                other,
-                time_s,
-            } => (
-                *time_s,
-                format!(
-                    "{} and {} touched at t = {time_s:.2} s",
-                    name(*robot),
-                    name(*other)
-                ),
-                TextLogLevel::WARN,
-            ),
-            RunEvent::KinematicInsideObstacle {
-                robot,
-                obstacle,
-                time_s,
-            } => (
-                *time_s,
-                format!(
-                    "{}'s kinematic unicycle drove into obstacle `{obstacle}` at t = {time_s:.2} s (the ideal model has no contacts)",
-                    name(*robot)
-                ),
-                TextLogLevel::DEBUG,
-            ),
-            RunEvent::SlideFilterEngaged { robot, time_s } => (
-                *time_s,
-                format!(
-                    "{} met an obstacle's footprint at t = {time_s:.2} s: the slide filter turns it along",
-                    name(*robot)
-                ),
-                TextLogLevel::DEBUG,
-            ),
-            RunEvent::TippedOver { robot, time_s } => (
-                *time_s,
-                format!("{} tipped over at t = {time_s:.2} s", name(*robot)),
-                TextLogLevel::ERROR,
-            ),
-        };
+        let (t, text, level) = event_text::describe(event, name, layout.success_radius);
         self.log_text(t, text, level)
     }
 
@@ -529,6 +454,7 @@ mod tests {
             ticks: 10,
             slide_filter: false,
             separation: false,
+            avoidance: false,
         }
     }
 
@@ -546,6 +472,8 @@ mod tests {
             filtered: false,
             speed_reversals: 0,
             separated: false,
+            avoided: false,
+            following: false,
             touching_robot: false,
         }
     }

@@ -1,0 +1,432 @@
+//! Obstacle avoidance in the policy's stage: the trained field, bent around
+//! the scenario's obstacles before a robot gets near them.
+//!
+//! The learned policy is a feedback law of the pose alone: unless it was
+//! trained around exactly these obstacles it drives straight into them, and
+//! even then it relies on the training model's slide. This layer makes any
+//! policy avoid any layout, planner-free, from the distance field D of the
+//! obstacles' footprints grown by the robot's half diagonal plus
+//! `margin_m` (the band the robot's centre keeps out of):
+//!
+//! - **Modulation** (after Khansari-Zadeh and Billard, 2012): within
+//!   `range_m` of the band, a robot moving towards it has its direction of
+//!   travel rotated towards the band's tangent, the more the nearer it is
+//!   (tangent at the band): its heading turns, its speed falls with the
+//!   cosine of the turn still to make.
+//! - **Barrier**: the approach speed towards the band is at most
+//!   `rate_hz` · D, so D never reaches 0 on the unicycle (Ames et al.).
+//! - **Boundary following** (Bug2, Lumelsky and Stepanov, 1987): a robot
+//!   blocked near the band while the target lies behind it follows the
+//!   band's boundary in one sense (the one its motion already had) until it
+//!   is nearer the target than where it started following and the target is
+//!   on the free side. That is what gets a robot out of a pocket (a concave
+//!   corner, the inside of a U), where the modulation alone would hold it.
+//!
+//! Elsewhere the policy's command passes unchanged. The slide filter
+//! (`sim::safety`) stays behind this layer as the last resort; its band is
+//! narrower, so with this layer on it rarely acts.
+
+use crate::config::scenario::{AvoidanceConfig, ObstacleConfig};
+use crate::geom::obstacles::ObstacleSpec;
+use crate::geom::wrap_angle;
+
+/// Step of the finite differences of the distance field (m).
+const GRADIENT_STEP_M: f64 = 1e-4;
+/// Commands slower than this (m/s) have no direction of travel to bend.
+const STILL_MPS: f64 = 1e-3;
+/// How much nearer the target (m) than at the start of a follow a robot must
+/// be to leave the boundary.
+const LEAVE_PROGRESS_M: f64 = 0.25;
+/// The least speed of a boundary follow, a fraction of the speed limit.
+const FOLLOW_SPEED: f64 = 0.8;
+
+/// What one robot is doing about the obstacles.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum AvoidMode {
+    /// Driven by the policy (bent near obstacles).
+    #[default]
+    Free,
+    /// Following the band's boundary.
+    Following {
+        /// +1: along the counter-clockwise tangent of the outward normal
+        /// (the obstacle on the robot's right); −1: the other way.
+        sense: f64,
+        /// Distance to the target when the follow began (m).
+        hit_distance: f64,
+    },
+}
+
+/// What the layer did to one command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Avoided {
+    /// The command (v m/s, ω rad/s), before saturation.
+    pub v: f64,
+    /// Yaw rate.
+    pub omega: f64,
+    /// Whether the command was changed.
+    pub changed: bool,
+}
+
+/// The layer of a scenario's `[avoidance]` section, one mode per robot.
+#[derive(Debug, Clone)]
+pub struct ObstacleAvoidance {
+    band: Vec<ObstacleSpec>,
+    config: AvoidanceConfig,
+    target: [f64; 2],
+    max_speed: f64,
+    modes: Vec<AvoidMode>,
+    /// Per robot: the sense of its last follow and where it ended.
+    last_follow: Vec<Option<(f64, [f64; 2])>>,
+}
+
+impl ObstacleAvoidance {
+    /// The layer for `rows` robots around `obstacles`, for a robot of
+    /// `half_diagonal_m` driving at most `max_speed` to `target`; `None` when
+    /// the section turns it off or there are no obstacles.
+    pub fn new(
+        config: &AvoidanceConfig,
+        obstacles: &[ObstacleConfig],
+        half_diagonal_m: f64,
+        target: [f64; 2],
+        max_speed: f64,
+        rows: usize,
+    ) -> Option<Self> {
+        if !config.active(!obstacles.is_empty()) || obstacles.is_empty() {
+            return None;
+        }
+        let grow = half_diagonal_m + config.margin_m;
+        Some(Self {
+            band: obstacles.iter().map(|o| o.grown_footprint(grow)).collect(),
+            config: config.clone(),
+            target,
+            max_speed,
+            modes: vec![AvoidMode::Free; rows],
+            last_follow: vec![None; rows],
+        })
+    }
+
+    /// Robot `row`'s mode.
+    pub fn mode(&self, row: usize) -> AvoidMode {
+        self.modes[row]
+    }
+
+    /// Whether robot `row`'s policy clock stands still: while it follows a
+    /// boundary. The learned field is time-varying, made for robots that
+    /// keep to its schedule; a detour must not use up the time the field
+    /// gives a robot to reach the target.
+    pub fn holds_clock(&self, row: usize) -> bool {
+        matches!(self.modes[row], AvoidMode::Following { .. })
+    }
+
+    /// The distance (m) from (x, y) to the band (negative inside).
+    pub fn distance(&self, x: f64, y: f64) -> f64 {
+        self.band
+            .iter()
+            .map(|s| s.signed_distance(x, y))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// The distance to the band and its outward unit normal (the distance's
+    /// gradient; where two footprints meet, the nearer one's).
+    fn distance_and_normal(&self, x: f64, y: f64) -> (f64, [f64; 2]) {
+        let h = GRADIENT_STEP_M;
+        let d = self.distance(x, y);
+        let gx = self.distance(x + h, y) - self.distance(x - h, y);
+        let gy = self.distance(x, y + h) - self.distance(x, y - h);
+        let len = gx.hypot(gy);
+        if len < 1e-12 {
+            return (d, [0.0, 0.0]);
+        }
+        (d, [gx / len, gy / len])
+    }
+
+    /// The command for robot `row` at `(x, y, θ)`, which the policy (after
+    /// saturation) asked to do `(v, ω)`.
+    pub fn apply(&mut self, row: usize, pose: [f64; 3], v: f64, omega: f64) -> Avoided {
+        let [x, y, theta] = pose;
+        let unchanged = Avoided {
+            v,
+            omega,
+            changed: false,
+        };
+        let c = &self.config;
+        let (d, n) = self.distance_and_normal(x, y);
+        let to_target = [self.target[0] - x, self.target[1] - y];
+        let target_distance = to_target[0].hypot(to_target[1]);
+        let target_dir = if target_distance > 1e-9 {
+            [
+                to_target[0] / target_distance,
+                to_target[1] / target_distance,
+            ]
+        } else {
+            [0.0, 0.0]
+        };
+        // The target lies beyond the band (its direction enters it).
+        let target_behind = dot(target_dir, n) < 0.0;
+        let tangent = [-n[1], n[0]];
+
+        if let AvoidMode::Following {
+            hit_distance,
+            sense,
+        } = self.modes[row]
+        {
+            let progressed = target_distance < hit_distance - LEAVE_PROGRESS_M;
+            if d > c.range_m || (progressed && !target_behind) {
+                self.modes[row] = AvoidMode::Free;
+                self.last_follow[row] = Some((sense, [x, y]));
+            }
+        }
+        if self.modes[row] == AvoidMode::Free {
+            if d >= c.range_m || v.abs() < STILL_MPS {
+                return unchanged;
+            }
+            let (s, co) = theta.sin_cos();
+            let heading = [co, s];
+            let travel = [v.signum() * co, v.signum() * s];
+            if dot(travel, n) >= 0.0 {
+                // Moving away from the band, or along it.
+                return unchanged;
+            }
+            // Round the side that turns towards the target (the robot's
+            // own direction of travel where the target is straight ahead).
+            let towards = dot(target_dir, tangent);
+            let side = if towards.abs() > 0.1 {
+                towards
+            } else {
+                dot(travel, tangent)
+            };
+            let sense = if side >= 0.0 { 1.0 } else { -1.0 };
+            if d < c.follow_within_m && target_behind {
+                // Met again near where the last follow ended: go on the
+                // same way round (else a robot that the policy turns back
+                // at a wall's end would follow it back the other way).
+                let sense = match self.last_follow[row] {
+                    Some((last, at)) if (at[0] - x).hypot(at[1] - y) < c.range_m => last,
+                    _ => sense,
+                };
+                self.modes[row] = AvoidMode::Following {
+                    sense,
+                    hit_distance: target_distance,
+                };
+            } else {
+                // Bend the travel towards the tangent on its own side, and
+                // out to `follow_distance_m` (a robot that starts inside
+                // the band, where the barrier allows no approach at all,
+                // must turn out before it can move).
+                let w = smoothstep(1.0 - d / c.range_m);
+                let out = c.follow_gain * (c.follow_distance_m - d).max(0.0);
+                let bent = [
+                    (1.0 - w) * travel[0] + w * (sense * tangent[0] + out * n[0]),
+                    (1.0 - w) * travel[1] + w * (sense * tangent[1] + out * n[1]),
+                ];
+                let err = wrap_angle(bent[1].atan2(bent[0]) - travel[1].atan2(travel[0]));
+                let v_new = v * err.cos().max(0.0);
+                return Avoided {
+                    v: self.barrier(v_new, heading, n, d),
+                    // The turn onto the bent travel takes over from the
+                    // policy's as the band nears (added to it, a turn the
+                    // policy fights could be too slow to skid the wheels).
+                    // A slow command (a policy that dithers about v = 0
+                    // while it turns) leaves its turn to the policy.
+                    omega: {
+                        let wt = w * (v.abs() / (0.5 * self.max_speed)).min(1.0);
+                        (1.0 - wt) * omega + wt * err / c.turn_time_s
+                    },
+                    changed: true,
+                };
+            }
+        }
+        match self.modes[row] {
+            AvoidMode::Following { sense, .. } => self.follow(sense, theta, v, d, n),
+            AvoidMode::Free => unchanged,
+        }
+    }
+
+    /// The command of a robot following the boundary in `sense`, at
+    /// distance `d` with outward normal `n`: along the boundary, steering
+    /// back to `follow_distance_m` outside the band; forwards, at the
+    /// policy's speed `v` or at least `FOLLOW_SPEED` of the limit.
+    fn follow(&self, sense: f64, theta: f64, v: f64, d: f64, n: [f64; 2]) -> Avoided {
+        let c = &self.config;
+        let tangent = [-n[1], n[0]];
+        let pull = c.follow_gain * (c.follow_distance_m - d);
+        let dir = [
+            sense * tangent[0] + pull * n[0],
+            sense * tangent[1] + pull * n[1],
+        ];
+        let err = wrap_angle(dir[1].atan2(dir[0]) - theta);
+        let speed = v.abs().max(FOLLOW_SPEED * self.max_speed);
+        let heading = [theta.cos(), theta.sin()];
+        Avoided {
+            v: self.barrier(speed * err.cos().max(0.0), heading, n, d),
+            omega: err / c.turn_time_s,
+            changed: true,
+        }
+    }
+
+    /// The speed `v` along `heading` limited so that the approach to the
+    /// band is at most `rate_hz` · d.
+    fn barrier(&self, v: f64, heading: [f64; 2], n: [f64; 2], d: f64) -> f64 {
+        let closing = -v * dot(heading, n);
+        if closing <= 0.0 {
+            return v;
+        }
+        let allowed = self.config.rate_hz * d.max(0.0);
+        if closing <= allowed {
+            v
+        } else {
+            v * allowed / closing
+        }
+    }
+}
+
+fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
+    a[0] * b[0] + a[1] * b[1]
+}
+
+/// 0 at 0, 1 at 1, flat at both ends.
+fn smoothstep(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::drive::unicycle_step;
+
+    const DT: f64 = 0.05;
+
+    fn obstacles(toml_tables: &[&str]) -> Vec<ObstacleConfig> {
+        toml_tables
+            .iter()
+            .map(|t| toml::from_str(t).unwrap())
+            .collect()
+    }
+
+    fn layer(obs: &[ObstacleConfig]) -> ObstacleAvoidance {
+        // A Husky-sized robot (half diagonal 0.6 m): the band is each
+        // footprint grown by 1.2 m.
+        ObstacleAvoidance::new(&AvoidanceConfig::default(), obs, 0.6, [0.0, 0.0], 1.0, 1).unwrap()
+    }
+
+    /// A policy that knows nothing of obstacles: heading for the target
+    /// (0, 0), at full speed until a metre out.
+    fn go_to_target(p: [f64; 3]) -> (f64, f64) {
+        let bearing = (-p[1]).atan2(-p[0]);
+        let err = wrap_angle(bearing - p[2]);
+        let speed = p[0].hypot(p[1]).min(1.0) * err.cos().max(0.0);
+        (speed, (3.0 * err).clamp(-2.0, 2.0))
+    }
+
+    struct Drive {
+        final_distance: f64,
+        /// Least distance to the band over the drive (m).
+        closest: f64,
+        follows: u32,
+        held_ticks: u32,
+    }
+
+    /// Drive the unicycle from `start` for `seconds` through the layer.
+    fn drive(a: &mut ObstacleAvoidance, start: [f64; 3], seconds: f64) -> Drive {
+        let mut p = start;
+        let mut out = Drive {
+            final_distance: 0.0,
+            closest: f64::INFINITY,
+            follows: 0,
+            held_ticks: 0,
+        };
+        let mut was_following = false;
+        for _ in 0..(seconds / DT) as usize {
+            let (v, w) = go_to_target(p);
+            let cmd = a.apply(0, p, v, w);
+            let following = a.holds_clock(0);
+            out.follows += u32::from(following && !was_following);
+            out.held_ticks += u32::from(following);
+            was_following = following;
+            p = unicycle_step(p, cmd.v.clamp(-1.0, 1.0), cmd.omega.clamp(-2.0, 2.0), DT);
+            out.closest = out.closest.min(a.distance(p[0], p[1]));
+        }
+        out.final_distance = p[0].hypot(p[1]);
+        out
+    }
+
+    #[test]
+    fn far_from_obstacles_or_moving_away_the_command_passes() {
+        let mut a = layer(&obstacles(&[
+            "shape = \"cuboid\"\nhalf_extents_m = [0.5, 4.0, 0.5]\nposition_m = [-5.0, 0.0, 0.5]",
+        ]));
+        // 5 m from the band, heading for it.
+        let far = a.apply(0, [-11.7, 0.0, 0.0], 1.0, 0.3);
+        assert_eq!((far.v, far.omega, far.changed), (1.0, 0.3, false));
+        // 0.5 m from the band's face at x = -6.7, driving away from it.
+        let away = a.apply(0, [-7.2, 0.0, std::f64::consts::PI], 1.0, -0.2);
+        assert_eq!((away.v, away.omega, away.changed), (1.0, -0.2, false));
+    }
+
+    #[test]
+    fn a_robot_sent_straight_at_a_wall_goes_round_it_without_entering_the_band() {
+        // A wall across the straight line from (-12, 0.3) to the target.
+        let mut a = layer(&obstacles(&[
+            "shape = \"cuboid\"\nhalf_extents_m = [0.5, 4.0, 0.5]\nposition_m = [-5.0, 0.0, 0.5]",
+        ]));
+        let d = drive(&mut a, [-12.0, 0.3, 0.0], 60.0);
+        assert!(d.closest >= 0.0, "entered the band: {:.3} m", d.closest);
+        assert_eq!(d.follows, 1, "one follow round the wall's end");
+        // Round the wall (about 8 m of detour at 0.8-1 m/s) and home.
+        assert!(
+            d.final_distance < 0.1,
+            "ended {:.2} m out",
+            d.final_distance
+        );
+        assert!(
+            d.held_ticks > 0 && d.held_ticks < 400,
+            "held {} ticks",
+            d.held_ticks
+        );
+    }
+
+    #[test]
+    fn a_robot_inside_a_pocket_facing_away_from_the_target_gets_out() {
+        // A U whose closed side faces the target: the robot starts inside,
+        // where every straight line to the target meets the wall.
+        let mut a = layer(&obstacles(&[
+            "shape = \"cuboid\"\nhalf_extents_m = [0.5, 4.5, 0.5]\nposition_m = [-8.0, 0.0, 0.5]",
+            "shape = \"cuboid\"\nhalf_extents_m = [4.0, 0.5, 0.5]\nposition_m = [-12.0, 4.0, 0.5]",
+            "shape = \"cuboid\"\nhalf_extents_m = [4.0, 0.5, 0.5]\nposition_m = [-12.0, -4.0, 0.5]",
+        ]));
+        let d = drive(&mut a, [-12.0, 0.2, 0.0], 90.0);
+        assert!(d.closest >= 0.0, "entered the band: {:.3} m", d.closest);
+        assert!(
+            d.final_distance < 0.1,
+            "ended {:.2} m out",
+            d.final_distance
+        );
+    }
+
+    #[test]
+    fn the_modulation_turns_a_robot_before_it_meets_a_disc() {
+        // Heading straight for a disc (band radius 2.2 m) 1 m from its band:
+        // the target is behind the disc, but the robot is not yet near
+        // enough to follow; it is slowed and turned.
+        let mut a = layer(&obstacles(&[
+            "shape = \"ball\"\nradius_m = 1.0\nposition_m = [-6.0, 0.0, 0.5]",
+        ]));
+        let cmd = a.apply(0, [-9.2, 0.01, 0.0], 1.0, 0.0);
+        assert!(cmd.changed && !a.holds_clock(0));
+        assert!(cmd.v < 0.9 && cmd.v >= 0.0, "v {}", cmd.v);
+        assert!(cmd.omega.abs() > 0.5, "ω {}", cmd.omega);
+    }
+
+    #[test]
+    fn a_dithering_command_keeps_the_policys_own_turn() {
+        // Creeping at 1 cm/s towards a wall 0.9 m away, turning left: the
+        // avoidance does not replace the turn.
+        let mut a = layer(&obstacles(&[
+            "shape = \"cuboid\"\nhalf_extents_m = [0.5, 4.0, 0.5]\nposition_m = [0.0, 8.0, 0.5]",
+        ]));
+        // The band's face is at y = 6.3; the target (0, 0) is not behind it.
+        let cmd = a.apply(0, [1.0, 5.4, 1.5], 0.01, 1.2);
+        assert!((cmd.omega - 1.2).abs() < 0.05, "ω {}", cmd.omega);
+    }
+}
