@@ -362,3 +362,11 @@ fn bad_avoidance_section() {
         &["case.toml", "enable"],
     );
 }
+
+#[test]
+fn an_unknown_after_horizon_is_refused() {
+    Case::new().refused(
+        |s| s.replace("[policy]", "[policy]\nafter_horizon = \"later\""),
+        &["case.toml", "after_horizon", "stop", "hold"],
+    );
+}

@@ -150,3 +150,41 @@ fn drive_quality_figures_of_known_motions() {
     assert_eq!((reversals.median, reversals.of), (3.0, 2));
     assert_eq!(fleet.robots_stuck, 0);
 }
+
+/// `after_horizon = "stop"`: a robot's command is (0, 0) from the policy's
+/// horizon on (here 20 s), the policy's own before it.
+#[test]
+fn robots_stop_at_the_policy_horizon() {
+    use husky_sim::bench::physics::constant_policy_file;
+    use husky_sim::sim::runner::Commander;
+    let constant_policy = |bv: f32, bw: f32| {
+        let mut file = constant_policy_file(bv, bw, 20.0);
+        (file.meta.horizon_s, file.meta.time_scale_s) = (20.0, 20.0);
+        Policy::from_file(file, Path::new("<test>")).unwrap()
+    };
+    let v = (0.3f64).tanh();
+    let mut cmd = PolicyCommander::new(constant_policy(0.3, 0.0), PathBuf::from("<t>"), 1.0, 1.0)
+        .stopping_at_horizon();
+    let states = [0.0, 0.0, 0.0, 5.0, 5.0, 1.0];
+    let mut controls = [9.0; 4];
+    cmd.command(&[19.95, 20.0], &states, &mut controls);
+    assert!((controls[0] - v).abs() < 1e-6, "{controls:?}");
+    assert_eq!(&controls[2..], &[0.0, 0.0]);
+    // Without the stop the field of the horizon's end goes on.
+    let mut hold = PolicyCommander::new(constant_policy(0.3, 0.0), PathBuf::from("<t>"), 1.0, 1.0);
+    hold.command(&[25.0, 40.0], &states, &mut controls);
+    assert!((controls[0] - v).abs() < 1e-6 && (controls[2] - v).abs() < 1e-6);
+
+    // In a run: 30 s, the robots drive for 20 s and then stand.
+    let sc = scenario(2, 30.0);
+    let mut setup = runner::build(&sc, 3).unwrap();
+    let mut cmd = PolicyCommander::new(constant_policy(0.3, 0.0), PathBuf::from("<t>"), 1.0, 1.0)
+        .stopping_at_horizon();
+    let report = runner::run_loop(&mut setup, &mut cmd, &mut [], RunOptions::default())
+        .unwrap()
+        .report;
+    for k in &report.kinematic {
+        let travelled = k.path_length_m;
+        assert!((travelled - 20.0 * v).abs() < 0.02, "{travelled} m");
+    }
+}

@@ -26,6 +26,9 @@ pub struct PolicyCommander {
     time_scale: f64,
     scaled: Vec<f64>,
     times: Vec<f64>,
+    /// Rows whose policy time is at or past this (policy seconds) get
+    /// (0, 0); `None`: the field of the horizon's end goes on.
+    stop_at_s: Option<f64>,
 }
 
 impl PolicyCommander {
@@ -38,7 +41,15 @@ impl PolicyCommander {
             time_scale,
             scaled: Vec::new(),
             times: Vec::new(),
+            stop_at_s: None,
         }
+    }
+
+    /// Stop each robot (command (0, 0)) once its policy clock reaches the
+    /// policy's horizon: the end of the reverse process it was trained as.
+    pub fn stopping_at_horizon(mut self) -> Self {
+        self.stop_at_s = Some(self.policy.meta.horizon_s);
+        self
     }
 
     /// The wrapped policy.
@@ -71,7 +82,10 @@ impl Commander for PolicyCommander {
         }
         self.policy
             .act_batch_at(&self.scaled, &self.times, controls);
-        for u in controls.chunks_exact_mut(2) {
+        for (u, t) in controls.chunks_exact_mut(2).zip(&self.times) {
+            if self.stop_at_s.is_some_and(|end| *t >= end - 1e-9) {
+                u.fill(0.0);
+            }
             u[0] *= s * k;
             u[1] *= k;
         }

@@ -2,7 +2,9 @@
 //! the policy checked against the scenario and the robot, the fleet's
 //! initial poses drawn, the robot model loaded and the world built.
 
-use crate::config::scenario::{footprint_distance, Scenario, INITIAL_OBSTACLE_CLEARANCE_M};
+use crate::config::scenario::{
+    footprint_distance, AfterHorizon, Scenario, INITIAL_OBSTACLE_CLEARANCE_M,
+};
 use crate::control::policy::Policy;
 use crate::error::{Error, Result};
 use crate::report::distribution::gaussian_samples;
@@ -325,5 +327,9 @@ pub fn prepare(scenario: &Scenario, seed: Option<u64>) -> Result<(RunSetup, Poli
         p.position_scale,
         p.time_scale,
     );
+    let commander = match p.after_horizon {
+        AfterHorizon::Stop => commander.stopping_at_horizon(),
+        AfterHorizon::Hold => commander,
+    };
     Ok((setup, commander))
 }

@@ -6,7 +6,7 @@ use husky_sim::config::scenario::Scenario;
 use husky_sim::control::policy::Policy;
 use std::path::Path;
 
-/// A policy that always commands the raw outputs (bv, bw) (20 s horizon).
+/// A policy that always commands the raw outputs (bv, bw) (a 60 s horizon).
 pub fn constant_policy(bv: f32, bw: f32) -> Policy {
     Policy::from_file(constant_policy_file(bv, bw, 20.0), Path::new("<test>")).unwrap()
 }

@@ -294,6 +294,9 @@ pub struct PolicyConfig {
     /// Policy seconds per robot second `k` (default: 1.0): the policy's time
     /// input is `t · k`, and its yaw rate becomes `ω · k`.
     pub time_scale: f64,
+    /// What a robot does once its policy clock has passed the policy's
+    /// horizon (default: `stop`).
+    pub after_horizon: AfterHorizon,
 }
 
 impl Default for PolicyConfig {
@@ -302,8 +305,22 @@ impl Default for PolicyConfig {
             file: PathBuf::from("../assets/policies/husky.json"),
             position_scale: 1.0,
             time_scale: 1.0,
+            after_horizon: AfterHorizon::Stop,
         }
     }
+}
+
+/// `policy.after_horizon`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum AfterHorizon {
+    /// Command (0, 0): the reverse process the policy was trained as ends at
+    /// its horizon, with the cloud at p_target; the field beyond it was
+    /// never trained, and followed for longer it spreads the robots out.
+    #[default]
+    Stop,
+    /// Keep the field of the horizon's last instant (before 2026-12-18).
+    Hold,
 }
 
 /// `[target]`: a Gaussian in the plane and the radius that counts as success.
