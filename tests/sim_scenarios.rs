@@ -170,10 +170,11 @@ fn robots_in_a_pocket_get_out() {
     // Without the avoidance the slide filter keeps them off the wall but
     // holds them at it; without either they drive into it.
     let held = with(&[("avoidance.enabled", false), ("safety.slide_filter", true)]);
+    let far = held.physics_m.iter().filter(|&&d| d > 5.0).count();
     let stuck = held.drive.iter().filter(|d| d.stuck_s.is_some()).count();
     assert!(
-        stuck >= 4,
-        "only {stuck} robots were held by the filter alone"
+        far >= 5 && stuck >= 3,
+        "with the filter alone {far} robots ended > 5 m out, {stuck} reported stuck"
     );
     let bare = with(&[("avoidance.enabled", false)]);
     let touching = bare.obstacle_contacts.iter().filter(|&&c| c > 0).count();

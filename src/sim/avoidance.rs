@@ -37,6 +37,14 @@ const STILL_MPS: f64 = 1e-3;
 /// How much nearer the target (m) than at the start of a follow a robot must
 /// be to leave the boundary.
 const LEAVE_PROGRESS_M: f64 = 0.25;
+/// How far outside the band the target mean stays (m): obstacles nearer
+/// the target than the band's growth are grown less.
+const TARGET_CLEARANCE_M: f64 = 0.3;
+/// No boundary follow begins nearer the target than this (m): there the
+/// robot is bent along the band but not sent round it (a follow that began
+/// a metre from the target could not get nearer to leave, and would take
+/// the robot round the whole obstacle).
+const FOLLOW_BEYOND_M: f64 = 3.0;
 /// The least speed of a boundary follow, a fraction of the speed limit.
 const FOLLOW_SPEED: f64 = 0.8;
 
@@ -95,8 +103,18 @@ impl ObstacleAvoidance {
             return None;
         }
         let grow = half_diagonal_m + config.margin_m;
+        // An obstacle near the target is grown less, so that the target
+        // stays `TARGET_CLEARANCE_M` outside the band (else no robot could
+        // reach it, and one following the band would circle for ever).
+        let band = obstacles
+            .iter()
+            .map(|o| {
+                let target_gap = o.footprint().signed_distance(target[0], target[1]);
+                o.grown_footprint(grow.min(target_gap - TARGET_CLEARANCE_M).max(0.0))
+            })
+            .collect();
         Some(Self {
-            band: obstacles.iter().map(|o| o.grown_footprint(grow)).collect(),
+            band,
             config: config.clone(),
             target,
             max_speed,
@@ -196,7 +214,7 @@ impl ObstacleAvoidance {
                 dot(travel, tangent)
             };
             let sense = if side >= 0.0 { 1.0 } else { -1.0 };
-            if d < c.follow_within_m && target_behind {
+            if d < c.follow_within_m && target_behind && target_distance > FOLLOW_BEYOND_M {
                 // Met again near where the last follow ended: go on the
                 // same way round (else a robot that the policy turns back
                 // at a wall's end would follow it back the other way).
@@ -428,5 +446,29 @@ mod tests {
         // The band's face is at y = 6.3; the target (0, 0) is not behind it.
         let cmd = a.apply(0, [1.0, 5.4, 1.5], 0.01, 1.2);
         assert!((cmd.omega - 1.2).abs() < 0.05, "ω {}", cmd.omega);
+    }
+
+    #[test]
+    fn an_obstacle_beside_the_target_is_grown_less_and_a_robot_still_arrives() {
+        // A wall whose face is 1 m from the target: grown by the full 1.2 m
+        // the band would cover the target. It is grown by 0.7 m, leaving
+        // the target 0.3 m outside the band.
+        let mut a = layer(&obstacles(&[
+            "shape = \"cuboid\"\nhalf_extents_m = [0.5, 3.0, 0.5]\nposition_m = [1.5, 0.0, 0.5]",
+        ]));
+        assert!(
+            (a.distance(0.0, 0.0) - 0.3).abs() < 1e-9,
+            "{}",
+            a.distance(0.0, 0.0)
+        );
+        // From behind the wall: round it, into the band nowhere, and to
+        // the target.
+        let d = drive(&mut a, [5.0, 0.5, std::f64::consts::PI], 60.0);
+        assert!(d.closest >= 0.0, "entered the band: {:.3} m", d.closest);
+        assert!(
+            d.final_distance < 0.35,
+            "ended {:.2} m out",
+            d.final_distance
+        );
     }
 }

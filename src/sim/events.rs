@@ -25,6 +25,10 @@ pub const STUCK_AFTER_S: f64 = 10.0;
 /// How near (m) to the spot where it is held a stuck robot stays.
 pub const STUCK_RADIUS_M: f64 = 1.0;
 
+/// A robot that got this much nearer the target (m) over its hold window is
+/// slow, not stuck (one creeping up to a target beside an obstacle).
+pub const STUCK_PROGRESS_M: f64 = 0.5;
+
 /// What one physical robot has done so far. Tipping over and the slide
 /// filter's first action fire once; entering and leaving the radius, being
 /// stuck and freed, and obstacle contacts at every change.
@@ -40,6 +44,7 @@ struct RobotTrack {
     /// the filter changed).
     anchor: [f64; 2],
     anchor_s: f64,
+    anchor_distance: f64,
     window_ticks: u32,
     window_filtered: u32,
     stuck: bool,
@@ -47,8 +52,9 @@ struct RobotTrack {
 }
 
 impl RobotTrack {
-    fn restart_window(&mut self, at: [f64; 2], time_s: f64) {
+    fn restart_window(&mut self, at: [f64; 2], distance: f64, time_s: f64) {
         self.anchor = at;
+        self.anchor_distance = distance;
         self.anchor_s = time_s;
         self.window_ticks = 0;
         self.window_filtered = 0;
@@ -119,7 +125,7 @@ impl EventDetector {
         for (track, f) in self.robots.iter_mut().zip(frames) {
             track.inside = f.distance_to_target <= self.radius;
             let [x, y, _] = f.base.translation;
-            track.restart_window([x, y], 0.0);
+            track.restart_window([x, y], f.distance_to_target, 0.0);
         }
     }
 
@@ -259,9 +265,10 @@ impl EventDetector {
     }
 
     /// The hold window: it restarts whenever the robot gets more than
-    /// [`STUCK_RADIUS_M`] from where it started (or is inside the success
-    /// radius); a window [`STUCK_AFTER_S`] long in which the filter changed
-    /// at least half of the commands makes the robot stuck.
+    /// [`STUCK_RADIUS_M`] from where it started or [`STUCK_PROGRESS_M`]
+    /// nearer the target (or is inside the success radius); a window
+    /// [`STUCK_AFTER_S`] long in which the filter or the avoidance changed at
+    /// least half of the commands makes the robot stuck.
     fn detect_hold(
         radius: f64,
         robot: usize,
@@ -272,12 +279,13 @@ impl EventDetector {
     ) {
         let [x, y, _] = f.base.translation;
         let moved = (x - track.anchor[0]).hypot(y - track.anchor[1]) > STUCK_RADIUS_M;
-        if moved || f.distance_to_target <= radius {
+        let progressed = track.anchor_distance - f.distance_to_target >= STUCK_PROGRESS_M;
+        if moved || progressed || f.distance_to_target <= radius {
             if track.stuck {
                 track.stuck = false;
                 events.push(RunEvent::Unstuck { robot, time_s });
             }
-            track.restart_window([x, y], time_s);
+            track.restart_window([x, y], f.distance_to_target, time_s);
             return;
         }
         track.window_ticks += 1;
@@ -391,5 +399,23 @@ mod tests {
         let free: Vec<_> = ticks.iter().map(|&(x, v, _)| (x, v, false)).collect();
         let (events, _) = run(&free);
         assert!(!events.iter().any(|e| matches!(e, RunEvent::Stuck { .. })));
+    }
+
+    #[test]
+    fn a_robot_creeping_towards_the_target_beside_an_obstacle_is_not_stuck() {
+        // Steered on every tick, 0.9 m nearer the target over 12 s (within
+        // the 1 m hold radius): slow, not stuck. The same without progress is.
+        let ticks = (12.0 / 0.05) as usize;
+        let creep: Vec<_> = (0..ticks)
+            .map(|k| (3.0 - 0.9 * k as f64 / ticks as f64, 0.1, true))
+            .collect();
+        let (events, _) = run(&creep);
+        assert!(
+            !events.iter().any(|e| matches!(e, RunEvent::Stuck { .. })),
+            "{events:?}"
+        );
+        let still: Vec<_> = (0..ticks).map(|_| (3.0, 0.1, true)).collect();
+        let (events, _) = run(&still);
+        assert!(events.iter().any(|e| matches!(e, RunEvent::Stuck { .. })));
     }
 }

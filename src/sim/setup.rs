@@ -327,7 +327,8 @@ pub fn prepare(scenario: &Scenario, seed: Option<u64>) -> Result<(RunSetup, Poli
         p.position_scale,
         p.time_scale,
     );
-    let commander = match p.after_horizon {
+    let f = &scenario.file;
+    let commander = match p.after_horizon_in(!f.obstacles.is_empty(), f.world.robot_collisions) {
         AfterHorizon::Stop => commander.stopping_at_horizon(),
         AfterHorizon::Hold => commander,
     };

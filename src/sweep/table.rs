@@ -212,6 +212,6 @@ pub fn table_text(rows: &[VariantRow]) -> String {
             ))
         ));
     }
-    s.push_str("drive (medians): rev = speed reversals per robot, back = fraction of ticks driven backwards, path = path length / straight line, t_succ = first entry into the success radius (s); stuck = robots held by the slide filter; tip = robots tipped over, touch = robots that touched another robot; E = energy distance of the pooled final positions to p_target (m), E.p95 = the 95th percentile of the same statistic for as many samples of p_target (at or below it: indistinguishable)\n");
+    s.push_str("drive (medians): rev = speed reversals per robot, back = fraction of ticks driven backwards, path = path length / straight line, t_succ = first entry into the success radius (s); stuck = robots held by the slide filter or the avoidance; tip = robots tipped over, touch = robots that touched another robot; E = energy distance of the pooled final positions to p_target (m), E.p95 = the 95th percentile of the same statistic for as many samples of p_target (at or below it: indistinguishable)\n");
     s
 }

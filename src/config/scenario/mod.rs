@@ -295,8 +295,9 @@ pub struct PolicyConfig {
     /// input is `t · k`, and its yaw rate becomes `ω · k`.
     pub time_scale: f64,
     /// What a robot does once its policy clock has passed the policy's
-    /// horizon (default: `stop`).
-    pub after_horizon: AfterHorizon,
+    /// horizon (default: `stop`, but `hold` where robots can be delayed: in
+    /// scenarios with obstacles or robot collisions).
+    pub after_horizon: Option<AfterHorizon>,
 }
 
 impl Default for PolicyConfig {
@@ -305,8 +306,22 @@ impl Default for PolicyConfig {
             file: PathBuf::from("../assets/policies/husky.json"),
             position_scale: 1.0,
             time_scale: 1.0,
-            after_horizon: AfterHorizon::Stop,
+            after_horizon: None,
         }
+    }
+}
+
+impl PolicyConfig {
+    /// `after_horizon`, or its default for a scenario with or without
+    /// obstacles and robot collisions: robots that detour or yield arrive
+    /// after the horizon, and the field of its end brings them in.
+    pub fn after_horizon_in(&self, has_obstacles: bool, robot_collisions: bool) -> AfterHorizon {
+        self.after_horizon
+            .unwrap_or(if has_obstacles || robot_collisions {
+                AfterHorizon::Hold
+            } else {
+                AfterHorizon::Stop
+            })
     }
 }
 
