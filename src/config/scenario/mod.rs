@@ -32,9 +32,11 @@
 //! ```
 
 mod avoidance;
+mod policy;
 mod validate;
 
 pub use avoidance::AvoidanceConfig;
+pub use policy::{AfterHorizon, PolicyConfig};
 pub use validate::validate_obstacle;
 
 use crate::config::{load_toml, Validator};
@@ -279,63 +281,6 @@ pub struct UniformBox {
 
 fn full_turn() -> [f64; 2] {
     [-std::f64::consts::PI, std::f64::consts::PI]
-}
-
-/// `[policy]`.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct PolicyConfig {
-    /// Policy file written by `husky-sim train`, relative to the scenario
-    /// file's directory (default: `../assets/policies/husky.json`).
-    pub file: PathBuf,
-    /// Robot metres per policy length unit (default: 1.0, trained in metres). The
-    /// policy sees `(x / s, y / s, θ)`; its speed becomes `v · s · k` (m/s).
-    pub position_scale: f64,
-    /// Policy seconds per robot second `k` (default: 1.0): the policy's time
-    /// input is `t · k`, and its yaw rate becomes `ω · k`.
-    pub time_scale: f64,
-    /// What a robot does once its policy clock has passed the policy's
-    /// horizon (default: `stop`, but `hold` where robots can be delayed: in
-    /// scenarios with obstacles or robot collisions).
-    pub after_horizon: Option<AfterHorizon>,
-}
-
-impl Default for PolicyConfig {
-    fn default() -> Self {
-        Self {
-            file: PathBuf::from("../assets/policies/husky.json"),
-            position_scale: 1.0,
-            time_scale: 1.0,
-            after_horizon: None,
-        }
-    }
-}
-
-impl PolicyConfig {
-    /// `after_horizon`, or its default for a scenario with or without
-    /// obstacles and robot collisions: robots that detour or yield arrive
-    /// after the horizon, and the field of its end brings them in.
-    pub fn after_horizon_in(&self, has_obstacles: bool, robot_collisions: bool) -> AfterHorizon {
-        self.after_horizon
-            .unwrap_or(if has_obstacles || robot_collisions {
-                AfterHorizon::Hold
-            } else {
-                AfterHorizon::Stop
-            })
-    }
-}
-
-/// `policy.after_horizon`.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum AfterHorizon {
-    /// Command (0, 0): the reverse process the policy was trained as ends at
-    /// its horizon, with the cloud at p_target; the field beyond it was
-    /// never trained, and followed for longer it spreads the robots out.
-    #[default]
-    Stop,
-    /// Keep the field of the horizon's last instant (before 2026-12-18).
-    Hold,
 }
 
 /// `[target]`: a Gaussian in the plane and the radius that counts as success.
