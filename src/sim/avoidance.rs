@@ -144,18 +144,17 @@ impl ObstacleAvoidance {
             .fold(f64::INFINITY, f64::min)
     }
 
-    /// The distance to the band and its outward unit normal (the distance's
-    /// gradient; where two footprints meet, the nearer one's).
-    fn distance_and_normal(&self, x: f64, y: f64) -> (f64, [f64; 2]) {
+    /// The band's outward unit normal at (x, y): the distance's gradient
+    /// (where two footprints meet, the nearer one's).
+    fn normal(&self, x: f64, y: f64) -> [f64; 2] {
         let h = GRADIENT_STEP_M;
-        let d = self.distance(x, y);
         let gx = self.distance(x + h, y) - self.distance(x - h, y);
         let gy = self.distance(x, y + h) - self.distance(x, y - h);
         let len = gx.hypot(gy);
         if len < 1e-12 {
-            return (d, [0.0, 0.0]);
+            return [0.0, 0.0];
         }
-        (d, [gx / len, gy / len])
+        [gx / len, gy / len]
     }
 
     /// The command for robot `row` at `(x, y, θ)`, which the policy (after
@@ -168,7 +167,18 @@ impl ObstacleAvoidance {
             changed: false,
         };
         let c = &self.config;
-        let (d, n) = self.distance_and_normal(x, y);
+        let d = self.distance(x, y);
+        // Out of range (most robots, most ticks): nothing more to compute.
+        match self.modes[row] {
+            AvoidMode::Free if d >= c.range_m || v.abs() < STILL_MPS => return unchanged,
+            AvoidMode::Following { sense, .. } if d > c.range_m => {
+                self.modes[row] = AvoidMode::Free;
+                self.last_follow[row] = Some((sense, [x, y]));
+                return unchanged;
+            }
+            _ => {}
+        }
+        let n = self.normal(x, y);
         let to_target = [self.target[0] - x, self.target[1] - y];
         let target_distance = to_target[0].hypot(to_target[1]);
         let target_dir = if target_distance > 1e-9 {
@@ -189,13 +199,13 @@ impl ObstacleAvoidance {
         } = self.modes[row]
         {
             let progressed = target_distance < hit_distance - LEAVE_PROGRESS_M;
-            if d > c.range_m || (progressed && !target_behind) {
+            if progressed && !target_behind {
                 self.modes[row] = AvoidMode::Free;
                 self.last_follow[row] = Some((sense, [x, y]));
             }
         }
         if self.modes[row] == AvoidMode::Free {
-            if d >= c.range_m || v.abs() < STILL_MPS {
+            if v.abs() < STILL_MPS {
                 return unchanged;
             }
             let (s, co) = theta.sin_cos();

@@ -34,6 +34,7 @@ use crate::sim::events::EventDetector;
 use crate::sim::observe::{RobotFrame, RunEvent, RunObserver, TickFrame, UnicycleState};
 use crate::sim::safety::SlideFilter;
 use crate::sim::separation::{Footprint, SeparationFilter};
+use crate::sim::setup::radius_of_extent;
 use crate::sim::world::SimWorld;
 use std::path::Path;
 use std::time::Instant;
@@ -200,11 +201,10 @@ fn run_inner(
     };
     let mut avoidance = (n > 0)
         .then(|| {
-            let [x0, x1, y0, y1] = world.planar_extent(0);
             ObstacleAvoidance::new(
                 &sc.file.avoidance,
                 &sc.file.obstacles,
-                x0.abs().max(x1.abs()).hypot(y0.abs().max(y1.abs())),
+                radius_of_extent(world.planar_extent(0)),
                 target,
                 drive.max_speed_mps,
                 rows,
@@ -281,14 +281,15 @@ fn run_inner(
             .enumerate()
         {
             let (mut v, mut w) = drive.saturate(c[0], c[1]);
-            clocks[row] += period;
+            let mut clock_held = false;
             if let Some(a) = &mut avoidance {
                 let out = a.apply(row, [s[0], s[1], s[2]], v, w);
                 (v, w) = drive.saturate(out.v, out.omega);
                 avoided[row] = out.changed;
-                if a.holds_clock(row) {
-                    clocks[row] -= period;
-                }
+                clock_held = a.holds_clock(row);
+            }
+            if !clock_held {
+                clocks[row] += period;
             }
             if let Some(f) = &filter {
                 let (fv, fw, hit) = f.apply([s[0], s[1], s[2]], v, w);

@@ -240,8 +240,13 @@ pub fn robot_params(scenario: &Scenario) -> RobotParams {
 pub fn footprint_radius(scenario: &Scenario) -> Result<f64> {
     let mut world = empty_world(scenario)?;
     world.spawn_robot(0.0, 0.0, 0.0)?;
-    let [x0, x1, y0, y1] = world.planar_extent(0);
-    Ok(x0.abs().max(x1.abs()).hypot(y0.abs().max(y1.abs())))
+    Ok(radius_of_extent(world.planar_extent(0)))
+}
+
+/// The farthest corner of a planar extent `[x0, x1, y0, y1]` (the base
+/// frame, [`SimWorld::planar_extent`]) from the base origin.
+pub fn radius_of_extent([x0, x1, y0, y1]: [f64; 4]) -> f64 {
+    x0.abs().max(x1.abs()).hypot(y0.abs().max(y1.abs()))
 }
 
 /// The scenario's world with its robot model loaded, without obstacles or robots.
