@@ -71,7 +71,7 @@ fn four_husky_over_many_seeds() {
 }
 
 /// The goal at the scenario's own seed: no robot touches an
-/// obstacle, none is stuck, 90 % succeed, with the obstacle-free policy and
+/// obstacle, none is stuck, none ends far out, with the obstacle-free policy and
 /// the obstacle avoidance; the avoidance did act (robots were turned, and
 /// some followed a boundary, each follow an event pair), and the slide filter
 /// behind it did not have to.
@@ -86,7 +86,13 @@ fn obstacles_are_avoided() {
     println!("{}", r.summary());
     assert_eq!(r.fleet.robots_touching_obstacles, 0);
     assert_eq!(r.fleet.drive.robots_stuck, 0);
-    assert!(r.fleet.physics.success_fraction >= 0.9);
+    // 16 robots are too few for the 90 % (the regression suite
+    // checks it over 128): p_target itself puts 8 % beyond the 1 m radius,
+    // so a perfect policy has 15 of 16 inside only 62 % of the time. A
+    // robot held at an obstacle ends metres out; 12 of 16 inside (p_target:
+    // 99 %) and none beyond 2 m say that none was.
+    assert!(r.fleet.physics.success_fraction >= 0.75);
+    assert!(r.fleet.physics.max_m <= 2.0, "max {:.2} m", r.fleet.physics.max_m);
     let avoided = r.robots.iter().filter(|r| r.avoided_ticks > 0).count();
     assert!(avoided >= 2, "only {avoided} robots were turned");
     let follows: Vec<u32> = r.robots.iter().map(|r| r.boundary_follows).collect();

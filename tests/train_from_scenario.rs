@@ -93,6 +93,11 @@ fn four_husky_derives_the_shipped_husky_recipe() {
     assert_eq!(config.cost, shipped.cost);
     assert_eq!(config.policy.hidden, shipped.policy.hidden);
     assert_eq!(config.forward.samples, RECIPE.samples);
+    assert_eq!(
+        config.forward.resample_every,
+        shipped.forward.resample_every
+    );
+    assert_eq!(config.optim.validate_every, shipped.optim.validate_every);
     assert!(config.obstacles.is_empty());
     // The policy goes where the scenario reads it.
     assert_eq!(

@@ -70,6 +70,52 @@ fn averaged_weights_are_saved_when_asked_for() {
     assert!(a < p + 0.2 && a < 1.6, "averaged {a:.3}, plain {p:.3}");
 }
 
+/// `optim.validate_every`: the network kept is the best of the validated
+/// ones on the validation draw. With a constant learning rate a shorter run
+/// is a prefix of a longer one, so runs of 4, 8 and 12 epochs that validate
+/// only their last network give the candidates of one 12-epoch run that
+/// validates every 4.
+#[test]
+fn the_network_kept_is_the_best_on_the_validation_draw() {
+    let mut config = short();
+    config.optim.final_learning_rate = None;
+    config.optim.plateau_epochs = 0;
+    config.optim.validate_every = 1000;
+    let candidates: Vec<(usize, f64, _)> = [4, 8, 12]
+        .into_iter()
+        .map(|epochs| {
+            let mut c = config.clone();
+            c.optim.epochs = epochs;
+            let o = train(&c, &mut Quiet).unwrap();
+            let m = &o.policy.meta.metrics;
+            assert_eq!(
+                m["validation"]["epoch"], epochs,
+                "only the last is validated"
+            );
+            let d = m["validation"]["divergence"].as_f64().unwrap();
+            (epochs, d, o.policy.network)
+        })
+        .collect();
+    config.optim.epochs = 12;
+    config.optim.validate_every = 4;
+    let o = train(&config, &mut Quiet).unwrap();
+    let m = &o.policy.meta.metrics;
+    assert_eq!(m["saved_network"], "best_validation");
+    let best = candidates
+        .iter()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    let scores: Vec<(usize, f64)> = candidates.iter().map(|c| (c.0, c.1)).collect();
+    assert_eq!(m["validation"]["epoch"], best.0, "candidates {scores:?}");
+    assert_eq!(m["validation"]["divergence"].as_f64().unwrap(), best.1);
+    assert_eq!(o.policy.network, best.2, "the best candidate's weights");
+    // Training itself is the same run: validation only chooses.
+    assert!(
+        scores.iter().all(|s| s.1.is_finite() && s.1 > 0.0),
+        "{scores:?}"
+    );
+}
+
 #[test]
 fn saved_and_reloaded_policy_gives_identical_actions() {
     let mut config = short();
@@ -188,6 +234,18 @@ fn bad_configs_fail_with_a_clear_message() {
             "obstacle_margin = 0.0",
             "obstacle_margin = -0.2",
             "forward.obstacle_margin",
+        ),
+        (
+            "drift_center_without_drift",
+            "horizon_s = 5.0",
+            "horizon_s = 5.0\ndrift_center = [0.0, 0.0, 0.0]",
+            "forward.drift_center",
+        ),
+        (
+            "drift_center_of_two",
+            "drift_k = 0.0",
+            "drift_k = 1.0\ndrift_center = [0.0, 0.0]",
+            "forward.drift_center",
         ),
     ] {
         let (code, stderr) = bad_config(edit, from, to);

@@ -133,7 +133,7 @@ pub fn sample_target(config: &TrainConfig, rng: &mut ChaCha8Rng, m: usize) -> Sa
 }
 
 /// M test states from p_initial: uniform on the free space when V = 0, else
-/// the drift's stationary Gaussian N(mean, σ²/(2k)) (truncated to the region).
+/// the drift's stationary Gaussian N(c, σ²/(2k)) (truncated to the region).
 pub fn sample_initial(config: &TrainConfig, rng: &mut ChaCha8Rng, m: usize) -> Samples {
     let region = Region::new(config);
     let d = config.state_dim();
@@ -150,7 +150,7 @@ pub fn sample_initial(config: &TrainConfig, rng: &mut ChaCha8Rng, m: usize) -> S
                     } else {
                         let s = f.sigma / (2.0 * f.drift_k).sqrt();
                         let z: f64 = StandardNormal.sample(rng);
-                        config.target.mean[i] + s * z
+                        config.drift_center()[i] + s * z
                     }
                 })
                 .collect()
@@ -199,7 +199,7 @@ pub fn run_forward(
     let dims = config.noise_dims();
     let dt = config.forward.dt_s;
     let k_drift = config.forward.drift_k;
-    let mean = &config.target.mean;
+    let center = config.drift_center();
     let d = start.dim;
     let mut x = start.clone();
     let mut out: Vec<Option<Samples>> = vec![None; keep.len()];
@@ -225,7 +225,7 @@ pub fn run_forward(
             proposal.copy_from_slice(row);
             for &i in &dims {
                 let z: f64 = StandardNormal.sample(rng);
-                let drift = -k_drift * (row[i] - mean[i]);
+                let drift = -k_drift * (row[i] - center[i]);
                 proposal[i] = region.confine(i, row[i] + drift * dt + amp * z);
             }
             if region.admits(&proposal) {

@@ -211,6 +211,57 @@ pub fn evaluate(
     })
 }
 
+/// The final divergence alone of `policy` from the test states `initial`
+/// to the p_target samples `target` (as [`evaluate`] computes it): the
+/// validation score of training, without the checks and figures of a
+/// full evaluation.
+pub fn final_divergence(
+    policy: &Policy,
+    config: &TrainConfig,
+    initial: &Samples,
+    target: &Samples,
+) -> Result<f64> {
+    let device = Device::flex();
+    let system = system::by_name(&policy.meta.system)
+        .ok_or_else(|| Error::Runtime(format!("unknown system {:?}", policy.meta.system)))?;
+    let net = Mlp::from_weights(policy.network(), &device);
+    let obstacles = ObstacleField::new(&config.obstacles);
+    let rollout = Rollout {
+        system: system.as_ref(),
+        meta: &policy.meta,
+        obstacles: &obstacles,
+        clearance: None,
+        contact: config.cost.obstacle_contact,
+        drive: None,
+        steps: config.steps(),
+        dt_s: config.forward.dt_s,
+    };
+    let run = rollout.run_full(&net, samples_tensor(initial, &device), &[config.steps()]);
+    let last = run.states.last().expect("the final state").clone();
+    let d = initial.dim;
+    let mut data: Vec<f64> = last
+        .into_data()
+        .try_into_vec::<f32>()
+        .expect("f32 states")
+        .into_iter()
+        .map(f64::from)
+        .collect();
+    for row in data.chunks_exact_mut(d) {
+        for &a in &policy.meta.angle_dims {
+            row[a] = crate::geom::wrap_angle(row[a]);
+        }
+    }
+    let final_states = Samples { dim: d, data };
+    let dims = config.cost_dims();
+    let fin = select_dims(samples_tensor(&final_states, &device), &dims);
+    let tgt = select_dims(samples_tensor(target, &device), &dims);
+    let h = config
+        .cost
+        .eval_bandwidth
+        .unwrap_or_else(|| bandwidth_for(config, target));
+    Ok(scalar(&divergence(config, fin, tgt, h)))
+}
+
 /// Per-coordinate mean and (population) standard deviation.
 pub fn mean_std(s: &Samples) -> (Vec<f64>, Vec<f64>) {
     let n = s.len() as f64;

@@ -13,3 +13,4 @@ pub mod provenance;
 pub mod rollout;
 pub mod system;
 pub mod train;
+mod validation;

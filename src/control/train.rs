@@ -18,7 +18,8 @@ use super::policy::{MlpWeights, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FO
 use super::provenance::Provenance;
 use super::rollout::{DriveCost, Rollout};
 use super::system::{self, ControlAffine};
-use crate::config::train::{CostKind, Engine, InputScaling, TrainConfig};
+use super::validation::Validation;
+use crate::config::train::{CostKind, Engine, InputScaling, TrainConfig, VALIDATION_SAMPLES};
 use crate::error::{Error, Result};
 use crate::geom::obstacles::ObstacleField;
 use burn::optim::{decay::WeightDecayConfig, AdamConfig};
@@ -26,6 +27,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
+use std::path::Path;
 use std::time::Instant;
 
 /// One line of the training log.
@@ -45,6 +47,15 @@ pub struct EpochLog {
 pub trait TrainObserver {
     /// After each epoch.
     fn on_epoch(&mut self, _log: &EpochLog) -> Result<()> {
+        Ok(())
+    }
+    /// Whether this epoch's network is wanted as a policy (see `on_policy`).
+    fn wants_policy(&self, _epoch: usize) -> bool {
+        false
+    }
+    /// The network of epoch `epoch`, before its update, as a policy: e.g. to
+    /// evaluate it on test states while training (`husky-sim figures`).
+    fn on_policy(&mut self, _epoch: usize, _policy: &super::policy::Policy) -> Result<()> {
         Ok(())
     }
     /// Whether this epoch's sample clouds are wanted.
@@ -373,7 +384,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         )));
     }
     let mut optim = adam.init();
-    check_engine(config, std::path::Path::new(&config.name))?;
+    check_engine(config, Path::new(&config.name))?;
     let mut engine = EpochEngine::new(config, &problem, &device);
     let mut redraw_rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed_0002);
     let every = config.forward.resample_every;
@@ -389,6 +400,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         scale_weights(&mut zero, 0.0);
         zero
     });
+    let mut validation = Validation::new(config);
     for epoch in 1..=config.optim.epochs {
         if every > 0 && epoch > 1 && (epoch - 1) % every == 0 {
             problem.draw_forward(&mut redraw_rng);
@@ -406,6 +418,16 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
             let t = problem.instance_steps[i] as f64 * config.forward.dt_s;
             observer.on_clouds(epoch, i, t, &fwd, reverse, problem.meta.state_dim)?;
         }
+        if observer.wants_policy(epoch) {
+            let file = PolicyFile {
+                format: POLICY_FORMAT.into(),
+                format_version: POLICY_FORMAT_VERSION,
+                meta: problem.meta.clone(),
+                network: net.to_weights(),
+            };
+            let policy = super::policy::Policy::from_file(file, Path::new("<training>"))?;
+            observer.on_policy(epoch, &policy)?;
+        }
         // Keep the network of the lowest cost seen: BPTT through a long
         // horizon can take a bad Adam step late in training.
         if best.as_ref().is_none_or(|(c, _, _)| cost_value < *c) {
@@ -414,6 +436,19 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         net = optim.step(config.optim.learning_rate_at(epoch), net, step.grads);
         if let Some(avg) = average.as_mut() {
             blend_weights(avg, &net.to_weights(), ema_decay);
+        }
+        if let Some(v) = validation.as_mut() {
+            if epoch.is_multiple_of(config.optim.validate_every) || epoch == config.optim.epochs {
+                let candidate = match &average {
+                    Some(avg) => {
+                        let mut w = avg.clone();
+                        scale_weights(&mut w, 1.0 / (1.0 - ema_decay.powi(epoch as i32)));
+                        w
+                    }
+                    None => net.to_weights(),
+                };
+                v.consider(epoch, candidate, &problem.meta)?;
+            }
         }
         let entry = EpochLog {
             epoch,
@@ -438,14 +473,32 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         let updates = epochs_run as i32;
         scale_weights(avg, 1.0 / (1.0 - ema_decay.powi(updates)));
     }
+    // With validation: the validated network (a plateau stop ends before
+    // the last epoch's check, so the average as it stands is one more
+    // candidate).
+    let mut saved_network = if ema_decay > 0.0 { "ema" } else { "best_epoch" };
+    let mut network = average.unwrap_or_else(|| best_net.to_weights());
+    let mut validated = serde_json::Value::Null;
+    if let Some(mut v) = validation {
+        if v.last_epoch != epochs_run {
+            v.consider(epochs_run, network.clone(), &problem.meta)?;
+        }
+        validated = serde_json::json!({
+            "epoch": v.best_epoch,
+            "divergence": v.best_divergence,
+            "samples": VALIDATION_SAMPLES,
+        });
+        saved_network = "best_validation";
+        network = v.best.expect("at least one validation");
+    }
     let mut file = PolicyFile {
         format: POLICY_FORMAT.into(),
         format_version: POLICY_FORMAT_VERSION,
         meta: problem.meta.clone(),
-        network: average.unwrap_or_else(|| best_net.to_weights()),
+        network,
     };
     file.meta.trained_on = Some(Provenance::here(engine.kind(), config.forward.samples));
-    let policy = super::policy::Policy::from_file(file.clone(), std::path::Path::new("<trained>"))?;
+    let policy = super::policy::Policy::from_file(file.clone(), Path::new("<trained>"))?;
     let eval = evaluate(
         &policy,
         config,
@@ -456,7 +509,8 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         "final_cost": log.last().map(|l| l.cost),
         "best_cost": best_cost,
         "best_epoch": best_epoch,
-        "saved_network": if ema_decay > 0.0 { "ema" } else { "best_epoch" },
+        "saved_network": saved_network,
+        "validation": validated,
         "epochs": epochs_run,
         "stopped": stop.describe(config.optim.epochs),
         "eval": eval.summary,

@@ -64,6 +64,11 @@ pub struct Recipe {
     /// Seconds at p_target at the end of the reverse process
     /// (`forward.hold_s`), added to the horizon.
     pub hold_s: f64,
+    /// A fresh forward draw every this many epochs (`forward.resample_every`).
+    pub resample_every: usize,
+    /// Validation of the saved network every this many epochs
+    /// (`optim.validate_every`).
+    pub validate_every: usize,
     /// With obstacles: the intrusion cost's weight and clearance (m), and
     /// the margin (m) added to the robot's footprint radius when growing them.
     pub obstacle_weight: f64,
@@ -93,6 +98,8 @@ pub const RECIPE: Recipe = Recipe {
     steady_spread_ratio: 5.5,
     corner_speed_share: 0.9,
     hold_s: 8.0,
+    resample_every: 1,
+    validate_every: 25,
     obstacle_weight: 100.0,
     obstacle_clearance_m: 0.6,
     obstacle_margin_m: 0.3,
@@ -238,9 +245,10 @@ impl TrainConfig {
                 sigma_min: 0.0,
                 hold_s: RECIPE.hold_s,
                 drift_k: 0.0,
+                drift_center: None,
                 horizon_s,
                 dt_s: horizon_s / steps as f64,
-                resample_every: usize::from(with_obstacles),
+                resample_every: RECIPE.resample_every,
                 obstacle_margin: 0.0,
             },
             obstacles,
@@ -287,6 +295,7 @@ impl TrainConfig {
                 adam_beta2: default_beta2(),
                 engine: Engine::Auto,
                 ema_decay: 0.0,
+                validate_every: RECIPE.validate_every,
                 // The cosine decay ends the run; a plateau stop would cut it
                 // short at one of its noisy early peaks.
                 plateau_epochs: 0,

@@ -145,9 +145,15 @@ pub struct ForwardConfig {
     /// asked to keep the cloud in place, and robots drift out of the target.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub hold_s: f64,
-    /// Drift V(x) = -k (x - target mean); 0 gives V = 0 (uniform p_initial).
+    /// Drift V(x) = -k (x - c); 0 gives V = 0 (uniform p_initial). With a
+    /// drift, p_initial is its stationary Gaussian N(c, σ²/(2k)).
     #[serde(default)]
     pub drift_k: f64,
+    /// The drift's centre c (state units; default: the target mean). The
+    /// paper's unicycle experiment steers N(0, I) to N(4, 0.2 I): an
+    /// Ornstein–Uhlenbeck process towards 0 from p_target.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drift_center: Option<Vec<f64>>,
     /// Horizon T (s).
     pub horizon_s: f64,
     /// Integration step dt (s), shared by the forward and reverse processes.
@@ -251,6 +257,17 @@ pub struct OptimConfig {
     /// draw; the average smooths the last ~1/(1 − d) epochs' noise instead.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub ema_decay: f64,
+    /// If > 0, every this many epochs (and after the last) the network that
+    /// would be saved (the current one, or the average with `ema_decay`) is
+    /// rolled out from a fixed validation draw of test states
+    /// ([`VALIDATION_SAMPLES`], apart from the final eval's), and the policy
+    /// saved is the one with the lowest final divergence there. The training
+    /// cost of one epoch is a noisy, in-sample figure: with fresh forward
+    /// draws its lowest value picks a lucky draw, and BPTT through a long
+    /// horizon can leave a good basin late in training; the validation
+    /// divergence is what `eval` reports.
+    #[serde(default, skip_serializing_if = "is_zero_usize")]
+    pub validate_every: usize,
     /// Stop early when the lowest cost so far has not fallen by more than
     /// [`PLATEAU_IMPROVEMENT`] (relative) for this many epochs (default 100;
     /// 0 trains every epoch). A stuck recipe then ends in minutes instead of
@@ -261,6 +278,13 @@ pub struct OptimConfig {
         skip_serializing_if = "is_default_plateau_epochs"
     )]
     pub plateau_epochs: usize,
+}
+
+/// Test states of the validation draw of [`OptimConfig::validate_every`].
+pub const VALIDATION_SAMPLES: usize = 1000;
+
+fn is_zero_usize(n: &usize) -> bool {
+    *n == 0
 }
 
 /// The relative fall of the lowest cost that counts as progress for
@@ -442,6 +466,14 @@ impl TrainConfig {
     /// Adam's learning rate at `epoch` (1-based).
     pub fn learning_rate_at(&self, epoch: usize) -> f64 {
         self.optim.learning_rate_at(epoch)
+    }
+
+    /// The forward drift's centre: `forward.drift_center`, else the target mean.
+    pub fn drift_center(&self) -> &[f64] {
+        self.forward
+            .drift_center
+            .as_deref()
+            .unwrap_or(&self.target.mean)
     }
 
     /// The coordinates the cost compares.

@@ -78,6 +78,16 @@ impl TrainConfig {
         }
         v.non_negative("forward.sigma_min", f.sigma_min)?;
         v.non_negative("forward.drift_k", f.drift_k)?;
+        if let Some(c) = &f.drift_center {
+            v.len("forward.drift_center", c.len(), d)?;
+            v.all_finite("forward.drift_center", c)?;
+            if f.drift_k == 0.0 {
+                return Err(v.fail(
+                    "forward.drift_center",
+                    "no drift_center without a forward.drift_k > 0 (it is the drift's centre)",
+                ));
+            }
+        }
         v.non_negative("forward.obstacle_margin", f.obstacle_margin)?;
         v.positive("forward.horizon_s", f.horizon_s)?;
         v.positive("forward.dt_s", f.dt_s)?;
