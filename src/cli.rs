@@ -28,6 +28,43 @@ pub enum Command {
     Sweep(SweepArgs),
     /// Benchmarks: a training epoch, physics throughput, a whole run.
     Bench(BenchArgs),
+    /// Redraw the paper's figures 1, 3 and 4 (trains the variants of 3 and 4).
+    Figures(FiguresArgs),
+}
+
+/// `husky-sim figures`.
+#[derive(Debug, Args)]
+pub struct FiguresArgs {
+    /// Which figures (default: all).
+    #[arg(value_enum)]
+    pub figures: Vec<FigureId>,
+    /// Output directory of the PNGs and `figures.json`.
+    #[arg(long, default_value = "docs/figures")]
+    pub out: PathBuf,
+    /// Directory of the training configs (`train_five_d.toml`,
+    /// `train_unicycle_gaussians.toml`).
+    #[arg(long, default_value = "scenarios")]
+    pub configs: PathBuf,
+    /// The policy of figure 1 (the unicycle among obstacles).
+    #[arg(long, default_value = "assets/policies/notebook_obstacle.json")]
+    pub policy: PathBuf,
+    /// Override every training's epochs (e.g. a quick look).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+}
+
+/// The paper's figures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum FigureId {
+    /// Figure 1: initial and final densities, unicycle among obstacles.
+    #[value(name = "1")]
+    One,
+    /// Figure 3: the 5-D system, final KL against epochs for N and M.
+    #[value(name = "3")]
+    Three,
+    /// Figure 4: the unicycle from N(0, I) to N(4, 0.2 I), for N and M.
+    #[value(name = "4")]
+    Four,
 }
 
 /// `husky-sim train`.

@@ -14,6 +14,7 @@ fn main() {
         Command::Run(args) => commands::run::execute(&args),
         Command::Sweep(args) => commands::sweep::execute(&args),
         Command::Bench(args) => commands::bench::execute(&args),
+        Command::Figures(args) => commands::figures::execute(&args),
     };
     if let Err(err) = result {
         eprintln!("husky-sim: error: {err}");

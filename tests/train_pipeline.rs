@@ -406,3 +406,34 @@ fn a_stuck_recipe_stops_on_its_plateau_and_is_not_shipped() {
     let kept = Policy::load(&out.join("rejected_policy.json")).unwrap();
     assert_eq!(kept.meta.metrics["epochs"], 6);
 }
+
+/// Every shipped training config loads, validates and suits its engine.
+#[test]
+fn every_shipped_training_config_loads() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if name.starts_with("train_") && name.ends_with(".toml") {
+            let config = husky_sim::config::train::TrainConfig::load(&path)
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            husky_sim::control::train::check_engine(&config, &path)
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            names.push(name);
+        }
+    }
+    names.sort();
+    for expected in [
+        "train_brockett.toml",
+        "train_five_d.toml",
+        "train_husky.toml",
+        "train_notebook.toml",
+        "train_unicycle_gaussians.toml",
+    ] {
+        assert!(
+            names.iter().any(|n| n == expected),
+            "{expected} in {names:?}"
+        );
+    }
+}

@@ -184,6 +184,12 @@ pub fn outlines(obstacles: &[ObstacleSpec]) -> Vec<Outline> {
 /// `clouds.png`: the initial test states and the final states beside p_target
 /// samples, in the x–y plane (the paper's figures 1 and 4).
 pub fn write_figures(dir: &Path, config: &TrainConfig, report: &EvalReport) -> Result<()> {
+    write_clouds(&dir.join("clouds.png"), config, report)
+}
+
+/// The initial and final test states (and p_target samples) of `report`,
+/// two panels, with the config's obstacles.
+pub fn write_clouds(path: &Path, config: &TrainConfig, report: &EvalReport) -> Result<()> {
     let initial = report.initial.xy();
     let fin = report.final_states.xy();
     let target = report.target.xy();
@@ -215,7 +221,7 @@ pub fn write_figures(dir: &Path, config: &TrainConfig, report: &EvalReport) -> R
         ),
     ];
     crate::plot::plot_cloud_panels(
-        &dir.join("clouds.png"),
+        path,
         &panels,
         x_range,
         y_range,

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod eval;
+pub mod figures;
 pub mod run;
 pub mod sweep;
 pub mod train;
