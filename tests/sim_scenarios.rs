@@ -92,7 +92,11 @@ fn obstacles_are_avoided() {
     // robot held at an obstacle ends metres out; 12 of 16 inside (p_target:
     // 99 %) and none beyond 2 m say that none was.
     assert!(r.fleet.physics.success_fraction >= 0.75);
-    assert!(r.fleet.physics.max_m <= 2.0, "max {:.2} m", r.fleet.physics.max_m);
+    assert!(
+        r.fleet.physics.max_m <= 2.0,
+        "max {:.2} m",
+        r.fleet.physics.max_m
+    );
     let avoided = r.robots.iter().filter(|r| r.avoided_ticks > 0).count();
     assert!(avoided >= 2, "only {avoided} robots were turned");
     let follows: Vec<u32> = r.robots.iter().map(|r| r.boundary_follows).collect();
