@@ -47,6 +47,13 @@ const TARGET_CLEARANCE_M: f64 = 0.3;
 const FOLLOW_BEYOND_M: f64 = 3.0;
 /// The least speed of a boundary follow, a fraction of the speed limit.
 const FOLLOW_SPEED: f64 = 0.8;
+/// A robot whose travel the layer bends keeps being bent until its travel
+/// leaves the band by at least this (the cosine to the band's normal,
+/// about 12°). Released at the tangent, the policy's turn brought the
+/// travel back in at once and the two alternated tick by tick; a robot
+/// inside a band, where the barrier stops all but outward motion, stood
+/// still so for 40 s.
+const RELEASE_OUTWARD: f64 = 0.2;
 
 /// What one robot is doing about the obstacles.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -83,6 +90,8 @@ pub struct ObstacleAvoidance {
     target: [f64; 2],
     max_speed: f64,
     modes: Vec<AvoidMode>,
+    /// Per robot: whether the layer bent its travel at the last tick.
+    bending: Vec<bool>,
     /// Per robot: the sense of its last follow and where it ended.
     last_follow: Vec<Option<(f64, [f64; 2])>>,
 }
@@ -119,6 +128,7 @@ impl ObstacleAvoidance {
             target,
             max_speed,
             modes: vec![AvoidMode::Free; rows],
+            bending: vec![false; rows],
             last_follow: vec![None; rows],
         })
     }
@@ -168,6 +178,7 @@ impl ObstacleAvoidance {
         };
         let c = &self.config;
         let d = self.distance(x, y);
+        let was_bending = std::mem::take(&mut self.bending[row]);
         // Out of range (most robots, most ticks): nothing more to compute.
         match self.modes[row] {
             AvoidMode::Free if d >= c.range_m || v.abs() < STILL_MPS => return unchanged,
@@ -211,7 +222,8 @@ impl ObstacleAvoidance {
             let (s, co) = theta.sin_cos();
             let heading = [co, s];
             let travel = [v.signum() * co, v.signum() * s];
-            if dot(travel, n) >= 0.0 {
+            let release = if was_bending { RELEASE_OUTWARD } else { 0.0 };
+            if dot(travel, n) >= release {
                 // Moving away from the band, or along it.
                 return unchanged;
             }
@@ -249,6 +261,7 @@ impl ObstacleAvoidance {
                 ];
                 let err = wrap_angle(bent[1].atan2(bent[0]) - travel[1].atan2(travel[0]));
                 let v_new = v * err.cos().max(0.0);
+                self.bending[row] = true;
                 return Avoided {
                     v: self.barrier(v_new, heading, n, d),
                     // The turn onto the bent travel takes over from the
@@ -377,6 +390,41 @@ mod tests {
         }
         out.final_distance = p[0].hypot(p[1]);
         out
+    }
+
+    /// The stall of obstacles.toml seed 1013: a robot just inside a
+    /// pillar's band, target in the clear, whose policy backs along the
+    /// band while turning its travel into it. Released at the tangent, the
+    /// policy's turn and the layer's alternated every tick with the robot
+    /// in place (the barrier stops all but outward motion there); bent
+    /// until its travel clearly leaves, it backs out of the band.
+    #[test]
+    fn a_policy_turning_back_into_a_band_does_not_hold_the_robot_there() {
+        let mut a = layer(&obstacles(&[
+            "shape = \"ball\"\nradius_m = 2.0\nposition_m = [8.0, -8.0, 0.5]",
+        ]));
+        // 3.12 m from the centre, band radius 3.2 m; backing travel along
+        // the band, clockwise round it; the policy turns counter-clockwise.
+        // Released at the tangent: 160 switches, still 0.06 m inside.
+        let mut p = [6.0, -5.6, 0.64f64.atan2(0.768)];
+        let start = a.distance(p[0], p[1]);
+        assert!(start < 0.0, "starts inside the band: {start:.3}");
+        let (mut flips, mut was) = (0, false);
+        for _ in 0..(10.0 / DT) as usize {
+            let cmd = a.apply(0, p, -0.27, 1.3);
+            flips += u32::from(cmd.changed != was);
+            was = cmd.changed;
+            p = unicycle_step(p, cmd.v, cmd.omega.clamp(-2.0, 2.0), DT);
+        }
+        let end = a.distance(p[0], p[1]);
+        assert!(
+            flips <= 80,
+            "{flips} switches between the policy and the layer in 10 s"
+        );
+        assert!(
+            end > 0.0,
+            "still inside the band after 10 s: {end:.3} m (from {start:.3})"
+        );
     }
 
     #[test]
