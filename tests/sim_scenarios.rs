@@ -77,7 +77,7 @@ fn four_husky_over_many_seeds() {
 /// behind it did not have to.
 #[test]
 fn obstacles_are_avoided() {
-    let Some(path) = scenario("obstacles.toml", "husky.json") else {
+    let Some(path) = scenario("obstacles.toml", "husky_obstacles.json") else {
         return;
     };
     let mut events = FollowEvents::default();

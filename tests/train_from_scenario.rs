@@ -156,6 +156,13 @@ fn listed_poses_and_obstacles_give_the_domain_and_the_grown_footprints() {
     let radius = husky_sim::sim::setup::footprint_radius(&scenario).unwrap();
     // The Husky's colliders: 0.99 × 0.69 m about a centred base.
     assert!((radius - 0.495f64.hypot(0.345)).abs() < 0.02, "{radius}");
+    // With the scenario's obstacle avoidance on (its default), the policy is
+    // trained on the free task: the avoidance steers it round at run time.
+    let free = TrainConfig::from_scenario(&scenario, radius).unwrap();
+    assert!(free.obstacles.is_empty() && free.cost.obstacle_weight == 0.0);
+    // With it off, round the grown footprints.
+    let mut scenario = scenario;
+    scenario.file.avoidance.enabled = Some(false);
     let c = TrainConfig::from_scenario(&scenario, radius).unwrap();
     assert_eq!(c.obstacles.len(), scenario.file.obstacles.len());
     for (o, spec) in scenario.file.obstacles.iter().zip(&c.obstacles) {

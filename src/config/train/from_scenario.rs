@@ -2,8 +2,11 @@
 //!
 //! The scenario gives the task: where the fleet starts (the domain), where
 //! it must end (p_target), how fast a robot may go (the control bounds and,
-//! through them, the noise schedule and the horizon) and what it must not
-//! enter (the obstacles, grown by the robot's footprint). Everything else is
+//! through them, the noise schedule and the horizon) and, where the run's
+//! obstacle avoidance is off, what it must not enter (the obstacles, grown
+//! by the robot's footprint; with the avoidance on, the default, the policy
+//! is trained on the free task and the avoidance steers it round them at
+//! run time). Everything else is
 //! the recipe of `scenarios/train_husky.toml`, the one documented default
 //! ([`RECIPE`]); for `four_husky.toml` the derivation gives that file's
 //! schedule back to within a few per cent.
@@ -203,7 +206,14 @@ impl TrainConfig {
             .clamp(MIN_STEPS, MAX_DERIVED_STEPS);
         let sigma = alpha.sqrt() * s0;
         let inflate = footprint_radius_m + RECIPE.obstacle_margin_m;
-        let obstacles: Vec<ObstacleSpec> = f
+        // Where the run's obstacle avoidance is on (the default with
+        // obstacles), it steers any policy round them, and the policy is
+        // trained on the free task: trained round the grown obstacles from
+        // scratch, the recipe never left p_initial (obstacles.toml: eval
+        // divergence 7207, 0 % learned, 411 s on burn). With the avoidance
+        // off, the policy itself must go round them.
+        let train_around = !f.avoidance.active(!f.obstacles.is_empty());
+        let mut obstacles: Vec<ObstacleSpec> = f
             .obstacles
             .iter()
             .map(|o| o.grown_footprint(inflate))
@@ -219,6 +229,10 @@ impl TrainConfig {
                      ({inflate:.2} m): it is inside obstacles[{k}]"
                 ),
             ));
+        }
+        // A robot at the target must fit beside every obstacle either way.
+        if !train_around {
+            obstacles.clear();
         }
         let with_obstacles = !obstacles.is_empty();
         let pi = std::f64::consts::PI;
