@@ -437,3 +437,21 @@ fn every_shipped_training_config_loads() {
         );
     }
 }
+
+/// The lean final divergence (validation, figure curves) is the full
+/// evaluation's, on the same draw, and so is the draw's floor.
+#[test]
+fn the_lean_final_divergence_is_the_evaluations() {
+    use husky_sim::control::eval::{evaluate, final_divergence, TestDraw};
+    let mut config = short();
+    config.optim.epochs = 3;
+    let outcome = train(&config, &mut Quiet).unwrap();
+    let policy = Policy::from_file(outcome.policy, std::path::Path::new("p")).unwrap();
+    let full = evaluate(&policy, &config, 500, 7).unwrap().summary;
+    let draw = TestDraw::new(&config, 500, 7);
+    assert_eq!(
+        final_divergence(&policy, &config, &draw).unwrap(),
+        full.final_divergence
+    );
+    assert_eq!(draw.floor(&config), full.target_floor_divergence);
+}

@@ -23,9 +23,7 @@ use crate::config::scenario::{
     FleetConfig, PolicyConfig, RobotConfig, Scenario, ScenarioFile, TargetConfig, UniformBox,
     WorldConfig,
 };
-use crate::control::policy::{
-    DenseLayer, MlpWeights, Policy, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION,
-};
+use crate::control::policy::{DenseLayer, MlpWeights, Policy, PolicyFile, PolicyMeta};
 use crate::error::{Error, Result};
 use crate::report::median;
 use crate::sim::runner::{self, ConstantCommander, PolicyCommander, RunOptions};
@@ -122,17 +120,15 @@ pub fn unicycle_meta(half_extent_m: f64, input_scale_m: f64, horizon_s: f64) -> 
 /// A unicycle policy file whose network has zero weights: it commands the
 /// constants `(1.0 · tanh(bv), 2.0 · tanh(bw))` everywhere in (−`domain_m`, `domain_m`)².
 pub fn constant_policy_file(bv: f32, bw: f32, domain_m: f64) -> PolicyFile {
-    PolicyFile {
-        format: POLICY_FORMAT.into(),
-        format_version: POLICY_FORMAT_VERSION,
-        meta: unicycle_meta(domain_m, domain_m, 60.0),
-        network: MlpWeights::from_layers(vec![DenseLayer {
+    PolicyFile::new(
+        unicycle_meta(domain_m, domain_m, 60.0),
+        MlpWeights::from_layers(vec![DenseLayer {
             inputs: 4,
             outputs: 2,
             weight: vec![0.0; 8],
             bias: vec![bv, bw],
         }]),
-    }
+    )
 }
 
 /// A synthetic unicycle policy of the training architecture with seeded
@@ -154,12 +150,10 @@ pub fn synthetic_policy(seed: u64) -> Policy {
             }
         })
         .collect();
-    let file = PolicyFile {
-        format: POLICY_FORMAT.into(),
-        format_version: POLICY_FORMAT_VERSION,
-        meta: unicycle_meta(200.0, 20.0, 65.0),
-        network: MlpWeights::from_layers(layers),
-    };
+    let file = PolicyFile::new(
+        unicycle_meta(200.0, 20.0, 65.0),
+        MlpWeights::from_layers(layers),
+    );
     Policy::from_file(file, Path::new("<synthetic>")).expect("synthetic policy is valid")
 }
 

@@ -17,9 +17,9 @@
 
 use crate::cli::{FigureId, FiguresArgs};
 use crate::config::train::TrainConfig;
-use crate::control::eval::evaluate;
+use crate::control::eval::{evaluate, final_divergence, TestDraw};
 use crate::control::policy::Policy;
-use crate::control::train::{train, EpochLog, TrainObserver};
+use crate::control::train::{train, TrainObserver};
 use crate::error::{Error, Result};
 use crate::plot::{plot_series, Series};
 use serde::Serialize;
@@ -36,14 +36,8 @@ const CURVE_POINTS: usize = 15;
 /// Line colours, one per variant of a panel.
 const COLORS: [(u8, u8, u8); 4] = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40)];
 
-/// One training of a study: the base config with M and N set.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Variant {
-    samples: usize,
-    instances: usize,
-}
-
-/// What one variant's training gave, as written to `figures.json`.
+/// What one training of a study (the base config with M and N set) gave,
+/// as written to `figures.json`.
 #[derive(Debug, Serialize)]
 struct VariantResult {
     samples: usize,
@@ -64,25 +58,17 @@ struct Curve<'a> {
     every: usize,
     epochs: usize,
     points: Vec<(usize, f64)>,
-    floor: f64,
+    draw: TestDraw,
 }
 
 impl TrainObserver for Curve<'_> {
-    fn on_epoch(&mut self, _log: &EpochLog) -> Result<()> {
-        if crate::interrupt::requested() {
-            return Err(Error::Interrupted);
-        }
-        Ok(())
-    }
-
     fn wants_policy(&self, epoch: usize) -> bool {
         epoch == 1 || epoch == self.epochs || epoch.is_multiple_of(self.every)
     }
 
     fn on_policy(&mut self, epoch: usize, policy: &Policy) -> Result<()> {
-        let s = evaluate(policy, self.config, TEST_STATES, TEST_SEED)?.summary;
-        self.points.push((epoch, s.final_divergence));
-        self.floor = s.target_floor_divergence;
+        let kl = final_divergence(policy, self.config, &self.draw)?;
+        self.points.push((epoch, kl));
         Ok(())
     }
 }
@@ -142,13 +128,13 @@ pub fn execute(args: &FiguresArgs) -> Result<()> {
             &args.out.join("fig3a_five_d_kl_m2000.png"),
             "5-D system, M = 2000: final KL on 2000 test states",
             &panel(2000),
-            "N",
+            by_instances,
         )?;
         plot_kl(
             &args.out.join("fig3b_five_d_kl_m300.png"),
             "5-D system, M = 300: final KL on 2000 test states",
             &panel(300),
-            "N",
+            by_instances,
         )?;
         let at_40 = pick(&results, |v| v.instances == 40);
         plot_cost(
@@ -169,13 +155,13 @@ pub fn execute(args: &FiguresArgs) -> Result<()> {
             &args.out.join("fig4a_unicycle_kl_by_n.png"),
             &format!("unicycle N(0, I) to N(4, 0.2 I), M = {m}: final KL"),
             &by_n,
-            "N",
+            by_instances,
         )?;
         plot_kl(
             &args.out.join("fig4b_unicycle_kl_by_m.png"),
             "unicycle N(0, I) to N(4, 0.2 I), N = 10: final KL",
             &by_m,
-            "M",
+            by_samples,
         )?;
         println!("figure 4 -> {}/fig4[ab]_*.png", args.out.display());
         summary.insert("figure_4".into(), to_json(&results));
@@ -198,7 +184,7 @@ fn run_study(
     base: &TrainConfig,
     variants: &[(usize, usize)],
     epochs: Option<usize>,
-) -> Result<Vec<(Variant, VariantResult)>> {
+) -> Result<Vec<VariantResult>> {
     let mut results = Vec::with_capacity(variants.len());
     for &(samples, instances) in variants {
         let mut config = base.clone();
@@ -216,67 +202,43 @@ fn run_study(
             every: (epochs / CURVE_POINTS).max(1),
             epochs,
             points: Vec::new(),
-            floor: f64::NAN,
+            draw: TestDraw::new(&config, TEST_STATES, TEST_SEED),
         };
         let started = Instant::now();
         let outcome = train(&config, &mut curve)?;
         let seconds = started.elapsed().as_secs_f64();
         let last = curve.points.last().map_or(f64::NAN, |p| p.1);
+        let floor = curve.draw.floor(&config);
         println!(
             "{}: M = {samples}, N = {instances}: {} epochs in {seconds:.1} s, final KL {last:.3} (floor {:.3})",
             base.name,
             outcome.log.len(),
-            curve.floor
+            floor
         );
-        results.push((
-            Variant { samples, instances },
-            VariantResult {
-                samples,
-                instances,
-                epochs: outcome.log.len(),
-                seconds,
-                test_kl: curve.points,
-                test_kl_floor: curve.floor,
-                cost: outcome.log.iter().map(|l| (l.epoch, l.cost)).collect(),
-            },
-        ));
+        results.push(VariantResult {
+            samples,
+            instances,
+            epochs: outcome.log.len(),
+            seconds,
+            test_kl: curve.points,
+            test_kl_floor: floor,
+            cost: outcome.log.iter().map(|l| (l.epoch, l.cost)).collect(),
+        });
     }
     Ok(results)
 }
 
-fn pick(
-    results: &[(Variant, VariantResult)],
-    keep: impl Fn(&Variant) -> bool,
-) -> Vec<&VariantResult> {
-    results
-        .iter()
-        .filter(|(v, _)| keep(v))
-        .map(|(_, r)| r)
-        .collect()
+fn pick(results: &[VariantResult], keep: impl Fn(&VariantResult) -> bool) -> Vec<&VariantResult> {
+    results.iter().filter(|r| keep(r)).collect()
 }
 
-fn to_json(results: &[(Variant, VariantResult)]) -> serde_json::Value {
-    let list: Vec<&VariantResult> = results.iter().map(|(_, r)| r).collect();
-    serde_json::to_value(list).expect("plain data")
+fn to_json(results: &[VariantResult]) -> serde_json::Value {
+    serde_json::to_value(results).expect("plain data")
 }
 
-/// The final KL against epochs, one line per variant, and the floor.
-fn plot_kl(path: &Path, title: &str, runs: &[&VariantResult], varied: &str) -> Result<()> {
-    let lines: Vec<(String, Vec<(f64, f64)>)> = runs
-        .iter()
-        .map(|r| {
-            let label = match varied {
-                "N" => format!("N = {}", r.instances),
-                _ => format!("M = {}", r.samples),
-            };
-            let points = r.test_kl.iter().map(|&(e, kl)| (e as f64, kl)).collect();
-            (label, points)
-        })
-        .collect();
-    let floor = runs.first().map_or(f64::NAN, |r| r.test_kl_floor);
-    let last_epoch = runs.iter().map(|r| r.epochs).max().unwrap_or(1) as f64;
-    let floor_line = [(1.0, floor), (last_epoch, floor)];
-    let mut series: Vec<Series> = lines
+/// One coloured line per labelled point list.
+fn coloured(lines: &[(String, Vec<(f64, f64)>)]) -> Vec<Series<'_>> {
+    lines
         .iter()
         .zip(COLORS.iter().cycle())
         .map(|((label, points), &color)| Series {
@@ -284,7 +246,27 @@ fn plot_kl(path: &Path, title: &str, runs: &[&VariantResult], varied: &str) -> R
             color,
             points,
         })
+        .collect()
+}
+
+/// The final KL against epochs, one line per variant, and the floor.
+fn plot_kl(
+    path: &Path,
+    title: &str,
+    runs: &[&VariantResult],
+    label: impl Fn(&VariantResult) -> String,
+) -> Result<()> {
+    let lines: Vec<(String, Vec<(f64, f64)>)> = runs
+        .iter()
+        .map(|r| {
+            let points = r.test_kl.iter().map(|&(e, kl)| (e as f64, kl)).collect();
+            (label(r), points)
+        })
         .collect();
+    let floor = runs.first().map_or(f64::NAN, |r| r.test_kl_floor);
+    let last_epoch = runs.iter().map(|r| r.epochs).max().unwrap_or(1) as f64;
+    let floor_line = [(1.0, floor), (last_epoch, floor)];
+    let mut series = coloured(&lines);
     series.push(Series {
         label: "estimator's floor",
         color: (120, 120, 120),
@@ -300,23 +282,29 @@ fn plot_kl(path: &Path, title: &str, runs: &[&VariantResult], varied: &str) -> R
     )
 }
 
+fn by_instances(r: &VariantResult) -> String {
+    format!("N = {}", r.instances)
+}
+
+fn by_samples(r: &VariantResult) -> String {
+    format!("M = {}", r.samples)
+}
+
 /// The training cost against epochs, one line per variant.
 fn plot_cost(path: &Path, title: &str, runs: &[&VariantResult]) -> Result<()> {
     let lines: Vec<(String, Vec<(f64, f64)>)> = runs
         .iter()
         .map(|r| {
             let points = r.cost.iter().map(|&(e, c)| (e as f64, c)).collect();
-            (format!("M = {}", r.samples), points)
+            (by_samples(r), points)
         })
         .collect();
-    let series: Vec<Series> = lines
-        .iter()
-        .zip(COLORS.iter().cycle())
-        .map(|((label, points), &color)| Series {
-            label,
-            color,
-            points,
-        })
-        .collect();
-    plot_series(path, title, "training epoch", "cost", &series, true)
+    plot_series(
+        path,
+        title,
+        "training epoch",
+        "cost",
+        &coloured(&lines),
+        true,
+    )
 }

@@ -94,6 +94,115 @@ pub struct EvalReport {
     pub target: Samples,
 }
 
+/// The test states and p_target samples of one evaluation, drawn in a fixed
+/// order from one seed: the same seed gives the same draw everywhere.
+pub struct TestDraw {
+    /// Test states from p_initial.
+    pub initial: Samples,
+    /// p_target samples the final states are compared with.
+    pub target: Samples,
+    /// A second, independent p_target draw: the estimator's floor.
+    pub target_b: Samples,
+}
+
+impl TestDraw {
+    /// `samples` of each, from `seed`.
+    pub fn new(config: &TrainConfig, samples: usize, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let initial = sample_initial(config, &mut rng, samples);
+        let target = sample_target(config, &mut rng, samples);
+        let target_b = sample_target(config, &mut rng, samples);
+        Self {
+            initial,
+            target,
+            target_b,
+        }
+    }
+
+    /// The divergence of `samples` to this draw's p_target samples, with
+    /// the evaluation's kernel.
+    pub fn divergence_of(&self, config: &TrainConfig, samples: &Samples) -> f64 {
+        let device = Device::flex();
+        let dims = config.cost_dims();
+        let a = select_dims(samples_tensor(samples, &device), &dims);
+        let b = select_dims(samples_tensor(&self.target, &device), &dims);
+        let h = config
+            .cost
+            .eval_bandwidth
+            .unwrap_or_else(|| bandwidth_for(config, &self.target));
+        scalar(&divergence(config, a, b, h))
+    }
+
+    /// The estimator's floor: the divergence between the two p_target draws.
+    pub fn floor(&self, config: &TrainConfig) -> f64 {
+        self.divergence_of(config, &self.target_b)
+    }
+}
+
+/// What rolling a policy out needs, owned, so that [`EvalModel::rollout`]
+/// can lend it.
+struct EvalModel {
+    system: Box<dyn system::ControlAffine>,
+    net: Mlp,
+    obstacles: ObstacleField,
+    device: Device,
+}
+
+impl EvalModel {
+    fn new(policy: &Policy, config: &TrainConfig) -> Result<Self> {
+        let device = Device::flex();
+        let system = system::by_name(&policy.meta.system)
+            .ok_or_else(|| Error::Runtime(format!("unknown system {:?}", policy.meta.system)))?;
+        Ok(Self {
+            system,
+            net: Mlp::from_weights(policy.network(), &device),
+            obstacles: ObstacleField::new(&config.obstacles),
+            device,
+        })
+    }
+
+    fn rollout<'a>(&'a self, policy: &'a Policy, config: &TrainConfig) -> Rollout<'a> {
+        Rollout {
+            system: self.system.as_ref(),
+            meta: &policy.meta,
+            obstacles: &self.obstacles,
+            // The intrusion cost is not reported, so no second projection onto
+            // the clearance-grown obstacles.
+            clearance: None,
+            contact: config.cost.obstacle_contact,
+            // Nor the running cost on the controls.
+            drive: None,
+            steps: config.steps(),
+            dt_s: config.forward.dt_s,
+        }
+    }
+}
+
+/// A `[M, d]` state tensor as samples.
+fn samples_of(t: &burn::tensor::Tensor<2>, dim: usize) -> Samples {
+    Samples {
+        dim,
+        data: t
+            .clone()
+            .into_data()
+            .try_into_vec::<f32>()
+            .expect("f32 states")
+            .into_iter()
+            .map(f64::from)
+            .collect(),
+    }
+}
+
+/// `s` with its angle coordinates wrapped to (−π, π].
+fn wrap_angles(mut s: Samples, angle_dims: &[usize]) -> Samples {
+    for row in s.data.chunks_exact_mut(s.dim) {
+        for &a in angle_dims {
+            row[a] = crate::geom::wrap_angle(row[a]);
+        }
+    }
+    s
+}
+
 /// Evaluate `policy` (whose training config is `config`) on `samples` fresh
 /// test states drawn with `seed`.
 pub fn evaluate(
@@ -105,56 +214,27 @@ pub fn evaluate(
     if samples < 2 {
         return Err(Error::Runtime("eval needs at least 2 samples".into()));
     }
-    let device = Device::flex();
-    let system = system::by_name(&policy.meta.system)
-        .ok_or_else(|| Error::Runtime(format!("unknown system {:?}", policy.meta.system)))?;
-    let net = Mlp::from_weights(policy.network(), &device);
-    let obstacles = ObstacleField::new(&config.obstacles);
-    let rollout = Rollout {
-        system: system.as_ref(),
-        meta: &policy.meta,
-        obstacles: &obstacles,
-        // The intrusion cost is not reported, so no second projection onto
-        // the clearance-grown obstacles.
-        clearance: None,
-        contact: config.cost.obstacle_contact,
-        // Nor the running cost on the controls.
-        drive: None,
-        steps: config.steps(),
-        dt_s: config.forward.dt_s,
-    };
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let initial = sample_initial(config, &mut rng, samples);
-    let target = sample_target(config, &mut rng, samples);
-    let target_b = sample_target(config, &mut rng, samples);
+    let model = EvalModel::new(policy, config)?;
+    let rollout = model.rollout(policy, config);
+    let (net, device) = (&model.net, &model.device);
+    let draw = TestDraw::new(config, samples, seed);
     let keep: Vec<usize> = (0..=config.steps()).collect();
-    let run = rollout.run_full(&net, samples_tensor(&initial, &device), &keep);
+    let run = rollout.run_full(net, samples_tensor(&draw.initial, device), &keep);
     let states = run.states;
-    let d = initial.dim;
-    let to_samples = |t: &burn::tensor::Tensor<2>| Samples {
-        dim: d,
-        data: t
-            .clone()
-            .into_data()
-            .try_into_vec::<f32>()
-            .expect("f32 states")
-            .into_iter()
-            .map(f64::from)
-            .collect(),
-    };
+    let d = draw.initial.dim;
     // Every state along every trajectory must be in the free space; the
     // controls are recomputed per step for the bound check.
     let region = Region::new(config);
     let mut leaving = vec![false; samples];
     let mut max_abs_control = vec![0.0f64; policy.control_dim()];
     for (k, x) in states.iter().enumerate() {
-        let s = to_samples(x);
+        let s = samples_of(x, d);
         for (i, flag) in leaving.iter_mut().enumerate() {
             // Angles are confined by wrapping, so only the box and obstacles count.
             *flag |= !region.admits(s.row(i));
         }
         if k < config.steps() {
-            let u = rollout.controls(&net, x.clone(), k as f64 * config.forward.dt_s, &device);
+            let u = rollout.controls(net, x.clone(), k as f64 * config.forward.dt_s, device);
             let u = u.into_data().try_into_vec::<f32>().expect("f32 controls");
             for (j, v) in u.iter().enumerate() {
                 let c = j % policy.control_dim();
@@ -162,24 +242,13 @@ pub fn evaluate(
             }
         }
     }
-    let mut final_states = to_samples(states.last().expect("final state"));
-    for i in 0..samples {
-        for &a in &policy.meta.angle_dims {
-            final_states.data[i * d + a] = crate::geom::wrap_angle(final_states.data[i * d + a]);
-        }
-    }
-    let dims = config.cost_dims();
-    let fin = select_dims(samples_tensor(&final_states, &device), &dims);
-    let tgt = select_dims(samples_tensor(&target, &device), &dims);
-    let tgt_b = select_dims(samples_tensor(&target_b, &device), &dims);
-    let h = config
-        .cost
-        .eval_bandwidth
-        .unwrap_or_else(|| bandwidth_for(config, &target));
-    let final_divergence = scalar(&divergence(config, fin, tgt.clone(), h));
-    let target_floor_divergence = scalar(&divergence(config, tgt_b, tgt.clone(), h));
-    let init = select_dims(samples_tensor(&initial, &device), &dims);
-    let initial_divergence = scalar(&divergence(config, init, tgt, h));
+    let final_states = wrap_angles(
+        samples_of(states.last().expect("final state"), d),
+        &policy.meta.angle_dims,
+    );
+    let final_divergence = draw.divergence_of(config, &final_states);
+    let target_floor_divergence = draw.floor(config);
+    let initial_divergence = draw.divergence_of(config, &draw.initial);
     let (final_mean, final_std) = mean_std(&final_states);
     let mut distances: Vec<f64> = (0..samples)
         .map(|i| {
@@ -205,61 +274,26 @@ pub fn evaluate(
             trajectories_leaving_free_space: leaving.iter().filter(|&&b| b).count(),
             trajectories_hitting_obstacles: run.blocked.iter().filter(|&&b| b).count(),
         },
-        initial,
+        initial: draw.initial,
         final_states,
-        target,
+        target: draw.target,
     })
 }
 
-/// The final divergence alone of `policy` from the test states `initial`
-/// to the p_target samples `target` (as [`evaluate`] computes it): the
-/// validation score of training, without the checks and figures of a
-/// full evaluation.
-pub fn final_divergence(
-    policy: &Policy,
-    config: &TrainConfig,
-    initial: &Samples,
-    target: &Samples,
-) -> Result<f64> {
-    let device = Device::flex();
-    let system = system::by_name(&policy.meta.system)
-        .ok_or_else(|| Error::Runtime(format!("unknown system {:?}", policy.meta.system)))?;
-    let net = Mlp::from_weights(policy.network(), &device);
-    let obstacles = ObstacleField::new(&config.obstacles);
-    let rollout = Rollout {
-        system: system.as_ref(),
-        meta: &policy.meta,
-        obstacles: &obstacles,
-        clearance: None,
-        contact: config.cost.obstacle_contact,
-        drive: None,
-        steps: config.steps(),
-        dt_s: config.forward.dt_s,
-    };
-    let run = rollout.run_full(&net, samples_tensor(initial, &device), &[config.steps()]);
-    let last = run.states.last().expect("the final state").clone();
-    let d = initial.dim;
-    let mut data: Vec<f64> = last
-        .into_data()
-        .try_into_vec::<f32>()
-        .expect("f32 states")
-        .into_iter()
-        .map(f64::from)
-        .collect();
-    for row in data.chunks_exact_mut(d) {
-        for &a in &policy.meta.angle_dims {
-            row[a] = crate::geom::wrap_angle(row[a]);
-        }
-    }
-    let final_states = Samples { dim: d, data };
-    let dims = config.cost_dims();
-    let fin = select_dims(samples_tensor(&final_states, &device), &dims);
-    let tgt = select_dims(samples_tensor(target, &device), &dims);
-    let h = config
-        .cost
-        .eval_bandwidth
-        .unwrap_or_else(|| bandwidth_for(config, target));
-    Ok(scalar(&divergence(config, fin, tgt, h)))
+/// The final divergence alone of `policy` from `draw`'s test states (as
+/// [`evaluate`] computes it): the validation score of training and the
+/// curves of `husky-sim figures`, without the checks of a full evaluation.
+pub fn final_divergence(policy: &Policy, config: &TrainConfig, draw: &TestDraw) -> Result<f64> {
+    let model = EvalModel::new(policy, config)?;
+    let rollout = model.rollout(policy, config);
+    let start = samples_tensor(&draw.initial, &model.device);
+    let run = rollout.run_full(&model.net, start, &[config.steps()]);
+    let last = samples_of(
+        run.states.last().expect("the final state"),
+        draw.initial.dim,
+    );
+    let final_states = wrap_angles(last, &policy.meta.angle_dims);
+    Ok(draw.divergence_of(config, &final_states))
 }
 
 /// Per-coordinate mean and (population) standard deviation.

@@ -161,6 +161,18 @@ pub struct PolicyFile {
     pub network: MlpWeights,
 }
 
+impl PolicyFile {
+    /// A file of this format version holding `network` with `meta`.
+    pub fn new(meta: PolicyMeta, network: MlpWeights) -> Self {
+        Self {
+            format: POLICY_FORMAT.into(),
+            format_version: POLICY_FORMAT_VERSION,
+            meta,
+            network,
+        }
+    }
+}
+
 /// A loaded, validated policy ready for batched inference.
 #[derive(Debug, Clone)]
 pub struct Policy {
@@ -340,12 +352,7 @@ impl Policy {
 
     /// Back to the serialisable form.
     pub fn to_file(&self) -> PolicyFile {
-        PolicyFile {
-            format: POLICY_FORMAT.into(),
-            format_version: POLICY_FORMAT_VERSION,
-            meta: self.meta.clone(),
-            network: self.network.clone(),
-        }
+        PolicyFile::new(self.meta.clone(), self.network.clone())
     }
 
     /// The network weights.

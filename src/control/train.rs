@@ -14,7 +14,7 @@ use super::eval::{evaluate, EvalReport};
 use super::network::Mlp;
 use super::plateau::PlateauWatch;
 pub use super::plateau::StopReason;
-use super::policy::{MlpWeights, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION};
+use super::policy::{MlpWeights, PolicyFile, PolicyMeta};
 use super::provenance::Provenance;
 use super::rollout::{DriveCost, Rollout};
 use super::system::{self, ControlAffine};
@@ -419,12 +419,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
             observer.on_clouds(epoch, i, t, &fwd, reverse, problem.meta.state_dim)?;
         }
         if observer.wants_policy(epoch) {
-            let file = PolicyFile {
-                format: POLICY_FORMAT.into(),
-                format_version: POLICY_FORMAT_VERSION,
-                meta: problem.meta.clone(),
-                network: net.to_weights(),
-            };
+            let file = PolicyFile::new(problem.meta.clone(), net.to_weights());
             let policy = super::policy::Policy::from_file(file, Path::new("<training>"))?;
             observer.on_policy(epoch, &policy)?;
         }
@@ -491,12 +486,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         saved_network = "best_validation";
         network = v.best.expect("at least one validation");
     }
-    let mut file = PolicyFile {
-        format: POLICY_FORMAT.into(),
-        format_version: POLICY_FORMAT_VERSION,
-        meta: problem.meta.clone(),
-        network,
-    };
+    let mut file = PolicyFile::new(problem.meta.clone(), network);
     file.meta.trained_on = Some(Provenance::here(engine.kind(), config.forward.samples));
     let policy = super::policy::Policy::from_file(file.clone(), Path::new("<trained>"))?;
     let eval = evaluate(

@@ -2,23 +2,17 @@
 //! states, apart from the final evaluation's, on which the candidate
 //! networks are rolled out; the one with the lowest final divergence is kept.
 
-use super::diffusion::{sample_initial, sample_target, Samples};
-use super::eval::final_divergence;
-use super::policy::{
-    MlpWeights, Policy, PolicyFile, PolicyMeta, POLICY_FORMAT, POLICY_FORMAT_VERSION,
-};
+use super::eval::{final_divergence, TestDraw};
+use super::policy::{MlpWeights, Policy, PolicyFile, PolicyMeta};
 use crate::config::train::{TrainConfig, VALIDATION_SAMPLES};
 use crate::error::Result;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
 /// The validation of [`crate::config::train::OptimConfig::validate_every`]:
 /// a fixed draw of test states, and the best network seen on it.
 pub(super) struct Validation<'a> {
     config: &'a TrainConfig,
-    initial: Samples,
-    target: Samples,
+    draw: TestDraw,
     /// The best network so far, its epoch and validation divergence.
     pub best: Option<MlpWeights>,
     pub best_epoch: usize,
@@ -31,13 +25,10 @@ impl<'a> Validation<'a> {
     pub fn new(config: &'a TrainConfig) -> Option<Self> {
         (config.optim.validate_every > 0).then(|| {
             // Apart from the final eval's draw (seed + 1) and eval's defaults.
-            let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed_0003);
-            let initial = sample_initial(config, &mut rng, VALIDATION_SAMPLES);
-            let target = sample_target(config, &mut rng, VALIDATION_SAMPLES);
+            let draw = TestDraw::new(config, VALIDATION_SAMPLES, config.seed ^ 0x5eed_0003);
             Self {
                 config,
-                initial,
-                target,
+                draw,
                 best: None,
                 best_epoch: 0,
                 best_divergence: f64::INFINITY,
@@ -48,14 +39,9 @@ impl<'a> Validation<'a> {
 
     /// Roll `network` out on the validation draw; keep it if it is the best.
     pub fn consider(&mut self, epoch: usize, network: MlpWeights, meta: &PolicyMeta) -> Result<()> {
-        let file = PolicyFile {
-            format: POLICY_FORMAT.into(),
-            format_version: POLICY_FORMAT_VERSION,
-            meta: meta.clone(),
-            network: network.clone(),
-        };
+        let file = PolicyFile::new(meta.clone(), network.clone());
         let policy = Policy::from_file(file, Path::new("<validation>"))?;
-        let d = final_divergence(&policy, self.config, &self.initial, &self.target)?;
+        let d = final_divergence(&policy, self.config, &self.draw)?;
         self.last_epoch = epoch;
         // A NaN never wins; the first finite one does.
         if d < self.best_divergence || self.best.is_none() {
