@@ -29,6 +29,13 @@ pub const STUCK_RADIUS_M: f64 = 1.0;
 /// slow, not stuck (one creeping up to a target beside an obstacle).
 pub const STUCK_PROGRESS_M: f64 = 0.5;
 
+/// A layer holds a robot only where its policy asks to move: a tick counts
+/// towards a hold when the filter or the avoidance changed the command and
+/// the policy's own speed was at least this (m/s, twice the reversal dead
+/// band). A time-varying field that waits near the target (its commands a
+/// few cm/s) beside an obstacle is the policy's pace, not a trap.
+pub const HOLD_MIN_POLICY_SPEED_MPS: f64 = 0.1;
+
 /// What one physical robot has done so far. Tipping over and the slide
 /// filter's first action fire once; entering and leaving the radius, being
 /// stuck and freed, and obstacle contacts at every change.
@@ -268,7 +275,8 @@ impl EventDetector {
     /// [`STUCK_RADIUS_M`] from where it started or [`STUCK_PROGRESS_M`]
     /// nearer the target (or is inside the success radius); a window
     /// [`STUCK_AFTER_S`] long in which the filter or the avoidance changed at
-    /// least half of the commands makes the robot stuck.
+    /// least half of the commands, each where the policy asked to move
+    /// ([`HOLD_MIN_POLICY_SPEED_MPS`]), makes the robot stuck.
     fn detect_hold(
         radius: f64,
         robot: usize,
@@ -289,7 +297,9 @@ impl EventDetector {
             return;
         }
         track.window_ticks += 1;
-        track.window_filtered += u32::from(f.filtered || f.avoided);
+        let layer_acted = f.filtered || f.avoided;
+        track.window_filtered +=
+            u32::from(layer_acted && f.policy_cmd_v.abs() >= HOLD_MIN_POLICY_SPEED_MPS);
         let held = 2 * track.window_filtered >= track.window_ticks;
         if !track.stuck && held && time_s - track.anchor_s >= STUCK_AFTER_S - 1e-9 {
             track.stuck = true;
@@ -312,6 +322,7 @@ mod tests {
             wheel_angles: [0.0; 4],
             cmd_v: v,
             cmd_omega: 0.0,
+            policy_cmd_v: v,
             wheel_speeds: [0.0; 4],
             distance_to_target: x.abs(),
             filtered,
@@ -416,6 +427,23 @@ mod tests {
         );
         let still: Vec<_> = (0..ticks).map(|_| (3.0, 0.1, true)).collect();
         let (events, _) = run(&still);
+        assert!(events.iter().any(|e| matches!(e, RunEvent::Stuck { .. })));
+    }
+
+    #[test]
+    fn a_robot_whose_policy_waits_beside_an_obstacle_is_not_stuck() {
+        // Steered on every tick for 12 s without progress, but the policy
+        // itself asks for 3 cm/s (a time-varying field waiting near the
+        // target): its pace, not a hold. Asking for 0.5 m/s, it is held.
+        let ticks = (12.0 / 0.05) as usize;
+        let waiting: Vec<_> = (0..ticks).map(|_| (1.3, 0.03, true)).collect();
+        let (events, _) = run(&waiting);
+        assert!(
+            !events.iter().any(|e| matches!(e, RunEvent::Stuck { .. })),
+            "{events:?}"
+        );
+        let pushing: Vec<_> = (0..ticks).map(|_| (1.3, 0.5, true)).collect();
+        let (events, _) = run(&pushing);
         assert!(events.iter().any(|e| matches!(e, RunEvent::Stuck { .. })));
     }
 }

@@ -122,6 +122,9 @@ pub struct RobotFrame {
     pub cmd_v: f64,
     /// Commanded yaw rate ω (rad/s), after saturation.
     pub cmd_omega: f64,
+    /// The policy's own forward speed (m/s, saturated), before the obstacle
+    /// avoidance, the slide filter and the separation layer changed it.
+    pub policy_cmd_v: f64,
     /// Commanded wheel speeds (rad/s), same order as the geometry.
     pub wheel_speeds: [f64; 4],
     /// Planar distance from the base to the target mean (m).

@@ -190,6 +190,7 @@ fn run_inner(
         wheel_angles: [0.0; 4],
         cmd_v: 0.0,
         cmd_omega: 0.0,
+        policy_cmd_v: 0.0,
         wheel_speeds: [0.0; 4],
         distance_to_target: 0.0,
         filtered: false,
@@ -212,6 +213,7 @@ fn run_inner(
         })
         .flatten();
     let mut avoided = vec![false; rows];
+    let mut policy_v = vec![0.0; rows];
     // Each row's policy clock: the run's time, held while the avoidance
     // has the robot follow a boundary.
     let mut clocks = vec![0.0f64; rows];
@@ -281,6 +283,7 @@ fn run_inner(
             .enumerate()
         {
             let (mut v, mut w) = drive.saturate(c[0], c[1]);
+            policy_v[row] = v;
             let mut clock_held = false;
             if let Some(a) = &mut avoidance {
                 let out = a.apply(row, [s[0], s[1], s[2]], v, w);
@@ -312,6 +315,7 @@ fn run_inner(
             (f.cmd_v, f.cmd_omega, f.wheel_speeds) = (v, w, speeds);
             (f.filtered, f.separated) = (filtered[i], separated[i]);
             f.avoided = avoided[i];
+            f.policy_cmd_v = policy_v[i];
             f.following = avoidance.as_ref().is_some_and(|a| a.holds_clock(i));
         }
         // 5. physics, and the twins over the same period.

@@ -214,6 +214,7 @@ pub fn robot_frame(i: usize, k: u64, rate_hz: f64) -> RobotFrame {
         wheel_angles: [t * 3.0, t * 3.1, t * 3.0, t * 3.1],
         cmd_v: 0.5 + 0.01 * i as f64,
         cmd_omega: 0.3,
+        policy_cmd_v: 0.5 + 0.01 * i as f64,
         wheel_speeds: [3.0, 3.1, 3.0, 3.1],
         distance_to_target: x.hypot(y),
         // The slide filter acts on every robot for one tick in seven.

@@ -467,6 +467,7 @@ mod tests {
             wheel_angles: [0.0; 4],
             cmd_v: 0.0,
             cmd_omega: 0.0,
+            policy_cmd_v: 0.0,
             wheel_speeds: [0.0; 4],
             distance_to_target: x.hypot(y),
             filtered: false,
