@@ -339,6 +339,11 @@ fn bad_training_configs_name_the_field() {
             "hidden = [1000000000]",
             &["t.toml", "policy.hidden"],
         ),
+        (
+            "[cost]\n",
+            "[cost]\ndrive_floor = 1.5\n",
+            &["t.toml", "cost.drive_floor", "[0, 1]"],
+        ),
     ] {
         let c = Case::new();
         c.edit("t.toml", from, to);

@@ -1,13 +1,15 @@
 //! The fused epoch (`control::fused`) against burn's autodiff: the same cost
 //! and the same gradient of every weight and bias, on the benchmark set-up
 //! and on a shrunk Husky task (control bounds, an angle coordinate, cost on
-//! x–y only), plus the engine switch and a short training with each engine.
+//! x–y only), with obstacles (every contact, the intrusion cost) and with
+//! the moment cost, plus the engine switch and a short training with each
+//! engine.
 
 mod support;
 
 use burn::tensor::{Device, Tensor};
 use husky_sim::bench::train::bench_config;
-use husky_sim::config::train::{CostKind, Engine, TrainConfig};
+use husky_sim::config::train::{CostKind, Engine, ObstacleContact, TrainConfig};
 use husky_sim::control::fused::{self, FusedEngine};
 use husky_sim::control::network::Mlp;
 use husky_sim::control::policy::MlpWeights;
@@ -84,13 +86,17 @@ fn norm(v: &[f32]) -> f64 {
 /// Compare the fused epoch with burn on `config`'s problem for a freshly
 /// initialised network; returns the worst relative errors (cost, gradient).
 fn compare(config: &TrainConfig, engine: &mut FusedEngine, seed: u64) -> (f64, f64) {
+    compare_at(config, engine, &initial_weights(config, seed))
+}
+
+/// A freshly initialised network for `config`.
+fn initial_weights(config: &TrainConfig, seed: u64) -> MlpWeights {
     let problem = Problem::new(config).unwrap();
     let mut widths = vec![husky_sim::control::policy::input_width(&problem.meta)];
     widths.extend(&config.policy.hidden);
     widths.push(problem.meta.control_dim);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let weights = Mlp::init(&widths, &mut rng, &Device::flex()).to_weights();
-    compare_at(config, engine, &weights)
+    Mlp::init(&widths, &mut rng, &Device::flex()).to_weights()
 }
 
 /// As [`compare`], for the network `weights`.
@@ -214,16 +220,21 @@ fn fused_epoch_matches_burn_with_bounds_and_angles() {
     eprintln!("husky, portable: cost {c:.1e}, gradient {g:.1e}");
 }
 
+/// `config` with all four terms of the running cost on the controls.
+fn with_drive_terms(mut config: TrainConfig) -> TrainConfig {
+    config.cost.reverse_weight = 0.5;
+    config.cost.effort_weight = 0.2;
+    config.cost.turn_weight = 0.3;
+    config.cost.path_weight = 0.4;
+    config
+}
+
 #[test]
 fn fused_epoch_matches_burn_with_the_running_cost_on_the_controls() {
     // The reversing and effort terms (issue 14) and the log divergence, on the bounded Husky task
     // and on the unbounded notebook one; the terms must matter, or the
     // comparison checks nothing new.
-    let mut config = husky_small(100);
-    config.cost.reverse_weight = 0.5;
-    config.cost.effort_weight = 0.2;
-    config.cost.turn_weight = 0.3;
-    config.cost.path_weight = 0.4;
+    let mut config = with_drive_terms(husky_small(100));
     let (c, g) = compare(&config, &mut FusedEngine::new(), 2);
     eprintln!("husky with drive cost: cost {c:.1e}, gradient {g:.1e}");
     // And with the divergences compared on a log scale, and the heading
@@ -312,8 +323,106 @@ learning_rate = 0.01
     eprintln!("brockett: cost {c:.1e}, gradient {g:.1e}");
 }
 
+/// `config` with a disc where the paper's is (larger) and a rotated box,
+/// met as `contact`, with the intrusion cost at `clearance`.
+fn with_obstacles(
+    mut config: TrainConfig,
+    contact: ObstacleContact,
+    clearance: f64,
+) -> TrainConfig {
+    config.obstacles = vec![
+        ObstacleSpec::Ball {
+            center: [-1.5, -1.5],
+            radius: 0.9,
+        },
+        ObstacleSpec::Cuboid {
+            center: [1.0, 0.5],
+            half_extents: [0.7, 1.2],
+            yaw: 0.3,
+        },
+    ];
+    config.cost.obstacle_contact = contact;
+    config.cost.obstacle_weight = 100.0;
+    config.cost.obstacle_clearance = clearance;
+    config
+}
+
 #[test]
-fn engine_auto_picks_fused_where_supported_and_fused_is_refused_elsewhere() {
+fn fused_epoch_matches_burn_with_obstacles() {
+    // Every contact (slide, stop, pass), the intrusion cost against the
+    // obstacles themselves and against them grown by a clearance, on the
+    // unbounded notebook task and on the bounded Husky-like one with
+    // wrapped headings (its domain shrunk so that the obstacles are met).
+    for contact in [
+        ObstacleContact::Slide,
+        ObstacleContact::Stop,
+        ObstacleContact::Pass,
+    ] {
+        for clearance in [0.0, 0.15] {
+            let config = with_obstacles(bench_config(120), contact, clearance);
+            assert_obstacles_matter(&config, 6);
+            let (c, g) = compare(&config, &mut FusedEngine::new(), 6);
+            eprintln!(
+                "notebook, {contact:?}, clearance {clearance}: cost {c:.1e}, gradient {g:.1e}"
+            );
+        }
+    }
+    let mut husky = husky_small(100);
+    husky.domain.low = vec![-3.0, -3.0, -std::f64::consts::PI];
+    husky.domain.high = vec![3.0, 3.0, std::f64::consts::PI];
+    husky.forward.sigma = 0.5;
+    let config = with_obstacles(husky, ObstacleContact::Slide, 0.15);
+    assert_obstacles_matter(&config, 7);
+    let (c, g) = compare(&config, &mut FusedEngine::new(), 7);
+    eprintln!("husky, slide: cost {c:.1e}, gradient {g:.1e}");
+    let (c, g) = compare(&config, &mut FusedEngine::portable(), 7);
+    eprintln!("husky, slide, portable: cost {c:.1e}, gradient {g:.1e}");
+}
+
+/// The obstacles must matter, or comparing with them checks nothing new:
+/// some reverse samples of the network of `seed` meet them, and they change
+/// the cost.
+fn assert_obstacles_matter(config: &TrainConfig, seed: u64) {
+    let net = initial_weights(config, seed);
+    let problem = Problem::new(config).unwrap();
+    let device = Device::flex();
+    let start = samples_tensor(&problem.forward_final, &device);
+    let run = problem
+        .rollout()
+        .run_full(&Mlp::from_weights(&net, &device), start, &[]);
+    let met = run.blocked.iter().filter(|&&b| b).count();
+    assert!(
+        met * 20 >= run.blocked.len(),
+        "only {met} of {} reverse samples meet an obstacle",
+        run.blocked.len()
+    );
+    let mut free = config.clone();
+    free.obstacles.clear();
+    let with = FusedEngine::new().epoch(&problem, &net, false).cost;
+    let without = FusedEngine::new()
+        .epoch(&Problem::new(&free).unwrap(), &net, false)
+        .cost;
+    assert!(
+        (with - without).abs() > 1e-3 * without.abs(),
+        "the obstacles change the cost: {with} vs {without}"
+    );
+}
+
+#[test]
+fn fused_epoch_matches_burn_with_the_moment_cost() {
+    let mut config = bench_config(120);
+    config.cost.kind = CostKind::Moments;
+    let (c, g) = compare(&config, &mut FusedEngine::new(), 8);
+    eprintln!("notebook, moments: cost {c:.1e}, gradient {g:.1e}");
+    let mut config = husky_small(100);
+    config.cost.kind = CostKind::Moments;
+    config.cost.log_divergence = true;
+    let (c, g) = compare(&config, &mut FusedEngine::new(), 9);
+    eprintln!("husky, moments, log: cost {c:.1e}, gradient {g:.1e}");
+}
+
+#[test]
+fn engine_auto_picks_fused_for_every_config_and_burn_only_when_asked() {
     let config = short();
     assert_eq!(config.optim.engine, Engine::Auto);
     assert!(husky_sim::control::train::uses_fused(&config));
@@ -322,25 +431,12 @@ fn engine_auto_picks_fused_where_supported_and_fused_is_refused_elsewhere() {
     let mut burn = short();
     burn.optim.engine = Engine::Burn;
     assert!(!husky_sim::control::train::uses_fused(&burn));
-    let mut with_obstacle = short();
-    with_obstacle.obstacles.push(ObstacleSpec::Ball {
-        center: [-1.5, -1.5],
-        radius: 0.5,
-    });
-    assert!(!husky_sim::control::train::uses_fused(&with_obstacle));
+    let obstacles = with_obstacles(short(), ObstacleContact::Slide, 0.15);
     let mut moments = short();
     moments.cost.kind = CostKind::Moments;
-    for (name, mut config) in [("obstacles", with_obstacle), ("moments", moments)] {
-        config.optim.engine = Engine::Fused;
-        // The config describes; the engine refuses what it cannot train.
-        let config = config.checked(Path::new("bad.toml")).unwrap();
-        let err = husky_sim::control::train::check_engine(&config, Path::new("bad.toml"))
-            .expect_err(name)
-            .to_string();
-        assert!(
-            err.contains("bad.toml") && err.contains("optim.engine"),
-            "{name}: {err}"
-        );
+    for (name, config) in [("obstacles", obstacles), ("moments", moments)] {
+        assert!(husky_sim::control::train::uses_fused(&config), "{name}");
+        assert!(fused::unsupported(&config).is_none(), "{name}");
     }
 }
 
@@ -383,4 +479,56 @@ fn short_training_with_the_fused_engine_cuts_the_cost_like_burn() {
         serde_json::to_string(&fused.policy).unwrap(),
         serde_json::to_string(&again.policy).unwrap()
     );
+}
+
+#[test]
+fn the_drive_ramp_scales_the_running_cost_on_both_engines() {
+    // `cost.drive_ramp_epochs` sets `Problem::drive_scale` each epoch: a
+    // quarter of the way through the ramp, the cost is the one of a config
+    // whose four drive weights are a quarter of these.
+    let config = with_drive_terms(husky_small(100));
+    let net = initial_weights(&config, 2);
+    let mut ramped = Problem::new(&config).unwrap();
+    ramped.drive_scale = [0.25; 4];
+    let mut quarter = config.clone();
+    for w in [
+        &mut quarter.cost.reverse_weight,
+        &mut quarter.cost.effort_weight,
+        &mut quarter.cost.turn_weight,
+        &mut quarter.cost.path_weight,
+    ] {
+        *w *= 0.25;
+    }
+    let quarter = Problem::new(&quarter).unwrap();
+    let full = Problem::new(&config).unwrap();
+    let cost = |p: &Problem| FusedEngine::new().epoch(p, &net, false).cost;
+    let (a, b, c) = (cost(&ramped), cost(&quarter), cost(&full));
+    assert!((a - b).abs() <= 1e-9 * b.abs(), "fused: {a} vs {b}");
+    assert!(c > a + 1e-3, "the full weights cost more: {c} vs {a}");
+    let (burn_ramped, burn_quarter) = (
+        burn_epoch(&ramped, &net).cost,
+        burn_epoch(&quarter, &net).cost,
+    );
+    assert!(
+        (burn_ramped - burn_quarter).abs() <= 1e-6 * burn_quarter.abs(),
+        "burn: {burn_ramped} vs {burn_quarter}"
+    );
+}
+
+#[test]
+fn the_drive_scale_follows_the_ramp_and_the_divergence() {
+    use husky_sim::control::rollout::drive_scale;
+    let mut config = husky_small(100);
+    assert_eq!(drive_scale(&config, 1, None), [1.0; 4]);
+    config.cost.drive_ramp_epochs = 100;
+    assert_eq!(drive_scale(&config, 25, Some(3.0)), [0.25; 4]);
+    assert_eq!(drive_scale(&config, 400, Some(3.0)), [1.0; 4]);
+    // Priced against the KL: the reversing term stays, the others follow
+    // 1 / (1 + D_T) above the floor (the floor before any epoch).
+    config.cost.drive_ramp_epochs = 0;
+    config.cost.drive_floor = Some(0.5);
+    assert_eq!(drive_scale(&config, 1, None), [1.0, 0.5, 0.5, 0.5]);
+    assert_eq!(drive_scale(&config, 9, Some(3.0)), [1.0, 0.5, 0.5, 0.5]);
+    assert_eq!(drive_scale(&config, 9, Some(0.25)), [1.0, 0.8, 0.8, 0.8]);
+    assert_eq!(drive_scale(&config, 9, Some(-0.1)), [1.0; 4]);
 }

@@ -1,13 +1,16 @@
 //! `husky-sim bench train`: the wall time of one training epoch (reverse
 //! rollout, kernel KL at every instance, backward pass, Adam step) for the
 //! issue's reference set-up: unicycle, 100 steps of dt = 0.05, N = 10
-//! instances, MLP 4 → 100 → 50 → 2, M = 500 and M = 2000.
+//! instances, MLP 4 → 100 → 50 → 2, M = 500 and M = 2000; each without
+//! obstacles and with the paper's disc (slide contact, intrusion cost, as
+//! `scenarios/train_notebook_obstacle.toml`).
 
 use crate::config::train::TrainConfig;
 use crate::control::fused::FusedEngine;
 use crate::control::network::Mlp;
 use crate::control::train::{samples_tensor, select_dims, Problem};
 use crate::error::Result;
+use crate::geom::obstacles::ObstacleSpec;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor};
 use rand::SeedableRng;
@@ -26,11 +29,26 @@ pub fn bench_config(m: usize) -> TrainConfig {
     c.checked(Path::new("<bench>")).expect("valid bench config")
 }
 
+/// The benchmark config with the paper's obstacle, a disc of radius 0.5 at
+/// (−1.5, −1.5), and the intrusion cost of `train_notebook_obstacle.toml`.
+pub fn bench_obstacle_config(m: usize) -> TrainConfig {
+    let mut c = bench_config(m);
+    c.obstacles.push(ObstacleSpec::Ball {
+        center: [-1.5, -1.5],
+        radius: 0.5,
+    });
+    c.cost.obstacle_weight = 100.0;
+    c.cost.obstacle_clearance = 0.15;
+    c.checked(Path::new("<bench>")).expect("valid bench config")
+}
+
 /// One benchmark figure: median seconds per epoch of each engine at M samples.
 #[derive(Debug, Clone, Copy)]
 pub struct EpochTimes {
     /// Samples M.
     pub m: usize,
+    /// With the paper's obstacle.
+    pub obstacle: bool,
     /// burn autodiff (s/epoch).
     pub burn: f64,
     /// The fused epoch (s/epoch).
@@ -43,16 +61,28 @@ pub struct EpochTimes {
 pub fn bench_train_epoch(reps: usize) -> Result<Vec<EpochTimes>> {
     let mut results = Vec::new();
     for m in [500, 2000] {
-        let config = bench_config(m);
-        let problem = Problem::new(&config)?;
-        let burn = time_epochs(&problem, reps, false);
-        let fused = time_epochs(&problem, reps, true);
-        println!(
-            "train epoch: unicycle, M = {m}, 100 steps, N = 10, MLP 4-100-50-2, kernel KL: burn {burn:.3} s/epoch, fused {fused:.4} s/epoch ({:.1}x; median of {})",
-            burn / fused,
-            reps.max(1)
-        );
-        results.push(EpochTimes { m, burn, fused });
+        for obstacle in [false, true] {
+            let config = if obstacle {
+                bench_obstacle_config(m)
+            } else {
+                bench_config(m)
+            };
+            let problem = Problem::new(&config)?;
+            let burn = time_epochs(&problem, reps, false);
+            let fused = time_epochs(&problem, reps, true);
+            println!(
+                "train epoch: unicycle, M = {m}, 100 steps, N = 10, MLP 4-100-50-2, kernel KL{}: burn {burn:.3} s/epoch, fused {fused:.4} s/epoch ({:.1}x; median of {})",
+                if obstacle { ", the paper's disc" } else { "" },
+                burn / fused,
+                reps.max(1)
+            );
+            results.push(EpochTimes {
+                m,
+                obstacle,
+                burn,
+                fused,
+            });
+        }
     }
     Ok(results)
 }

@@ -55,14 +55,44 @@ pub struct DriveCost {
     pub scale: Vec<f64>,
 }
 
+/// The factors of the running cost's weights (reverse, effort, turn, path)
+/// at `epoch` (from 1): `cost.drive_ramp_epochs` scales all four,
+/// `cost.drive_floor` the last three by max(floor, 1 / (1 + D_T)) with D_T
+/// the previous epoch's divergence at the last instance (`None` at epoch 1).
+pub fn drive_scale(
+    config: &crate::config::train::TrainConfig,
+    epoch: usize,
+    last_divergence: Option<f64>,
+) -> [f64; 4] {
+    let c = &config.cost;
+    let ramp = if c.drive_ramp_epochs > 0 {
+        (epoch as f64 / c.drive_ramp_epochs as f64).min(1.0)
+    } else {
+        1.0
+    };
+    let price = match c.drive_floor {
+        Some(floor) => {
+            let d = last_divergence.unwrap_or(f64::INFINITY).max(0.0);
+            (1.0 / (1.0 + d)).max(floor)
+        }
+        None => 1.0,
+    };
+    [ramp, ramp * price, ramp * price, ramp * price]
+}
+
 /// The path term's |a| is √(a² + ε²) − ε with this ε (a the normalised
 /// speed): smooth at 0, so the gradient does not chatter at a standstill.
 pub const PATH_SMOOTHING: f64 = 0.05;
 
 impl DriveCost {
-    /// The running cost of a training config and its policy's bounds
-    /// (`None` when both weights are 0).
-    pub fn of(config: &crate::config::train::TrainConfig, meta: &PolicyMeta) -> Option<Self> {
+    /// The running cost of a training config and its policy's bounds, its
+    /// weights (reverse, effort, turn, path) times `scale` (see
+    /// [`drive_scale`]; `None` when every weight is 0).
+    pub fn of(
+        config: &crate::config::train::TrainConfig,
+        meta: &PolicyMeta,
+        scale: [f64; 4],
+    ) -> Option<Self> {
         let c = &config.cost;
         let weights = [
             c.reverse_weight,
@@ -71,10 +101,10 @@ impl DriveCost {
             c.path_weight,
         ];
         weights.iter().any(|&w| w > 0.0).then(|| Self {
-            reverse: c.reverse_weight,
-            effort: c.effort_weight,
-            turn: c.turn_weight,
-            path: c.path_weight,
+            reverse: scale[0] * c.reverse_weight,
+            effort: scale[1] * c.effort_weight,
+            turn: scale[2] * c.turn_weight,
+            path: scale[3] * c.path_weight,
             scale: meta
                 .control_bounds
                 .clone()
@@ -115,7 +145,7 @@ impl DriveCost {
 
 /// How far outside an obstacle's boundary a sliding sample is put (state
 /// units), so the next step starts in the free space.
-const EXIT_CLEARANCE: f64 = 1e-3;
+pub(crate) const EXIT_CLEARANCE: f64 = 1e-3;
 
 /// Row tensor `[1, n]` from values.
 fn row(values: &[f64], device: &Device) -> Tensor<2> {
@@ -349,15 +379,11 @@ impl Intrusions {
         };
         for s in 0..n {
             let (px, py) = (values[s * d] as f64, values[s * d + 1] as f64);
-            if let Some(b) = field.exit_point(px, py) {
+            if let Some(w) = field.way_out(px, py) {
                 hits.any = true;
                 hits.mask[s] = true;
-                let (ex, ey) = (b[0] - px, b[1] - py);
-                let len = ex.hypot(ey).max(1e-9);
-                hits.exit[2 * s] = b[0] as f32;
-                hits.exit[2 * s + 1] = b[1] as f32;
-                hits.dir[2 * s] = (ex / len) as f32;
-                hits.dir[2 * s + 1] = (ey / len) as f32;
+                hits.exit[2 * s..2 * s + 2].copy_from_slice(&w.point);
+                hits.dir[2 * s..2 * s + 2].copy_from_slice(&w.dir);
             }
         }
         hits

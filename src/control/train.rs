@@ -201,6 +201,9 @@ pub struct Problem<'a> {
     pub forward_final: Samples,
     /// Kernel bandwidth per instance.
     pub bandwidths: Vec<f64>,
+    /// This epoch's factors of the running cost's weights
+    /// ([`super::rollout::drive_scale`]).
+    pub drive_scale: [f64; 4],
 }
 
 impl<'a> Problem<'a> {
@@ -221,6 +224,7 @@ impl<'a> Problem<'a> {
             target: Samples::default(),
             forward_at_instances: Vec::new(),
             forward_final: Samples::default(),
+            drive_scale: [1.0; 4],
         };
         problem.draw_forward(&mut ChaCha8Rng::seed_from_u64(config.seed));
         Ok(problem)
@@ -260,7 +264,7 @@ impl<'a> Problem<'a> {
             obstacles: &self.obstacles,
             clearance: self.clearance.as_ref(),
             contact: self.config.cost.obstacle_contact,
-            drive: DriveCost::of(self.config, &self.meta),
+            drive: DriveCost::of(self.config, &self.meta, self.drive_scale),
             steps: self.config.steps(),
             dt_s: self.config.forward.dt_s,
         }
@@ -401,12 +405,15 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         zero
     });
     let mut validation = Validation::new(config);
+    let mut last_divergence = None;
     for epoch in 1..=config.optim.epochs {
         if every > 0 && epoch > 1 && (epoch - 1) % every == 0 {
             problem.draw_forward(&mut redraw_rng);
             engine.forward_redrawn(&problem, &device);
         }
+        problem.drive_scale = super::rollout::drive_scale(config, epoch, last_divergence);
         let step = engine.epoch(&problem, &net, observer.wants_clouds(epoch));
+        last_divergence = step.per_instance.last().copied();
         let cost_value = step.cost;
         if !cost_value.is_finite() {
             return Err(Error::Runtime(format!(

@@ -161,6 +161,23 @@ impl ObstacleSpec {
     }
 }
 
+/// The way out of an obstacle from a point inside it ([`ObstacleField::way_out`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WayOut {
+    /// The nearest boundary point.
+    pub point: [f32; 2],
+    /// The unit direction from the point inside to it.
+    pub dir: [f32; 2],
+}
+
+impl WayOut {
+    /// Depth of (x, y) along the way out, `(point − (x, y)) · dir`, in f32
+    /// as the training rollouts compute it.
+    pub fn depth(&self, x: f32, y: f32) -> f32 {
+        (self.point[0] - x) * self.dir[0] + (self.point[1] - y) * self.dir[1]
+    }
+}
+
 /// A set of obstacles with their shapes built once.
 pub struct ObstacleField {
     /// (index in the specs, shape, pose).
@@ -203,6 +220,20 @@ impl ObstacleField {
         self.exit_points(x, y)
             .into_iter()
             .min_by(|a, b| gap(a).total_cmp(&gap(b)))
+    }
+
+    /// For a point (x, y) inside an obstacle, the way out in f32 (as the
+    /// training rollouts keep it): the exit point of [`Self::exit_point`]
+    /// and the unit direction from (x, y) to it; `None` in the free space.
+    pub fn way_out(&self, x: f64, y: f64) -> Option<WayOut> {
+        self.exit_point(x, y).map(|b| {
+            let (ex, ey) = (b[0] - x, b[1] - y);
+            let len = ex.hypot(ey).max(1e-9);
+            WayOut {
+                point: [b[0] as f32, b[1] as f32],
+                dir: [(ex / len) as f32, (ey / len) as f32],
+            }
+        })
     }
 
     /// For a point (x, y), the nearest boundary point of every obstacle that

@@ -96,6 +96,23 @@ pub struct CostConfig {
     /// not depend on how fast the path is driven. 0 (default) leaves it out.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub path_weight: f64,
+    /// The running cost on the controls (the four weights above) grows
+    /// linearly from 0 to its weights over the first this many epochs.
+    /// Far from the target the log-KL gains little from a small move while
+    /// the path and effort terms charge for it, so from scratch, on a large
+    /// domain, standing still can be the nearest optimum: the ramp lets the
+    /// KL move the cloud first. 0 (default): the full weights from epoch 1.
+    #[serde(default, skip_serializing_if = "is_zero_usize")]
+    pub drive_ramp_epochs: usize,
+    /// Price the effort, turn and path terms against the KL: each epoch
+    /// their weights are multiplied by max(floor, 1 / (1 + D_T)), D_T the
+    /// previous epoch's divergence at the last instance (the floor at epoch
+    /// 1). Far from the target those terms then cost little beside the
+    /// log-KL, and near convergence they are at full weight; the reversing
+    /// term always is (without it the policy learns to drive backwards).
+    /// Unset (default): fixed weights.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive_floor: Option<f64>,
     /// Bandwidth δ (state units) of the kernel KL that `eval` reports
     /// (default: the training kernel at the target). Fixing it keeps reported
     /// figures comparable when the training kernel changes.

@@ -56,6 +56,10 @@ pub struct Recipe {
     pub turn_weight: f64,
     /// Weight of the path length.
     pub path_weight: f64,
+    /// `cost.drive_floor` (off: at 0.5 it trains larger tasks than
+    /// train_husky.toml's, but obstacles.toml's policy ends worse;
+    /// docs/train_from_scenario.md).
+    pub drive_floor: Option<f64>,
     /// The learning rate at the last epoch (cosine decay).
     pub final_learning_rate: f64,
     /// Where the schedule's growth turns linear, as a multiple of the
@@ -97,6 +101,7 @@ pub const RECIPE: Recipe = Recipe {
     dt_s: 0.25,
     turn_weight: 0.2,
     path_weight: 0.15,
+    drive_floor: None,
     final_learning_rate: 0.0003,
     steady_spread_ratio: 5.5,
     corner_speed_share: 0.9,
@@ -290,6 +295,8 @@ impl TrainConfig {
                 effort_weight: RECIPE.effort_weight,
                 turn_weight: RECIPE.turn_weight,
                 path_weight: RECIPE.path_weight,
+                drive_ramp_epochs: 0,
+                drive_floor: RECIPE.drive_floor,
                 eval_bandwidth: None,
             },
             policy: PolicyConfig {

@@ -57,6 +57,8 @@ impl TrainConfig {
                 effort_weight: 0.0,
                 turn_weight: 0.0,
                 path_weight: 0.0,
+                drive_ramp_epochs: 0,
+                drive_floor: None,
                 eval_bandwidth: None,
             },
             policy: PolicyConfig {

@@ -168,6 +168,14 @@ impl TrainConfig {
         v.non_negative("cost.effort_weight", c.effort_weight)?;
         v.non_negative("cost.turn_weight", c.turn_weight)?;
         v.non_negative("cost.path_weight", c.path_weight)?;
+        if let Some(floor) = c.drive_floor {
+            if !(0.0..=1.0).contains(&floor) {
+                return Err(v.fail(
+                    "cost.drive_floor",
+                    format!("a number in [0, 1], found {floor}"),
+                ));
+            }
+        }
         v.non_negative("cost.reverse_weight", c.reverse_weight)?;
         if c.reverse_weight > 0.0 && self.system != "unicycle" {
             return Err(v.fail(

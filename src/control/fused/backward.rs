@@ -41,12 +41,27 @@ pub(super) fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>
         let y = &c.ys[k * s.m * cw..(k + 1) * s.m * cw];
         // Dynamics: adjoint of x_k (without the network path) into adjx,
         // of the raw network output into ga.
-        match s.dynamics {
-            Dynamics::Unicycle => {
-                unicycle_backward::<S>(x, y, &c.adj, &mut c.adjx, &mut c.ga, s, cw)
-            }
-            Dynamics::Generic(sys) => {
-                generic_backward(sys, x, y, &c.adj, &mut c.adjx, &mut c.ga, s, cw)
+        match &s.obstacles {
+            None => step_backward::<S, true>(x, y, &c.adj, &mut c.adjx, &mut c.ga, s, cw),
+            Some(obstacles) => {
+                // The proposal again, then back through the clamp and the
+                // obstacles to its adjoint, then through the step.
+                step_forward::<S, false>(x, y, &mut c.prop, s, cw);
+                obstacles.backward(
+                    &c.contacts[k],
+                    x,
+                    &mut c.prop,
+                    &c.adj,
+                    &mut c.adjp,
+                    &mut c.direct,
+                    s,
+                    cw,
+                );
+                step_backward::<S, false>(x, y, &c.adjp, &mut c.adjx, &mut c.ga, s, cw);
+                for &(lane, a) in &c.direct {
+                    c.adjx[lane as usize] += a[0];
+                    c.adjx[cw + lane as usize] += a[1];
+                }
             }
         }
         if let Some(drive) = &s.drive {
@@ -217,6 +232,28 @@ pub(super) fn raw_backward<S: Simd>(y: &[f32], g: &mut [f32], s: &Setup, cw: usi
     }
 }
 
+/// The reverse of [`step_forward`]: from the adjoint `adj` of the next
+/// states, the adjoint of the states (without the network path) into `adjx`
+/// and of the network outputs into `gu`. With `CLAMP`, `adj` is the
+/// adjoint of the clamped states and the clamp's mask applies; without,
+/// it is the proposal's.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(super) fn step_backward<S: Simd, const CLAMP: bool>(
+    x: &[f32],
+    y: &[f32],
+    adj: &[f32],
+    adjx: &mut [f32],
+    gu: &mut [f32],
+    s: &Setup,
+    cw: usize,
+) {
+    match s.dynamics {
+        Dynamics::Unicycle => unicycle_backward::<S, CLAMP>(x, y, adj, adjx, gu, s, cw),
+        Dynamics::Generic(sys) => generic_backward(sys, x, y, adj, adjx, gu, s, cw, CLAMP),
+    }
+}
+
 /// Mask of lanes where burn's clamp passes the gradient: `low ≤ p ≤ high`.
 #[inline(always)]
 pub(super) fn passes<S: Simd>(p: S::V, lo: S::V, hi: S::V) -> S::V {
@@ -224,7 +261,7 @@ pub(super) fn passes<S: Simd>(p: S::V, lo: S::V, hi: S::V) -> S::V {
 }
 
 #[inline(always)]
-pub(super) fn unicycle_backward<S: Simd>(
+pub(super) fn unicycle_backward<S: Simd, const CLAMP: bool>(
     x: &[f32],
     y: &[f32],
     adj: &[f32],
@@ -241,10 +278,12 @@ pub(super) fn unicycle_backward<S: Simd>(
         unsafe {
             let Proposal { u0, sn, cs, p } = k.propose(x, y, o, cw);
             let pass = |i: usize| {
-                S::and(
-                    passes::<S>(p[i], k.lo[i], k.hi[i]),
-                    S::load(adj.as_ptr().add(i * cw + o)),
-                )
+                let a = S::load(adj.as_ptr().add(i * cw + o));
+                if CLAMP {
+                    S::and(passes::<S>(p[i], k.lo[i], k.hi[i]), a)
+                } else {
+                    a
+                }
             };
             let (a0, a1, a2) = (pass(0), pass(1), pass(2));
             // p0 = x0 + u0 cos θ dt, p1 = x1 + u0 sin θ dt, p2 = θ + u1 dt.
@@ -271,6 +310,7 @@ pub(super) fn generic_backward(
     gu: &mut [f32],
     s: &Setup,
     cw: usize,
+    clamp: bool,
 ) {
     let (d, m) = (s.d, s.m);
     let mut xv = vec![0.0; d];
@@ -293,7 +333,7 @@ pub(super) fn generic_backward(
             let xi = x[i * cw + lane];
             let p = xi + (xdot[i] as f32) * s.dt;
             // Burn's clamp passes the gradient unless p < low or high < p.
-            let pass = p.is_nan() || (p >= s.low[i] && p <= s.high[i]);
+            let pass = !clamp || p.is_nan() || (p >= s.low[i] && p <= s.high[i]);
             ap[i] = if pass { adj[i * cw + lane] } else { 0.0 };
         }
         for k in 0..d {

@@ -100,6 +100,7 @@ pub(super) fn network_forward<S: Simd>(c: &mut Chunk, s: &Setup, k: usize, only_
 #[inline(always)]
 pub(super) fn chunk_forward<S: Simd>(c: &mut Chunk, s: &Setup, start: &[f64]) {
     let (d, cw) = (s.d, c.cw);
+    c.obstacle_cost = 0.0;
     for i in 0..d {
         for lane in 0..cw {
             c.xs[i * cw + lane] = if lane < c.n {
@@ -117,9 +118,40 @@ pub(super) fn chunk_forward<S: Simd>(c: &mut Chunk, s: &Setup, start: &[f64]) {
         let xn = &mut after[..d * cw];
         let y = &mut c.ys[k * s.m * cw..(k + 1) * s.m * cw];
         controls_forward::<S>(&c.raw, y, s, cw);
-        match s.dynamics {
-            Dynamics::Unicycle => unicycle_forward::<S>(x, y, xn, s, cw),
-            Dynamics::Generic(sys) => generic_forward(sys, x, y, xn, s, cw),
+        match &s.obstacles {
+            None => step_forward::<S, true>(x, y, xn, s, cw),
+            Some(obstacles) => {
+                // Propose, meet the obstacles, then clamp to the domain.
+                step_forward::<S, false>(x, y, xn, s, cw);
+                c.obstacle_cost += obstacles.forward(&mut c.contacts[k], x, xn, cw, c.n);
+                clamp_rows(xn, s, cw);
+            }
+        }
+    }
+}
+
+/// The system's explicit Euler step of the states `x` under the network
+/// outputs `y` into `xn`, clamped to the domain with `CLAMP`, else the bare
+/// proposal.
+#[inline(always)]
+pub(super) fn step_forward<S: Simd, const CLAMP: bool>(
+    x: &[f32],
+    y: &[f32],
+    xn: &mut [f32],
+    s: &Setup,
+    cw: usize,
+) {
+    match s.dynamics {
+        Dynamics::Unicycle => unicycle_forward::<S, CLAMP>(x, y, xn, s, cw),
+        Dynamics::Generic(sys) => generic_forward(sys, x, y, xn, s, cw, CLAMP),
+    }
+}
+
+/// Burn's clamp of every state row to the domain, in place.
+pub(super) fn clamp_rows(xn: &mut [f32], s: &Setup, cw: usize) {
+    for i in 0..s.d {
+        for v in &mut xn[i * cw..(i + 1) * cw] {
+            *v = clamp1(*v, s.low[i], s.high[i]);
         }
     }
 }
@@ -209,7 +241,7 @@ impl<S: Simd> UnicycleStep<S> {
 }
 
 #[inline(always)]
-pub(super) fn unicycle_forward<S: Simd>(
+pub(super) fn unicycle_forward<S: Simd, const CLAMP: bool>(
     x: &[f32],
     y: &[f32],
     xn: &mut [f32],
@@ -223,10 +255,12 @@ pub(super) fn unicycle_forward<S: Simd>(
         unsafe {
             let p = k.propose(x, y, o, cw).p;
             for (i, pi) in p.into_iter().enumerate() {
-                S::store(
-                    xn.as_mut_ptr().add(i * cw + o),
-                    clamp::<S>(pi, k.lo[i], k.hi[i]),
-                );
+                let v = if CLAMP {
+                    clamp::<S>(pi, k.lo[i], k.hi[i])
+                } else {
+                    pi
+                };
+                S::store(xn.as_mut_ptr().add(i * cw + o), v);
             }
         }
     }
@@ -249,6 +283,7 @@ pub(super) fn generic_forward(
     xn: &mut [f32],
     s: &Setup,
     cw: usize,
+    clamp: bool,
 ) {
     let (d, m) = (s.d, s.m);
     let mut xv = vec![0.0; d];
@@ -265,7 +300,11 @@ pub(super) fn generic_forward(
         for i in 0..d {
             let xi = x[i * cw + lane];
             let p = xi + (xdot[i] as f32) * s.dt;
-            xn[i * cw + lane] = clamp1(p, s.low[i], s.high[i]);
+            xn[i * cw + lane] = if clamp {
+                clamp1(p, s.low[i], s.high[i])
+            } else {
+                p
+            };
         }
     }
 }

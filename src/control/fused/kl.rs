@@ -43,7 +43,7 @@ pub(super) struct CrossRow {
 
 impl Kl {
     pub(super) fn new(problem: &Problem, chunks: &[Chunk], s: &Setup, m: usize) -> Self {
-        let m8 = m.div_ceil(LANES) * LANES;
+        let m8 = padded(m);
         let dc = s.cost_dims.len();
         let n = s.instance_steps.len();
         let scales: Vec<f64> = problem

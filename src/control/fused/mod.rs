@@ -11,9 +11,12 @@
 //!   explicit Euler step and the clamp to the domain, whose gradient is zero
 //!   where a coordinate was clamped (as burn's `max_pair`/`min_pair`);
 //! - the kernel KL of [`super::divergence::kernel_kl`] at every instance,
-//!   with the instance's bandwidth, over the cost coordinates, weighted;
+//!   with the instance's bandwidth, over the cost coordinates, weighted (or
+//!   the moment distance, `cost.kind = "moments"`, `moments.rs`);
 //! - the running cost on the controls ([`super::rollout::DriveCost`]), whose
-//!   gradient joins the controls' adjoint at every step.
+//!   gradient joins the controls' adjoint at every step;
+//! - obstacles: the slide, stop or pass of a step into one and the intrusion
+//!   cost (`obstacles.rs`), between the proposal and the clamp.
 //!
 //! Samples are independent until the cost, so the rollout runs in chunks of
 //! up to 512 samples (at least two) on the rayon pool, each keeping what its
@@ -45,12 +48,16 @@ mod backward;
 mod dense;
 mod forward;
 mod kl;
+mod moments;
+mod obstacles;
 mod simd;
 
 use backward::*;
 use dense::*;
 use forward::*;
 use kl::*;
+use moments::*;
+use obstacles::*;
 
 use super::policy::MlpWeights;
 use super::system::ControlAffine;
@@ -71,14 +78,6 @@ const SENTINEL: f32 = 1e15;
 
 /// Why the fused epoch cannot train `config` (`None`: it can).
 pub fn unsupported(config: &TrainConfig) -> Option<String> {
-    if !config.obstacles.is_empty() {
-        return Some("obstacles (the fused epoch has no sliding step)".into());
-    }
-    if config.cost.kind != CostKind::Kl {
-        return Some(
-            "cost.kind = \"moments\" (the fused epoch computes the kernel KL only)".into(),
-        );
-    }
     let Some(system) = super::system::by_name(&config.system) else {
         return Some(format!("an unknown system {:?}", config.system));
     };
@@ -88,7 +87,7 @@ pub fn unsupported(config: &TrainConfig) -> Option<String> {
             config.system
         ));
     }
-    if config.cost_dims().len() > MAX_COST_DIMS {
+    if config.cost.kind == CostKind::Kl && config.cost_dims().len() > MAX_COST_DIMS {
         return Some(format!("more than {MAX_COST_DIMS} cost.dims"));
     }
     None
@@ -185,8 +184,11 @@ impl FusedEngine {
         } else {
             Vec::new()
         };
-        let kl = Kl::new(problem, &self.chunks, &setup, m);
-        let (per_instance, grad) = kl.run(self.isa);
+        let m8 = padded(m);
+        let (per_instance, grad) = match problem.config.cost.kind {
+            CostKind::Kl => Kl::new(problem, &self.chunks, &setup, m).run(self.isa),
+            CostKind::Moments => moments(problem, &self.chunks, &setup, m, m8),
+        };
         let cost = per_instance
             .iter()
             .zip(&problem.weights)
@@ -198,12 +200,17 @@ impl FusedEngine {
                 }
             })
             .sum::<f64>();
-        let m8 = kl.m8;
         self.chunks
             .par_iter_mut()
             .for_each(|c| run_chunk_backward(c, &setup, &grad, m8));
-        // The running cost on the controls, summed in chunk order.
-        let cost = cost + self.chunks.iter().map(|c| c.drive_cost).sum::<f64>();
+        // The running cost on the controls and the intrusion cost, summed
+        // in chunk order.
+        let cost = cost
+            + self
+                .chunks
+                .iter()
+                .map(|c| c.drive_cost + c.obstacle_cost)
+                .sum::<f64>();
         let mut grads: Vec<(Vec<f32>, Vec<f32>)> = setup
             .layers
             .iter()
@@ -253,6 +260,11 @@ impl FusedEngine {
             resize(&mut c.gb, s.maxw * cw);
             resize(&mut c.adj, s.d * cw);
             resize(&mut c.adjx, s.d * cw);
+            if s.obstacles.is_some() {
+                resize(&mut c.prop, s.d * cw);
+                resize(&mut c.adjp, s.d * cw);
+                c.contacts.resize_with(steps, Vec::new);
+            }
             c.grads = s
                 .layers
                 .iter()
@@ -278,6 +290,12 @@ impl FusedEngine {
             })
             .collect()
     }
+}
+
+/// `m` samples rounded up to whole SIMD vectors: the lanes per coordinate
+/// of the cost's gradient arrays.
+fn padded(m: usize) -> usize {
+    m.div_ceil(LANES) * LANES
 }
 
 /// Size a buffer (its old contents stay: every buffer is written before it is read).
@@ -336,6 +354,8 @@ struct Setup<'a> {
     cost_dims: Vec<usize>,
     /// The running cost on the controls, if any.
     drive: Option<Drive>,
+    /// The obstacles, if any.
+    obstacles: Option<Obstacles<'a>>,
     isa: Isa,
 }
 
@@ -440,16 +460,19 @@ impl<'a> Setup<'a> {
             instance_steps: problem.instance_steps.clone(),
             inst_at,
             cost_dims: problem.config.cost_dims(),
-            drive: super::rollout::DriveCost::of(problem.config, meta).map(|c| Drive {
-                reverse: c.reverse,
-                effort: (0..c.scale.len())
-                    .map(|j| c.effort + if j == 1 { c.turn } else { 0.0 })
-                    .collect(),
-                path: c.path,
-                scale0: c.scale[0],
-                inv_scale2: c.scale.iter().map(|v| 1.0 / (v * v)).collect(),
-                per_sample_step: dt_s / problem.forward_final.len() as f64,
-            }),
+            drive: super::rollout::DriveCost::of(problem.config, meta, problem.drive_scale).map(
+                |c| Drive {
+                    reverse: c.reverse,
+                    effort: (0..c.scale.len())
+                        .map(|j| c.effort + if j == 1 { c.turn } else { 0.0 })
+                        .collect(),
+                    path: c.path,
+                    scale0: c.scale[0],
+                    inv_scale2: c.scale.iter().map(|v| 1.0 / (v * v)).collect(),
+                    per_sample_step: dt_s / problem.forward_final.len() as f64,
+                },
+            ),
+            obstacles: Obstacles::of(problem),
             isa,
         }
     }
@@ -481,4 +504,13 @@ struct Chunk {
     grads: Vec<(Vec<f32>, Vec<f32>)>,
     /// This chunk's share of the running cost on the controls.
     drive_cost: f64,
+    /// With obstacles: per step, the samples that met them.
+    contacts: Vec<Vec<Contact>>,
+    /// With obstacles: the recomputed proposals and their adjoint (`d × cw`).
+    prop: Vec<f32>,
+    adjp: Vec<f32>,
+    /// With obstacles: the planar adjoint stopped samples pass to their state.
+    direct: Vec<(u32, [f32; 2])>,
+    /// This chunk's share of the intrusion cost.
+    obstacle_cost: f64,
 }
