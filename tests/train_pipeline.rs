@@ -455,3 +455,32 @@ fn the_lean_final_divergence_is_the_evaluations() {
     );
     assert_eq!(draw.floor(&config), full.target_floor_divergence);
 }
+
+/// Issue 13: the Brockett integrator's shipped config ends within 1.5x of
+/// the kernel KL's own floor (p_target against p_target) on the final
+/// evaluation's fresh test states, with the target's spread in every
+/// coordinate (a cloud too narrow can still score a low divergence against
+/// a wide kernel). Seeds 1-8 end at 1.17-1.35x (docs/figures.md).
+#[test]
+fn the_brockett_config_ends_within_one_and_a_half_times_the_floor() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/train_brockett.toml");
+    let config = husky_sim::config::train::TrainConfig::load(&path).unwrap();
+    let outcome = train(&config, &mut Quiet).unwrap();
+    let s = &outcome.eval.summary;
+    let ratio = s.final_divergence / s.target_floor_divergence;
+    assert!(
+        ratio <= 1.5,
+        "final KL {} against a floor of {} ({ratio:.2}x)",
+        s.final_divergence,
+        s.target_floor_divergence
+    );
+    for (k, (&m, &sd)) in s.final_mean.iter().zip(&s.final_std).enumerate() {
+        assert!(m.abs() <= 0.05, "x{}: mean {m}", k + 1);
+        assert!(
+            (sd - 0.3).abs() <= 0.045,
+            "x{}: std {sd} against 0.3",
+            k + 1
+        );
+    }
+}
