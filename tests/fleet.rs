@@ -53,13 +53,22 @@ fn sixteen_huskies_pack_around_the_target_without_tipping_or_touching() {
         assert_eq!(i.robots_separated, 16, "seed {seed}");
         // ... and still packed near the target: a perfect hexagonal packing
         // of 16 footprints (with the margin) has a radius of about 2.1 m;
-        // the layer leaves the pack looser (up to 4.7 m over 8 seeds with
-        // either shipped policy, docs/fleets.md), the issue asks for 3 m.
-        assert!(max_distance(&r) <= 5.0, "seed {seed}: {}", max_distance(&r));
-        assert!(r.fleet.physics.median_m <= 2.7, "seed {seed}");
-        // Far too many robots for the target: the distribution match tells.
+        // the layer leaves the pack looser: over seeds 1-8 and 101-116 the
+        // farthest robot ends 2.5-3.6 m out, once 5.4 m (docs/fleets.md);
+        // the issue asks for 3 m. Without the slide round the crowd these
+        // seeds ended up to 4.8 m out.
+        assert!(max_distance(&r) <= 4.0, "seed {seed}: {}", max_distance(&r));
+        assert!(r.fleet.physics.median_m <= 2.3, "seed {seed}");
+        // Calmly: blocked robots slide round the crowd instead of turning
+        // and backing off in turn at its edge (a median of 45-50 speed
+        // reversals per robot before the slide, 2-13 with it).
+        let reversals = r.fleet.drive.speed_reversals.unwrap().median;
+        assert!(reversals <= 15.0, "seed {seed}: {reversals} reversals");
+        // Far too many robots for the target: the distribution match tells
+        // (seeds 1-3: 0.46-0.77 m against floor p95s of 0.08-0.13 m for
+        // 16 samples of p_target).
         let m = i.distribution.unwrap();
-        assert!(m.energy_distance_m > 5.0 * m.floor_p95_m, "{m:?}");
+        assert!(m.energy_distance_m > 2.5 * m.floor_p95_m, "{m:?}");
     }
 }
 
@@ -81,8 +90,11 @@ fn sixty_four_huskies_pack_around_the_target_without_tipping() {
     println!("{}", r.summary());
     assert_eq!(r.fleet.robots_tipped_over, 0);
     assert_eq!(r.fleet.interaction.robots_touching_robots, 0);
-    assert!(r.fleet.physics.p95_m <= 8.0, "{:?}", r.fleet.physics);
-    assert!(r.fleet.physics.median_m <= 4.6, "{:?}", r.fleet.physics);
+    // Seeds 1-8: p95 5.5-6.3 m, median 3.6-3.8 m (docs/fleets.md).
+    assert!(r.fleet.physics.p95_m <= 7.0, "{:?}", r.fleet.physics);
+    assert!(r.fleet.physics.median_m <= 4.3, "{:?}", r.fleet.physics);
+    let reversals = r.fleet.drive.speed_reversals.unwrap().median;
+    assert!(reversals <= 15.0, "{reversals} reversals");
 }
 
 /// 40 Huskies that cannot touch, 10 s: two rapier worlds (32 + 8).

@@ -227,6 +227,7 @@ fn run_inner(
             Footprint::of_extent(world.planar_extent(0)),
             [drive.max_speed_mps, drive.max_yaw_rate_rps],
             period,
+            target,
         );
         (layer.clone(), layer)
     });

@@ -427,11 +427,12 @@ pub struct SeparationConfig {
     /// `world.robot_collisions` is; robots that cannot touch need no layer).
     pub enabled: Option<bool>,
     /// The gap kept between two robots' footprints, m (default: 0.1). Each
-    /// footprint is covered by two discs on the robot's axis, sized from the
-    /// URDF's collision shapes.
+    /// footprint is the rectangle of the URDF's collision shapes seen from
+    /// above.
     pub margin_m: f64,
-    /// The barrier's rate γ, 1/s (default: 2): two robots may close their gap
-    /// h at most at γ·h, so they slow down smoothly as they meet.
+    /// The barrier's rate γ, 1/s (default: 5): two robots may close their gap
+    /// h at most at γ·h, so they slow down smoothly as they meet (2 left
+    /// fleet16's pack looser and a fleet64 robot 10 m out, docs/fleets.md).
     pub rate_hz: f64,
 }
 
@@ -440,7 +441,7 @@ impl Default for SeparationConfig {
         Self {
             enabled: None,
             margin_m: 0.1,
-            rate_hz: 2.0,
+            rate_hz: 5.0,
         }
     }
 }

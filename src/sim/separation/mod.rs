@@ -46,127 +46,27 @@
 //! either turn swings a corner into the other), the one later in fleet
 //! order backs off for a second, which makes room for the earlier one to
 //! turn.
+//!
+//! The right-hand rule turns a robot away from what blocks it, and a robot
+//! that meets the crowd about the target head-on turns away from the target
+//! too: it reversed back and forth at the crowd's edge (a median of 50
+//! reversals per robot in fleet16). A robot blocked by one that lies in its
+//! way to the target (within 60° of that direction) therefore slides round
+//! the crowd instead, for up to three seconds: it heads along the
+//! circle about the target, a little inwards, at 0.4 of the speed limit, the
+//! nearest such command that keeps the constraints, until the policy's own
+//! command is free again; to the right of a robot facing the target
+//! (counterclockwise about it) for every robot, so sliding robots flow
+//! the same way round and fill the gaps (docs/fleets.md has the figures).
+
+mod footprint;
+mod qp;
+
+pub use footprint::Footprint;
+use footprint::Placed;
+use qp::{closest_feasible, solve, HalfPlane};
 
 use crate::config::scenario::SeparationConfig;
-
-/// A robot's footprint: a rectangle in its base frame (x forward, y left).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Footprint {
-    /// `[x_min, y_min]`, m.
-    pub min: [f64; 2],
-    /// `[x_max, y_max]`, m.
-    pub max: [f64; 2],
-}
-
-impl Footprint {
-    /// The footprint of extent `[x_min, x_max, y_min, y_max]` (m), as
-    /// [`crate::sim::world::SimWorld::planar_extent`] gives it.
-    pub fn of_extent(e: [f64; 4]) -> Self {
-        Self {
-            min: [e[0], e[2]],
-            max: [e[1].max(e[0]), e[3].max(e[2])],
-        }
-    }
-
-    /// The corners in the base frame.
-    fn corners(&self) -> [[f64; 2]; 4] {
-        let (a, b) = (self.min, self.max);
-        [[a[0], a[1]], [b[0], a[1]], [b[0], b[1]], [a[0], b[1]]]
-    }
-
-    /// The largest distance of a corner from the base origin, m.
-    fn reach(&self) -> f64 {
-        self.corners()
-            .iter()
-            .map(|c| c[0].hypot(c[1]))
-            .fold(0.0, f64::max)
-    }
-
-    /// The signed distance of the base-frame point `p` to the rectangle
-    /// (negative inside), the nearest boundary point and the outward unit
-    /// normal there (from that point towards `p`).
-    fn signed_distance(&self, p: [f64; 2]) -> (f64, [f64; 2], [f64; 2]) {
-        let centre = [
-            0.5 * (self.min[0] + self.max[0]),
-            0.5 * (self.min[1] + self.max[1]),
-        ];
-        let half = [
-            0.5 * (self.max[0] - self.min[0]),
-            0.5 * (self.max[1] - self.min[1]),
-        ];
-        let local = [p[0] - centre[0], p[1] - centre[1]];
-        let over = [local[0].abs() - half[0], local[1].abs() - half[1]];
-        if over[0] > 0.0 || over[1] > 0.0 {
-            let q = [
-                local[0].clamp(-half[0], half[0]),
-                local[1].clamp(-half[1], half[1]),
-            ];
-            let d = [local[0] - q[0], local[1] - q[1]];
-            let dist = d[0].hypot(d[1]);
-            let n = [d[0] / dist, d[1] / dist];
-            return (dist, [q[0] + centre[0], q[1] + centre[1]], n);
-        }
-        // Inside: out through the nearest side.
-        let axis = usize::from(over[1] > over[0]);
-        let side = if local[axis] >= 0.0 { 1.0 } else { -1.0 };
-        let mut q = local;
-        q[axis] = side * half[axis];
-        let mut n = [0.0, 0.0];
-        n[axis] = side;
-        (over[axis], [q[0] + centre[0], q[1] + centre[1]], n)
-    }
-}
-
-/// A robot at one tick: its pose and heading.
-#[derive(Debug, Clone, Copy)]
-struct Placed {
-    origin: [f64; 2],
-    cos: f64,
-    sin: f64,
-}
-
-impl Placed {
-    fn new(s: &[f64]) -> Self {
-        let (sin, cos) = s[2].sin_cos();
-        Self {
-            origin: [s[0], s[1]],
-            cos,
-            sin,
-        }
-    }
-
-    fn world_point(&self, b: [f64; 2]) -> [f64; 2] {
-        [
-            self.origin[0] + self.cos * b[0] - self.sin * b[1],
-            self.origin[1] + self.sin * b[0] + self.cos * b[1],
-        ]
-    }
-
-    fn body_point(&self, w: [f64; 2]) -> [f64; 2] {
-        let d = [w[0] - self.origin[0], w[1] - self.origin[1]];
-        [
-            self.cos * d[0] + self.sin * d[1],
-            -self.sin * d[0] + self.cos * d[1],
-        ]
-    }
-
-    fn rotate(&self, b: [f64; 2]) -> [f64; 2] {
-        [
-            self.cos * b[0] - self.sin * b[1],
-            self.sin * b[0] + self.cos * b[1],
-        ]
-    }
-
-    /// How fast `n · w` changes per unit of each normalised command
-    /// component, for the world point `w` carried by this robot.
-    fn rate_along(&self, n: [f64; 2], w: [f64; 2], limits: [f64; 2]) -> [f64; 2] {
-        let r = [w[0] - self.origin[0], w[1] - self.origin[1]];
-        [
-            limits[0] * (n[0] * self.cos + n[1] * self.sin),
-            limits[1] * (n[1] * r[0] - n[0] * r[1]),
-        ]
-    }
-}
 
 /// A command smaller than this (in units of the limits) is not blocked: it
 /// was not going anywhere.
@@ -184,9 +84,20 @@ const YIELD_S: f64 = 1.0;
 /// the same way and pass (the right-hand rule of traffic).
 const DEADLOCK_TURN: f64 = 0.5;
 
-/// One linear constraint `a · u ≥ b` on a command in units of the limits,
-/// u = (v / v_max, ω / ω_max).
-type HalfPlane = ([f64; 2], f64);
+/// How long (s) a blocked robot slides round the crowd before its policy
+/// has the command again (sooner where the policy's way opens).
+const SLIDE_S: f64 = 3.0;
+
+/// The speed of a sliding robot, a fraction of the speed limit.
+const SLIDE_SPEED: f64 = 0.4;
+
+/// The inward share of a sliding robot's heading (against 1 along the
+/// circle about the target).
+const SLIDE_INWARD: f64 = 0.3;
+
+/// Yaw rate per radian of heading error of a sliding robot (in units of the
+/// yaw-rate limit).
+const SLIDE_TURN_GAIN: f64 = 1.0;
 
 /// The layer of one run, for a group of robots that can meet each other.
 #[derive(Debug, Clone)]
@@ -203,6 +114,13 @@ pub struct SeparationFilter {
     /// Per row: ticks of backing off left, and in which sense (+1: it was
     /// driving forwards).
     backing_off: Vec<(u32, f64)>,
+    /// Where the fleet is sent (m): a blocked robot slides round the crowd
+    /// about it.
+    target: [f64; 2],
+    /// Control ticks a blocked robot keeps sliding.
+    slide_ticks: u32,
+    /// Per row: ticks of sliding left.
+    sliding: Vec<u32>,
 }
 
 impl SeparationFilter {
@@ -214,6 +132,7 @@ impl SeparationFilter {
         footprint: Footprint,
         limits: [f64; 2],
         period_s: f64,
+        target: [f64; 2],
     ) -> Self {
         let reach = footprint.reach();
         // |n · ṗ| ≤ v_max + ω_max · reach, so a gap wider than this never binds.
@@ -226,6 +145,9 @@ impl SeparationFilter {
             range_m: 2.0 * reach + config.margin_m + binding_gap,
             yield_ticks: (YIELD_S / period_s).round().max(1.0) as u32,
             backing_off: Vec::new(),
+            target,
+            slide_ticks: (SLIDE_S / period_s).round().max(1.0) as u32,
+            sliding: Vec::new(),
         }
     }
 
@@ -235,6 +157,7 @@ impl SeparationFilter {
     pub fn apply(&mut self, states: &[f64], controls: &mut [f64], changed: &mut [bool]) {
         let rows = states.len() / 3;
         self.backing_off.resize(rows, (0, 1.0));
+        self.sliding.resize(rows, 0);
         let placed: Vec<Placed> = states.chunks_exact(3).map(Placed::new).collect();
         // Neighbours by a sweep along x (deterministic order).
         let mut order: Vec<usize> = (0..rows).collect();
@@ -242,6 +165,8 @@ impl SeparationFilter {
         let mut constraints: Vec<Vec<HalfPlane>> = vec![Vec::new(); rows];
         // Whether a robot earlier in the fleet constrains this one.
         let mut yields = vec![false; rows];
+        // Whether a robot nearer the target constrains this one.
+        let mut inward_blocker = vec![false; rows];
         for (k, &i) in order.iter().enumerate() {
             for &j in &order[k + 1..] {
                 let dx = states[3 * j] - states[3 * i];
@@ -252,12 +177,18 @@ impl SeparationFilter {
                 if dx.hypot(dy) > self.range_m {
                     continue;
                 }
-                let before = constraints[i].len() + constraints[j].len();
+                let (before_i, before_j) = (constraints[i].len(), constraints[j].len());
                 self.corner_constraints(&placed, i, j, &mut constraints);
                 self.corner_constraints(&placed, j, i, &mut constraints);
-                if constraints[i].len() + constraints[j].len() > before {
+                let (grew_i, grew_j) = (
+                    constraints[i].len() > before_i,
+                    constraints[j].len() > before_j,
+                );
+                if grew_i || grew_j {
                     yields[i.max(j)] = true;
                 }
+                inward_blocker[i] |= grew_i && self.in_the_way(&states[3 * i..], &states[3 * j..]);
+                inward_blocker[j] |= grew_j && self.in_the_way(&states[3 * j..], &states[3 * i..]);
             }
         }
         for (row, ((c, cons), flag)) in controls
@@ -268,19 +199,37 @@ impl SeparationFilter {
         {
             *flag = false;
             let backing = &mut self.backing_off[row];
+            let sliding = &mut self.sliding[row];
+            let slide = slide_command(&states[3 * row..3 * row + 3], self.target);
             if cons.is_empty() {
                 backing.0 = 0;
+                *sliding = 0;
                 continue;
             }
             let u0 = [c[0] / self.limits[0], c[1] / self.limits[1]];
             let mut u = solve(u0, cons);
             let asked = u0[0].hypot(u0[1]);
+            let blocked =
+                asked > BLOCKED_MIN_COMMAND && (u[0] - u0[0]).hypot(u[1] - u0[1]) > 0.5 * asked;
+            if blocked && inward_blocker[row] && backing.0 == 0 && *sliding == 0 {
+                *sliding = self.slide_ticks;
+            } else if !blocked && (u[0] - u0[0]).hypot(u[1] - u0[1]) < 0.1 * asked {
+                // The policy's way is open again.
+                *sliding = 0;
+            }
             if backing.0 > 0 {
                 backing.0 -= 1;
                 u = solve([-backing.1 * YIELD_SPEED, u0[1]], cons);
-            } else if asked > BLOCKED_MIN_COMMAND
-                && (u[0] - u0[0]).hypot(u[1] - u0[1]) > 0.5 * asked
-            {
+            } else if *sliding > 0 {
+                *sliding -= 1;
+                if let Some(t) = closest_feasible(slide, cons) {
+                    u = t;
+                } else if yields[row] {
+                    let sense = if u0[0] < 0.0 { -1.0 } else { 1.0 };
+                    *backing = (self.yield_ticks, sense);
+                    u = solve([-sense * YIELD_SPEED, u0[1]], cons);
+                }
+            } else if blocked {
                 // Blocked: the nearest command that turns right (left when
                 // reversing) at least `DEADLOCK_TURN`, where one keeps the
                 // constraints (see the module doc).
@@ -304,6 +253,16 @@ impl SeparationFilter {
                 c[1] = u[1] * self.limits[1];
             }
         }
+    }
+
+    /// Whether a robot at `other` (x, y, …) is in the way of one at `s`:
+    /// within 60° of the direction to the target, as the crowd about the
+    /// target is for a robot arriving at it (not one alongside).
+    fn in_the_way(&self, s: &[f64], other: &[f64]) -> bool {
+        let to_target = [self.target[0] - s[0], self.target[1] - s[1]];
+        let to_other = [other[0] - s[0], other[1] - s[1]];
+        let dot = to_target[0] * to_other[0] + to_target[1] * to_other[1];
+        dot > 0.5 * to_target[0].hypot(to_target[1]) * to_other[0].hypot(to_other[1])
     }
 
     /// The constraints from robot `a`'s corners against robot `b`'s
@@ -336,64 +295,19 @@ impl SeparationFilter {
     }
 }
 
-/// The nearest command to `u0` that keeps the constraints `cons`, else the
-/// nearest one that does not close in, else standing still.
-fn solve(u0: [f64; 2], cons: &[HalfPlane]) -> [f64; 2] {
-    closest_feasible(u0, cons).unwrap_or_else(|| {
-        let relaxed: Vec<HalfPlane> = cons.iter().map(|&(a, b)| (a, b.min(0.0))).collect();
-        closest_feasible(u0, &relaxed).unwrap_or([0.0, 0.0])
-    })
-}
-
-/// The point of {u : |u_0| ≤ 1, |u_1| ≤ 1, a · u ≥ b for every constraint}
-/// nearest `u0`, or `None` when that set is empty. Exact: the nearest point
-/// of a convex polygon is `u0` itself, the projection on one of its edges'
-/// lines, or one of its vertices, all of which are candidates.
-fn closest_feasible(u0: [f64; 2], cons: &[HalfPlane]) -> Option<[f64; 2]> {
-    const TOL: f64 = 1e-9;
-    let mut all: Vec<HalfPlane> = vec![
-        ([1.0, 0.0], -1.0),
-        ([-1.0, 0.0], -1.0),
-        ([0.0, 1.0], -1.0),
-        ([0.0, -1.0], -1.0),
-    ];
-    all.extend(cons.iter().filter(|(a, _)| a[0].hypot(a[1]) > 1e-12));
-    // A constraint with no direction holds for every command or for none.
-    if cons
-        .iter()
-        .any(|(a, b)| a[0].hypot(a[1]) <= 1e-12 && *b > TOL)
-    {
-        return None;
-    }
-    let feasible = |u: [f64; 2]| {
-        all.iter()
-            .all(|(a, b)| a[0] * u[0] + a[1] * u[1] >= b - TOL)
-    };
-    if feasible(u0) {
-        return Some(u0);
-    }
-    let mut best: Option<([f64; 2], f64)> = None;
-    let mut consider = |u: [f64; 2]| {
-        if feasible(u) {
-            let gap = (u[0] - u0[0]).powi(2) + (u[1] - u0[1]).powi(2);
-            if best.is_none_or(|(_, g)| gap < g) {
-                best = Some((u, gap));
-            }
-        }
-    };
-    for (k, (a, b)) in all.iter().enumerate() {
-        let norm2 = a[0] * a[0] + a[1] * a[1];
-        let excess = (b - (a[0] * u0[0] + a[1] * u0[1])) / norm2;
-        consider([u0[0] + excess * a[0], u0[1] + excess * a[1]]);
-        for (a2, b2) in &all[k + 1..] {
-            let det = a[0] * a2[1] - a[1] * a2[0];
-            if det.abs() < 1e-12 {
-                continue;
-            }
-            consider([(b * a2[1] - a[1] * b2) / det, (a[0] * b2 - b * a2[0]) / det]);
-        }
-    }
-    best.map(|(u, _)| u)
+/// The command (in units of the limits) that slides a robot at `s`
+/// (x, y, θ) round the crowd about `target`: heading along the circle about
+/// it, to the right of a robot facing the target (counterclockwise about
+/// it), a little inwards, at `SLIDE_SPEED`.
+fn slide_command(s: &[f64], target: [f64; 2]) -> [f64; 2] {
+    let inward = [target[0] - s[0], target[1] - s[1]];
+    let r = inward[0].hypot(inward[1]).max(1e-9);
+    let (ix, iy) = (inward[0] / r, inward[1] / r);
+    let (tx, ty) = (iy, -ix);
+    let heading = (ty + SLIDE_INWARD * iy).atan2(tx + SLIDE_INWARD * ix);
+    let error = crate::geom::wrap_angle(heading - s[2]);
+    let omega = (SLIDE_TURN_GAIN * error).clamp(-1.0, 1.0);
+    [SLIDE_SPEED * error.cos().max(0.0), omega]
 }
 
 #[cfg(test)]
@@ -401,10 +315,52 @@ mod tests {
     use super::*;
 
     /// A Husky-like footprint: 1.0 m long, 0.7 m wide, centred on the base;
-    /// margin 0.1 m, γ = 2 /s, limits 1 m/s and 2 rad/s.
+    /// margin 0.1 m, γ = 2 /s, limits 1 m/s and 2 rad/s; the target far off
+    /// to the side (+y), so no robot on the x axis is in another's way.
     fn filter() -> SeparationFilter {
+        filter_towards([0.0, 50.0])
+    }
+
+    fn filter_towards(target: [f64; 2]) -> SeparationFilter {
         let footprint = Footprint::of_extent([-0.5, 0.5, -0.35, 0.35]);
-        SeparationFilter::new(&SeparationConfig::default(), footprint, [1.0, 2.0], 0.05)
+        let config = SeparationConfig {
+            rate_hz: 2.0,
+            ..SeparationConfig::default()
+        };
+        SeparationFilter::new(&config, footprint, [1.0, 2.0], 0.05, target)
+    }
+
+    #[test]
+    fn a_robot_blocked_on_its_way_to_the_target_slides_round_the_crowd() {
+        // Robot 0 drives at robot 1, parked between it and the target
+        // (+x): it slides round the target to its right (so near,
+        // backing a little to swing its nose clear) and keeps sliding for
+        // SLIDE_S.
+        let states = [-1.25, 0.0, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2];
+        let mut f = filter_towards([5.0, 0.0]);
+        let mut controls = [1.0, 0.0, 0.0, 0.0];
+        let mut changed = [false; 2];
+        f.apply(&states, &mut controls, &mut changed);
+        assert!(changed[0], "{controls:?}");
+        assert!(controls[1] < -0.5, "turns right: {controls:?}");
+        assert_eq!(f.sliding[0], f.slide_ticks - 1);
+        assert_eq!(f.sliding[1], 0, "the parked robot asks for nothing");
+        // The target off to the side: robot 1 is alongside the way, not in
+        // it, and robot 0 takes the right-hand rule instead of sliding.
+        let mut f = filter_towards([-1.25, 50.0]);
+        let mut controls = [1.0, 0.0, 0.0, 0.0];
+        f.apply(&states, &mut controls, &mut changed);
+        assert!(changed[0]);
+        assert_eq!(f.sliding[0], 0);
+        // Apart again, the slide ends.
+        let mut f = filter_towards([5.0, 0.0]);
+        let mut controls = [1.0, 0.0, 0.0, 0.0];
+        f.apply(&states, &mut controls, &mut changed);
+        let apart = [-6.0, 0.0, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2];
+        let mut controls = [1.0, 0.0, 0.0, 0.0];
+        f.apply(&apart, &mut controls, &mut changed);
+        assert_eq!(controls, [1.0, 0.0, 0.0, 0.0]);
+        assert_eq!(f.sliding[0], 0);
     }
 
     /// Two robots on the x axis, `gap` m between their noses, facing each
