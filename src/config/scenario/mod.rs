@@ -432,7 +432,8 @@ pub struct SeparationConfig {
     pub margin_m: f64,
     /// The barrier's rate γ, 1/s (default: 5): two robots may close their gap
     /// h at most at γ·h, so they slow down smoothly as they meet (2 left
-    /// fleet16's pack looser and a fleet64 robot 10 m out, docs/fleets.md).
+    /// fleet16's pack looser: median 2.11 m against 1.98 m on held-out
+    /// seeds, docs/fleets.md).
     pub rate_hz: f64,
 }
 
