@@ -200,7 +200,6 @@ impl SeparationFilter {
             *flag = false;
             let backing = &mut self.backing_off[row];
             let sliding = &mut self.sliding[row];
-            let slide = slide_command(&states[3 * row..3 * row + 3], self.target);
             if cons.is_empty() {
                 backing.0 = 0;
                 *sliding = 0;
@@ -209,11 +208,11 @@ impl SeparationFilter {
             let u0 = [c[0] / self.limits[0], c[1] / self.limits[1]];
             let mut u = solve(u0, cons);
             let asked = u0[0].hypot(u0[1]);
-            let blocked =
-                asked > BLOCKED_MIN_COMMAND && (u[0] - u0[0]).hypot(u[1] - u0[1]) > 0.5 * asked;
+            let change = (u[0] - u0[0]).hypot(u[1] - u0[1]);
+            let blocked = asked > BLOCKED_MIN_COMMAND && change > 0.5 * asked;
             if blocked && inward_blocker[row] && backing.0 == 0 && *sliding == 0 {
                 *sliding = self.slide_ticks;
-            } else if !blocked && (u[0] - u0[0]).hypot(u[1] - u0[1]) < 0.1 * asked {
+            } else if !blocked && change < 0.1 * asked {
                 // The policy's way is open again.
                 *sliding = 0;
             }
@@ -222,20 +221,18 @@ impl SeparationFilter {
                 u = solve([-backing.1 * YIELD_SPEED, u0[1]], cons);
             } else if *sliding > 0 {
                 *sliding -= 1;
+                let slide = slide_command(&states[3 * row..3 * row + 3], self.target);
                 if let Some(t) = closest_feasible(slide, cons) {
                     u = t;
                 } else if yields[row] {
-                    let sense = if u0[0] < 0.0 { -1.0 } else { 1.0 };
-                    *backing = (self.yield_ticks, sense);
-                    u = solve([-sense * YIELD_SPEED, u0[1]], cons);
+                    u = start_backing_off(backing, self.yield_ticks, u0, cons);
                 }
             } else if blocked {
                 // Blocked: the nearest command that turns right (left when
                 // reversing) at least `DEADLOCK_TURN`, where one keeps the
                 // constraints (see the module doc).
-                let sense = if u0[0] < 0.0 { -1.0 } else { 1.0 };
                 let mut turning = cons.clone();
-                turning.push(([0.0, -sense], DEADLOCK_TURN));
+                turning.push(([0.0, -driving_sense(u0)], DEADLOCK_TURN));
                 if let Some(t) = closest_feasible(u0, &turning) {
                     u = t;
                 } else if yields[row] {
@@ -243,8 +240,7 @@ impl SeparationFilter {
                     // swings a corner into it): the later robot in fleet
                     // order backs off for `YIELD_S` and makes room for the
                     // earlier one.
-                    *backing = (self.yield_ticks, sense);
-                    u = solve([-sense * YIELD_SPEED, u0[1]], cons);
+                    u = start_backing_off(backing, self.yield_ticks, u0, cons);
                 }
             }
             if (u[0] - u0[0]).abs() > 1e-12 || (u[1] - u0[1]).abs() > 1e-12 {
@@ -293,6 +289,28 @@ impl SeparationFilter {
             }
         }
     }
+}
+
+/// +1 for a command `u0` that drives forwards (or stands), −1 backwards.
+fn driving_sense(u0: [f64; 2]) -> f64 {
+    if u0[0] < 0.0 {
+        -1.0
+    } else {
+        1.0
+    }
+}
+
+/// Start a robot backing off for `yield_ticks` against the sense its
+/// command `u0` drives in, keeping its turn; the command of the first tick.
+fn start_backing_off(
+    backing: &mut (u32, f64),
+    yield_ticks: u32,
+    u0: [f64; 2],
+    cons: &[HalfPlane],
+) -> [f64; 2] {
+    let sense = driving_sense(u0);
+    *backing = (yield_ticks, sense);
+    solve([-sense * YIELD_SPEED, u0[1]], cons)
 }
 
 /// The command (in units of the limits) that slides a robot at `s`
