@@ -54,16 +54,17 @@ fn sixteen_huskies_pack_around_the_target_without_tipping_or_touching() {
         // ... and still packed near the target: a perfect hexagonal packing
         // of 16 footprints (with the margin) has a radius of about 2.1 m;
         // the layer leaves the pack looser: over seeds 1-8 and 101-116 the
-        // farthest robot ends 2.5-3.6 m out, once 5.4 m (docs/fleets.md);
-        // the issue asks for 3 m. Without the slide round the crowd these
-        // seeds ended up to 4.8 m out.
-        assert!(max_distance(&r) <= 4.0, "seed {seed}: {}", max_distance(&r));
+        // farthest robot ends 2.6-4.1 m out (docs/fleets.md; seeds 1-3:
+        // 2.6-2.9 m); the issue asks for 3 m. Without the slide round the
+        // crowd these seeds ended up to 4.8 m out.
+        assert!(max_distance(&r) <= 3.5, "seed {seed}: {}", max_distance(&r));
         assert!(r.fleet.physics.median_m <= 2.3, "seed {seed}");
         // Calmly: blocked robots slide round the crowd instead of turning
         // and backing off in turn at its edge (a median of 45-50 speed
-        // reversals per robot before the slide, 2-13 with it).
+        // reversals per robot before the slide, 3-20 with it; seeds 1-3:
+        // 5-15).
         let reversals = r.fleet.drive.speed_reversals.unwrap().median;
-        assert!(reversals <= 15.0, "seed {seed}: {reversals} reversals");
+        assert!(reversals <= 20.0, "seed {seed}: {reversals} reversals");
         // Far too many robots for the target: the distribution match tells
         // (seeds 1-3: 0.46-0.77 m against floor p95s of 0.08-0.13 m for
         // 16 samples of p_target).
@@ -90,9 +91,9 @@ fn sixty_four_huskies_pack_around_the_target_without_tipping() {
     println!("{}", r.summary());
     assert_eq!(r.fleet.robots_tipped_over, 0);
     assert_eq!(r.fleet.interaction.robots_touching_robots, 0);
-    // Seeds 1-8: p95 5.5-6.3 m, median 3.6-3.8 m (docs/fleets.md).
-    assert!(r.fleet.physics.p95_m <= 7.0, "{:?}", r.fleet.physics);
-    assert!(r.fleet.physics.median_m <= 4.3, "{:?}", r.fleet.physics);
+    // Seeds 1-8: p95 5.3-5.9 m, median 3.5-3.7 m (docs/fleets.md).
+    assert!(r.fleet.physics.p95_m <= 6.5, "{:?}", r.fleet.physics);
+    assert!(r.fleet.physics.median_m <= 4.0, "{:?}", r.fleet.physics);
     let reversals = r.fleet.drive.speed_reversals.unwrap().median;
     assert!(reversals <= 15.0, "{reversals} reversals");
 }

@@ -45,7 +45,12 @@
 //! crowd until they find room. Where no turn is free (two robots alongside:
 //! either turn swings a corner into the other), the one later in fleet
 //! order backs off for a second, which makes room for the earlier one to
-//! turn.
+//! turn; where it cannot (pinned from behind), the earlier one yields
+//! once both have stood still for two seconds: it drives on straight where
+//! it can, else backs off. A pair inside the margin may
+//! only not close in, which leaves little more than driving straight: a
+//! robot backing off keeps its policy's turn only where that still lets it
+//! move.
 //!
 //! The right-hand rule turns a robot away from what blocks it, and a robot
 //! that meets the crowd about the target head-on turns away from the target
@@ -55,9 +60,9 @@
 //! the crowd instead, for up to three seconds: it heads along the
 //! circle about the target, a little inwards, at 0.4 of the speed limit, the
 //! nearest such command that keeps the constraints, until the policy's own
-//! command is free again; to the right of a robot facing the target
-//! (counterclockwise about it) for every robot, so sliding robots flow
-//! the same way round and fill the gaps (docs/fleets.md has the figures).
+//! command is free again. A crowd forms on the side its robots came from,
+//! so each slide goes round towards the crowd's thin side: away from where
+//! the robots nearer the target lie (docs/fleets.md has the figures).
 
 mod footprint;
 mod qp;
@@ -83,6 +88,10 @@ const YIELD_S: f64 = 1.0;
 /// a fixed sense for every robot, so two robots that block each other turn
 /// the same way and pass (the right-hand rule of traffic).
 const DEADLOCK_TURN: f64 = 0.5;
+
+/// How long (s) a blocked robot that comes first in fleet order, and every
+/// robot that constrains it, stand still before it yields.
+const STALL_S: f64 = 2.0;
 
 /// How long (s) a blocked robot slides round the crowd before its policy
 /// has the command again (sooner where the policy's way opens).
@@ -111,16 +120,23 @@ pub struct SeparationFilter {
     range_m: f64,
     /// Control ticks a robot that yields keeps backing off.
     yield_ticks: u32,
-    /// Per row: ticks of backing off left, and in which sense (+1: it was
-    /// driving forwards).
+    /// Per row: ticks of yielding left, and the sense the robot moves
+    /// against (+1: it backs off from driving forwards; −1: it drives on).
     backing_off: Vec<(u32, f64)>,
     /// Where the fleet is sent (m): a blocked robot slides round the crowd
     /// about it.
     target: [f64; 2],
     /// Control ticks a blocked robot keeps sliding.
     slide_ticks: u32,
-    /// Per row: ticks of sliding left.
-    sliding: Vec<u32>,
+    /// Per row: ticks of sliding left, and which way round the target
+    /// (+1 counterclockwise).
+    sliding: Vec<(u32, f64)>,
+    /// Control ticks a blocked robot stands still before it backs off even
+    /// where it comes first in fleet order.
+    stall_ticks: u32,
+    /// Per row: consecutive ticks standing still among others (blocked,
+    /// backing off or parked).
+    stalled: Vec<u32>,
 }
 
 impl SeparationFilter {
@@ -148,6 +164,8 @@ impl SeparationFilter {
             target,
             slide_ticks: (SLIDE_S / period_s).round().max(1.0) as u32,
             sliding: Vec::new(),
+            stall_ticks: (STALL_S / period_s).round().max(1.0) as u32,
+            stalled: Vec::new(),
         }
     }
 
@@ -157,7 +175,8 @@ impl SeparationFilter {
     pub fn apply(&mut self, states: &[f64], controls: &mut [f64], changed: &mut [bool]) {
         let rows = states.len() / 3;
         self.backing_off.resize(rows, (0, 1.0));
-        self.sliding.resize(rows, 0);
+        self.sliding.resize(rows, (0, 1.0));
+        self.stalled.resize(rows, 0);
         let placed: Vec<Placed> = states.chunks_exact(3).map(Placed::new).collect();
         // Neighbours by a sweep along x (deterministic order).
         let mut order: Vec<usize> = (0..rows).collect();
@@ -167,6 +186,8 @@ impl SeparationFilter {
         let mut yields = vec![false; rows];
         // Whether a robot nearer the target constrains this one.
         let mut inward_blocker = vec![false; rows];
+        // The robots that constrain each one.
+        let mut neighbours: Vec<Vec<usize>> = vec![Vec::new(); rows];
         for (k, &i) in order.iter().enumerate() {
             for &j in &order[k + 1..] {
                 let dx = states[3 * j] - states[3 * i];
@@ -187,10 +208,22 @@ impl SeparationFilter {
                 if grew_i || grew_j {
                     yields[i.max(j)] = true;
                 }
+                if grew_i {
+                    neighbours[i].push(j);
+                }
+                if grew_j {
+                    neighbours[j].push(i);
+                }
                 inward_blocker[i] |= grew_i && self.in_the_way(&states[3 * i..], &states[3 * j..]);
                 inward_blocker[j] |= grew_j && self.in_the_way(&states[3 * j..], &states[3 * i..]);
             }
         }
+        // Who had stood still for `STALL_S` by the last tick.
+        let stuck_before: Vec<bool> = self
+            .stalled
+            .iter()
+            .map(|&k| k >= self.stall_ticks)
+            .collect();
         for (row, ((c, cons), flag)) in controls
             .chunks_exact_mut(2)
             .zip(&constraints)
@@ -200,9 +233,11 @@ impl SeparationFilter {
             *flag = false;
             let backing = &mut self.backing_off[row];
             let sliding = &mut self.sliding[row];
+            let stalled = &mut self.stalled[row];
             if cons.is_empty() {
                 backing.0 = 0;
-                *sliding = 0;
+                sliding.0 = 0;
+                *stalled = 0;
                 continue;
             }
             let u0 = [c[0] / self.limits[0], c[1] / self.limits[1]];
@@ -210,22 +245,28 @@ impl SeparationFilter {
             let asked = u0[0].hypot(u0[1]);
             let change = (u[0] - u0[0]).hypot(u[1] - u0[1]);
             let blocked = asked > BLOCKED_MIN_COMMAND && change > 0.5 * asked;
-            if blocked && inward_blocker[row] && backing.0 == 0 && *sliding == 0 {
-                *sliding = self.slide_ticks;
+            // Yields where no turn is free: the later robot of a pair at
+            // once; the earlier one when it and every robot that constrains
+            // it have stood still for `STALL_S` (the later one may have no
+            // way back, pinned by others or by a parked robot).
+            let must_yield = yields[row]
+                || (stuck_before[row] && neighbours[row].iter().all(|&j| stuck_before[j]));
+            if blocked && inward_blocker[row] && backing.0 == 0 && sliding.0 == 0 {
+                *sliding = (self.slide_ticks, slide_sense(states, row, self.target));
             } else if !blocked && change < 0.1 * asked {
                 // The policy's way is open again.
-                *sliding = 0;
+                sliding.0 = 0;
             }
             if backing.0 > 0 {
                 backing.0 -= 1;
-                u = solve([-backing.1 * YIELD_SPEED, u0[1]], cons);
-            } else if *sliding > 0 {
-                *sliding -= 1;
-                let slide = slide_command(&states[3 * row..3 * row + 3], self.target);
+                u = back_off_command(backing.1, u0, cons);
+            } else if sliding.0 > 0 {
+                sliding.0 -= 1;
+                let slide = slide_command(&states[3 * row..3 * row + 3], self.target, sliding.1);
                 if let Some(t) = closest_feasible(slide, cons) {
                     u = t;
-                } else if yields[row] {
-                    u = start_backing_off(backing, self.yield_ticks, u0, cons);
+                } else if must_yield {
+                    u = start_yielding(backing, self.yield_ticks, u0, cons, !yields[row]);
                 }
             } else if blocked {
                 // Blocked: the nearest command that turns right (left when
@@ -235,14 +276,19 @@ impl SeparationFilter {
                 turning.push(([0.0, -driving_sense(u0)], DEADLOCK_TURN));
                 if let Some(t) = closest_feasible(u0, &turning) {
                     u = t;
-                } else if yields[row] {
+                } else if must_yield {
                     // No turn is free (alongside another robot, either turn
                     // swings a corner into it): the later robot in fleet
                     // order backs off for `YIELD_S` and makes room for the
                     // earlier one.
-                    u = start_backing_off(backing, self.yield_ticks, u0, cons);
+                    u = start_yielding(backing, self.yield_ticks, u0, cons, !yields[row]);
                 }
             }
+            *stalled = if u[0].hypot(u[1]) < BLOCKED_MIN_COMMAND {
+                *stalled + 1
+            } else {
+                0
+            };
             if (u[0] - u0[0]).abs() > 1e-12 || (u[1] - u0[1]).abs() > 1e-12 {
                 *flag = true;
                 c[0] = u[0] * self.limits[0];
@@ -300,28 +346,82 @@ fn driving_sense(u0: [f64; 2]) -> f64 {
     }
 }
 
-/// Start a robot backing off for `yield_ticks` against the sense its
-/// command `u0` drives in, keeping its turn; the command of the first tick.
-fn start_backing_off(
+/// Start a robot yielding for `yield_ticks`: backing off against the sense
+/// its command `u0` drives in, keeping its turn; the command of the first
+/// tick. A robot `first` in fleet order (it yields only after standing
+/// still) drives on straight instead where it can: the later one of its
+/// pair backs off, and the two come apart instead of backing off together.
+fn start_yielding(
     backing: &mut (u32, f64),
     yield_ticks: u32,
     u0: [f64; 2],
     cons: &[HalfPlane],
+    first: bool,
 ) -> [f64; 2] {
     let sense = driving_sense(u0);
+    if first {
+        let on = back_off_command(-sense, u0, cons);
+        if on[0] * sense >= 0.5 * YIELD_SPEED {
+            *backing = (yield_ticks, -sense);
+            return on;
+        }
+    }
     *backing = (yield_ticks, sense);
-    solve([-sense * YIELD_SPEED, u0[1]], cons)
+    back_off_command(sense, u0, cons)
+}
+
+/// The command of a robot backing off against `sense`: at `YIELD_SPEED`,
+/// keeping the turn of its command `u0` where the constraints allow it;
+/// straight back where they allow only that. Two robots alongside inside the
+/// margin may only not close in, which leaves them a thin wedge of commands
+/// about pure translation (any turn swings a corner into the other), and
+/// the nearest point of it to a turning command is standing still: such a
+/// pair stood side by side for ever (docs/fleets.md).
+fn back_off_command(sense: f64, u0: [f64; 2], cons: &[HalfPlane]) -> [f64; 2] {
+    let turning = solve([-sense * YIELD_SPEED, u0[1]], cons);
+    if turning[0].abs() >= 0.5 * YIELD_SPEED {
+        return turning;
+    }
+    let straight = solve([-sense * YIELD_SPEED, 0.0], cons);
+    if straight[0].abs() > turning[0].abs() {
+        straight
+    } else {
+        turning
+    }
+}
+
+/// Which way round `target` row `row` of `states` slides (+1
+/// counterclockwise): away from where the robots nearer the target than it
+/// lie, towards the thin side of the crowd, where the gaps are (a crowd forms
+/// on the side its robots came from). Counterclockwise where they lie
+/// straight ahead.
+fn slide_sense(states: &[f64], row: usize, target: [f64; 2]) -> f64 {
+    let at = |k: usize| [states[3 * k] - target[0], states[3 * k + 1] - target[1]];
+    let p = at(row);
+    let r = p[0].hypot(p[1]);
+    // Σ p × q over the robots q nearer the target: > 0 where they lie
+    // counterclockwise of p.
+    let crowd_side: f64 = (0..states.len() / 3)
+        .map(at)
+        .filter(|q| q[0].hypot(q[1]) < r)
+        .map(|q| p[0] * q[1] - p[1] * q[0])
+        .sum();
+    if crowd_side > 0.0 {
+        -1.0
+    } else {
+        1.0
+    }
 }
 
 /// The command (in units of the limits) that slides a robot at `s`
 /// (x, y, θ) round the crowd about `target`: heading along the circle about
-/// it, to the right of a robot facing the target (counterclockwise about
-/// it), a little inwards, at `SLIDE_SPEED`.
-fn slide_command(s: &[f64], target: [f64; 2]) -> [f64; 2] {
+/// it in `sense` (+1 counterclockwise, to the right of a robot facing the
+/// target), a little inwards, at `SLIDE_SPEED`.
+fn slide_command(s: &[f64], target: [f64; 2], sense: f64) -> [f64; 2] {
     let inward = [target[0] - s[0], target[1] - s[1]];
     let r = inward[0].hypot(inward[1]).max(1e-9);
     let (ix, iy) = (inward[0] / r, inward[1] / r);
-    let (tx, ty) = (iy, -ix);
+    let (tx, ty) = (sense * iy, -sense * ix);
     let heading = (ty + SLIDE_INWARD * iy).atan2(tx + SLIDE_INWARD * ix);
     let error = crate::geom::wrap_angle(heading - s[2]);
     let omega = (SLIDE_TURN_GAIN * error).clamp(-1.0, 1.0);
@@ -329,221 +429,4 @@ fn slide_command(s: &[f64], target: [f64; 2]) -> [f64; 2] {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A Husky-like footprint: 1.0 m long, 0.7 m wide, centred on the base;
-    /// margin 0.1 m, γ = 2 /s, limits 1 m/s and 2 rad/s; the target far off
-    /// to the side (+y), so no robot on the x axis is in another's way.
-    fn filter() -> SeparationFilter {
-        filter_towards([0.0, 50.0])
-    }
-
-    fn filter_towards(target: [f64; 2]) -> SeparationFilter {
-        let footprint = Footprint::of_extent([-0.5, 0.5, -0.35, 0.35]);
-        let config = SeparationConfig {
-            rate_hz: 2.0,
-            ..SeparationConfig::default()
-        };
-        SeparationFilter::new(&config, footprint, [1.0, 2.0], 0.05, target)
-    }
-
-    #[test]
-    fn a_robot_blocked_on_its_way_to_the_target_slides_round_the_crowd() {
-        // Robot 0 drives at robot 1, parked between it and the target
-        // (+x): it slides round the target to its right (so near,
-        // backing a little to swing its nose clear) and keeps sliding for
-        // SLIDE_S.
-        let states = [-1.25, 0.0, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2];
-        let mut f = filter_towards([5.0, 0.0]);
-        let mut controls = [1.0, 0.0, 0.0, 0.0];
-        let mut changed = [false; 2];
-        f.apply(&states, &mut controls, &mut changed);
-        assert!(changed[0], "{controls:?}");
-        assert!(controls[1] < -0.5, "turns right: {controls:?}");
-        assert_eq!(f.sliding[0], f.slide_ticks - 1);
-        assert_eq!(f.sliding[1], 0, "the parked robot asks for nothing");
-        // The target off to the side: robot 1 is alongside the way, not in
-        // it, and robot 0 takes the right-hand rule instead of sliding.
-        let mut f = filter_towards([-1.25, 50.0]);
-        let mut controls = [1.0, 0.0, 0.0, 0.0];
-        f.apply(&states, &mut controls, &mut changed);
-        assert!(changed[0]);
-        assert_eq!(f.sliding[0], 0);
-        // Apart again, the slide ends.
-        let mut f = filter_towards([5.0, 0.0]);
-        let mut controls = [1.0, 0.0, 0.0, 0.0];
-        f.apply(&states, &mut controls, &mut changed);
-        let apart = [-6.0, 0.0, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2];
-        let mut controls = [1.0, 0.0, 0.0, 0.0];
-        f.apply(&apart, &mut controls, &mut changed);
-        assert_eq!(controls, [1.0, 0.0, 0.0, 0.0]);
-        assert_eq!(f.sliding[0], 0);
-    }
-
-    /// Two robots on the x axis, `gap` m between their noses, facing each
-    /// other, commanded `(v, ω)` each.
-    fn nose_to_nose(gap: f64, v: f64, w: f64) -> ([f64; 4], [bool; 2]) {
-        let half = 0.5 + 0.5 * gap;
-        let states = [-half, 0.0, 0.0, half, 0.0, std::f64::consts::PI];
-        let mut controls = [v, w, v, w];
-        let mut changed = [false; 2];
-        filter().apply(&states, &mut controls, &mut changed);
-        (controls, changed)
-    }
-
-    #[test]
-    fn the_footprint_signed_distance_is_exact() {
-        let f = Footprint::of_extent([-0.5, 0.5, -0.35, 0.35]);
-        // Beside the long side, past a corner, and inside near the nose.
-        let (d, q, n) = f.signed_distance([0.2, 1.35]);
-        assert!((d - 1.0).abs() < 1e-12 && q == [0.2, 0.35] && n == [0.0, 1.0]);
-        let (d, q, n) = f.signed_distance([0.8, -0.75]);
-        assert!((d - 0.5).abs() < 1e-12 && q == [0.5, -0.35]);
-        assert!((n[0] - 0.6).abs() < 1e-12 && (n[1] + 0.8).abs() < 1e-12);
-        let (d, q, n) = f.signed_distance([0.45, 0.1]);
-        assert!((d + 0.05).abs() < 1e-12 && q == [0.5, 0.1] && n == [1.0, 0.0]);
-        assert!((f.reach() - 0.5f64.hypot(0.35)).abs() < 1e-12);
-    }
-
-    #[test]
-    fn robots_far_apart_are_left_alone() {
-        let mut f = filter();
-        let states = [0.0, 0.0, 0.0, 10.0, 0.0, std::f64::consts::PI];
-        let mut controls = [1.0, 0.3, 1.0, -0.2];
-        let mut changed = [true; 2];
-        f.apply(&states, &mut controls, &mut changed);
-        assert_eq!(controls, [1.0, 0.3, 1.0, -0.2]);
-        assert_eq!(changed, [false, false]);
-    }
-
-    #[test]
-    fn head_on_robots_slow_to_the_barrier_rate() {
-        // Each robot's share: n · ṗ ≥ -γ h / 2 with h = gap - margin, so at
-        // full speed v ≤ γ h / 2 = h: at a 1.2 m gap (h = 1.1) full speed is
-        // allowed; at 0.7 m (h = 0.6) it is cut to 0.6 m/s, straight on.
-        assert_eq!(
-            nose_to_nose(1.2, 1.0, 0.0),
-            ([1.0, 0.0, 1.0, 0.0], [false, false])
-        );
-        let (c, changed) = nose_to_nose(0.7, 1.0, 0.0);
-        assert_eq!(changed, [true, true]);
-        for r in 0..2 {
-            assert!(
-                (c[2 * r] - 0.6).abs() < 1e-9 && c[2 * r + 1].abs() < 1e-9,
-                "{c:?}"
-            );
-        }
-        // Backing away is always allowed.
-        assert_eq!(
-            nose_to_nose(0.3, -1.0, 0.5),
-            ([-1.0, 0.5, -1.0, 0.5], [false, false])
-        );
-    }
-
-    #[test]
-    fn a_blocked_robot_turns_right() {
-        // At a 0.3 m gap (h = 0.2) straight on would be cut to 0.2 m/s: both
-        // turn right (ω < 0), the same way, and so pass each other.
-        let (c, changed) = nose_to_nose(0.3, 1.0, 0.0);
-        assert_eq!(changed, [true, true]);
-        for r in 0..2 {
-            assert!(c[2 * r + 1] < -0.1, "{c:?}");
-            assert!(c[2 * r] <= 0.2 + 1e-9, "{c:?}");
-        }
-    }
-
-    /// The nearest approach of two footprints: the least signed distance of
-    /// a corner of one to the other.
-    fn footprint_gap(f: &SeparationFilter, a: &[f64], b: &[f64]) -> f64 {
-        let (pa, pb) = (Placed::new(a), Placed::new(b));
-        let one_way = |p: &Placed, q: &Placed| {
-            f.footprint
-                .corners()
-                .iter()
-                .map(|&c| {
-                    f.footprint
-                        .signed_distance(q.body_point(p.world_point(c)))
-                        .0
-                })
-                .fold(f64::INFINITY, f64::min)
-        };
-        one_way(&pa, &pb).min(one_way(&pb, &pa))
-    }
-
-    #[test]
-    fn robots_driven_at_each_other_keep_the_margin_and_pass() {
-        // Two unicycles commanded straight at each other's start, stepped
-        // with the layer at 20 Hz: their footprints never come nearer than
-        // the margin (less one tick's first-order error), they do come near
-        // it, and they get past each other.
-        let mut f = filter();
-        for angle in [0.0, 0.2, -0.3] {
-            let mut s = [-4.0, 0.0, angle, 4.0, 0.0, std::f64::consts::PI + angle];
-            let mut nearest = f64::INFINITY;
-            for _ in 0..600 {
-                let mut controls = [1.0, 0.0, 1.0, 0.0];
-                for r in 0..2 {
-                    // Each heads for the other's start.
-                    let goal = if r == 0 { 4.0 } else { -4.0 };
-                    let want = (0.0 - s[3 * r + 1]).atan2(goal - s[3 * r]);
-                    let err = crate::geom::wrap_angle(want - s[3 * r + 2]);
-                    controls[2 * r + 1] = (2.0 * err).clamp(-2.0, 2.0);
-                    if (goal - s[3 * r]).abs() < 0.2 {
-                        controls[2 * r] = 0.0;
-                    }
-                }
-                let mut changed = [false; 2];
-                f.apply(&s, &mut controls, &mut changed);
-                for r in 0..2 {
-                    let [v, w] = [controls[2 * r], controls[2 * r + 1]];
-                    let th = s[3 * r + 2];
-                    s[3 * r] += 0.05 * v * th.cos();
-                    s[3 * r + 1] += 0.05 * v * th.sin();
-                    s[3 * r + 2] += 0.05 * w;
-                }
-                nearest = nearest.min(footprint_gap(&f, &s[..3], &s[3..]));
-            }
-            assert!(nearest > 0.1 - 0.02, "angle {angle}: nearest {nearest}");
-            assert!(nearest < 0.1 + 0.3, "angle {angle}: nearest {nearest}");
-            assert!(
-                s[0] > 2.0 && s[3] < -2.0,
-                "angle {angle}: they did not pass: {s:?}"
-            );
-        }
-    }
-
-    #[test]
-    fn the_nearest_feasible_command_is_exact() {
-        // One constraint u_0 + u_1 ≥ 1 from u0 = (0, 0): the projection
-        // (0.5, 0.5).
-        let u = closest_feasible([0.0, 0.0], &[([1.0, 1.0], 1.0)]).unwrap();
-        assert!((u[0] - 0.5).abs() < 1e-12 && (u[1] - 0.5).abs() < 1e-12);
-        // With u_1 ≤ 0.2 as well: the vertex (0.8, 0.2).
-        let u = closest_feasible([0.0, 0.0], &[([1.0, 1.0], 1.0), ([0.0, -1.0], -0.2)]).unwrap();
-        assert!((u[0] - 0.8).abs() < 1e-12 && (u[1] - 0.2).abs() < 1e-12);
-        // u_0 ≥ 1.5 leaves the box: no command.
-        assert!(closest_feasible([0.0, 0.0], &[([1.0, 0.0], 1.5)]).is_none());
-    }
-
-    #[test]
-    fn robots_pressed_together_may_only_move_apart() {
-        // Three in a row, nose to tail and touching (0.1 m inside the
-        // margin). The rear robot must back off at γ · 0.1 / 2 = 0.1 m/s;
-        // the middle one, pressed from both sides, cannot satisfy both and
-        // may only not close in (it stops); the front one drives on.
-        let mut f = filter();
-        let states = [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0];
-        let mut controls = [1.0, 0.0, 1.0, 0.0, 1.0, 0.0];
-        let mut changed = [false; 3];
-        f.apply(&states, &mut controls, &mut changed);
-        // (Blocked, the rear robot also turns right at half the limit, which
-        // swings a front corner 0.35 m/s forwards: it backs off that much
-        // more.)
-        assert!((controls[0] + 0.45).abs() < 1e-9, "rear robot {controls:?}");
-        assert!((controls[1] + 1.0).abs() < 1e-9, "rear robot {controls:?}");
-        assert!(controls[2].abs() < 1e-9, "middle robot {controls:?}");
-        assert_eq!(&controls[4..], &[1.0, 0.0], "front robot");
-        assert_eq!(changed, [true, true, false]);
-    }
-}
+mod tests;
