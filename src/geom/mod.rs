@@ -15,6 +15,16 @@ pub fn wrap_angle(a: f64) -> f64 {
     r
 }
 
+/// Steering a robot heading `theta` onto `heading`: the heading error,
+/// wrapped to (−π, π], and `speed` scaled by how far the robot already faces
+/// the heading (the cosine of the error, nothing beyond a quarter turn; a
+/// negative `speed` keeps its sign), so it turns before it drives off the
+/// way it should not go. The caller turns the error into a yaw rate.
+pub fn steer_onto(heading: f64, theta: f64, speed: f64) -> (f64, f64) {
+    let err = wrap_angle(heading - theta);
+    (speed * err.cos().max(0.0), err)
+}
+
 /// Signed area of a polygon (positive when counter-clockwise).
 pub fn signed_area(p: &[[f64; 2]]) -> f64 {
     let n = p.len();
@@ -125,5 +135,26 @@ pub fn polygon_distance(p: &[[f64; 2]], x: f64, y: f64) -> f64 {
         -best
     } else {
         best
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn steering_onto_a_heading_turns_before_it_drives() {
+        // 60° off: half the speed, the error to the left.
+        let (v, err) = steer_onto(1.0, 1.0 - std::f64::consts::FRAC_PI_3, 2.0);
+        assert!((v - 1.0).abs() < 1e-12 && (err - std::f64::consts::FRAC_PI_3).abs() < 1e-12);
+        // Across the ±π seam: the short way round, and beyond a quarter
+        // turn no speed at all.
+        let (v, err) = steer_onto(3.0, -3.0, 1.0);
+        assert!((err - (6.0 - std::f64::consts::TAU)).abs() < 1e-12, "{err}");
+        assert!(v > 0.9);
+        let (v, _) = steer_onto(0.0, 2.0, 1.0);
+        assert_eq!(v, 0.0);
+        // Backwards commands keep their sign.
+        assert!(steer_onto(0.0, 0.5, -1.0).0 < -0.8);
     }
 }

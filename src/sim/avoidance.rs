@@ -28,7 +28,7 @@
 
 use crate::config::scenario::{AvoidanceConfig, ObstacleConfig};
 use crate::geom::obstacles::ObstacleSpec;
-use crate::geom::wrap_angle;
+use crate::geom::steer_onto;
 
 /// Step of the finite differences of the distance field (m).
 const GRADIENT_STEP_M: f64 = 1e-4;
@@ -259,8 +259,8 @@ impl ObstacleAvoidance {
                     (1.0 - w) * travel[0] + w * (sense * tangent[0] + out * n[0]),
                     (1.0 - w) * travel[1] + w * (sense * tangent[1] + out * n[1]),
                 ];
-                let err = wrap_angle(bent[1].atan2(bent[0]) - travel[1].atan2(travel[0]));
-                let v_new = v * err.cos().max(0.0);
+                let (v_new, err) =
+                    steer_onto(bent[1].atan2(bent[0]), travel[1].atan2(travel[0]), v);
                 self.bending[row] = true;
                 return Avoided {
                     v: self.barrier(v_new, heading, n, d),
@@ -295,11 +295,11 @@ impl ObstacleAvoidance {
             sense * tangent[0] + pull * n[0],
             sense * tangent[1] + pull * n[1],
         ];
-        let err = wrap_angle(dir[1].atan2(dir[0]) - theta);
         let speed = v.abs().max(FOLLOW_SPEED * self.max_speed);
+        let (forward, err) = steer_onto(dir[1].atan2(dir[0]), theta, speed);
         let heading = [theta.cos(), theta.sin()];
         Avoided {
-            v: self.barrier(speed * err.cos().max(0.0), heading, n, d),
+            v: self.barrier(forward, heading, n, d),
             omega: err / c.turn_time_s,
             changed: true,
         }
@@ -355,8 +355,7 @@ mod tests {
     /// (0, 0), at full speed until a metre out.
     fn go_to_target(p: [f64; 3]) -> (f64, f64) {
         let bearing = (-p[1]).atan2(-p[0]);
-        let err = wrap_angle(bearing - p[2]);
-        let speed = p[0].hypot(p[1]).min(1.0) * err.cos().max(0.0);
+        let (speed, err) = steer_onto(bearing, p[2], p[0].hypot(p[1]).min(1.0));
         (speed, (3.0 * err).clamp(-2.0, 2.0))
     }
 

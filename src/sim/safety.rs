@@ -15,7 +15,7 @@
 
 use crate::config::scenario::{ObstacleConfig, SafetyConfig};
 use crate::geom::obstacles::{ObstacleField, ObstacleSpec};
-use crate::geom::wrap_angle;
+use crate::geom::steer_onto;
 
 /// The filter of a scenario's `[safety]` section.
 pub struct SlideFilter {
@@ -90,9 +90,8 @@ impl SlideFilter {
         } else {
             along + std::f64::consts::PI
         };
-        let err = wrap_angle(heading - theta);
-        let v_new = v.signum() * speed * err.cos().max(0.0);
-        (v_new, err / self.turn_time_s, true)
+        let (forward, err) = steer_onto(heading, theta, speed);
+        (v.signum() * forward, err / self.turn_time_s, true)
     }
 }
 

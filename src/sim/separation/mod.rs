@@ -423,9 +423,8 @@ fn slide_command(s: &[f64], target: [f64; 2], sense: f64) -> [f64; 2] {
     let (ix, iy) = (inward[0] / r, inward[1] / r);
     let (tx, ty) = (sense * iy, -sense * ix);
     let heading = (ty + SLIDE_INWARD * iy).atan2(tx + SLIDE_INWARD * ix);
-    let error = crate::geom::wrap_angle(heading - s[2]);
-    let omega = (SLIDE_TURN_GAIN * error).clamp(-1.0, 1.0);
-    [SLIDE_SPEED * error.cos().max(0.0), omega]
+    let (forward, error) = crate::geom::steer_onto(heading, s[2], SLIDE_SPEED);
+    [forward, (SLIDE_TURN_GAIN * error).clamp(-1.0, 1.0)]
 }
 
 #[cfg(test)]
