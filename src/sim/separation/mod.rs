@@ -120,23 +120,41 @@ pub struct SeparationFilter {
     range_m: f64,
     /// Control ticks a robot that yields keeps backing off.
     yield_ticks: u32,
-    /// Per row: ticks of yielding left, and the sense the robot moves
-    /// against (+1: it backs off from driving forwards; −1: it drives on).
-    backing_off: Vec<(u32, f64)>,
+    /// Per row: what each robot is in the middle of.
+    rows: Vec<RowState>,
     /// Where the fleet is sent (m): a blocked robot slides round the crowd
     /// about it.
     target: [f64; 2],
     /// Control ticks a blocked robot keeps sliding.
     slide_ticks: u32,
-    /// Per row: ticks of sliding left, and which way round the target
-    /// (+1 counterclockwise).
-    sliding: Vec<(u32, f64)>,
-    /// Control ticks a blocked robot stands still before it backs off even
-    /// where it comes first in fleet order.
+    /// Control ticks a blocked robot that comes first in fleet order, and
+    /// every robot that constrains it, stand still before it yields.
     stall_ticks: u32,
-    /// Per row: consecutive ticks standing still among others (blocked,
-    /// backing off or parked).
-    stalled: Vec<u32>,
+}
+
+/// What one robot of the layer is in the middle of, carried from tick to
+/// tick.
+#[derive(Debug, Clone, Copy)]
+struct RowState {
+    /// Ticks of yielding left, and the sense the robot moves against (+1:
+    /// it backs off from driving forwards; −1: it drives on).
+    backing: (u32, f64),
+    /// Ticks of sliding left, and which way round the target (+1
+    /// counterclockwise).
+    sliding: (u32, f64),
+    /// Consecutive ticks standing still among others (blocked, backing off
+    /// or parked).
+    stalled: u32,
+}
+
+impl Default for RowState {
+    fn default() -> Self {
+        Self {
+            backing: (0, 1.0),
+            sliding: (0, 1.0),
+            stalled: 0,
+        }
+    }
 }
 
 impl SeparationFilter {
@@ -159,13 +177,11 @@ impl SeparationFilter {
             rate: config.rate_hz,
             limits,
             range_m: 2.0 * reach + config.margin_m + binding_gap,
-            yield_ticks: (YIELD_S / period_s).round().max(1.0) as u32,
-            backing_off: Vec::new(),
+            yield_ticks: ticks_in(YIELD_S, period_s),
+            rows: Vec::new(),
             target,
-            slide_ticks: (SLIDE_S / period_s).round().max(1.0) as u32,
-            sliding: Vec::new(),
-            stall_ticks: (STALL_S / period_s).round().max(1.0) as u32,
-            stalled: Vec::new(),
+            slide_ticks: ticks_in(SLIDE_S, period_s),
+            stall_ticks: ticks_in(STALL_S, period_s),
         }
     }
 
@@ -174,9 +190,7 @@ impl SeparationFilter {
     /// whether row i's command changed.
     pub fn apply(&mut self, states: &[f64], controls: &mut [f64], changed: &mut [bool]) {
         let rows = states.len() / 3;
-        self.backing_off.resize(rows, (0, 1.0));
-        self.sliding.resize(rows, (0, 1.0));
-        self.stalled.resize(rows, 0);
+        self.rows.resize(rows, RowState::default());
         let placed: Vec<Placed> = states.chunks_exact(3).map(Placed::new).collect();
         // Neighbours by a sweep along x (deterministic order).
         let mut order: Vec<usize> = (0..rows).collect();
@@ -186,8 +200,14 @@ impl SeparationFilter {
         let mut yields = vec![false; rows];
         // Whether a robot nearer the target constrains this one.
         let mut inward_blocker = vec![false; rows];
-        // The robots that constrain each one.
-        let mut neighbours: Vec<Vec<usize>> = vec![Vec::new(); rows];
+        // Who had stood still for `STALL_S` by the last tick, and whether
+        // every robot that constrains each one had.
+        let stuck_before: Vec<bool> = self
+            .rows
+            .iter()
+            .map(|r| r.stalled >= self.stall_ticks)
+            .collect();
+        let mut neighbours_stuck = vec![true; rows];
         for (k, &i) in order.iter().enumerate() {
             for &j in &order[k + 1..] {
                 let dx = states[3 * j] - states[3 * i];
@@ -208,22 +228,12 @@ impl SeparationFilter {
                 if grew_i || grew_j {
                     yields[i.max(j)] = true;
                 }
-                if grew_i {
-                    neighbours[i].push(j);
-                }
-                if grew_j {
-                    neighbours[j].push(i);
-                }
+                neighbours_stuck[i] &= !grew_i || stuck_before[j];
+                neighbours_stuck[j] &= !grew_j || stuck_before[i];
                 inward_blocker[i] |= grew_i && self.in_the_way(&states[3 * i..], &states[3 * j..]);
                 inward_blocker[j] |= grew_j && self.in_the_way(&states[3 * j..], &states[3 * i..]);
             }
         }
-        // Who had stood still for `STALL_S` by the last tick.
-        let stuck_before: Vec<bool> = self
-            .stalled
-            .iter()
-            .map(|&k| k >= self.stall_ticks)
-            .collect();
         for (row, ((c, cons), flag)) in controls
             .chunks_exact_mut(2)
             .zip(&constraints)
@@ -231,9 +241,11 @@ impl SeparationFilter {
             .enumerate()
         {
             *flag = false;
-            let backing = &mut self.backing_off[row];
-            let sliding = &mut self.sliding[row];
-            let stalled = &mut self.stalled[row];
+            let RowState {
+                backing,
+                sliding,
+                stalled,
+            } = &mut self.rows[row];
             if cons.is_empty() {
                 backing.0 = 0;
                 sliding.0 = 0;
@@ -249,8 +261,7 @@ impl SeparationFilter {
             // once; the earlier one when it and every robot that constrains
             // it have stood still for `STALL_S` (the later one may have no
             // way back, pinned by others or by a parked robot).
-            let must_yield = yields[row]
-                || (stuck_before[row] && neighbours[row].iter().all(|&j| stuck_before[j]));
+            let must_yield = yields[row] || (stuck_before[row] && neighbours_stuck[row]);
             if blocked && inward_blocker[row] && backing.0 == 0 && sliding.0 == 0 {
                 *sliding = (self.slide_ticks, slide_sense(states, row, self.target));
             } else if !blocked && change < 0.1 * asked {
@@ -335,6 +346,11 @@ impl SeparationFilter {
             }
         }
     }
+}
+
+/// The whole control ticks in `seconds` (at least one) at `period_s`.
+fn ticks_in(seconds: f64, period_s: f64) -> u32 {
+    (seconds / period_s).round().max(1.0) as u32
 }
 
 /// +1 for a command `u0` that drives forwards (or stands), −1 backwards.

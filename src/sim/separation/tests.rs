@@ -32,15 +32,15 @@ fn a_robot_blocked_on_its_way_to_the_target_slides_round_the_crowd() {
     f.apply(&states, &mut controls, &mut changed);
     assert!(changed[0], "{controls:?}");
     assert!(controls[1] < -0.5, "turns right: {controls:?}");
-    assert_eq!(f.sliding[0], (f.slide_ticks - 1, 1.0));
-    assert_eq!(f.sliding[1].0, 0, "the parked robot asks for nothing");
+    assert_eq!(f.rows[0].sliding, (f.slide_ticks - 1, 1.0));
+    assert_eq!(f.rows[1].sliding.0, 0, "the parked robot asks for nothing");
     // The target off to the side: robot 1 is alongside the way, not in
     // it, and robot 0 takes the right-hand rule instead of sliding.
     let mut f = filter_towards([-1.25, 50.0]);
     let mut controls = [1.0, 0.0, 0.0, 0.0];
     f.apply(&states, &mut controls, &mut changed);
     assert!(changed[0]);
-    assert_eq!(f.sliding[0].0, 0);
+    assert_eq!(f.rows[0].sliding.0, 0);
     // Apart again, the slide ends.
     let mut f = filter_towards([5.0, 0.0]);
     let mut controls = [1.0, 0.0, 0.0, 0.0];
@@ -49,7 +49,7 @@ fn a_robot_blocked_on_its_way_to_the_target_slides_round_the_crowd() {
     let mut controls = [1.0, 0.0, 0.0, 0.0];
     f.apply(&apart, &mut controls, &mut changed);
     assert_eq!(controls, [1.0, 0.0, 0.0, 0.0]);
-    assert_eq!(f.sliding[0].0, 0);
+    assert_eq!(f.rows[0].sliding.0, 0);
 }
 
 #[test]
