@@ -148,6 +148,19 @@ fn the_schedule_follows_the_start_region_the_target_and_the_limits() {
     let steps = (c.forward.horizon_s / c.forward.dt_s).round() as usize;
     assert_eq!(steps % 16, 0, "the instances fall on steps");
     assert!((0.2..=0.3).contains(&c.forward.dt_s));
+    // The drive weights are priced for the task's drive-time scale S / v_max
+    // against four_husky's, √(42²/12) m at 1 m/s: this task's 14 m box at
+    // 0.5 m/s pays 1.46× for effort, turns and path; reversing keeps its price.
+    let price = (42.0f64 * 42.0 / 12.0).sqrt() / (spread / 0.5);
+    assert!((price - 1.456).abs() < 0.001, "{price}");
+    for (got, recipe) in [
+        (c.cost.effort_weight, RECIPE.effort_weight),
+        (c.cost.turn_weight, RECIPE.turn_weight),
+        (c.cost.path_weight, RECIPE.path_weight),
+    ] {
+        assert!((got - price * recipe).abs() < 1e-12, "{got} vs {recipe}");
+    }
+    assert_eq!(c.cost.reverse_weight, RECIPE.reverse_weight);
 }
 
 #[test]

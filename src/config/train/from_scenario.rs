@@ -8,8 +8,10 @@
 //! is trained on the free task and the avoidance steers it round them at
 //! run time). Everything else is
 //! the recipe of `scenarios/train_husky.toml`, the one documented default
-//! ([`RECIPE`]); for `four_husky.toml` the derivation gives that file's
-//! schedule back to within a few per cent.
+//! ([`RECIPE`]), with its effort, turn and path weights priced for the
+//! task's drive-time scale (see [`REFERENCE_DOMAIN_HALF_WIDTH_M`]); for
+//! `four_husky.toml` the derivation gives that file's schedule back to
+//! within a few per cent and its cost exactly.
 //!
 //! The schedule is the capped geometric one (`forward.std_rate`): the
 //! forward cloud's standard deviation grows geometrically from the target's
@@ -113,6 +115,33 @@ pub const RECIPE: Recipe = Recipe {
     obstacle_margin_m: 0.3,
 };
 
+/// The task whose drive-time scale S / v_max the recipe's effort, turn and
+/// path weights were set on: four_husky.toml's derived domain, (−21, 21)²
+/// m about its target, at 1 m/s. A derived task's weights are scaled by
+/// its own scale against this one; the reversing weight is not.
+pub const REFERENCE_DOMAIN_HALF_WIDTH_M: f64 = 21.0;
+/// See [`REFERENCE_DOMAIN_HALF_WIDTH_M`].
+pub const REFERENCE_SPEED_MPS: f64 = 1.0;
+
+/// The reference task's drive-time scale S / v_max (s), computed as a
+/// derived task's is, so that four_husky's weights are the recipe's to the
+/// bit.
+fn reference_drive_time_s() -> f64 {
+    let h = REFERENCE_DOMAIN_HALF_WIDTH_M;
+    domain_second_moment([-h, -h], [h, h], [0.0, 0.0]).sqrt() / REFERENCE_SPEED_MPS
+}
+
+/// The larger of the two axes' second moments about `mean` of the uniform
+/// box `low`..`high` (m²).
+fn domain_second_moment(low: [f64; 2], high: [f64; 2], mean: [f64; 2]) -> f64 {
+    (0..2)
+        .map(|d| {
+            let w = high[d] - low[d];
+            w * w / 12.0 + (0.5 * (low[d] + high[d]) - mean[d]).powi(2)
+        })
+        .fold(0.0, f64::max)
+}
+
 /// The domain extends this far (m) beyond the start region on every side,
 /// so a robot that starts at its edge and swerves stays where the policy
 /// was trained.
@@ -167,13 +196,7 @@ impl TrainConfig {
             std::array::from_fn(|d| lo[d].min(mean[d] - 3.0 * std[d]) - DOMAIN_MARGIN_M);
         let high: [f64; 2] =
             std::array::from_fn(|d| hi[d].max(mean[d] + 3.0 * std[d]) + DOMAIN_MARGIN_M);
-        // Second moment about the target mean of the uniform domain, per axis.
-        let spread = (0..2)
-            .map(|d| {
-                let w = high[d] - low[d];
-                w * w / 12.0 + (0.5 * (low[d] + high[d]) - mean[d]).powi(2)
-            })
-            .fold(0.0, f64::max);
+        let spread = domain_second_moment(low, high, mean);
         let s0_sq = 0.5 * (c[0][0] + c[1][1]);
         let s0 = s0_sq.sqrt();
         // At least e^{1/2} s0, so the forward cloud always spreads.
@@ -240,6 +263,12 @@ impl TrainConfig {
             obstacles.clear();
         }
         let with_obstacles = !obstacles.is_empty();
+        // The drive terms are integrals over time of the normalised
+        // controls, while the KL's pull on a sample per unit of normalised
+        // control falls as v_max / S: at four_husky's prices a larger or
+        // slower task finds standing still cheaper than arriving (the
+        // poses and (−28, 28)² studies of docs/train_from_scenario.md).
+        let drive_price = reference_drive_time_s() / (spread_std / v_max);
         let pi = std::f64::consts::PI;
         let config = TrainConfig {
             name: scenario.name.clone(),
@@ -292,9 +321,9 @@ impl TrainConfig {
                 obstacle_contact: ObstacleContact::Slide,
                 log_divergence: true,
                 reverse_weight: RECIPE.reverse_weight,
-                effort_weight: RECIPE.effort_weight,
-                turn_weight: RECIPE.turn_weight,
-                path_weight: RECIPE.path_weight,
+                effort_weight: drive_price * RECIPE.effort_weight,
+                turn_weight: drive_price * RECIPE.turn_weight,
+                path_weight: drive_price * RECIPE.path_weight,
                 drive_ramp_epochs: 0,
                 drive_floor: RECIPE.drive_floor,
                 eval_bandwidth: None,
