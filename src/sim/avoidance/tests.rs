@@ -1,0 +1,195 @@
+use super::*;
+use crate::sim::drive::unicycle_step;
+
+const DT: f64 = 0.05;
+
+fn obstacles(toml_tables: &[&str]) -> Vec<ObstacleConfig> {
+    toml_tables
+        .iter()
+        .map(|t| toml::from_str(t).unwrap())
+        .collect()
+}
+
+fn layer(obs: &[ObstacleConfig]) -> ObstacleAvoidance {
+    // A Husky-sized robot (half diagonal 0.6 m): the band is each
+    // footprint grown by 1.2 m.
+    ObstacleAvoidance::new(&AvoidanceConfig::default(), obs, 0.6, [0.0, 0.0], 1.0, 1).unwrap()
+}
+
+/// A policy that knows nothing of obstacles: heading for the target
+/// (0, 0), at full speed until a metre out.
+fn go_to_target(p: [f64; 3]) -> (f64, f64) {
+    let bearing = (-p[1]).atan2(-p[0]);
+    let (speed, err) = steer_onto(bearing, p[2], p[0].hypot(p[1]).min(1.0));
+    (speed, (3.0 * err).clamp(-2.0, 2.0))
+}
+
+struct Drive {
+    final_distance: f64,
+    /// Least distance to the band over the drive (m).
+    closest: f64,
+    follows: u32,
+    held_ticks: u32,
+}
+
+/// Drive the unicycle from `start` for `seconds` through the layer.
+fn drive(a: &mut ObstacleAvoidance, start: [f64; 3], seconds: f64) -> Drive {
+    let mut p = start;
+    let mut out = Drive {
+        final_distance: 0.0,
+        closest: f64::INFINITY,
+        follows: 0,
+        held_ticks: 0,
+    };
+    let mut was_following = false;
+    for _ in 0..(seconds / DT) as usize {
+        let (v, w) = go_to_target(p);
+        let cmd = a.apply(0, p, v, w);
+        let following = a.holds_clock(0);
+        out.follows += u32::from(following && !was_following);
+        out.held_ticks += u32::from(following);
+        was_following = following;
+        p = unicycle_step(p, cmd.v.clamp(-1.0, 1.0), cmd.omega.clamp(-2.0, 2.0), DT);
+        out.closest = out.closest.min(a.distance(p[0], p[1]));
+    }
+    out.final_distance = p[0].hypot(p[1]);
+    out
+}
+
+/// The stall of obstacles.toml seed 1013: a robot just inside a
+/// pillar's band, target in the clear, whose policy backs along the
+/// band while turning its travel into it. Released at the tangent, the
+/// policy's turn and the layer's alternated every tick with the robot
+/// in place (the barrier stops all but outward motion there); bent
+/// until its travel clearly leaves, it backs out of the band.
+#[test]
+fn a_policy_turning_back_into_a_band_does_not_hold_the_robot_there() {
+    let mut a = layer(&obstacles(&[
+        "shape = \"ball\"\nradius_m = 2.0\nposition_m = [8.0, -8.0, 0.5]",
+    ]));
+    // 3.12 m from the centre, band radius 3.2 m; backing travel along
+    // the band, clockwise round it; the policy turns counter-clockwise.
+    // Released at the tangent: 160 switches, still 0.06 m inside.
+    let mut p = [6.0, -5.6, 0.64f64.atan2(0.768)];
+    let start = a.distance(p[0], p[1]);
+    assert!(start < 0.0, "starts inside the band: {start:.3}");
+    let (mut flips, mut was) = (0, false);
+    for _ in 0..(10.0 / DT) as usize {
+        let cmd = a.apply(0, p, -0.27, 1.3);
+        flips += u32::from(cmd.changed != was);
+        was = cmd.changed;
+        p = unicycle_step(p, cmd.v, cmd.omega.clamp(-2.0, 2.0), DT);
+    }
+    let end = a.distance(p[0], p[1]);
+    assert!(
+        flips <= 80,
+        "{flips} switches between the policy and the layer in 10 s"
+    );
+    assert!(
+        end > 0.0,
+        "still inside the band after 10 s: {end:.3} m (from {start:.3})"
+    );
+}
+
+#[test]
+fn far_from_obstacles_or_moving_away_the_command_passes() {
+    let mut a = layer(&obstacles(&[
+        "shape = \"cuboid\"\nhalf_extents_m = [0.5, 4.0, 0.5]\nposition_m = [-5.0, 0.0, 0.5]",
+    ]));
+    // 5 m from the band, heading for it.
+    let far = a.apply(0, [-11.7, 0.0, 0.0], 1.0, 0.3);
+    assert_eq!((far.v, far.omega, far.changed), (1.0, 0.3, false));
+    // 0.5 m from the band's face at x = -6.7, driving away from it.
+    let away = a.apply(0, [-7.2, 0.0, std::f64::consts::PI], 1.0, -0.2);
+    assert_eq!((away.v, away.omega, away.changed), (1.0, -0.2, false));
+}
+
+#[test]
+fn a_robot_sent_straight_at_a_wall_goes_round_it_without_entering_the_band() {
+    // A wall across the straight line from (-12, 0.3) to the target.
+    let mut a = layer(&obstacles(&[
+        "shape = \"cuboid\"\nhalf_extents_m = [0.5, 4.0, 0.5]\nposition_m = [-5.0, 0.0, 0.5]",
+    ]));
+    let d = drive(&mut a, [-12.0, 0.3, 0.0], 60.0);
+    assert!(d.closest >= 0.0, "entered the band: {:.3} m", d.closest);
+    assert_eq!(d.follows, 1, "one follow round the wall's end");
+    // Round the wall (about 8 m of detour at 0.8-1 m/s) and home.
+    assert!(
+        d.final_distance < 0.1,
+        "ended {:.2} m out",
+        d.final_distance
+    );
+    assert!(
+        d.held_ticks > 0 && d.held_ticks < 400,
+        "held {} ticks",
+        d.held_ticks
+    );
+}
+
+#[test]
+fn a_robot_inside_a_pocket_facing_away_from_the_target_gets_out() {
+    // A U whose closed side faces the target: the robot starts inside,
+    // where every straight line to the target meets the wall.
+    let mut a = layer(&obstacles(&[
+        "shape = \"cuboid\"\nhalf_extents_m = [0.5, 4.5, 0.5]\nposition_m = [-8.0, 0.0, 0.5]",
+        "shape = \"cuboid\"\nhalf_extents_m = [4.0, 0.5, 0.5]\nposition_m = [-12.0, 4.0, 0.5]",
+        "shape = \"cuboid\"\nhalf_extents_m = [4.0, 0.5, 0.5]\nposition_m = [-12.0, -4.0, 0.5]",
+    ]));
+    let d = drive(&mut a, [-12.0, 0.2, 0.0], 90.0);
+    assert!(d.closest >= 0.0, "entered the band: {:.3} m", d.closest);
+    assert!(
+        d.final_distance < 0.1,
+        "ended {:.2} m out",
+        d.final_distance
+    );
+}
+
+#[test]
+fn the_modulation_turns_a_robot_before_it_meets_a_disc() {
+    // Heading straight for a disc (band radius 2.2 m) 1 m from its band:
+    // the target is behind the disc, but the robot is not yet near
+    // enough to follow; it is slowed and turned.
+    let mut a = layer(&obstacles(&[
+        "shape = \"ball\"\nradius_m = 1.0\nposition_m = [-6.0, 0.0, 0.5]",
+    ]));
+    let cmd = a.apply(0, [-9.2, 0.01, 0.0], 1.0, 0.0);
+    assert!(cmd.changed && !a.holds_clock(0));
+    assert!(cmd.v < 0.9 && cmd.v >= 0.0, "v {}", cmd.v);
+    assert!(cmd.omega.abs() > 0.5, "ω {}", cmd.omega);
+}
+
+#[test]
+fn a_dithering_command_keeps_the_policys_own_turn() {
+    // Creeping at 1 cm/s towards a wall 0.9 m away, turning left: the
+    // avoidance does not replace the turn.
+    let mut a = layer(&obstacles(&[
+        "shape = \"cuboid\"\nhalf_extents_m = [0.5, 4.0, 0.5]\nposition_m = [0.0, 8.0, 0.5]",
+    ]));
+    // The band's face is at y = 6.3; the target (0, 0) is not behind it.
+    let cmd = a.apply(0, [1.0, 5.4, 1.5], 0.01, 1.2);
+    assert!((cmd.omega - 1.2).abs() < 0.05, "ω {}", cmd.omega);
+}
+
+#[test]
+fn an_obstacle_beside_the_target_is_grown_less_and_a_robot_still_arrives() {
+    // A wall whose face is 1 m from the target: grown by the full 1.2 m
+    // the band would cover the target. It is grown by 0.7 m, leaving
+    // the target 0.3 m outside the band.
+    let mut a = layer(&obstacles(&[
+        "shape = \"cuboid\"\nhalf_extents_m = [0.5, 3.0, 0.5]\nposition_m = [1.5, 0.0, 0.5]",
+    ]));
+    assert!(
+        (a.distance(0.0, 0.0) - 0.3).abs() < 1e-9,
+        "{}",
+        a.distance(0.0, 0.0)
+    );
+    // From behind the wall: round it, into the band nowhere, and to
+    // the target.
+    let d = drive(&mut a, [5.0, 0.5, std::f64::consts::PI], 60.0);
+    assert!(d.closest >= 0.0, "entered the band: {:.3} m", d.closest);
+    assert!(
+        d.final_distance < 0.35,
+        "ended {:.2} m out",
+        d.final_distance
+    );
+}
