@@ -21,6 +21,11 @@
 //!   is nearer the target than where it started following and the target is
 //!   on the free side. That is what gets a robot out of a pocket (a concave
 //!   corner, the inside of a U), where the modulation alone would hold it.
+//!   The sense is the one whose way round is shorter, probed along the
+//!   band's contour from where the follow begins (the layer knows the
+//!   layout: the probe asks where each way would let the robot leave); where
+//!   neither way leaves within the probe's reach, the one that turns towards
+//!   the target.
 //!
 //! Elsewhere the policy's command passes unchanged. The slide filter
 //! (`sim::safety`) stays behind this layer as the last resort; its band is
@@ -54,6 +59,13 @@ const FOLLOW_SPEED: f64 = 0.8;
 /// inside a band, where the barrier stops all but outward motion, stood
 /// still so for 40 s.
 const RELEASE_OUTWARD: f64 = 0.2;
+
+/// Step of the contour probe that picks a follow's sense (m).
+const PROBE_STEP_M: f64 = 0.25;
+/// The contour probe looks this far along the boundary (m), at most: far
+/// enough round any obstacle of a scenario's size, and a bounded cost
+/// (about 2 ms per follow begun).
+const PROBE_REACH_M: f64 = 150.0;
 
 /// What one robot is doing about the obstacles.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -209,8 +221,7 @@ impl ObstacleAvoidance {
             sense,
         } = self.modes[row]
         {
-            let progressed = target_distance < hit_distance - LEAVE_PROGRESS_M;
-            if progressed && !target_behind {
+            if self.may_leave([x, y], hit_distance) {
                 self.modes[row] = AvoidMode::Free;
                 self.last_follow[row] = Some((sense, [x, y]));
             }
@@ -237,13 +248,18 @@ impl ObstacleAvoidance {
             };
             let sense = if side >= 0.0 { 1.0 } else { -1.0 };
             if d < c.follow_within_m && target_behind && target_distance > FOLLOW_BEYOND_M {
-                // Met again near where the last follow ended: go on the
-                // same way round (else a robot that the policy turns back
-                // at a wall's end would follow it back the other way).
-                let sense = match self.last_follow[row] {
-                    Some((last, at)) if (at[0] - x).hypot(at[1] - y) < c.range_m => last,
-                    _ => sense,
+                // The shorter way round; where the probe finds none and
+                // the band is met again near where the last follow ended,
+                // the same way round (else a robot that the policy turns
+                // back at a wall's end would follow it back the other way).
+                let repeat = match self.last_follow[row] {
+                    Some((last, at)) if (at[0] - x).hypot(at[1] - y) < c.range_m => Some(last),
+                    _ => None,
                 };
+                let sense = self
+                    .shorter_way_round([x, y], target_distance)
+                    .or(repeat)
+                    .unwrap_or(sense);
                 self.modes[row] = AvoidMode::Following {
                     sense,
                     hit_distance: target_distance,
@@ -280,6 +296,59 @@ impl ObstacleAvoidance {
         match self.modes[row] {
             AvoidMode::Following { sense, .. } => self.follow(sense, theta, v, d, n),
             AvoidMode::Free => unchanged,
+        }
+    }
+
+    /// Whether a follow that began `hit_distance` from the target may end
+    /// at `p`: nearer the target, with the target on the free side.
+    fn may_leave(&self, p: [f64; 2], hit_distance: f64) -> bool {
+        let to_target = [self.target[0] - p[0], self.target[1] - p[1]];
+        let distance = to_target[0].hypot(to_target[1]);
+        distance < hit_distance - LEAVE_PROGRESS_M
+            && (distance < 1e-9 || dot(to_target, self.normal(p[0], p[1])) >= 0.0)
+    }
+
+    /// The sense (+1 or −1, as [`AvoidMode::Following`]) in which a follow
+    /// beginning at `start`, `hit_distance` from the target, reaches a
+    /// point where it may leave after the shorter way along the contour
+    /// `follow_distance_m` outside the band; `None` where neither does
+    /// within [`PROBE_REACH_M`] (or the contour closes first).
+    fn shorter_way_round(&self, start: [f64; 2], hit_distance: f64) -> Option<f64> {
+        let way = |sense: f64| -> Option<f64> {
+            let level = self.config.follow_distance_m;
+            let mut p = start;
+            let steps = (PROBE_REACH_M / PROBE_STEP_M) as usize;
+            for k in 1..=steps {
+                let n = self.normal(p[0], p[1]);
+                if n == [0.0, 0.0] {
+                    return None;
+                }
+                p = [
+                    p[0] - sense * PROBE_STEP_M * n[1],
+                    p[1] + sense * PROBE_STEP_M * n[0],
+                ];
+                // Back onto the contour (two Newton steps on D).
+                for _ in 0..2 {
+                    let off = self.distance(p[0], p[1]) - level;
+                    let n = self.normal(p[0], p[1]);
+                    p = [p[0] - off * n[0], p[1] - off * n[1]];
+                }
+                if self.may_leave(p, hit_distance) {
+                    return Some(k as f64 * PROBE_STEP_M);
+                }
+                // Round the whole contour without a way out.
+                if k > 8 && (p[0] - start[0]).hypot(p[1] - start[1]) < PROBE_STEP_M {
+                    return None;
+                }
+            }
+            None
+        };
+        match (way(1.0), way(-1.0)) {
+            (Some(a), Some(b)) if a <= b => Some(1.0),
+            (Some(_), Some(_)) => Some(-1.0),
+            (Some(_), None) => Some(1.0),
+            (None, Some(_)) => Some(-1.0),
+            (None, None) => None,
         }
     }
 

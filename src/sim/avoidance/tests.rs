@@ -193,3 +193,50 @@ fn an_obstacle_beside_the_target_is_grown_less_and_a_robot_still_arrives() {
         d.final_distance
     );
 }
+
+/// An L: a wall across the way from the north, and at its east end a long
+/// arm down past the target. The target lies a little east, so turning
+/// towards it would take the robot east along the wall and down the whole
+/// arm; the contour probe sends it west, round the wall's free end.
+#[test]
+fn a_follow_goes_the_shorter_way_round() {
+    let l_shape = [
+        "shape = \"cuboid\"\nhalf_extents_m = [4.0, 0.4, 0.5]\nposition_m = [-2.0, 5.0, 0.5]",
+        "shape = \"cuboid\"\nhalf_extents_m = [0.4, 7.9, 0.5]\nposition_m = [2.4, -2.5, 0.5]",
+    ];
+    let a = layer(&obstacles(&l_shape));
+    // Above the wall, 1.3 m from its band; turning towards the target is
+    // east (sense −1 on the top face, whose counterclockwise tangent points
+    // west).
+    let hit = [-1.5, 6.9];
+    assert_eq!(a.shorter_way_round(hit, hit[0].hypot(hit[1])), Some(1.0));
+    // Mirrored, the other way.
+    let mirrored = [
+        "shape = \"cuboid\"\nhalf_extents_m = [4.0, 0.4, 0.5]\nposition_m = [2.0, 5.0, 0.5]",
+        "shape = \"cuboid\"\nhalf_extents_m = [0.4, 7.9, 0.5]\nposition_m = [-2.4, -2.5, 0.5]",
+    ];
+    let b = layer(&obstacles(&mirrored));
+    assert_eq!(
+        b.shorter_way_round([1.5, 6.9], 1.5f64.hypot(6.9)),
+        Some(-1.0)
+    );
+    // A closed ring round the start has no way out either way.
+    let ring = layer(&obstacles(&[
+        "shape = \"cuboid\"\nhalf_extents_m = [6.0, 0.4, 0.5]\nposition_m = [0.0, 6.0, 0.5]",
+        "shape = \"cuboid\"\nhalf_extents_m = [6.0, 0.4, 0.5]\nposition_m = [0.0, 18.0, 0.5]",
+        "shape = \"cuboid\"\nhalf_extents_m = [0.4, 6.4, 0.5]\nposition_m = [-6.0, 12.0, 0.5]",
+        "shape = \"cuboid\"\nhalf_extents_m = [0.4, 6.4, 0.5]\nposition_m = [6.0, 12.0, 0.5]",
+    ]));
+    assert_eq!(ring.shorter_way_round([0.0, 8.5], 8.5), None);
+    // Driven: round the free end and home, well inside the time the long
+    // way (about 35 m along the band at 0.8 m/s) would take.
+    let mut a = layer(&obstacles(&l_shape));
+    let d = drive(&mut a, [-1.5, 12.0, -std::f64::consts::FRAC_PI_2], 30.0);
+    assert!(d.closest >= 0.0, "entered the band: {:.3} m", d.closest);
+    assert_eq!(d.follows, 1);
+    assert!(
+        d.final_distance < 0.2,
+        "ended {:.2} m out",
+        d.final_distance
+    );
+}
