@@ -64,7 +64,8 @@ const RELEASE_OUTWARD: f64 = 0.2;
 const PROBE_STEP_M: f64 = 0.25;
 /// The contour probe looks this far along the boundary (m), at most: far
 /// enough round any obstacle of a scenario's size, and a bounded cost
-/// (about 2 ms per follow begun).
+/// (at most about 2 ms per follow begun among six obstacles, linear in
+/// their number; measured on the 2-core AMD EPYC).
 const PROBE_REACH_M: f64 = 150.0;
 
 /// What one robot is doing about the obstacles.
