@@ -248,31 +248,12 @@ fn impossible_scenarios_are_refused_with_the_field_that_makes_them_so() {
     assert_eq!(code, 2, "{err}");
 }
 
-/// The whole path a user takes: a scenario of their own (another start
-/// region, target and speed limits), `train --scenario` alone, then runs of
-/// that scenario at seeds other than the training seed.
-#[test]
-fn a_policy_trained_from_a_scenario_drives_its_robots_to_the_target() {
+/// `train --scenario` on four_husky.toml with `edits` alone, then runs of
+/// it at seeds other than the training seed: the median final distance and
+/// the share of robots within `radius_m`.
+fn trained_and_run(edits: &[(&str, &str)], radius_m: f64) -> (f64, f64) {
     let dir = tempfile::tempdir().unwrap();
-    let path = edited_four_husky(
-        dir.path(),
-        &[
-            ("duration_s = 80.0", "duration_s = 60.0"),
-            ("count = 4", "count = 8"),
-            (
-                "uniform = { x_m = [-20.0, 20.0], y_m = [-20.0, 20.0], yaw_rad = [-3.141592653589793, 3.141592653589793] }",
-                "uniform = { x_m = [-6.0, 6.0], y_m = [-6.0, 6.0] }",
-            ),
-            ("mean_m = [0.0, 0.0]", "mean_m = [1.0, 1.0]"),
-            (
-                "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
-                "covariance_m2 = [[0.05, 0.0], [0.0, 0.05]]",
-            ),
-            ("success_radius_m = 1.0", "success_radius_m = 0.6"),
-            ("max_speed_mps = 1.0", "max_speed_mps = 0.5"),
-            ("max_yaw_rate_rps = 2.0", "max_yaw_rate_rps = 1.0"),
-        ],
-    );
+    let path = edited_four_husky(dir.path(), edits);
     let out = dir.path().join("train");
     let (code, stdout, err) = husky_sim(&[
         "train",
@@ -308,14 +289,68 @@ fn a_policy_trained_from_a_scenario_drives_its_robots_to_the_target() {
         for r in report["robots"].as_array().unwrap() {
             let d = r["final_distance_m"].as_f64().unwrap();
             distances.push(d);
-            successes += usize::from(d <= 0.6);
+            successes += usize::from(d <= radius_m);
         }
     }
     distances.sort_by(f64::total_cmp);
     let median = distances[distances.len() / 2];
-    let success = successes as f64 / distances.len() as f64;
+    (median, successes as f64 / distances.len() as f64)
+}
+
+/// The whole path a user takes: a scenario of their own (another start
+/// region, target and speed limits), `train --scenario` alone, then runs of
+/// that scenario at seeds other than the training seed.
+#[test]
+fn a_policy_trained_from_a_scenario_drives_its_robots_to_the_target() {
+    let (median, success) = trained_and_run(
+        &[
+            ("duration_s = 80.0", "duration_s = 60.0"),
+            ("count = 4", "count = 8"),
+            (
+                "uniform = { x_m = [-20.0, 20.0], y_m = [-20.0, 20.0], yaw_rad = [-3.141592653589793, 3.141592653589793] }",
+                "uniform = { x_m = [-6.0, 6.0], y_m = [-6.0, 6.0] }",
+            ),
+            ("mean_m = [0.0, 0.0]", "mean_m = [1.0, 1.0]"),
+            (
+                "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
+                "covariance_m2 = [[0.05, 0.0], [0.0, 0.05]]",
+            ),
+            ("success_radius_m = 1.0", "success_radius_m = 0.6"),
+            ("max_speed_mps = 1.0", "max_speed_mps = 0.5"),
+            ("max_yaw_rate_rps = 2.0", "max_yaw_rate_rps = 1.0"),
+        ],
+        0.6,
+    );
     // The target N((1, 1), 0.05 I) itself has a median distance of 0.26 m
     // and 0.6 m of radius holds 97 % of it.
     assert!(median <= 0.5, "median final distance {median:.3} m");
     assert!(success >= 0.75, "success {success:.3} (radius 0.6 m)");
+}
+
+/// A one-sided task: six listed starts 20-35 m to one side of a target at
+/// the domain's edge. With the drive weights at four_husky's prices this
+/// training stood still (9 % learned, refused); priced for its scale it
+/// arrives (docs/train_from_scenario.md).
+#[test]
+fn a_one_sided_scenario_far_from_its_target_trains_and_arrives() {
+    let (median, success) = trained_and_run(
+        &[
+            ("count = 4", "count = 6"),
+            (
+                "uniform = { x_m = [-20.0, 20.0], y_m = [-20.0, 20.0], yaw_rad = [-3.141592653589793, 3.141592653589793] }",
+                "poses = [[-25.0, 3.0, 0.0], [-22.0, -6.0, 1.0], [-18.0, 8.0, -2.0], [-15.0, -2.0, 3.0], [-12.0, 5.0, -1.0], [-10.0, -8.0, 2.5]]",
+            ),
+            ("mean_m = [0.0, 0.0]", "mean_m = [10.0, 0.0]"),
+            (
+                "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
+                "covariance_m2 = [[0.3, 0.0], [0.0, 0.3]]",
+            ),
+            ("success_radius_m = 1.0", "success_radius_m = 1.2"),
+        ],
+        1.2,
+    );
+    // The bar for scenarios of one's own; N((10, 0), 0.3 I) itself
+    // has a median distance of 0.64 m and 1.2 m of radius holds 91 % of it.
+    assert!(median <= 0.8, "median final distance {median:.3} m");
+    assert!(success >= 0.75, "success {success:.3} (radius 1.2 m)");
 }
