@@ -222,7 +222,7 @@ impl ObstacleAvoidance {
             sense,
         } = self.modes[row]
         {
-            if self.may_leave([x, y], hit_distance) {
+            if self.may_leave([x, y], n, hit_distance) {
                 self.modes[row] = AvoidMode::Free;
                 self.last_follow[row] = Some((sense, [x, y]));
             }
@@ -301,12 +301,12 @@ impl ObstacleAvoidance {
     }
 
     /// Whether a follow that began `hit_distance` from the target may end
-    /// at `p`: nearer the target, with the target on the free side.
-    fn may_leave(&self, p: [f64; 2], hit_distance: f64) -> bool {
+    /// at `p`, where the band's outward normal is `n`: nearer the target,
+    /// with the target on the free side.
+    fn may_leave(&self, p: [f64; 2], n: [f64; 2], hit_distance: f64) -> bool {
         let to_target = [self.target[0] - p[0], self.target[1] - p[1]];
         let distance = to_target[0].hypot(to_target[1]);
-        distance < hit_distance - LEAVE_PROGRESS_M
-            && (distance < 1e-9 || dot(to_target, self.normal(p[0], p[1])) >= 0.0)
+        distance < hit_distance - LEAVE_PROGRESS_M && (distance < 1e-9 || dot(to_target, n) >= 0.0)
     }
 
     /// The sense (+1 or −1, as [`AvoidMode::Following`]) in which a follow
@@ -315,12 +315,13 @@ impl ObstacleAvoidance {
     /// `follow_distance_m` outside the band; `None` where neither does
     /// within [`PROBE_REACH_M`] (or the contour closes first).
     fn shorter_way_round(&self, start: [f64; 2], hit_distance: f64) -> Option<f64> {
-        let way = |sense: f64| -> Option<f64> {
+        // The probe's steps along the contour in `sense` to the first point
+        // where the follow may leave, within `most` steps.
+        let way = |sense: f64, most: usize| -> Option<usize> {
             let level = self.config.follow_distance_m;
             let mut p = start;
-            let steps = (PROBE_REACH_M / PROBE_STEP_M) as usize;
-            for k in 1..=steps {
-                let n = self.normal(p[0], p[1]);
+            let mut n = self.normal(p[0], p[1]);
+            for k in 1..=most {
                 if n == [0.0, 0.0] {
                     return None;
                 }
@@ -334,8 +335,9 @@ impl ObstacleAvoidance {
                     let n = self.normal(p[0], p[1]);
                     p = [p[0] - off * n[0], p[1] - off * n[1]];
                 }
-                if self.may_leave(p, hit_distance) {
-                    return Some(k as f64 * PROBE_STEP_M);
+                n = self.normal(p[0], p[1]);
+                if self.may_leave(p, n, hit_distance) {
+                    return Some(k);
                 }
                 // Round the whole contour without a way out.
                 if k > 8 && (p[0] - start[0]).hypot(p[1] - start[1]) < PROBE_STEP_M {
@@ -344,12 +346,15 @@ impl ObstacleAvoidance {
             }
             None
         };
-        match (way(1.0), way(-1.0)) {
-            (Some(a), Some(b)) if a <= b => Some(1.0),
-            (Some(_), Some(_)) => Some(-1.0),
-            (Some(_), None) => Some(1.0),
-            (None, Some(_)) => Some(-1.0),
-            (None, None) => None,
+        let reach = (PROBE_REACH_M / PROBE_STEP_M) as usize;
+        // The other way only wins if strictly shorter: it need not look
+        // further than the first way's length less a step.
+        match way(1.0, reach) {
+            Some(a) => Some(match way(-1.0, a - 1) {
+                Some(_) => -1.0,
+                None => 1.0,
+            }),
+            None => way(-1.0, reach).map(|_| -1.0),
         }
     }
 
