@@ -193,3 +193,63 @@ fn robots_in_a_pocket_get_out() {
         "only {touching} robots touched the U without either layer"
     );
 }
+
+/// wall.toml: every robot detours round a 16 m wall. Without the schedule
+/// re-entry the robots that detoured longest arrive after the policy's
+/// horizon in p_target's tail (seeds 1-8: 2-4 of 16 beyond 1 m each); with
+/// it they re-enter the policy's schedule at their distance and all arrive
+/// (seeds 1-8: 16 of 16 each, max 0.88 m), each re-entry an event.
+#[test]
+fn robots_a_detour_delayed_re_enter_the_schedule() {
+    use husky_sim::sweep::{final_distances, scenario_with};
+    let Some(path) = scenario("wall.toml", "husky_obstacles.json") else {
+        return;
+    };
+    let with = |on: bool| {
+        let set = vec![(
+            "avoidance.schedule_reentry".to_string(),
+            toml::Value::Boolean(on),
+        )];
+        final_distances(&scenario_with(&path, &set).unwrap(), 1).unwrap()
+    };
+    let late = with(false).physics_m.iter().filter(|&&d| d > 1.0).count();
+    assert!(
+        late >= 2,
+        "only {late} robots ended beyond 1 m without the re-entry"
+    );
+    let on = with(true);
+    assert!(
+        on.physics_m.iter().all(|&d| d <= 1.0),
+        "with the re-entry: {:?}",
+        on.physics_m
+    );
+    assert!(on.obstacle_contacts.iter().all(|&c| c == 0));
+
+    // The run reports each re-entry (an event and a per-robot count).
+    let mut events = ReentryEvents::default();
+    let out = runner::run_scenario(&path, None, &mut [&mut events]).unwrap();
+    let counted: u32 = out.report.robots.iter().map(|r| r.schedule_reentries).sum();
+    assert!(
+        counted >= late as u32,
+        "{counted} re-entries for {late} late robots"
+    );
+    assert_eq!(events.0, counted);
+}
+
+/// Counts `ScheduleReentered` events.
+#[derive(Default)]
+struct ReentryEvents(u32);
+
+impl husky_sim::sim::observe::RunObserver for ReentryEvents {
+    fn on_event(
+        &mut self,
+        e: &husky_sim::sim::observe::RunEvent,
+        _s: &husky_sim::sim::observe::SceneInfo,
+    ) -> husky_sim::Result<()> {
+        if let husky_sim::sim::observe::RunEvent::ScheduleReentered { distance_m, .. } = e {
+            assert!(*distance_m > 0.0);
+            self.0 += 1;
+        }
+        Ok(())
+    }
+}

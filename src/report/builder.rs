@@ -33,6 +33,7 @@ struct Acc {
     separation_ticks: u32,
     avoided_ticks: u32,
     boundary_follows: u32,
+    schedule_reentries: u32,
     robot_contacts: u32,
     robot_contact_ticks: u32,
 }
@@ -168,6 +169,7 @@ impl ReportBuilder {
                 separation_ticks: a.separation_ticks,
                 avoided_ticks: a.avoided_ticks,
                 boundary_follows: a.boundary_follows,
+                schedule_reentries: a.schedule_reentries,
                 robot_contacts: a.robot_contacts,
                 robot_contact_ticks: a.robot_contact_ticks,
                 tipped_over: a.tipped,
@@ -310,6 +312,9 @@ impl RunObserver for ReportBuilder {
             }
             RunEvent::BoundaryFollowStarted { robot, .. } => {
                 self.robots[*robot].boundary_follows += 1;
+            }
+            RunEvent::ScheduleReentered { robot, .. } => {
+                self.robots[*robot].schedule_reentries += 1;
             }
             RunEvent::SlideFilterEngaged { .. } | RunEvent::BoundaryFollowEnded { .. } => {}
         }

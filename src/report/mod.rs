@@ -71,6 +71,10 @@ pub struct RobotReport {
     /// Times the avoidance took it along an obstacle's boundary.
     #[serde(default)]
     pub boundary_follows: u32,
+    /// Times its policy clock was set back after the avoidance left it
+    /// behind the policy's schedule ([`crate::sim::reentry`]).
+    #[serde(default)]
+    pub schedule_reentries: u32,
     /// Number of times it started touching another robot.
     #[serde(default)]
     pub robot_contacts: u32,
@@ -364,11 +368,12 @@ impl RunReport {
             );
         }
         s += &format!(
-            "  max commanded speed {:.3} m/s; {} touched obstacles; {} steered round obstacles ({} boundary follows); {} steered by the slide filter; {} tipped over; target median {:.3} m\n  {:.0} robot-steps/s, {:.1}x real time",
+            "  max commanded speed {:.3} m/s; {} touched obstacles; {} steered round obstacles ({} boundary follows, {} schedule re-entries); {} steered by the slide filter; {} tipped over; target median {:.3} m\n  {:.0} robot-steps/s, {:.1}x real time",
             self.fleet.max_cmd_speed_mps,
             self.fleet.robots_touching_obstacles,
             self.robots.iter().filter(|r| r.avoided_ticks > 0).count(),
             self.robots.iter().map(|r| r.boundary_follows).sum::<u32>(),
+            self.robots.iter().map(|r| r.schedule_reentries).sum::<u32>(),
             self.robots.iter().filter(|r| r.filtered_ticks > 0).count(),
             self.fleet.robots_tipped_over,
             self.target.reference_median_distance_m,

@@ -16,6 +16,8 @@
 //!   a unicycle (optional, `[safety]`).
 //! - [`separation`]: the robot–robot safety layer, a control barrier function
 //!   on every two footprints (on where robots collide, `[separation]`).
+//! - [`reentry`]: a robot the avoidance delayed re-enters the policy's
+//!   schedule at its distance when its clock reaches the horizon.
 //!
 //! Only [`crate::control::policy::Policy`] is used from the learning side.
 
@@ -24,6 +26,7 @@ pub mod commander;
 pub mod drive;
 pub mod events;
 pub mod observe;
+pub mod reentry;
 pub mod robot;
 pub mod runner;
 pub mod safety;

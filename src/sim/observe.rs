@@ -262,6 +262,19 @@ pub enum RunEvent {
         /// Simulated time (s).
         time_s: f64,
     },
+    /// The avoidance had delayed the robot and left it behind the policy's
+    /// schedule: its clock was set back to where the schedule has robots as
+    /// far out ([`crate::sim::reentry`]).
+    ScheduleReentered {
+        /// Index in the fleet.
+        robot: usize,
+        /// Simulated time (s).
+        time_s: f64,
+        /// Its distance from the target's mean (m).
+        distance_m: f64,
+        /// Its clock set back to this (run seconds).
+        clock_s: f64,
+    },
     /// The robot's up axis tilted past the tip-over threshold.
     TippedOver {
         /// Index in the fleet.

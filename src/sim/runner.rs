@@ -32,6 +32,7 @@ use crate::sim::avoidance::ObstacleAvoidance;
 use crate::sim::drive::unicycle_step;
 use crate::sim::events::EventDetector;
 use crate::sim::observe::{RobotFrame, RunEvent, RunObserver, TickFrame, UnicycleState};
+use crate::sim::reentry::ScheduleReentry;
 use crate::sim::safety::SlideFilter;
 use crate::sim::separation::{Footprint, SeparationFilter};
 use crate::sim::setup::radius_of_extent;
@@ -232,6 +233,10 @@ fn run_inner(
         (layer.clone(), layer)
     });
     let mut separated = vec![false; rows];
+    let mut reentry = (avoidance.is_some() && sc.file.avoidance.schedule_reentry)
+        .then(|| ScheduleReentry::new(&*commander, rows, period))
+        .flatten();
+    let mut reentries: Vec<RunEvent> = Vec::new();
 
     // Tick 0.
     let mut frames: Vec<RobotFrame> = (0..n).map(|i| read_frame(world, i, &at_rest)).collect();
@@ -295,6 +300,27 @@ fn run_inner(
             if !clock_held {
                 clocks[row] += period;
             }
+            if let Some(r) = &mut reentry {
+                let distance_m = (s[0] - target[0]).hypot(s[1] - target[1]);
+                let time_left_s = (ticks - k - 1) as f64 * period;
+                let intervened = clock_held || avoided[row];
+                let set_back = r.after_tick(
+                    &*commander,
+                    row,
+                    intervened,
+                    &mut clocks[row],
+                    distance_m,
+                    time_left_s,
+                );
+                if let (Some(back), true) = (set_back, row < n) {
+                    reentries.push(RunEvent::ScheduleReentered {
+                        robot: row,
+                        time_s: t + period,
+                        distance_m,
+                        clock_s: back.to_s,
+                    });
+                }
+            }
             if let Some(f) = &filter {
                 let (fv, fw, hit) = f.apply([s[0], s[1], s[2]], v, w);
                 (v, w) = drive.saturate(fv, fw);
@@ -345,6 +371,7 @@ fn run_inner(
         }
         let up_z = |i: usize| world.planar(i).3;
         detector.detect(t, time_s, &mut frames, up_z, &twins, &mut events);
+        events.append(&mut reentries);
         let frame = TickFrame {
             tick: k + 1,
             time_s,

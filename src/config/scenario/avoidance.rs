@@ -33,6 +33,11 @@ pub struct AvoidanceConfig {
     /// Time constant of the turns, s (default: 0.25; at least one control
     /// period).
     pub turn_time_s: f64,
+    /// A robot the layer delayed (a boundary followed, a command bent for
+    /// at least 1 s) and left farther out than the policy's schedule has
+    /// its robots at its clock re-enters the schedule at its distance
+    /// ([`crate::sim::reentry`]; default: true).
+    pub schedule_reentry: bool,
 }
 
 impl Default for AvoidanceConfig {
@@ -46,6 +51,7 @@ impl Default for AvoidanceConfig {
             follow_distance_m: 0.3,
             follow_gain: 2.0,
             turn_time_s: 0.25,
+            schedule_reentry: true,
         }
     }
 }

@@ -105,6 +105,20 @@ pub(super) fn describe(
             ),
             TextLogLevel::INFO,
         ),
+        RunEvent::ScheduleReentered {
+            robot,
+            time_s,
+            distance_m,
+            clock_s,
+        } => (
+            *time_s,
+            format!(
+                "{} is {distance_m:.2} m out at t = {time_s:.2} s, behind the policy's schedule \
+                 after the avoidance delayed it: its clock is set back to {clock_s:.2} s",
+                name(*robot)
+            ),
+            TextLogLevel::INFO,
+        ),
         RunEvent::TippedOver { robot, time_s } => (
             *time_s,
             format!("{} tipped over at t = {time_s:.2} s", name(*robot)),
