@@ -388,3 +388,29 @@ fn bad_run_lists_are_refused_by_merge() {
     std::fs::write(c.path("r.json"), "{\"format\": 3}").unwrap();
     c.refused(&["sweep", "--merge", "r.json", "--out", "m"], &["r.json"]);
 }
+
+/// A policy file whose training config cannot be read still runs, but the
+/// run says that the avoidance's schedule re-entry is off; with a readable
+/// one it says nothing of it.
+#[test]
+fn a_policy_without_a_readable_schedule_runs_with_a_note() {
+    let run = |c: &Case| {
+        let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+            .current_dir(c.dir.path())
+            .args(["run", "s.toml", "--no-record", "--quiet"])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+        assert_eq!(out.status.code(), Some(0), "{stderr}");
+        stderr
+    };
+    let note = "do not re-enter its schedule";
+    assert!(!run(&Case::new()).contains(note));
+    let c = Case::new();
+    c.edit_policy(|v| v["meta"]["train_config_toml"] = serde_json::json!("not toml ["));
+    let stderr = run(&c);
+    assert!(
+        stderr.contains(note) && stderr.contains("p.json"),
+        "{stderr}"
+    );
+}

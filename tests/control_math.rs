@@ -4,7 +4,7 @@
 
 use burn::tensor::{Device, Tensor, TensorData};
 use husky_sim::config::train::TrainConfig;
-use husky_sim::control::diffusion::{forward_spread, run_forward, sample_target, Region, Samples};
+use husky_sim::control::diffusion::{run_forward, sample_target, Region, Samples};
 use husky_sim::control::divergence::kernel_kl;
 use husky_sim::control::network::Mlp;
 use husky_sim::control::system::{by_name, ControlAffine, Unicycle};
@@ -167,63 +167,6 @@ fn forward_samples_stay_in_the_domain_and_out_of_obstacles() {
         "forward process did not spread: std_x = {}",
         var_x.sqrt()
     );
-}
-
-/// `forward_spread` is the Husky recipe's schedule (s0 through the 8 s hold,
-/// then s0 e^{αt/2} until it grows by c per second, then linear) and the
-/// spread of the forward process it describes, while the walls are far.
-#[test]
-fn the_forward_spread_is_the_schedule_and_the_forward_cloud() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let config = TrainConfig::load(&root.join("scenarios/train_husky.toml")).unwrap();
-    let f = &config.forward;
-    let s0 = 0.4472;
-    let spread = forward_spread(&config, s0);
-    assert_eq!(spread.len(), config.steps() + 1);
-    assert!(spread.windows(2).all(|w| w[1] >= w[0]));
-    let at = |t: f64| spread[(t / f.dt_s).round() as usize];
-    assert_eq!(at(f.hold_s), s0);
-    let (c, s_c) = (f.std_rate, 2.0 * f.std_rate / f.alpha);
-    let t_c = 2.0 / f.alpha * (s_c / s0).ln();
-    for t in [2.0, 4.0, t_c] {
-        let exact = s0 * (0.5 * f.alpha * t).exp();
-        assert!(
-            (at(f.hold_s + t) / exact - 1.0).abs() < 0.03,
-            "t = {t}: {} vs {exact}",
-            at(f.hold_s + t)
-        );
-    }
-    for t in [t_c + 4.0, t_c + 12.0] {
-        let exact = s_c + c * (t - t_c);
-        assert!(
-            (at(f.hold_s + t) / exact - 1.0).abs() < 0.03,
-            "t = {t}: {} vs {exact}",
-            at(f.hold_s + t)
-        );
-    }
-    // The forward process itself (2000 samples: the std's own noise is 1.6 %),
-    // up to where its cloud (std <= 4 m) is far from the 20 m walls.
-    let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let start = sample_target(&config, &mut rng, 2000);
-    let steps: Vec<usize> = [12.0, 20.0, 24.0]
-        .iter()
-        .map(|t| (t / f.dt_s).round() as usize)
-        .collect();
-    for (snap, &k) in run_forward(&config, &mut rng, &start, &steps)
-        .iter()
-        .zip(&steps)
-    {
-        let var = (0..snap.len())
-            .map(|i| snap.row(i)[0].powi(2) + snap.row(i)[1].powi(2))
-            .sum::<f64>()
-            / (2 * snap.len()) as f64;
-        assert!(
-            (var.sqrt() / spread[k] - 1.0).abs() < 0.06,
-            "step {k}: {} vs {}",
-            var.sqrt(),
-            spread[k]
-        );
-    }
 }
 
 #[test]

@@ -198,57 +198,72 @@ fn robots_in_a_pocket_get_out() {
 /// re-entry the robots that detoured longest arrive after the policy's
 /// horizon in p_target's tail (seeds 1-8: 2-4 of 16 beyond 1 m each); with
 /// it they re-enter the policy's schedule at their distance and all arrive
-/// (seeds 1-8: 16 of 16 each, max 0.88 m), each re-entry an event.
+/// (seeds 1-8: 16 of 16 each), each re-entry an event.
 #[test]
 fn robots_a_detour_delayed_re_enter_the_schedule() {
     use husky_sim::sweep::{final_distances, scenario_with};
     let Some(path) = scenario("wall.toml", "husky_obstacles.json") else {
         return;
     };
-    let with = |on: bool| {
-        let set = vec![(
-            "avoidance.schedule_reentry".to_string(),
-            toml::Value::Boolean(on),
-        )];
-        final_distances(&scenario_with(&path, &set).unwrap(), 1).unwrap()
-    };
-    let late = with(false).physics_m.iter().filter(|&&d| d > 1.0).count();
+    let off = vec![(
+        "avoidance.schedule_reentry".to_string(),
+        toml::Value::Boolean(false),
+    )];
+    let off = final_distances(&scenario_with(&path, &off).unwrap(), 1).unwrap();
+    let late: Vec<usize> = (0..off.physics_m.len())
+        .filter(|&i| off.physics_m[i] > 1.0)
+        .collect();
     assert!(
-        late >= 2,
-        "only {late} robots ended beyond 1 m without the re-entry"
+        late.len() >= 2,
+        "only {late:?} ended beyond 1 m without the re-entry"
     );
-    let on = with(true);
-    assert!(
-        on.physics_m.iter().all(|&d| d <= 1.0),
-        "with the re-entry: {:?}",
-        on.physics_m
-    );
-    assert!(on.obstacle_contacts.iter().all(|&c| c == 0));
 
-    // The run reports each re-entry (an event and a per-robot count).
+    // As shipped (re-entry on), the same seed.
     let mut events = ReentryEvents::default();
     let out = runner::run_scenario(&path, None, &mut [&mut events]).unwrap();
-    let counted: u32 = out.report.robots.iter().map(|r| r.schedule_reentries).sum();
+    let robots = &out.report.robots;
+    let distances: Vec<f64> = robots.iter().map(|r| r.final_distance_m).collect();
     assert!(
-        counted >= late as u32,
-        "{counted} re-entries for {late} late robots"
+        distances.iter().all(|&d| d <= 1.0),
+        "with the re-entry: {distances:?}"
     );
+    assert_eq!(out.report.fleet.robots_touching_obstacles, 0);
+    // Each robot that was late re-entered, and each re-entry is an event.
+    for &i in &late {
+        assert!(
+            robots[i].schedule_reentries >= 1,
+            "robot {i} never re-entered"
+        );
+    }
+    let counted: Vec<u32> = robots.iter().map(|r| r.schedule_reentries).collect();
     assert_eq!(events.0, counted);
 }
 
-/// Counts `ScheduleReentered` events.
+/// Counts `ScheduleReentered` events per robot.
 #[derive(Default)]
-struct ReentryEvents(u32);
+struct ReentryEvents(Vec<u32>);
 
 impl husky_sim::sim::observe::RunObserver for ReentryEvents {
+    fn on_start(
+        &mut self,
+        scene: &husky_sim::sim::observe::SceneInfo,
+        _initial: &husky_sim::sim::observe::TickFrame<'_>,
+    ) -> husky_sim::Result<()> {
+        self.0 = vec![0; scene.robot_names.len()];
+        Ok(())
+    }
+
     fn on_event(
         &mut self,
         e: &husky_sim::sim::observe::RunEvent,
         _s: &husky_sim::sim::observe::SceneInfo,
     ) -> husky_sim::Result<()> {
-        if let husky_sim::sim::observe::RunEvent::ScheduleReentered { distance_m, .. } = e {
+        if let husky_sim::sim::observe::RunEvent::ScheduleReentered {
+            robot, distance_m, ..
+        } = e
+        {
             assert!(*distance_m > 0.0);
-            self.0 += 1;
+            self.0[*robot] += 1;
         }
         Ok(())
     }

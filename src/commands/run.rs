@@ -54,7 +54,11 @@ pub fn execute(args: &RunArgs) -> Result<()> {
         scenario.set_out_dir(dir.clone());
     }
     let (mut setup, mut commander) = runner::prepare(&scenario, args.seed)?;
-    if let Some(note) = runner::bounds_note(&scenario, commander.policy()) {
+    let notes = [
+        runner::bounds_note(&scenario, commander.policy()),
+        runner::reentry_note(&scenario, &commander),
+    ];
+    for note in notes.into_iter().flatten() {
         eprintln!("husky-sim: note: {note}");
     }
     let target = record_target(args, &scenario);

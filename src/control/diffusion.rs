@@ -187,23 +187,6 @@ pub fn noise_scale(config: &TrainConfig, t_s: f64) -> f64 {
     sigma.max(f.sigma_min)
 }
 
-/// The forward cloud's spread after each of the K steps (index k = 0..=K,
-/// forward time k dt): s_k² = s0² + Σ_{j<k} σ(j dt)² dt, the variance the
-/// noise adds to the target's spread `s0` (per noised coordinate, before the
-/// domain's walls confine it). Non-decreasing in k.
-pub fn forward_spread(config: &TrainConfig, s0: f64) -> Vec<f64> {
-    let dt = config.forward.dt_s;
-    let mut var = s0 * s0;
-    let mut out = Vec::with_capacity(config.steps() + 1);
-    out.push(s0);
-    for step in 1..=config.steps() {
-        let sigma = noise_scale(config, (step - 1) as f64 * dt);
-        var += sigma * sigma * dt;
-        out.push(var.sqrt());
-    }
-    out
-}
-
 /// Run the forward process from `start` for K = T/dt steps and return the
 /// samples after each step index listed in `keep` (0 = `start` itself).
 pub fn run_forward(

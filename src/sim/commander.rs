@@ -2,9 +2,8 @@
 //! learned policy with the scenario's coordinate and time mapping, and a
 //! constant command for tests and calibration.
 
-use crate::config::train::TrainConfig;
-use crate::control::diffusion::forward_spread;
 use crate::control::policy::Policy;
+use crate::sim::reentry::Schedule;
 use std::path::PathBuf;
 
 /// Where the (v, ω) commands come from.
@@ -17,16 +16,9 @@ pub trait Commander {
     /// avoidance held a robot's clock, see [`crate::sim::avoidance`]).
     fn command(&mut self, times_s: &[f64], states: &[f64], controls: &mut [f64]);
 
-    /// The horizon of the field, in run seconds (`None`: no horizon).
-    fn horizon_s(&self) -> Option<f64> {
-        None
-    }
-
-    /// The clock (run seconds) at which a robot `distance_m` from the
-    /// target's mean is where the field's trained cloud is on average, so
-    /// that from there it arrives as a typical robot does; `None` without a
-    /// schedule.
-    fn clock_on_schedule(&self, _distance_m: f64) -> Option<f64> {
+    /// Where the field's trained cloud is at each clock, for the
+    /// avoidance's schedule re-entry (`None`: a field without a schedule).
+    fn schedule(&self) -> Option<&Schedule> {
         None
     }
 }
@@ -44,40 +36,14 @@ pub struct PolicyCommander {
     /// Rows whose policy time is at or past this (policy seconds) get
     /// (0, 0); `None`: the field of the horizon's end goes on.
     stop_at_s: Option<f64>,
-    /// The trained forward cloud's mean distance from the target (policy
-    /// units) after each forward step; `None` where the policy's training
-    /// config cannot be read or its cost is not planar.
-    mean_distance: Option<Vec<f64>>,
-}
-
-/// The mean distance from the target after each forward step of the
-/// training that wrote `policy`: a planar Gaussian of spread s has mean
-/// distance s √(π/2).
-fn mean_distance_schedule(policy: &Policy) -> Option<Vec<f64>> {
-    let meta = &policy.meta;
-    let config: TrainConfig = toml::from_str(&meta.train_config_toml).ok()?;
-    if meta.cost_dims.len() != 2 {
-        return None;
-    }
-    let s0 = meta
-        .cost_dims
-        .iter()
-        .map(|&i| meta.target_std.get(i).copied())
-        .sum::<Option<f64>>()?
-        / 2.0;
-    let spread = forward_spread(&config, s0);
-    Some(
-        spread
-            .into_iter()
-            .map(|s| s * std::f64::consts::FRAC_PI_2.sqrt())
-            .collect(),
-    )
+    /// The policy's schedule in run units ([`Schedule::of_policy`]).
+    schedule: Option<Schedule>,
 }
 
 impl PolicyCommander {
     /// Wrap a policy.
     pub fn new(policy: Policy, path: PathBuf, position_scale: f64, time_scale: f64) -> Self {
-        let mean_distance = mean_distance_schedule(&policy);
+        let schedule = Schedule::of_policy(&policy, position_scale, time_scale);
         Self {
             policy,
             path,
@@ -86,7 +52,7 @@ impl PolicyCommander {
             scaled: Vec::new(),
             times: Vec::new(),
             stop_at_s: None,
-            mean_distance,
+            schedule,
         }
     }
 
@@ -136,17 +102,8 @@ impl Commander for PolicyCommander {
         }
     }
 
-    fn horizon_s(&self) -> Option<f64> {
-        Some(self.policy.meta.horizon_s / self.time_scale)
-    }
-
-    fn clock_on_schedule(&self, distance_m: f64) -> Option<f64> {
-        let mean = self.mean_distance.as_ref()?;
-        let d = distance_m / self.position_scale;
-        let k = mean.iter().position(|&m| m >= d).unwrap_or(mean.len() - 1);
-        let meta = &self.policy.meta;
-        let dt = meta.horizon_s / (mean.len() - 1) as f64;
-        Some((meta.horizon_s - k as f64 * dt).max(0.0) / self.time_scale)
+    fn schedule(&self) -> Option<&Schedule> {
+        self.schedule.as_ref()
     }
 }
 

@@ -19,7 +19,7 @@
 pub use crate::sim::commander::{Commander, ConstantCommander, PolicyCommander};
 pub use crate::sim::events::TIP_OVER_UP_Z;
 pub use crate::sim::setup::{
-    bounds_note, build, check_policy, initial_poses, prepare, robot_params,
+    bounds_note, build, check_policy, initial_poses, prepare, reentry_note, robot_params,
     target_reference_median, RunSetup,
 };
 
@@ -233,9 +233,10 @@ fn run_inner(
         (layer.clone(), layer)
     });
     let mut separated = vec![false; rows];
-    let mut reentry = (avoidance.is_some() && sc.file.avoidance.schedule_reentry)
-        .then(|| ScheduleReentry::new(&*commander, rows, period))
-        .flatten();
+    let mut reentry = commander
+        .schedule()
+        .filter(|_| avoidance.is_some() && sc.file.avoidance.schedule_reentry)
+        .map(|schedule| ScheduleReentry::new(schedule.clone(), rows, period));
     let mut reentries: Vec<RunEvent> = Vec::new();
 
     // Tick 0.
@@ -301,22 +302,17 @@ fn run_inner(
                 clocks[row] += period;
             }
             if let Some(r) = &mut reentry {
-                let distance_m = (s[0] - target[0]).hypot(s[1] - target[1]);
                 let time_left_s = (ticks - k - 1) as f64 * period;
                 let intervened = clock_held || avoided[row];
-                let set_back = r.after_tick(
-                    &*commander,
-                    row,
-                    intervened,
-                    &mut clocks[row],
-                    distance_m,
-                    time_left_s,
-                );
+                let set_back =
+                    r.after_tick(row, intervened, &mut clocks[row], [s[0], s[1]], time_left_s);
+                // The twins (rows >= n) re-enter as their robots do, and
+                // without an event of their own.
                 if let (Some(back), true) = (set_back, row < n) {
                     reentries.push(RunEvent::ScheduleReentered {
                         robot: row,
                         time_s: t + period,
-                        distance_m,
+                        distance_m: (s[0] - target[0]).hypot(s[1] - target[1]),
                         clock_s: back.to_s,
                     });
                 }

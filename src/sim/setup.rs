@@ -8,7 +8,7 @@ use crate::config::scenario::{
 use crate::control::policy::Policy;
 use crate::error::{Error, Result};
 use crate::report::distribution::gaussian_samples;
-use crate::sim::commander::PolicyCommander;
+use crate::sim::commander::{Commander, PolicyCommander};
 use crate::sim::drive::DiffDrive;
 use crate::sim::observe::SceneInfo;
 use crate::sim::robot::{RobotModel, RobotParams};
@@ -44,6 +44,21 @@ pub fn bounds_note(scenario: &Scenario, policy: &Policy) -> Option<String> {
             "the policy commands at most {:.3} m/s and {:.3} rad/s, below the robot's limits \
              ({} m/s, {} rad/s): the robot will not use its full speed",
             b[0], b[1], l[0], l[1]
+        )
+    })
+}
+
+/// A note when the avoidance's schedule re-entry is asked for but the
+/// commander has no schedule (a policy file whose training config cannot be
+/// read), else `None`.
+pub fn reentry_note(scenario: &Scenario, commander: &dyn Commander) -> Option<String> {
+    let f = &scenario.file;
+    let asked = f.avoidance.active(!f.obstacles.is_empty()) && f.avoidance.schedule_reentry;
+    (asked && commander.schedule().is_none()).then(|| {
+        format!(
+            "{}: its `meta.train_config_toml` is not a readable training config with a cost on \
+             (x, y), so robots the avoidance delays do not re-enter its schedule",
+            commander.describe()
         )
     })
 }
