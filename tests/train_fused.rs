@@ -13,9 +13,7 @@ use husky_sim::config::train::{CostKind, Engine, ObstacleContact, TrainConfig};
 use husky_sim::control::fused::{self, FusedEngine};
 use husky_sim::control::network::Mlp;
 use husky_sim::control::policy::MlpWeights;
-use husky_sim::control::train::{
-    samples_tensor, scalar, select_dims, train, Problem, TrainObserver,
-};
+use husky_sim::control::train::{samples_tensor, scalar, train, Problem, TrainObserver};
 use husky_sim::geom::obstacles::ObstacleSpec;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -53,13 +51,7 @@ struct Reference {
 fn burn_epoch(problem: &Problem, weights: &MlpWeights) -> Reference {
     let device = Device::flex().autodiff();
     let net = Mlp::from_weights(weights, &device);
-    let dims = problem.config.cost_dims();
-    let start = samples_tensor(&problem.forward_final, &device);
-    let forward: Vec<Tensor<2>> = problem
-        .forward_at_instances
-        .iter()
-        .map(|s| select_dims(samples_tensor(s, &device), &dims))
-        .collect();
+    let (start, forward) = problem.forward_tensors(&device);
     let (cost, terms, _) = problem.cost(&net, start, &forward);
     let value = scalar(&cost);
     let per_instance = terms.iter().map(scalar).collect();
@@ -268,6 +260,30 @@ fn fused_epoch_matches_burn_with_the_running_cost_on_the_controls() {
     assert!(
         with > without + 1e-3,
         "the running cost adds to the cost: {with} vs {without}"
+    );
+}
+
+/// The heading compared as (c δ cos θ, c δ sin θ) beside (x, y)
+/// (`cost.angle_weight`): the same cost and gradient on both engines, and
+/// the features change the cost.
+#[test]
+fn fused_epoch_matches_burn_with_the_heading_in_the_divergence() {
+    let plain = with_drive_terms(husky_small(100));
+    let mut config = plain.clone();
+    config.cost.angle_weight = 2.0;
+    config.cost.log_divergence = true;
+    let (c, g) = compare(&config, &mut FusedEngine::new(), 2);
+    eprintln!("husky with the heading compared: cost {c:.1e}, gradient {g:.1e}");
+    let (c, g) = compare(&config, &mut FusedEngine::portable(), 3);
+    eprintln!("the same, portable: cost {c:.1e}, gradient {g:.1e}");
+    let net = initial_weights(&config, 2);
+    let with = FusedEngine::new().epoch(&Problem::new(&config).unwrap(), &net, false);
+    let without = FusedEngine::new().epoch(&Problem::new(&plain).unwrap(), &net, false);
+    assert!(
+        (with.cost - without.cost).abs() > 1e-3,
+        "the heading features change the cost: {} vs {}",
+        with.cost,
+        without.cost
     );
 }
 

@@ -8,11 +8,11 @@
 use crate::config::train::TrainConfig;
 use crate::control::fused::FusedEngine;
 use crate::control::network::Mlp;
-use crate::control::train::{samples_tensor, select_dims, Problem};
+use crate::control::train::Problem;
 use crate::error::Result;
 use crate::geom::obstacles::ObstacleSpec;
 use burn::optim::{AdamConfig, GradientsParams};
-use burn::tensor::{Device, Tensor};
+use burn::tensor::Device;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
@@ -89,19 +89,12 @@ pub fn bench_train_epoch(reps: usize) -> Result<Vec<EpochTimes>> {
 
 /// Median wall time of `reps` training epochs after a warm-up.
 fn time_epochs(problem: &Problem, reps: usize, fused: bool) -> f64 {
-    let config = problem.config;
     let device = Device::flex().autodiff();
     let grad_device = device.clone().inner();
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut net = Mlp::init(&[4, 100, 50, 2], &mut rng, &device);
     let mut optim = AdamConfig::new().init();
-    let start = samples_tensor(&problem.forward_final, &device);
-    let dims = config.cost_dims();
-    let forward: Vec<Tensor<2>> = problem
-        .forward_at_instances
-        .iter()
-        .map(|s| select_dims(samples_tensor(s, &device), &dims))
-        .collect();
+    let (start, forward) = problem.forward_tensors(&device);
     let mut engine = FusedEngine::new();
     let mut times = Vec::new();
     for rep in 0..=reps.max(1) {

@@ -155,6 +155,26 @@ pub fn select_dims(x: Tensor<2>, dims: &[usize]) -> Tensor<2> {
     Tensor::cat(dims.iter().map(|&i| x.clone().narrow(1, i, 1)).collect(), 1)
 }
 
+/// What the divergence compares of the samples `x` (all coordinates) at an
+/// instance of kernel bandwidth `bandwidth`: the cost coordinates, then
+/// `(c δ cos θ, c δ sin θ)` for each of [`TrainConfig::compared_angles`]
+/// (c = `cost.angle_weight`).
+pub fn divergence_features(config: &TrainConfig, x: Tensor<2>, bandwidth: f64) -> Tensor<2> {
+    let base = select_dims(x.clone(), &config.cost_dims());
+    let angles = config.compared_angles();
+    if angles.is_empty() {
+        return base;
+    }
+    let a = config.cost.angle_weight * bandwidth;
+    let mut parts = vec![base];
+    for &i in &angles {
+        let theta = x.clone().narrow(1, i, 1);
+        parts.push(theta.clone().cos().mul_scalar(a));
+        parts.push(theta.sin().mul_scalar(a));
+    }
+    Tensor::cat(parts, 1)
+}
+
 /// The divergence the config asks for, with kernel bandwidth `bandwidth`.
 pub fn divergence(config: &TrainConfig, q: Tensor<2>, r: Tensor<2>, bandwidth: f64) -> Tensor<1> {
     match config.cost.kind {
@@ -245,13 +265,13 @@ impl<'a> Problem<'a> {
 
     /// The forward clouds as tensors: the reverse start and, per instance,
     /// the cost coordinates of the cloud it is compared with.
-    pub(super) fn forward_tensors(&self, device: &Device) -> (Tensor<2>, Vec<Tensor<2>>) {
-        let dims = self.config.cost_dims();
+    pub fn forward_tensors(&self, device: &Device) -> (Tensor<2>, Vec<Tensor<2>>) {
         let start = samples_tensor(&self.forward_final, device);
         let forward = self
             .forward_at_instances
             .iter()
-            .map(|s| select_dims(samples_tensor(s, device), &dims))
+            .zip(&self.bandwidths)
+            .map(|(s, &h)| divergence_features(self.config, samples_tensor(s, device), h))
             .collect();
         (start, forward)
     }
@@ -278,7 +298,6 @@ impl<'a> Problem<'a> {
         start: Tensor<2>,
         forward: &[Tensor<2>],
     ) -> (Tensor<1>, Vec<Tensor<1>>, Vec<Tensor<2>>) {
-        let dims = self.config.cost_dims();
         let run = self.rollout().run_full(net, start, &self.instance_steps);
         let states = run.states;
         let terms: Vec<Tensor<1>> = states
@@ -286,7 +305,12 @@ impl<'a> Problem<'a> {
             .zip(forward)
             .zip(&self.bandwidths)
             .map(|((x, f), &h)| {
-                divergence(self.config, select_dims(x.clone(), &dims), f.clone(), h)
+                divergence(
+                    self.config,
+                    divergence_features(self.config, x.clone(), h),
+                    f.clone(),
+                    h,
+                )
             })
             .collect();
         let log = self.config.cost.log_divergence;

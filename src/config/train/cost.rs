@@ -113,6 +113,17 @@ pub struct CostConfig {
     /// Unset (default): fixed weights.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub drive_floor: Option<f64>,
+    /// Compare the angle coordinates that the divergence leaves out (the
+    /// heading where the target leaves it free) too, as (c δ cos θ, c δ sin θ)
+    /// beside the cost coordinates, c this weight: a pair of samples then
+    /// also weighs exp(−c² (1 − cos Δθ)) in the kernel, and the reverse
+    /// cloud's headings are matched to the forward cloud's (uniform). Without
+    /// it the heading is a free latent of the policy: every Husky policy
+    /// drives its robots to one final heading (docs/training.md). Training
+    /// only: `eval` and the validation compare the cost coordinates. 0
+    /// (default) leaves the angles out.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub angle_weight: f64,
     /// Bandwidth δ (state units) of the kernel KL that `eval` reports
     /// (default: the training kernel at the target). Fixing it keeps reported
     /// figures comparable when the training kernel changes.

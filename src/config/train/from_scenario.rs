@@ -64,6 +64,9 @@ pub struct Recipe {
     pub drive_floor: Option<f64>,
     /// The learning rate at the last epoch (cosine decay).
     pub final_learning_rate: f64,
+    /// `cost.angle_weight`: the heading compared beside (x, y), so that the
+    /// final headings stay spread (docs/training.md).
+    pub angle_weight: f64,
     /// Where the schedule's growth turns linear, as a multiple of the
     /// target's standard deviation.
     pub steady_spread_ratio: f64,
@@ -105,6 +108,7 @@ pub const RECIPE: Recipe = Recipe {
     path_weight: 0.15,
     drive_floor: None,
     final_learning_rate: 0.0003,
+    angle_weight: 1.0,
     steady_spread_ratio: 5.5,
     corner_speed_share: 0.9,
     hold_s: 8.0,
@@ -327,6 +331,7 @@ impl TrainConfig {
                 drive_ramp_epochs: 0,
                 drive_floor: RECIPE.drive_floor,
                 eval_bandwidth: None,
+                angle_weight: RECIPE.angle_weight,
             },
             policy: PolicyConfig {
                 hidden: RECIPE.hidden.to_vec(),

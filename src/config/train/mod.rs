@@ -481,6 +481,22 @@ impl TrainConfig {
         self.cost.dims.clone().unwrap_or_else(|| self.noise_dims())
     }
 
+    /// The angle coordinates the divergence compares as (cos θ, sin θ)
+    /// beside [`Self::cost_dims`] (`cost.angle_weight`): the domain's angles
+    /// outside the cost coordinates, none without the weight.
+    pub fn compared_angles(&self) -> Vec<usize> {
+        if self.cost.angle_weight <= 0.0 {
+            return Vec::new();
+        }
+        let dims = self.cost_dims();
+        self.domain
+            .angle_dims
+            .iter()
+            .copied()
+            .filter(|a| !dims.contains(a))
+            .collect()
+    }
+
     /// The coordinates the forward process noises: all but the uniform ones.
     pub fn noise_dims(&self) -> Vec<usize> {
         (0..self.state_dim())

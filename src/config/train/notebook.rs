@@ -60,6 +60,7 @@ impl TrainConfig {
                 drive_ramp_epochs: 0,
                 drive_floor: None,
                 eval_bandwidth: None,
+                angle_weight: 0.0,
             },
             policy: PolicyConfig {
                 hidden: hidden.to_vec(),

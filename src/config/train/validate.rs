@@ -189,6 +189,18 @@ impl TrainConfig {
         if let Some(h) = c.eval_bandwidth {
             v.positive("cost.eval_bandwidth", h)?;
         }
+        v.non_negative("cost.angle_weight", c.angle_weight)?;
+        if c.angle_weight > 0.0 {
+            if c.kind != CostKind::Kl {
+                return Err(v.fail("cost.angle_weight", "0 unless cost.kind = \"kl\""));
+            }
+            if self.compared_angles().is_empty() {
+                return Err(v.fail(
+                    "cost.angle_weight",
+                    "0 unless domain.angle_dims has an angle outside the cost coordinates",
+                ));
+            }
+        }
         if let Some(w) = &c.instance_weights {
             v.len("cost.instance_weights", w.len(), c.instances)?;
             for (i, x) in w.iter().enumerate() {

@@ -28,10 +28,20 @@ pub(super) fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>
         }
         // The cost's gradient at the states after step k.
         for &inst in &s.inst_at[k + 1] {
-            for (dd, &dim) in s.cost_dims.iter().enumerate() {
+            let length = f64::from(s.angle_length[inst]);
+            for (dd, &feature) in s.kl_features.iter().enumerate() {
+                let dim = feature.dim();
                 let g = &grad[inst][dd * m8 + c.offset..dd * m8 + c.offset + c.n];
-                for (a, &gv) in c.adj[dim * cw..dim * cw + c.n].iter_mut().zip(g) {
-                    *a += gv;
+                let after = &c.xs[(k + 1) * d * cw + dim * cw..][..c.n];
+                let adj = &mut c.adj[dim * cw..dim * cw + c.n];
+                if let KlFeature::State(_) = feature {
+                    for (a, &gv) in adj.iter_mut().zip(g) {
+                        *a += gv;
+                    }
+                } else {
+                    for ((a, &gv), &x) in adj.iter_mut().zip(g).zip(after) {
+                        *a += gv * feature.slope(f64::from(x), length) as f32;
+                    }
                 }
             }
         }

@@ -44,7 +44,7 @@ pub(super) struct CrossRow {
 impl Kl {
     pub(super) fn new(problem: &Problem, chunks: &[Chunk], s: &Setup, m: usize) -> Self {
         let m8 = padded(m);
-        let dc = s.cost_dims.len();
+        let dc = s.kl_features.len();
         let n = s.instance_steps.len();
         let scales: Vec<f64> = problem
             .bandwidths
@@ -55,12 +55,15 @@ impl Kl {
         let mut r = Vec::with_capacity(n);
         for (k, &step) in s.instance_steps.iter().enumerate() {
             let sk = scales[k] as f32;
+            let length = f64::from(s.angle_length[k]);
             let mut qk = vec![SENTINEL; dc * m8];
             for c in chunks {
                 let xs = &c.xs[step * s.d * c.cw..];
-                for (dd, &dim) in s.cost_dims.iter().enumerate() {
+                for (dd, &feature) in s.kl_features.iter().enumerate() {
+                    let dim = feature.dim();
                     for lane in 0..c.n {
-                        qk[dd * m8 + c.offset + lane] = xs[dim * c.cw + lane] * sk;
+                        let x = f64::from(xs[dim * c.cw + lane]);
+                        qk[dd * m8 + c.offset + lane] = feature.value(x, length) as f32 * sk;
                     }
                 }
             }
@@ -68,8 +71,9 @@ impl Kl {
             let f = &problem.forward_at_instances[k];
             let mut rk = vec![SENTINEL; dc * m8];
             for j in 0..f.len() {
-                for (dd, &dim) in s.cost_dims.iter().enumerate() {
-                    rk[dd * m8 + j] = f.data[j * f.dim + dim] as f32 * sk;
+                for (dd, &feature) in s.kl_features.iter().enumerate() {
+                    let x = f.data[j * f.dim + feature.dim()];
+                    rk[dd * m8 + j] = feature.value(x, length) as f32 * sk;
                 }
             }
             r.push(rk);

@@ -87,8 +87,11 @@ pub fn unsupported(config: &TrainConfig) -> Option<String> {
             config.system
         ));
     }
-    if config.cost.kind == CostKind::Kl && config.cost_dims().len() > MAX_COST_DIMS {
-        return Some(format!("more than {MAX_COST_DIMS} cost.dims"));
+    let kl_features = config.cost_dims().len() + 2 * config.compared_angles().len();
+    if config.cost.kind == CostKind::Kl && kl_features > MAX_COST_DIMS {
+        return Some(format!(
+            "more than {MAX_COST_DIMS} compared coordinates (cost.dims, two per angle with cost.angle_weight)"
+        ));
     }
     None
 }
@@ -352,11 +355,61 @@ struct Setup<'a> {
     /// Instances measured after each step index 0 ..= steps.
     inst_at: Vec<Vec<usize>>,
     cost_dims: Vec<usize>,
+    /// What the kernel KL compares, in order ([`super::train::divergence_features`]).
+    kl_features: Vec<KlFeature>,
+    /// Per instance: c δ, the length of the angle features.
+    angle_length: Vec<f32>,
     /// The running cost on the controls, if any.
     drive: Option<Drive>,
     /// The obstacles, if any.
     obstacles: Option<Obstacles<'a>>,
     isa: Isa,
+}
+
+/// One coordinate the kernel KL compares: a state coordinate, or c δ times
+/// the cosine or sine of an angle coordinate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum KlFeature {
+    State(usize),
+    Cos(usize),
+    Sin(usize),
+}
+
+impl KlFeature {
+    /// The features of `config`: its cost coordinates, then (cos, sin) of
+    /// each compared angle.
+    fn of(config: &TrainConfig) -> Vec<Self> {
+        let mut f: Vec<Self> = config.cost_dims().into_iter().map(Self::State).collect();
+        for a in config.compared_angles() {
+            f.extend([Self::Cos(a), Self::Sin(a)]);
+        }
+        f
+    }
+
+    /// The feature's value for state coordinate value `x` (`length`: c δ).
+    fn value(self, x: f64, length: f64) -> f64 {
+        match self {
+            Self::State(_) => x,
+            Self::Cos(_) => length * x.cos(),
+            Self::Sin(_) => length * x.sin(),
+        }
+    }
+
+    /// The state coordinate it reads.
+    fn dim(self) -> usize {
+        match self {
+            Self::State(d) | Self::Cos(d) | Self::Sin(d) => d,
+        }
+    }
+
+    /// d(value)/dx at `x`.
+    fn slope(self, x: f64, length: f64) -> f64 {
+        match self {
+            Self::State(_) => 1.0,
+            Self::Cos(_) => -length * x.sin(),
+            Self::Sin(_) => length * x.cos(),
+        }
+    }
 }
 
 /// [`super::rollout::DriveCost`] in the kernels' terms: the gradient of
@@ -460,6 +513,12 @@ impl<'a> Setup<'a> {
             instance_steps: problem.instance_steps.clone(),
             inst_at,
             cost_dims: problem.config.cost_dims(),
+            kl_features: KlFeature::of(problem.config),
+            angle_length: problem
+                .bandwidths
+                .iter()
+                .map(|&h| (problem.config.cost.angle_weight * h) as f32)
+                .collect(),
             drive: super::rollout::DriveCost::of(problem.config, meta, problem.drive_scale).map(
                 |c| Drive {
                     reverse: c.reverse,
