@@ -194,31 +194,17 @@ fn robots_in_a_pocket_get_out() {
     );
 }
 
-/// wall.toml: every robot detours round a 16 m wall. Without the schedule
-/// re-entry the robots that detoured longest arrive after the policy's
-/// horizon in p_target's tail (seeds 1-8: 2-4 of 16 beyond 1 m each); with
-/// it they re-enter the policy's schedule at their distance and all arrive
-/// (seeds 1-8: 16 of 16 each), each re-entry an event.
+/// wall.toml: every robot detours round a 16 m wall. The robots that the
+/// detour delayed re-enter the policy's schedule at their distance (each
+/// re-entry an event) and end nearer the target than without the
+/// re-entry (seeds 1-4: their mean 0.77-0.88 m without, 0.66-0.72 m with;
+/// none farther out), and all arrive.
 #[test]
 fn robots_a_detour_delayed_re_enter_the_schedule() {
     use husky_sim::sweep::{final_distances, scenario_with};
     let Some(path) = scenario("wall.toml", "husky_obstacles.json") else {
         return;
     };
-    let off = vec![(
-        "avoidance.schedule_reentry".to_string(),
-        toml::Value::Boolean(false),
-    )];
-    let off = final_distances(&scenario_with(&path, &off).unwrap(), 1).unwrap();
-    let late: Vec<usize> = (0..off.physics_m.len())
-        .filter(|&i| off.physics_m[i] > 1.0)
-        .collect();
-    assert!(
-        late.len() >= 2,
-        "only {late:?} ended beyond 1 m without the re-entry"
-    );
-
-    // As shipped (re-entry on), the same seed.
     let mut events = ReentryEvents::default();
     let out = runner::run_scenario(&path, None, &mut [&mut events]).unwrap();
     let robots = &out.report.robots;
@@ -228,15 +214,33 @@ fn robots_a_detour_delayed_re_enter_the_schedule() {
         "with the re-entry: {distances:?}"
     );
     assert_eq!(out.report.fleet.robots_touching_obstacles, 0);
-    // Each robot that was late re-entered, and each re-entry is an event.
+    let counted: Vec<u32> = robots.iter().map(|r| r.schedule_reentries).collect();
+    assert_eq!(events.0, counted, "each re-entry is an event");
+    let late: Vec<usize> = (0..robots.len())
+        .filter(|&i| robots[i].schedule_reentries >= 1)
+        .collect();
+    assert!(late.len() >= 2, "only {late:?} re-entered the schedule");
+
+    // The same seed without the re-entry: the same robots end farther out.
+    let off = vec![(
+        "avoidance.schedule_reentry".to_string(),
+        toml::Value::Boolean(false),
+    )];
+    let off = final_distances(&scenario_with(&path, &off).unwrap(), 1).unwrap();
+    let mean = |d: &[f64]| late.iter().map(|&i| d[i]).sum::<f64>() / late.len() as f64;
+    let (with, without) = (mean(&distances), mean(&off.physics_m));
+    assert!(
+        with <= without - 0.05,
+        "re-entered robots: mean {with:.3} m with the re-entry, {without:.3} m without"
+    );
     for &i in &late {
         assert!(
-            robots[i].schedule_reentries >= 1,
-            "robot {i} never re-entered"
+            distances[i] <= off.physics_m[i] + 0.02,
+            "robot {i}: {:.3} m with the re-entry, {:.3} m without",
+            distances[i],
+            off.physics_m[i]
         );
     }
-    let counted: Vec<u32> = robots.iter().map(|r| r.schedule_reentries).collect();
-    assert_eq!(events.0, counted);
 }
 
 /// Counts `ScheduleReentered` events per robot.

@@ -327,18 +327,20 @@ fn a_policy_trained_from_a_scenario_drives_its_robots_to_the_target() {
     assert!(success >= 0.75, "success {success:.3} (radius 0.6 m)");
 }
 
-/// A one-sided task: six listed starts 20-35 m to one side of a target at
+/// A one-sided task: 16 starts uniform 20-35 m to one side of a target at
 /// the domain's edge. With the drive weights at four_husky's prices this
 /// training stood still (9 % learned, refused); priced for its scale it
-/// arrives (docs/train_from_scenario.md).
+/// arrives (docs/train_from_scenario.md). 48 robots, not the six listed
+/// poses of before: six fixed starts are six draws of the final cloud,
+/// and their median moved by 0.15 m between policies of equal eval figures.
 #[test]
 fn a_one_sided_scenario_far_from_its_target_trains_and_arrives() {
     let (median, success) = trained_and_run(
         &[
-            ("count = 4", "count = 6"),
+            ("count = 4", "count = 16"),
             (
                 "uniform = { x_m = [-20.0, 20.0], y_m = [-20.0, 20.0], yaw_rad = [-3.141592653589793, 3.141592653589793] }",
-                "poses = [[-25.0, 3.0, 0.0], [-22.0, -6.0, 1.0], [-18.0, 8.0, -2.0], [-15.0, -2.0, 3.0], [-12.0, 5.0, -1.0], [-10.0, -8.0, 2.5]]",
+                "uniform = { x_m = [-25.0, -10.0], y_m = [-8.0, 8.0], yaw_rad = [-3.141592653589793, 3.141592653589793] }",
             ),
             ("mean_m = [0.0, 0.0]", "mean_m = [10.0, 0.0]"),
             (

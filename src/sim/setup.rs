@@ -348,7 +348,7 @@ pub fn prepare(scenario: &Scenario, seed: Option<u64>) -> Result<(RunSetup, Poli
         p.time_scale,
     );
     let f = &scenario.file;
-    let commander = match p.after_horizon_in(!f.obstacles.is_empty(), f.world.robot_collisions) {
+    let commander = match p.after_horizon_in(f.world.robot_collisions) {
         AfterHorizon::Stop => commander.stopping_at_horizon(),
         AfterHorizon::Hold => commander,
     };

@@ -18,8 +18,8 @@ pub struct PolicyConfig {
     /// input is `t · k`, and its yaw rate becomes `ω · k`.
     pub time_scale: f64,
     /// What a robot does once its policy clock has passed the policy's
-    /// horizon (default: `stop`, but `hold` where robots can be delayed: in
-    /// scenarios with obstacles or robot collisions).
+    /// horizon (default: `stop`, but `hold` where robots yield to each
+    /// other: with robot collisions).
     pub after_horizon: Option<AfterHorizon>,
 }
 
@@ -35,16 +35,18 @@ impl Default for PolicyConfig {
 }
 
 impl PolicyConfig {
-    /// `after_horizon`, or its default for a scenario with or without
-    /// obstacles and robot collisions: robots that detour or yield arrive
-    /// after the horizon, and the field of its end brings them in.
-    pub fn after_horizon_in(&self, has_obstacles: bool, robot_collisions: bool) -> AfterHorizon {
-        self.after_horizon
-            .unwrap_or(if has_obstacles || robot_collisions {
-                AfterHorizon::Hold
-            } else {
-                AfterHorizon::Stop
-            })
+    /// `after_horizon`, or its default for a scenario with or without robot
+    /// collisions: robots that yield in a crowd arrive after the horizon,
+    /// and the field of its end brings them in. A robot delayed by an
+    /// obstacle needs no hold: its clock waits during the detour and it
+    /// rejoins the schedule after it (`[avoidance] schedule_reentry`), and
+    /// holding the field spreads the cloud (docs/obstacles.md).
+    pub fn after_horizon_in(&self, robot_collisions: bool) -> AfterHorizon {
+        self.after_horizon.unwrap_or(if robot_collisions {
+            AfterHorizon::Hold
+        } else {
+            AfterHorizon::Stop
+        })
     }
 }
 
