@@ -344,6 +344,21 @@ fn bad_training_configs_name_the_field() {
             "[cost]\ndrive_floor = 1.5\n",
             &["t.toml", "cost.drive_floor", "[0, 1]"],
         ),
+        (
+            "[cost]\n",
+            "[cost]\nangle_weight = -1.0\n",
+            &["t.toml", "cost.angle_weight"],
+        ),
+        (
+            "[cost]\n",
+            "[cost]\nangle_weight = 1.0\n",
+            &["t.toml", "cost.angle_weight", "domain.angle_dims"],
+        ),
+        (
+            "kind = \"kl\"",
+            "kind = \"moments\"\nangle_weight = 1.0",
+            &["t.toml", "cost.angle_weight", "kl"],
+        ),
     ] {
         let c = Case::new();
         c.edit("t.toml", from, to);
