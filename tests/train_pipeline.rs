@@ -7,8 +7,9 @@ mod support;
 use burn::tensor::{Device, Tensor, TensorData};
 use husky_sim::control::network::Mlp;
 use husky_sim::control::policy::Policy;
+use husky_sim::control::problem::Problem;
 use husky_sim::control::rollout::Rollout;
-use husky_sim::control::train::{train, Problem, TrainObserver};
+use husky_sim::control::train::{train, TrainObserver};
 use std::process::Command;
 
 use support::train::{short, short_toml};

@@ -8,7 +8,7 @@
 use crate::config::train::TrainConfig;
 use crate::control::fused::FusedEngine;
 use crate::control::network::Mlp;
-use crate::control::train::Problem;
+use crate::control::problem::Problem;
 use crate::error::Result;
 use crate::geom::obstacles::ObstacleSpec;
 use burn::optim::{AdamConfig, GradientsParams};
@@ -104,7 +104,7 @@ fn time_epochs(problem: &Problem, reps: usize, fused: bool) -> f64 {
             net.gradients_from(&epoch.grads, &grad_device)
         } else {
             let (cost, _, _) = problem.cost(&net, start.clone(), &forward);
-            let _ = crate::control::train::scalar(&cost);
+            let _ = crate::control::problem::scalar(&cost);
             GradientsParams::from_grads(cost.backward(), &net)
         };
         net = optim.step(0.005, net, grads);

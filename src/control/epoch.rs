@@ -3,7 +3,8 @@
 //! autodiff over the rollout. The training loop sees one [`EpochResult`].
 
 use super::network::Mlp;
-use super::train::{scalar, uses_fused, Problem};
+use super::problem::{scalar, Problem};
+use super::train::uses_fused;
 use crate::config::train::{Engine, TrainConfig};
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor};

@@ -4,9 +4,9 @@
 use super::diffusion::{sample_initial, sample_target, Region, Samples};
 use super::network::Mlp;
 use super::policy::Policy;
+use super::problem::{bandwidth_for, divergence, samples_tensor, scalar, select_dims};
 use super::rollout::Rollout;
 use super::system;
-use super::train::{bandwidth_for, divergence, samples_tensor, scalar, select_dims};
 use crate::config::train::TrainConfig;
 use crate::error::{Error, Result};
 use crate::geom::obstacles::ObstacleField;

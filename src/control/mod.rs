@@ -9,6 +9,7 @@ pub mod fused;
 pub mod network;
 mod plateau;
 pub mod policy;
+pub mod problem;
 pub mod provenance;
 pub mod rollout;
 pub mod system;

@@ -60,8 +60,8 @@ use moments::*;
 use obstacles::*;
 
 use super::policy::MlpWeights;
+use super::problem::Problem;
 use super::system::ControlAffine;
-use super::train::Problem;
 use crate::config::train::{CostKind, TrainConfig};
 use rayon::prelude::*;
 use simd::{Portable, LANES};
@@ -355,7 +355,7 @@ struct Setup<'a> {
     /// Instances measured after each step index 0 ..= steps.
     inst_at: Vec<Vec<usize>>,
     cost_dims: Vec<usize>,
-    /// What the kernel KL compares, in order ([`super::train::divergence_features`]).
+    /// What the kernel KL compares, in order ([`super::problem::divergence_features`]).
     kl_features: Vec<KlFeature>,
     /// Per instance: c δ, the length of the angle features.
     angle_length: Vec<f32>,
