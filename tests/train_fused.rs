@@ -289,9 +289,9 @@ fn fused_epoch_matches_burn_with_the_heading_in_the_divergence() {
 }
 
 /// The mean term beside the KL (`cost.mean_weight`): the same cost and
-/// gradient on both engines, and each instance costs w ln(1 + D + M), M =
-/// weight × ½ Σ_d ((mean_q − mean_r) / std_r)² recomputed here from the
-/// reverse states and the forward clouds.
+/// gradient on both engines, and the cost grows by exactly
+/// weight × Σ_k w_k ½ Σ_d ((mean_q − mean_r) / std_r)², recomputed here from
+/// the reverse states and the forward clouds.
 #[test]
 fn fused_epoch_matches_burn_with_the_mean_term() {
     let plain = with_drive_terms(husky_small(100));
@@ -312,26 +312,20 @@ fn fused_epoch_matches_burn_with_the_mean_term() {
     let d = config.state_dim();
     let weights = config.instance_weights();
     let mut expected = 0.0;
-    let mut mean_sum = 0.0;
     for (k, states) in with.states.iter().enumerate() {
         let forward = &problem.forward_at_instances[k];
-        let mut mean_term = 0.0;
         for dim in config.cost_dims() {
             let m = states.len() / d;
             let mean_q = (0..m).map(|i| states[i * d + dim] as f64).sum::<f64>() / m as f64;
             let r: Vec<f64> = (0..forward.len()).map(|j| forward.data[j * d + dim]).collect();
             let mean_r = r.iter().sum::<f64>() / r.len() as f64;
             let var_r = r.iter().map(|x| (x - mean_r).powi(2)).sum::<f64>() / r.len() as f64;
-            mean_term += 50.0 * 0.5 * (mean_q - mean_r).powi(2) / var_r;
+            expected += 50.0 * weights[k] * 0.5 * (mean_q - mean_r).powi(2) / var_r;
         }
-        let kl = with.per_instance[k];
-        assert_eq!(kl, without.per_instance[k], "the KL itself is unchanged");
-        expected += weights[k] * ((1.0 + kl + mean_term).ln() - (1.0 + kl).ln());
-        mean_sum += mean_term;
     }
     let added = with.cost - without.cost;
     eprintln!("mean term {added:.5} (recomputed {expected:.5})");
-    assert!(mean_sum > 1e-2, "the test network ends off the forward means");
+    assert!(expected > 1e-3, "the test network ends off the forward means");
     assert!(
         (added - expected).abs() <= 1e-4 * expected,
         "the mean term adds {added}, recomputed {expected}"

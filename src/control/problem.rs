@@ -261,31 +261,26 @@ impl<'a> Problem<'a> {
                 )
             })
             .collect();
-        // Each instance costs w ln(1 + D + mean term) (or w (D + mean term)).
-        let divergences: Vec<Tensor<1>> = if self.config.cost.mean_weight > 0.0 {
-            terms
-                .iter()
-                .zip(self.mean_terms(&states))
-                .map(|(t, mean)| t.clone() + mean)
-                .collect()
-        } else {
-            terms.clone()
-        };
         let log = self.config.cost.log_divergence;
-        let cost = divergences
-            .into_iter()
+        let cost = terms
+            .iter()
             .zip(&self.weights)
             .map(|(t, &w)| {
                 let t = if log {
                     // ln(1 + max(D, −1/2)), as the fused engine's.
-                    t.clamp_min(-0.5).add_scalar(1.0).log()
+                    t.clone().clamp_min(-0.5).add_scalar(1.0).log()
                 } else {
-                    t
+                    t.clone()
                 };
                 t.mul_scalar(w)
             })
             .reduce(|a, b| a + b)
             .expect("at least one instance");
+        let cost = if self.config.cost.mean_weight > 0.0 {
+            cost + self.mean_term(&states)
+        } else {
+            cost
+        };
         let w = self.config.cost.obstacle_weight;
         let cost = if w > 0.0 {
             cost + run.intrusion.mul_scalar(w)
@@ -302,9 +297,9 @@ impl<'a> Problem<'a> {
 }
 
 impl Problem<'_> {
-    /// The mean term (`cost.mean_weight`) of the reverse states at each
-    /// instance: see [`MeanTarget`].
-    fn mean_terms(&self, states: &[Tensor<2>]) -> Vec<Tensor<1>> {
+    /// The mean term (`cost.mean_weight`) of the reverse states at the
+    /// instances, instance-weighted: see [`MeanTarget`].
+    fn mean_term(&self, states: &[Tensor<2>]) -> Tensor<1> {
         let device = &states[0].device();
         let dims = self.config.cost_dims();
         let weight = self.config.cost.mean_weight;
@@ -315,13 +310,15 @@ impl Problem<'_> {
         states
             .iter()
             .zip(&self.mean_targets)
-            .map(|(x, target)| {
+            .zip(&self.weights)
+            .map(|((x, target), &w)| {
                 let offset = select_dims(x.clone(), &dims).mean_dim(0) - vector(&target.mean);
                 (offset.clone() * offset * vector(&target.inv_var))
                     .sum()
-                    .mul_scalar(0.5 * weight)
+                    .mul_scalar(0.5 * weight * w)
             })
-            .collect()
+            .reduce(|a, b| a + b)
+            .expect("at least one instance")
     }
 }
 

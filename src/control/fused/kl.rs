@@ -111,10 +111,8 @@ impl Kl {
     }
 
     /// The divergence per instance and its gradient with respect to the
-    /// reverse states, per instance `[dc][m8]`, already weighted. `extra`
-    /// (empty, or one per instance) is added to each divergence where the
-    /// logarithm's slope is taken: the cost is ln(1 + KL + extra).
-    pub(super) fn run(&self, isa: Isa, extra: &[f64]) -> (Vec<f64>, Vec<Vec<f32>>) {
+    /// reverse states, per instance `[dc][m8]`, already weighted.
+    pub(super) fn run(&self, isa: Isa) -> (Vec<f64>, Vec<Vec<f32>>) {
         let (m, m8, n, dc) = (self.m, self.m8, self.q.len(), self.dc);
         let block = 8;
         let mut cross = vec![CrossRow::default(); n * m];
@@ -160,7 +158,7 @@ impl Kl {
         let mut grad = vec![vec![0.0f32; dc * m8]; n];
         for (k, g) in grad.iter_mut().enumerate() {
             let chain = if self.log_divergence {
-                log_divergence_slope(values[k] + extra.get(k).copied().unwrap_or(0.0))
+                log_divergence_slope(values[k])
             } else {
                 1.0
             };

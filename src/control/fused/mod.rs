@@ -188,30 +188,26 @@ impl FusedEngine {
             Vec::new()
         };
         let m8 = padded(m);
-        let means = mean_terms(problem, &self.chunks, &setup, m);
-        let extra: Vec<f64> = means.iter().map(|t| t.value).collect();
         let (per_instance, mut grad) = match problem.config.cost.kind {
-            CostKind::Kl => Kl::new(problem, &self.chunks, &setup, m).run(self.isa, &extra),
+            CostKind::Kl => Kl::new(problem, &self.chunks, &setup, m).run(self.isa),
             CostKind::Moments => moments(problem, &self.chunks, &setup, m, m8),
         };
-        // Each instance costs w ln(1 + D + mean term) (or w (D + mean term)).
-        let divergences: Vec<f64> = per_instance
-            .iter()
-            .enumerate()
-            .map(|(k, &v)| v + extra.get(k).copied().unwrap_or(0.0))
-            .collect();
-        let log = problem.config.cost.log_divergence;
-        let cost = divergences
+        let cost = per_instance
             .iter()
             .zip(&problem.weights)
-            .map(|(&v, w)| w * if log { log_divergence(v) } else { v })
+            .map(|(&v, w)| {
+                w * if problem.config.cost.log_divergence {
+                    log_divergence(v)
+                } else {
+                    v
+                }
+            })
             .sum::<f64>();
-        let chains: Vec<f64> = divergences
-            .iter()
-            .zip(&problem.weights)
-            .map(|(&v, w)| w * if log { log_divergence_slope(v) } else { 1.0 })
-            .collect();
-        add_mean_gradients(&means, &chains, &self.chunks, m8, &mut grad);
+        let cost = if problem.config.cost.mean_weight > 0.0 {
+            cost + add_mean_term(problem, &self.chunks, &setup, m, m8, &mut grad)
+        } else {
+            cost
+        };
         self.chunks
             .par_iter_mut()
             .for_each(|c| run_chunk_backward(c, &setup, &grad, m8));

@@ -64,68 +64,43 @@ pub(super) fn moments(
     (values, grads)
 }
 
-/// The mean term of one instance (`cost.mean_weight`, see
-/// [`crate::control::problem::MeanTarget`]), added to the instance's
-/// divergence before `cost.log_divergence` takes its logarithm.
-pub(super) struct MeanTerm {
-    /// weight × ½ Σ_d (mean_q,d − mean_d)² inv_var_d.
-    pub(super) value: f64,
-    /// Per cost coordinate: its derivative with respect to each reverse
-    /// state's coordinate (the same for every sample).
-    pub(super) slopes: Vec<f64>,
-}
-
-/// The mean term at every instance (empty without `cost.mean_weight`).
-pub(super) fn mean_terms(problem: &Problem, chunks: &[Chunk], s: &Setup, m: usize) -> Vec<MeanTerm> {
-    let weight = problem.config.cost.mean_weight;
-    if weight <= 0.0 {
-        return Vec::new();
-    }
-    s.instance_steps
-        .iter()
-        .zip(&problem.mean_targets)
-        .map(|(&step, target)| {
-            let mut term = MeanTerm {
-                value: 0.0,
-                slopes: Vec::with_capacity(s.cost_dims.len()),
-            };
-            for (dd, &dim) in s.cost_dims.iter().enumerate() {
-                let mean = chunks
-                    .iter()
-                    .flat_map(|c| {
-                        let row = &c.xs[(step * s.d + dim) * c.cw..];
-                        row[..c.n].iter().map(|&v| v as f64)
-                    })
-                    .sum::<f64>()
-                    / m as f64;
-                let offset = mean - target.mean[dd];
-                term.value += 0.5 * weight * offset * offset * target.inv_var[dd];
-                term.slopes.push(weight * offset * target.inv_var[dd] / m as f64);
-            }
-            term
-        })
-        .collect()
-}
-
-/// Add each instance's mean-term gradient, times `chains[k]` (the instance
-/// weight and the slope of the logarithm), to `grads` (per instance
-/// `[dd][m8]`; the cost coordinates come first in the KL's features).
-pub(super) fn add_mean_gradients(
-    terms: &[MeanTerm],
-    chains: &[f64],
+/// The mean term (`cost.mean_weight`, see
+/// [`crate::control::problem::MeanTarget`]) of the reverse states at the
+/// instances: its instance-weighted value, with its gradient added to
+/// `grads` (per instance `[dd][m8]`, `dd` the cost coordinates, which come
+/// first in the KL's features as in the moment cost's).
+pub(super) fn add_mean_term(
+    problem: &Problem,
     chunks: &[Chunk],
+    s: &Setup,
+    m: usize,
     m8: usize,
     grads: &mut [Vec<f32>],
-) {
-    for ((term, &chain), g) in terms.iter().zip(chains).zip(grads) {
-        for (dd, &slope) in term.slopes.iter().enumerate() {
-            let slope = (chain * slope) as f32;
+) -> f64 {
+    let weight = problem.config.cost.mean_weight;
+    let mut total = 0.0;
+    for (k, &step) in s.instance_steps.iter().enumerate() {
+        let target = &problem.mean_targets[k];
+        let w = weight * problem.weights[k];
+        for (dd, &dim) in s.cost_dims.iter().enumerate() {
+            let mean = chunks
+                .iter()
+                .flat_map(|c| {
+                    let row = &c.xs[(step * s.d + dim) * c.cw..];
+                    row[..c.n].iter().map(|&v| v as f64)
+                })
+                .sum::<f64>()
+                / m as f64;
+            let offset = mean - target.mean[dd];
+            total += 0.5 * w * offset * offset * target.inv_var[dd];
+            let slope = (w * offset * target.inv_var[dd] / m as f64) as f32;
             for c in chunks {
                 let lanes = dd * m8 + c.offset..dd * m8 + c.offset + c.n;
-                g[lanes].iter_mut().for_each(|x| *x += slope);
+                grads[k][lanes].iter_mut().for_each(|g| *g += slope);
             }
         }
     }
+    total
 }
 
 /// Mean and standard deviation (Bessel's correction, +1e-12 under the root
