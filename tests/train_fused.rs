@@ -288,50 +288,6 @@ fn fused_epoch_matches_burn_with_the_heading_in_the_divergence() {
     );
 }
 
-/// The mean term beside the KL (`cost.mean_weight`): the same cost and
-/// gradient on both engines, and the cost grows by exactly
-/// weight × Σ_k w_k ½ Σ_d ((mean_q − mean_r) / std_r)², recomputed here from
-/// the reverse states and the forward clouds.
-#[test]
-fn fused_epoch_matches_burn_with_the_mean_term() {
-    let plain = with_drive_terms(husky_small(100));
-    let mut config = plain.clone();
-    config.cost.angle_weight = 1.0;
-    config.cost.log_divergence = true;
-    let without_mean = config.clone();
-    config.cost.mean_weight = 50.0;
-    let (c, g) = compare(&config, &mut FusedEngine::new(), 4);
-    eprintln!("husky with the mean term: cost {c:.1e}, gradient {g:.1e}");
-    let (c, g) = compare(&config, &mut FusedEngine::portable(), 5);
-    eprintln!("the same, portable: cost {c:.1e}, gradient {g:.1e}");
-
-    let net = initial_weights(&config, 4);
-    let problem = Problem::new(&config).unwrap();
-    let with = FusedEngine::new().epoch(&problem, &net, true);
-    let without = FusedEngine::new().epoch(&Problem::new(&without_mean).unwrap(), &net, false);
-    let d = config.state_dim();
-    let weights = config.instance_weights();
-    let mut expected = 0.0;
-    for (k, states) in with.states.iter().enumerate() {
-        let forward = &problem.forward_at_instances[k];
-        for dim in config.cost_dims() {
-            let m = states.len() / d;
-            let mean_q = (0..m).map(|i| states[i * d + dim] as f64).sum::<f64>() / m as f64;
-            let r: Vec<f64> = (0..forward.len()).map(|j| forward.data[j * d + dim]).collect();
-            let mean_r = r.iter().sum::<f64>() / r.len() as f64;
-            let var_r = r.iter().map(|x| (x - mean_r).powi(2)).sum::<f64>() / r.len() as f64;
-            expected += 50.0 * weights[k] * 0.5 * (mean_q - mean_r).powi(2) / var_r;
-        }
-    }
-    let added = with.cost - without.cost;
-    eprintln!("mean term {added:.5} (recomputed {expected:.5})");
-    assert!(expected > 1e-3, "the test network ends off the forward means");
-    assert!(
-        (added - expected).abs() <= 1e-4 * expected,
-        "the mean term adds {added}, recomputed {expected}"
-    );
-}
-
 #[test]
 fn fused_epoch_matches_burn_at_a_trained_network() {
     // Saturated controls, clamped and wrapped states, a cloud near its

@@ -116,29 +116,6 @@ pub fn bandwidth_for(config: &TrainConfig, reference: &Samples) -> f64 {
     config.cost.bandwidth * spread
 }
 
-/// What the mean term (`cost.mean_weight`) compares the reverse cloud with
-/// at one instance: the forward cloud's mean and 1 / variance per cost
-/// coordinate. The term is `weight × ½ Σ_d (mean_q,d − mean_d)² inv_var_d`,
-/// its gradient on each of M samples `weight × (mean_q,d − mean_d) inv_var_d / M`.
-#[derive(Debug, Clone)]
-pub struct MeanTarget {
-    /// The forward cloud's mean per cost coordinate.
-    pub mean: Vec<f64>,
-    /// 1 / its variance per cost coordinate.
-    pub inv_var: Vec<f64>,
-}
-
-impl MeanTarget {
-    /// The target of the forward cloud `forward`, over `dims`.
-    pub fn of(forward: &Samples, dims: &[usize]) -> Self {
-        let (mean, std) = super::eval::mean_std(forward);
-        Self {
-            mean: dims.iter().map(|&d| mean[d]).collect(),
-            inv_var: dims.iter().map(|&d| 1.0 / std[d].powi(2).max(1e-12)).collect(),
-        }
-    }
-}
-
 /// The training problem: forward snapshots and everything an epoch needs.
 pub struct Problem<'a> {
     /// The config.
@@ -164,8 +141,6 @@ pub struct Problem<'a> {
     pub forward_final: Samples,
     /// Kernel bandwidth per instance.
     pub bandwidths: Vec<f64>,
-    /// What the mean term compares with, per instance.
-    pub mean_targets: Vec<MeanTarget>,
     /// This epoch's factors of the running cost's weights
     /// ([`super::rollout::drive_scale`]).
     pub drive_scale: [f64; 4],
@@ -179,7 +154,6 @@ impl<'a> Problem<'a> {
         let meta = policy_meta(config, system.as_ref())?;
         let mut problem = Self {
             bandwidths: Vec::new(),
-            mean_targets: Vec::new(),
             config,
             system,
             meta,
@@ -206,8 +180,6 @@ impl<'a> Problem<'a> {
         let mut snaps = run_forward(config, rng, &self.target, &keep);
         self.forward_final = snaps.pop().expect("final snapshot");
         self.bandwidths = snaps.iter().map(|s| bandwidth_for(config, s)).collect();
-        let dims = config.cost_dims();
-        self.mean_targets = snaps.iter().map(|s| MeanTarget::of(s, &dims)).collect();
         self.forward_at_instances = snaps;
     }
 
@@ -276,11 +248,6 @@ impl<'a> Problem<'a> {
             })
             .reduce(|a, b| a + b)
             .expect("at least one instance");
-        let cost = if self.config.cost.mean_weight > 0.0 {
-            cost + self.mean_term(&states)
-        } else {
-            cost
-        };
         let w = self.config.cost.obstacle_weight;
         let cost = if w > 0.0 {
             cost + run.intrusion.mul_scalar(w)
@@ -293,32 +260,6 @@ impl<'a> Problem<'a> {
             cost
         };
         (cost, terms, states)
-    }
-}
-
-impl Problem<'_> {
-    /// The mean term (`cost.mean_weight`) of the reverse states at the
-    /// instances, instance-weighted: see [`MeanTarget`].
-    fn mean_term(&self, states: &[Tensor<2>]) -> Tensor<1> {
-        let device = &states[0].device();
-        let dims = self.config.cost_dims();
-        let weight = self.config.cost.mean_weight;
-        let vector = |v: &[f64]| {
-            let data: Vec<f32> = v.iter().map(|&x| x as f32).collect();
-            Tensor::<2>::from_data(TensorData::new(data, [1, v.len()]), device)
-        };
-        states
-            .iter()
-            .zip(&self.mean_targets)
-            .zip(&self.weights)
-            .map(|((x, target), &w)| {
-                let offset = select_dims(x.clone(), &dims).mean_dim(0) - vector(&target.mean);
-                (offset.clone() * offset * vector(&target.inv_var))
-                    .sum()
-                    .mul_scalar(0.5 * weight * w)
-            })
-            .reduce(|a, b| a + b)
-            .expect("at least one instance")
     }
 }
 

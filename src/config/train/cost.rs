@@ -124,16 +124,6 @@ pub struct CostConfig {
     /// (default) leaves the angles out.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub angle_weight: f64,
-    /// Weight of a mean term beside the divergence at each instance:
-    /// ½ Σ_d ((mean_q,d − mean_r,d) / std_r,d)² over the cost coordinates
-    /// (the mean part of the Gaussian KL), with the instance weights. The
-    /// kernel KL's gradient on a shift of the whole cloud is weak against
-    /// its sampling noise near the target, and a policy can end a tenth of a
-    /// metre off-centre (docs/training.md); this term's gradient is the same
-    /// for every sample. Not inside `log_divergence`. 0 (default) leaves it
-    /// out.
-    #[serde(default, skip_serializing_if = "is_zero")]
-    pub mean_weight: f64,
     /// Bandwidth δ (state units) of the kernel KL that `eval` reports
     /// (default: the training kernel at the target). Fixing it keeps reported
     /// figures comparable when the training kernel changes.

@@ -67,8 +67,6 @@ pub struct Recipe {
     /// `cost.angle_weight`: the heading compared beside (x, y), so that the
     /// final headings stay spread (docs/training.md).
     pub angle_weight: f64,
-    /// `cost.mean_weight`: the mean term beside the divergence.
-    pub mean_weight: f64,
     /// Where the schedule's growth turns linear, as a multiple of the
     /// target's standard deviation.
     pub steady_spread_ratio: f64,
@@ -111,7 +109,6 @@ pub const RECIPE: Recipe = Recipe {
     drive_floor: None,
     final_learning_rate: 0.0003,
     angle_weight: 1.0,
-    mean_weight: 0.0,
     steady_spread_ratio: 5.5,
     corner_speed_share: 0.9,
     hold_s: 8.0,
@@ -335,7 +332,6 @@ impl TrainConfig {
                 drive_floor: RECIPE.drive_floor,
                 eval_bandwidth: None,
                 angle_weight: RECIPE.angle_weight,
-                mean_weight: RECIPE.mean_weight,
             },
             policy: PolicyConfig {
                 hidden: RECIPE.hidden.to_vec(),

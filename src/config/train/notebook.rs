@@ -61,7 +61,6 @@ impl TrainConfig {
                 drive_floor: None,
                 eval_bandwidth: None,
                 angle_weight: 0.0,
-                mean_weight: 0.0,
             },
             policy: PolicyConfig {
                 hidden: hidden.to_vec(),

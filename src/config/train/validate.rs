@@ -201,13 +201,6 @@ impl TrainConfig {
                 ));
             }
         }
-        v.non_negative("cost.mean_weight", c.mean_weight)?;
-        if c.mean_weight > 0.0 && c.kind != CostKind::Kl {
-            return Err(v.fail(
-                "cost.mean_weight",
-                "0 unless cost.kind = \"kl\" (the moment cost compares the means already)",
-            ));
-        }
         if let Some(w) = &c.instance_weights {
             v.len("cost.instance_weights", w.len(), c.instances)?;
             for (i, x) in w.iter().enumerate() {

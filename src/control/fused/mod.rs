@@ -188,7 +188,7 @@ impl FusedEngine {
             Vec::new()
         };
         let m8 = padded(m);
-        let (per_instance, mut grad) = match problem.config.cost.kind {
+        let (per_instance, grad) = match problem.config.cost.kind {
             CostKind::Kl => Kl::new(problem, &self.chunks, &setup, m).run(self.isa),
             CostKind::Moments => moments(problem, &self.chunks, &setup, m, m8),
         };
@@ -203,11 +203,6 @@ impl FusedEngine {
                 }
             })
             .sum::<f64>();
-        let cost = if problem.config.cost.mean_weight > 0.0 {
-            cost + add_mean_term(problem, &self.chunks, &setup, m, m8, &mut grad)
-        } else {
-            cost
-        };
         self.chunks
             .par_iter_mut()
             .for_each(|c| run_chunk_backward(c, &setup, &grad, m8));

@@ -1,8 +1,7 @@
 //! The moment cost (`cost.kind = "moments"`) at every instance and its
 //! gradient, as [`crate::control::divergence::moment_distance`] computes
 //! it on the burn path: Σ_d (mean_q − mean_r)² + (std_q − std_r)², the
-//! standard deviations with Bessel's correction (burn's `var_mean`); and
-//! the mean term beside the KL (`cost.mean_weight`).
+//! standard deviations with Bessel's correction (burn's `var_mean`).
 
 use super::*;
 
@@ -62,45 +61,6 @@ pub(super) fn moments(
         grads.push(g);
     }
     (values, grads)
-}
-
-/// The mean term (`cost.mean_weight`, see
-/// [`crate::control::problem::MeanTarget`]) of the reverse states at the
-/// instances: its instance-weighted value, with its gradient added to
-/// `grads` (per instance `[dd][m8]`, `dd` the cost coordinates, which come
-/// first in the KL's features as in the moment cost's).
-pub(super) fn add_mean_term(
-    problem: &Problem,
-    chunks: &[Chunk],
-    s: &Setup,
-    m: usize,
-    m8: usize,
-    grads: &mut [Vec<f32>],
-) -> f64 {
-    let weight = problem.config.cost.mean_weight;
-    let mut total = 0.0;
-    for (k, &step) in s.instance_steps.iter().enumerate() {
-        let target = &problem.mean_targets[k];
-        let w = weight * problem.weights[k];
-        for (dd, &dim) in s.cost_dims.iter().enumerate() {
-            let mean = chunks
-                .iter()
-                .flat_map(|c| {
-                    let row = &c.xs[(step * s.d + dim) * c.cw..];
-                    row[..c.n].iter().map(|&v| v as f64)
-                })
-                .sum::<f64>()
-                / m as f64;
-            let offset = mean - target.mean[dd];
-            total += 0.5 * w * offset * offset * target.inv_var[dd];
-            let slope = (w * offset * target.inv_var[dd] / m as f64) as f32;
-            for c in chunks {
-                let lanes = dd * m8 + c.offset..dd * m8 + c.offset + c.n;
-                grads[k][lanes].iter_mut().for_each(|g| *g += slope);
-            }
-        }
-    }
-    total
 }
 
 /// Mean and standard deviation (Bessel's correction, +1e-12 under the root
