@@ -109,7 +109,7 @@ pub fn run_loop(
         completed: !interrupted,
         control_rate_hz: sc.file.control_rate_hz,
         timestep_s: sc.file.world.timestep_s,
-        effective_track_factor: sc.file.robot.effective_track_factor,
+        effective_track_factor: sc.file.robot.effective_track_factor(),
         target: TargetReport {
             mean_m: sc.file.target.mean_m,
             covariance_m2: sc.file.target.covariance_m2,

@@ -278,7 +278,7 @@ fn empty_world(scenario: &Scenario) -> Result<SimWorld> {
     let drive = DiffDrive {
         wheel_radius_m: model.wheel_radius_m,
         track_m: model.track_m,
-        effective_track_factor: r.effective_track_factor,
+        effective_track_factor: r.effective_track_factor(),
         max_speed_mps: r.max_speed_mps,
         max_yaw_rate_rps: r.max_yaw_rate_rps,
     };

@@ -12,7 +12,10 @@ use crate::config::scenario::{FrictionModelConfig, ObstacleConfig, ObstacleShape
 use crate::error::{Error, Result};
 use crate::sim::drive::DiffDrive;
 use crate::sim::observe::{ObstacleInfo, PlacedShape, Pose3, VisualShape};
-use crate::sim::robot::{pose3, up_z_of, wheel_angle, yaw_of, RobotHandles, RobotModel};
+use crate::sim::robot::contact::ContactWheels;
+use crate::sim::robot::{
+    pose3, up_z_of, wheel_angle, yaw_of, RobotHandles, RobotModel, WheelHandles,
+};
 use rapier3d::math::{Pose, Real, Rotation, Vector};
 use rapier3d::prelude::*;
 use std::path::Path;
@@ -32,6 +35,8 @@ struct Part {
     obstacle_colliders: Vec<ColliderHandle>,
     /// The fleet index of its first robot.
     first_robot: usize,
+    /// The robots' wheels under `wheel_model = "contact"` (empty otherwise).
+    wheels: ContactWheels,
 }
 
 /// The physics world and everything in it.
@@ -106,6 +111,7 @@ impl SimWorld {
             robots: Vec::new(),
             obstacle_colliders: Vec::new(),
             first_robot: self.robot_count,
+            wheels: ContactWheels::default(),
         };
         for (o, field) in &self.obstacle_specs {
             let (collider, _) = obstacle_collider(o, Path::new(""), field)?;
@@ -242,6 +248,9 @@ impl SimWorld {
             0.002,
             i,
         );
+        if let WheelHandles::Contact(wheels) = &h.wheels {
+            part.wheels.add_robot(wheels);
+        }
         part.robots.push(h);
         self.robot_count += 1;
         Ok(i)
@@ -282,11 +291,22 @@ impl SimWorld {
     pub fn set_wheel_speeds(&mut self, i: usize, speeds: &[f64; 4]) {
         let per = self.robots_per_part;
         let part = &mut self.parts[i / per];
-        let joints = &mut part.physics.impulse_joints;
-        for (k, &h) in part.robots[i % per].wheel_joints.iter().enumerate() {
-            if let Some(j) = joints.get_mut(h, true) {
-                j.data
-                    .set_motor_velocity(JointAxis::AngX, speeds[k] as Real, self.motor_factor);
+        match &part.robots[i % per].wheels {
+            WheelHandles::Joints { joints: wheels, .. } => {
+                let joints = &mut part.physics.impulse_joints;
+                for (k, &h) in wheels.iter().enumerate() {
+                    if let Some(j) = joints.get_mut(h, true) {
+                        j.data.set_motor_velocity(
+                            JointAxis::AngX,
+                            speeds[k] as Real,
+                            self.motor_factor,
+                        );
+                    }
+                }
+            }
+            WheelHandles::Contact(_) => {
+                part.wheels
+                    .set(i % per, speeds, self.model.wheel_radius_m);
             }
         }
     }
@@ -313,7 +333,13 @@ impl SimWorld {
         let run = |(part, touching): (&mut Part, Option<&mut [bool]>)| {
             let mut touching = touching;
             for _ in 0..steps {
-                part.physics.step();
+                if part.wheels.is_empty() {
+                    part.physics.step();
+                } else {
+                    part.physics.step_with_events(&part.wheels, &());
+                    let dt = part.physics.integration_parameters.dt as f64;
+                    part.wheels.advance(dt);
+                }
                 if let Some(t) = touching.as_deref_mut() {
                     part.mark_obstacle_contacts(t);
                 }
@@ -351,9 +377,14 @@ impl SimWorld {
     /// Wheel angles of robot `i` about their axles (rad), model wheel order.
     pub fn wheel_angles(&self, i: usize) -> [f64; 4] {
         let (part, r) = self.slot(i);
-        let b = &part.physics.bodies;
-        let base = b[r.base].position().rotation;
-        std::array::from_fn(|k| wheel_angle(&base, &b[r.wheel_bodies[k]].position().rotation))
+        match &r.wheels {
+            WheelHandles::Joints { bodies: wheels, .. } => {
+                let b = &part.physics.bodies;
+                let base = b[r.base].position().rotation;
+                std::array::from_fn(|k| wheel_angle(&base, &b[wheels[k]].position().rotation))
+            }
+            WheelHandles::Contact(_) => part.wheels.angles(i % self.robots_per_part),
+        }
     }
 
     /// Planar speed of robot `i`'s base (m/s) and its yaw rate (rad/s).

@@ -193,9 +193,41 @@ pub struct RobotConfig {
     /// Yaw rate limit |ω|, rad/s; commands are saturated here (default: 2.0).
     pub max_yaw_rate_rps: f64,
     /// Effective track = URDF track × this factor, used in the diff-drive
-    /// mapping to compensate for skid-steer scrubbing (default:
-    /// [`DEFAULT_EFFECTIVE_TRACK_FACTOR`], calibrated in `tests/sim_drive.rs`).
-    pub effective_track_factor: f64,
+    /// mapping to compensate for skid-steer scrubbing (default: the wheel
+    /// model's calibration, [`DEFAULT_EFFECTIVE_TRACK_FACTOR`] or
+    /// [`CONTACT_EFFECTIVE_TRACK_FACTOR`], from `tests/sim_drive.rs`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub effective_track_factor: Option<f64>,
+    /// How the wheels are simulated (default `joints`).
+    pub wheel_model: WheelModel,
+}
+
+/// `robot.wheel_model`: how the wheels drive the robot.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum WheelModel {
+    /// The URDF as it is: five rigid bodies, each wheel on a revolute joint
+    /// with a velocity motor (torque limit `motor_max_torque_nm`).
+    #[default]
+    Joints,
+    /// One rigid body carrying the chassis and wheel colliders (the URDF's
+    /// shapes, masses and inertias combined); each wheel drives through its
+    /// ground contacts' tangent velocity, its surface speed at the commanded
+    /// wheel rate (a conveyor belt, friction-limited, no motor torque limit).
+    /// No joints to solve: about 2.2x fewer physics seconds per step
+    /// (docs/fleets.md); every trajectory differs from `joints`.
+    Contact,
+}
+
+impl RobotConfig {
+    /// `effective_track_factor`, or the wheel model's calibrated default.
+    pub fn effective_track_factor(&self) -> f64 {
+        self.effective_track_factor
+            .unwrap_or(match self.wheel_model {
+                WheelModel::Joints => DEFAULT_EFFECTIVE_TRACK_FACTOR,
+                WheelModel::Contact => CONTACT_EFFECTIVE_TRACK_FACTOR,
+            })
+    }
 }
 
 impl Default for RobotConfig {
@@ -211,7 +243,8 @@ impl Default for RobotConfig {
             motor_factor: 1e5,
             max_speed_mps: 1.0,
             max_yaw_rate_rps: 2.0,
-            effective_track_factor: DEFAULT_EFFECTIVE_TRACK_FACTOR,
+            effective_track_factor: None,
+            wheel_model: WheelModel::Joints,
         }
     }
 }
@@ -221,6 +254,11 @@ impl Default for RobotConfig {
 /// substeps; 1.74 is best at 4 substeps). `tests/sim_drive.rs` holds turn
 /// rates within 5 % with it and prints the calibration sweep.
 pub const DEFAULT_EFFECTIVE_TRACK_FACTOR: f64 = 1.75;
+
+/// The same calibration for `robot.wheel_model = "contact"`: its turn rate
+/// is 0.48 x the commanded one per unit factor, nearly independent of the
+/// rate and speed (`tests/sim_drive.rs` calibration sweep).
+pub const CONTACT_EFFECTIVE_TRACK_FACTOR: f64 = 2.07;
 
 /// `[fleet]`: `count` robots, either drawn uniformly (`uniform`) or listed
 /// (`poses`), exactly one of the two.

@@ -95,7 +95,7 @@ impl ScenarioFile {
         v.positive("robot.motor_factor", r.motor_factor)?;
         v.positive("robot.max_speed_mps", r.max_speed_mps)?;
         v.positive("robot.max_yaw_rate_rps", r.max_yaw_rate_rps)?;
-        v.positive("robot.effective_track_factor", r.effective_track_factor)?;
+        v.positive("robot.effective_track_factor", r.effective_track_factor())?;
 
         // [fleet]
         let f = &self.fleet;

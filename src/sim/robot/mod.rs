@@ -6,13 +6,16 @@
 //! and measured (radius, track, wheelbase, axle height). Each robot of the
 //! fleet is then a clone of that template, placed with
 //! `UrdfRobot::append_transform` and inserted with impulse joints (multibody
-//! joints turn badly, see DESIGN.md §6).
+//! joints turn badly, see DESIGN.md §6). With `robot.wheel_model =
+//! "contact"` each robot is instead one body carrying all the template's
+//! colliders ([`contact`]).
 
 mod checks;
+pub mod contact;
 
 use checks::check_urdf;
 
-use crate::config::scenario::{RobotConfig, WorldConfig};
+use crate::config::scenario::{RobotConfig, WheelModel, WorldConfig};
 use crate::error::{Error, Result};
 use crate::sim::observe::{PlacedShape, Pose3, RobotGeometry, VisualShape};
 use rapier3d::glamx::EulerRot;
@@ -42,6 +45,8 @@ pub struct RobotParams {
     /// Whether robots collide with each other (they always collide with the
     /// ground and the obstacles).
     pub robot_collisions: bool,
+    /// How the wheels are simulated.
+    pub wheel_model: WheelModel,
 }
 
 impl Default for RobotParams {
@@ -64,6 +69,7 @@ impl RobotParams {
             motor_max_torque_nm: robot.motor_max_torque_nm,
             motor_factor: robot.motor_factor,
             robot_collisions: world.robot_collisions,
+            wheel_model: robot.wheel_model,
         }
     }
 }
@@ -112,6 +118,8 @@ pub struct RobotModel {
     /// Drawable geometry.
     pub geometry: RobotGeometry,
     params: RobotParams,
+    /// The one-body robot of `wheel_model = "contact"`.
+    contact: Option<contact::ContactTemplate>,
 }
 
 impl std::fmt::Debug for RobotModel {
@@ -134,14 +142,27 @@ impl std::fmt::Debug for RobotModel {
 pub struct RobotHandles {
     /// The base link's body.
     pub base: RigidBodyHandle,
-    /// Wheel bodies, model order.
-    pub wheel_bodies: [RigidBodyHandle; 4],
-    /// Wheel joints, model order.
-    pub wheel_joints: [ImpulseJointHandle; 4],
+    /// The wheels.
+    pub wheels: WheelHandles,
     /// Every body of the robot.
     pub bodies: Vec<RigidBodyHandle>,
     /// Every collider of the robot.
     pub colliders: Vec<ColliderHandle>,
+}
+
+/// A robot's wheels in the world.
+#[derive(Debug, Clone)]
+pub enum WheelHandles {
+    /// `wheel_model = "joints"`: bodies and motorised joints, model order.
+    Joints {
+        /// Wheel bodies.
+        bodies: [RigidBodyHandle; 4],
+        /// Wheel joints.
+        joints: [ImpulseJointHandle; 4],
+    },
+    /// `wheel_model = "contact"`: each wheel's colliders on the base body,
+    /// model order (driven by [`contact::WheelHooks`]).
+    Contact([Vec<ColliderHandle>; 4]),
 }
 
 fn urdf_err(path: &Path, message: impl Into<String>) -> Error {
@@ -197,7 +218,11 @@ impl RobotModel {
         let mut robot = urdf_rs::read_from_string(&text)
             .map_err(|e| urdf_err(path, format!("does not parse: {e}")))?;
         let mesh_dir = path.parent().unwrap_or_else(|| Path::new("."));
-        Self::from_robot(&mut robot, path, mesh_dir, params)
+        let mut model = Self::from_robot(&mut robot, path, mesh_dir, params)?;
+        if params.wheel_model == WheelModel::Contact {
+            model.contact = Some(contact::ContactTemplate::of(&model));
+        }
+        Ok(model)
     }
 
     fn from_robot(
@@ -455,14 +480,35 @@ impl RobotModel {
                 wheels: wheel_geo,
             },
             params: params.clone(),
+            contact: None,
         })
     }
 
     /// Insert one robot with its base at `(x, y)` on flat ground (wheels
-    /// `drop_m` above it), heading `yaw`. `robot_index + 1` is stored in every
-    /// collider's `user_data` so contacts can be attributed.
+    /// `drop_m` above it), heading `yaw`, as the wheel model builds it.
+    /// `robot_index + 1` is stored in every collider's `user_data` so
+    /// contacts can be attributed.
     #[allow(clippy::too_many_arguments)]
     pub fn spawn(
+        &self,
+        bodies: &mut RigidBodySet,
+        colliders: &mut ColliderSet,
+        joints: &mut ImpulseJointSet,
+        x: f64,
+        y: f64,
+        yaw: f64,
+        drop_m: f64,
+        robot_index: usize,
+    ) -> RobotHandles {
+        match &self.contact {
+            Some(t) => self.spawn_contact(t, bodies, colliders, x, y, yaw, drop_m, robot_index),
+            None => self.spawn_joints(bodies, colliders, joints, x, y, yaw, drop_m, robot_index),
+        }
+    }
+
+    /// [`Self::spawn`] with the wheels on motorised joints.
+    #[allow(clippy::too_many_arguments)]
+    fn spawn_joints(
         &self,
         bodies: &mut RigidBodySet,
         colliders: &mut ColliderSet,
@@ -480,22 +526,14 @@ impl RobotModel {
         );
         robot.append_transform(&place);
         let handles = robot.insert_using_impulse_joints(bodies, colliders, joints);
-        let mut all_colliders = Vec::new();
-        for link in &handles.links {
-            for c in &link.colliders {
-                if let Some(col) = colliders.get_mut(c.handle) {
-                    col.user_data = robot_index as u128 + 1;
-                    if !self.params.robot_collisions {
-                        // Robots are in group 2 and ignore group 2: they
-                        // still touch the ground and the obstacles.
-                        col.set_collision_groups(InteractionGroups::new(
-                            Group::GROUP_2,
-                            Group::ALL.difference(Group::GROUP_2),
-                            InteractionTestMode::And,
-                        ));
-                    }
-                }
-                all_colliders.push(c.handle);
+        let all_colliders: Vec<ColliderHandle> = handles
+            .links
+            .iter()
+            .flat_map(|l| l.colliders.iter().map(|c| c.handle))
+            .collect();
+        for &c in &all_colliders {
+            if let Some(col) = colliders.get_mut(c) {
+                self.tag_collider(col, robot_index);
             }
         }
         let wheel_joints: [ImpulseJointHandle; 4] =
@@ -511,10 +549,28 @@ impl RobotModel {
         }
         RobotHandles {
             base: handles.links[self.base_index].body,
-            wheel_bodies,
-            wheel_joints,
+            wheels: WheelHandles::Joints {
+                bodies: wheel_bodies,
+                joints: wheel_joints,
+            },
             bodies: handles.links.iter().map(|l| l.body).collect(),
             colliders: all_colliders,
+        }
+    }
+
+    /// Mark a collider of robot `robot_index`: the index + 1 in `user_data`
+    /// (contacts are attributed by it), and without robot collisions the
+    /// collision groups that keep robots apart.
+    fn tag_collider(&self, col: &mut Collider, robot_index: usize) {
+        col.user_data = robot_index as u128 + 1;
+        if !self.params.robot_collisions {
+            // Robots are in group 2 and ignore group 2: they still touch the
+            // ground and the obstacles.
+            col.set_collision_groups(InteractionGroups::new(
+                Group::GROUP_2,
+                Group::ALL.difference(Group::GROUP_2),
+                InteractionTestMode::And,
+            ));
         }
     }
 
