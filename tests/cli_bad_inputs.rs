@@ -215,6 +215,7 @@ fn bad_scenarios_name_the_field() {
         ("dir = \"o\"", "dir = \"\"", &["s.toml", "output.dir"]),
         ("name = \"bad\"", "name = \"..\"", &["s.toml", "name"]),
         ("[robot]\n", "[robot]\nmass_scale = 1e300\n", &["s.toml", "robot.mass_scale"]),
+        ("[robot]\n", "[robot]\nwheel_model = \"tracks\"\n", &["s.toml", "wheel_model", "joints", "contact"]),
         ("[world]\n", "[world]\nsubsteps = 1000000000\n", &["s.toml", "world.substeps"]),
         ("[world]\n", "[world]\ngravity_mps2 = [0.0, 0.0, 9.81]\n", &["s.toml", "world.gravity_mps2"]),
         ("dir = \"o\"", "dir = \"s.toml\"", &["s.toml", "output.dir", "existing file"]),

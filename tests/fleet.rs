@@ -108,19 +108,28 @@ fn split_fleet() -> Scenario {
 
 #[test]
 fn a_split_fleet_gives_the_same_results_on_one_and_two_threads() {
-    let scenario = split_fleet();
-    let (setup, _) = runner::prepare(&scenario, Some(5)).unwrap();
-    assert_eq!(setup.world.world_count(), 2);
-    let on = |threads: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| run(&scenario, 5))
-    };
-    let (one, two) = (on(1), on(2));
-    assert_eq!(one.robots, two.robots);
-    assert_eq!(one.kinematic, two.kinematic);
+    let contact = with(
+        "four_husky.toml",
+        &[
+            ("fleet.count", 40i64.into()),
+            ("duration_s", 10.0.into()),
+            ("robot.wheel_model", "contact".into()),
+        ],
+    );
+    for scenario in [split_fleet(), contact] {
+        let (setup, _) = runner::prepare(&scenario, Some(5)).unwrap();
+        assert_eq!(setup.world.world_count(), 2);
+        let on = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| run(&scenario, 5))
+        };
+        let (one, two) = (on(1), on(2));
+        assert_eq!(one.robots, two.robots);
+        assert_eq!(one.kinematic, two.kinematic);
+    }
 }
 
 #[test]

@@ -304,6 +304,33 @@ fn a_miscalibrated_effective_track_still_meets_the_bar() {
     assert!(bar.is_empty(), "effective_track_factor 1.0: {bar:#?}");
 }
 
+/// The contact wheel model (`robot.wheel_model = "contact"`, its own track
+/// calibration) meets every bar of the joint model's scenarios: the policy
+/// transfers to it as well (measured over seeds 1001-1032 of four_husky:
+/// median 0.463 m against 0.469, success 0.953 both; docs/fleets.md).
+#[test]
+fn the_contact_wheel_model_meets_the_bar() {
+    let contact = vec![
+        (
+            "robot.wheel_model".to_string(),
+            toml::Value::String("contact".into()),
+        ),
+        (
+            "robot.effective_track_factor".to_string(),
+            toml::Value::Float(husky_sim::config::scenario::CONTACT_EFFECTIVE_TRACK_FACTOR),
+        ),
+    ];
+    for golden in ["four_husky.json", "obstacles.json"] {
+        let failures = compare(golden, &contact, false);
+        let bar: Vec<&String> = failures.iter().filter(|f| f.contains("the bar")).collect();
+        assert!(bar.is_empty(), "{golden}, contact wheels: {bar:#?}");
+        assert!(
+            !failures.is_empty(),
+            "{golden}: the contact wheels drive other trajectories than the golden joints"
+        );
+    }
+}
+
 /// A motor too weak for the Husky (10 N m instead of 100) misses the bar.
 #[test]
 fn a_weak_motor_fails_the_bar() {

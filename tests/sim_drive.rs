@@ -137,7 +137,10 @@ fn geometric_track_under_turns() {
     // the factor is needed, and the test above can fail.
     for model in MODELS {
         let (_, w) = measure(model, 0.0, 0.0, 1.0, Some(1.0));
-        assert!(w < 0.85, "{model:?}: geometric track already gives {w} rad/s of 1.0");
+        assert!(
+            w < 0.85,
+            "{model:?}: geometric track already gives {w} rad/s of 1.0"
+        );
     }
 }
 
@@ -159,4 +162,3 @@ fn calibrate_effective_track_factor() {
         }
     }
 }
-

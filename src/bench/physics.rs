@@ -1,7 +1,8 @@
 //! `husky-sim bench physics` and `husky-sim bench run`.
 //!
 //! - **physics**: Huskies on flat ground at 240 Hz (2 rapier substeps, the
-//!   default; 256 also at 4), with robot collisions off (4, 64, 256, 1024
+//!   default; 256 also at 4; 256 and 1024 also with `robot.wheel_model =
+//!   "contact"`), with robot collisions off (4, 64, 256, 1024
 //!   robots: the fleet split into worlds of
 //!   [`crate::sim::world::ROBOTS_PER_WORLD`], stepped in parallel) and on
 //!   (256 robots: one world, the separation layer), each on 1 thread and on
@@ -247,7 +248,7 @@ fn print_row(r: &BenchRow) {
         _ => String::new(),
     };
     println!(
-        "{:<50} {:>4} robots {:>6} steps {:>7.3} s {:>9.1} steps/s {:>8.0} robot-steps/s {:>6.2}x real time{cpu}",
+        "{:<59} {:>4} robots {:>6} steps {:>7.3} s {:>9.1} steps/s {:>8.0} robot-steps/s {:>6.2}x real time{cpu}",
         r.mode, r.robots, r.steps, r.wall_s, r.steps_per_s, r.robot_steps_per_s, r.real_time_factor
     );
 }
@@ -266,7 +267,9 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
     };
     let cores = rayon::current_num_threads();
     println!(
-        "husky-sim bench physics: 240 Hz, impulse joints, flat ground; on 1 thread and on {cores}"
+        "husky-sim bench physics: 240 Hz, flat ground; on 1 thread and on {cores}; wheels on \
+         motorised impulse joints, or `contact` (robot.wheel_model: one body, wheels driven by \
+         contact tangent velocity)"
     );
     println!("policy in the loop: {policy_name}, 20 Hz, with the kinematic unicycles");
     println!(
@@ -275,28 +278,34 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
         crate::sim::world::ROBOTS_PER_WORLD
     );
     let mut rows = Vec::new();
-    // (substeps, robots, robot collisions, simulated seconds); the default
-    // world has 2 substeps.
-    let configs: &[(usize, usize, bool, f64)] = &[
-        (2, 4, false, 20.0),
-        (2, 64, false, 10.0),
-        (2, 256, false, 5.0),
-        (2, 1024, false, 2.0),
-        (2, 256, true, 5.0),
-        (4, 256, false, 5.0),
+    // (substeps, robots, robot collisions, simulated seconds, wheel model);
+    // the default world has 2 substeps.
+    use crate::config::scenario::WheelModel::{Contact, Joints};
+    let configs = [
+        (2, 4, false, 20.0, Joints),
+        (2, 64, false, 10.0, Joints),
+        (2, 256, false, 5.0, Joints),
+        (2, 1024, false, 2.0, Joints),
+        (2, 256, true, 5.0, Joints),
+        (4, 256, false, 5.0, Joints),
+        (2, 256, false, 5.0, Contact),
+        (2, 1024, false, 2.0, Contact),
+        (2, 256, true, 5.0, Contact),
     ];
     let mut thread_counts = vec![1];
     if cores > 1 {
         thread_counts.push(cores);
     }
-    for &(substeps, n, collisions, duration) in configs {
+    for (substeps, n, collisions, duration, wheels) in configs {
         let mut sc = flat_scenario(n, duration)?;
         sc.file.world.substeps = substeps;
         sc.file.world.robot_collisions = collisions;
+        sc.file.robot.wheel_model = wheels;
         let dt = sc.file.world.timestep_s;
         let steps = sc.ticks * sc.steps_per_tick as u64;
         let label = format!(
-            "{substeps} substeps, collisions {}",
+            "{}{substeps} substeps, collisions {}",
+            if wheels == Contact { "contact, " } else { "" },
             if collisions { "on" } else { "off" }
         );
         for &threads in &thread_counts {

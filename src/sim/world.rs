@@ -305,8 +305,7 @@ impl SimWorld {
                 }
             }
             WheelHandles::Contact(_) => {
-                part.wheels
-                    .set(i % per, speeds, self.model.wheel_radius_m);
+                part.wheels.set(i % per, speeds, self.model.wheel_radius_m);
             }
         }
     }

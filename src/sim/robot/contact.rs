@@ -220,3 +220,44 @@ impl PhysicsHooks for ContactWheels {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::scenario::WheelModel;
+    use crate::sim::robot::RobotParams;
+    use std::path::Path;
+
+    /// The one body carries the URDF's mass, its centre of mass inside the
+    /// chassis, and every collider of the joint template, the wheels' among
+    /// them.
+    #[test]
+    fn the_one_body_carries_the_urdf_masses_and_colliders() {
+        let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/husky/husky.urdf");
+        let params = RobotParams {
+            wheel_model: WheelModel::Contact,
+            ..RobotParams::default()
+        };
+        let model = RobotModel::load(&urdf, &params).unwrap();
+        let t = model.contact.as_ref().expect("a contact template");
+        let rel = (t.mass_kg() - model.total_mass_kg).abs() / model.total_mass_kg;
+        assert!(
+            rel < 1e-5,
+            "mass {} kg, URDF {} kg",
+            t.mass_kg(),
+            model.total_mass_kg
+        );
+        let com = t.mass.local_com;
+        assert!(
+            com.x.abs() < 0.2 && com.y.abs() < 0.05,
+            "centre of mass {com:?}"
+        );
+        let inertia = t.mass.principal_inertia();
+        assert!(inertia.min_element() > 0.0, "inertia {inertia:?}");
+        let wheels: Vec<usize> = t.colliders.iter().filter_map(|c| c.wheel).collect();
+        for k in 0..4 {
+            assert_eq!(wheels.iter().filter(|&&w| w == k).count(), 1, "wheel {k}");
+        }
+        assert!(t.colliders.len() > 4, "the chassis colliders too");
+    }
+}
