@@ -304,22 +304,13 @@ fn a_miscalibrated_effective_track_still_meets_the_bar() {
     assert!(bar.is_empty(), "effective_track_factor 1.0: {bar:#?}");
 }
 
-/// The contact wheel model (`robot.wheel_model = "contact"`, its own track
-/// calibration) meets every bar of the joint model's scenarios: the policy
+/// The contact wheel model (`robot.wheel_model = "contact"`, with its own
+/// track calibration, which the scenarios leave to the model) meets every bar of the joint model's scenarios: the policy
 /// transfers to it as well (measured over seeds 1001-1032 of four_husky:
 /// median 0.463 m against 0.469, success 0.953 both; docs/fleets.md).
 #[test]
 fn the_contact_wheel_model_meets_the_bar() {
-    let contact = vec![
-        (
-            "robot.wheel_model".to_string(),
-            toml::Value::String("contact".into()),
-        ),
-        (
-            "robot.effective_track_factor".to_string(),
-            toml::Value::Float(husky_sim::config::scenario::CONTACT_EFFECTIVE_TRACK_FACTOR),
-        ),
-    ];
+    let contact = set("robot.wheel_model", toml::Value::String("contact".into()));
     for golden in ["four_husky.json", "obstacles.json"] {
         let failures = compare(golden, &contact, false);
         let bar: Vec<&String> = failures.iter().filter(|f| f.contains("the bar")).collect();

@@ -257,6 +257,7 @@ impl ReportBuilder {
             control_rate_hz: meta.control_rate_hz,
             timestep_s: meta.timestep_s,
             effective_track_factor: meta.effective_track_factor,
+            wheel_model: meta.wheel_model,
             target: meta.target,
             fleet,
             robots,

@@ -16,6 +16,7 @@ pub use builder::ReportBuilder;
 pub use distribution::DistributionMatch;
 pub use stats::{median, DistanceStats, Spread};
 
+use crate::config::scenario::WheelModel;
 use serde::{Deserialize, Serialize};
 
 /// Format tag of report files.
@@ -291,6 +292,10 @@ pub struct RunReport {
     pub timestep_s: f64,
     /// Effective-track factor used.
     pub effective_track_factor: f64,
+    /// The wheel model (`robot.wheel_model`); reports written before it
+    /// existed were all `joints`.
+    #[serde(default)]
+    pub wheel_model: WheelModel,
     /// Target.
     pub target: TargetReport,
     /// Fleet figures.
@@ -403,6 +408,8 @@ pub struct ReportMeta {
     pub timestep_s: f64,
     /// Effective-track factor.
     pub effective_track_factor: f64,
+    /// The wheel model.
+    pub wheel_model: WheelModel,
     /// Target figures.
     pub target: TargetReport,
     /// Wall-clock figures.

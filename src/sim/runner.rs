@@ -110,6 +110,7 @@ pub fn run_loop(
         control_rate_hz: sc.file.control_rate_hz,
         timestep_s: sc.file.world.timestep_s,
         effective_track_factor: sc.file.robot.effective_track_factor(),
+        wheel_model: sc.file.robot.wheel_model,
         target: TargetReport {
             mean_m: sc.file.target.mean_m,
             covariance_m2: sc.file.target.covariance_m2,
