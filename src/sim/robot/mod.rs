@@ -161,7 +161,7 @@ pub enum WheelHandles {
         joints: [ImpulseJointHandle; 4],
     },
     /// `wheel_model = "contact"`: each wheel's colliders on the base body,
-    /// model order (driven by [`contact::WheelHooks`]).
+    /// model order (driven by [`contact::ContactWheels`]).
     Contact([Vec<ColliderHandle>; 4]),
 }
 
