@@ -10,7 +10,7 @@
 //! no motor torque limit here: the drive force is limited by friction only.
 
 use super::{RobotHandles, RobotModel, WheelHandles};
-use rapier3d::math::{Pose, Real, Rotation, Vector};
+use rapier3d::math::{Pose, Real, Vector};
 use rapier3d::prelude::*;
 use std::collections::HashMap;
 
@@ -41,10 +41,7 @@ impl ContactTemplate {
             &mut world.bodies,
             &mut world.colliders,
             &mut world.impulse_joints,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
+            &model.placement(0.0, 0.0, 0.0, 0.0),
             0,
         );
         let base_pose = *world.bodies[h.base].position();
@@ -83,27 +80,20 @@ impl ContactTemplate {
 }
 
 impl RobotModel {
-    /// Insert one robot of the contact model (see [`RobotModel::spawn`]).
-    #[allow(clippy::too_many_arguments)]
+    /// Insert one robot of the contact model, its base at `place` (see
+    /// [`RobotModel::spawn`]).
     pub(super) fn spawn_contact(
         &self,
         template: &ContactTemplate,
         bodies: &mut RigidBodySet,
         colliders: &mut ColliderSet,
-        x: f64,
-        y: f64,
-        yaw: f64,
-        drop_m: f64,
+        place: &Pose,
         robot_index: usize,
     ) -> RobotHandles {
-        let place = Pose::from_parts(
-            Vector::new(x as Real, y as Real, (self.base_height_m + drop_m) as Real),
-            Rotation::from_rotation_z(yaw as Real),
-        );
         let params = self.params();
         let base = bodies.insert(
             RigidBodyBuilder::dynamic()
-                .pose(place)
+                .pose(*place)
                 .linear_damping(params.linear_damping as Real)
                 .angular_damping(params.angular_damping as Real)
                 .can_sleep(false)

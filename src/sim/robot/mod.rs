@@ -500,31 +500,33 @@ impl RobotModel {
         drop_m: f64,
         robot_index: usize,
     ) -> RobotHandles {
+        let place = self.placement(x, y, yaw, drop_m);
         match &self.contact {
-            Some(t) => self.spawn_contact(t, bodies, colliders, x, y, yaw, drop_m, robot_index),
-            None => self.spawn_joints(bodies, colliders, joints, x, y, yaw, drop_m, robot_index),
+            Some(t) => self.spawn_contact(t, bodies, colliders, &place, robot_index),
+            None => self.spawn_joints(bodies, colliders, joints, &place, robot_index),
         }
     }
 
-    /// [`Self::spawn`] with the wheels on motorised joints.
-    #[allow(clippy::too_many_arguments)]
+    /// The base pose of a robot at `(x, y)` heading `yaw`, its wheels
+    /// `drop_m` above flat ground.
+    fn placement(&self, x: f64, y: f64, yaw: f64, drop_m: f64) -> Pose {
+        Pose::from_parts(
+            Vector::new(x as Real, y as Real, (self.base_height_m + drop_m) as Real),
+            Rotation::from_rotation_z(yaw as Real),
+        )
+    }
+
+    /// [`Self::spawn`] with the wheels on motorised joints, the base at `place`.
     fn spawn_joints(
         &self,
         bodies: &mut RigidBodySet,
         colliders: &mut ColliderSet,
         joints: &mut ImpulseJointSet,
-        x: f64,
-        y: f64,
-        yaw: f64,
-        drop_m: f64,
+        place: &Pose,
         robot_index: usize,
     ) -> RobotHandles {
         let mut robot = self.template.clone();
-        let place = Pose::from_parts(
-            Vector::new(x as Real, y as Real, (self.base_height_m + drop_m) as Real),
-            Rotation::from_rotation_z(yaw as Real),
-        );
-        robot.append_transform(&place);
+        robot.append_transform(place);
         let handles = robot.insert_using_impulse_joints(bodies, colliders, joints);
         let all_colliders: Vec<ColliderHandle> = handles
             .links
