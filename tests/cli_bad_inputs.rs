@@ -216,6 +216,7 @@ fn bad_scenarios_name_the_field() {
         ("name = \"bad\"", "name = \"..\"", &["s.toml", "name"]),
         ("[robot]\n", "[robot]\nmass_scale = 1e300\n", &["s.toml", "robot.mass_scale"]),
         ("[robot]\n", "[robot]\nwheel_model = \"tracks\"\n", &["s.toml", "wheel_model", "joints", "contact"]),
+        ("[robot]\n", "[robot]\nwheel_model = \"contact\"\nmotor_max_torque_nm = 15.0\n", &["s.toml", "robot.motor_max_torque_nm", "no motor"]),
         ("[world]\n", "[world]\nsubsteps = 1000000000\n", &["s.toml", "world.substeps"]),
         ("[world]\n", "[world]\ngravity_mps2 = [0.0, 0.0, 9.81]\n", &["s.toml", "world.gravity_mps2"]),
         ("dir = \"o\"", "dir = \"s.toml\"", &["s.toml", "output.dir", "existing file"]),

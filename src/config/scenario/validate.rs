@@ -93,6 +93,30 @@ impl ScenarioFile {
         }
         v.positive("robot.motor_max_torque_nm", r.motor_max_torque_nm)?;
         v.positive("robot.motor_factor", r.motor_factor)?;
+        if r.wheel_model == WheelModel::Contact {
+            // The contact wheels have no motor: a motor setting would be
+            // silently ignored.
+            let d = RobotConfig::default();
+            for (field, value, default) in [
+                (
+                    "robot.motor_max_torque_nm",
+                    r.motor_max_torque_nm,
+                    d.motor_max_torque_nm,
+                ),
+                ("robot.motor_factor", r.motor_factor, d.motor_factor),
+            ] {
+                if value != default {
+                    return Err(v.fail(
+                        field,
+                        format!(
+                            "{default} (the default) with robot.wheel_model = \"contact\", whose \
+                             wheels have no motor (the drive force is limited by friction only; \
+                             use \"joints\" for a motor model), found {value}"
+                        ),
+                    ));
+                }
+            }
+        }
         v.positive("robot.max_speed_mps", r.max_speed_mps)?;
         v.positive("robot.max_yaw_rate_rps", r.max_yaw_rate_rps)?;
         v.positive("robot.effective_track_factor", r.effective_track_factor())?;
