@@ -14,6 +14,8 @@ use std::path::Path;
 struct Track {
     /// (t, x, y, yaw)
     samples: Vec<(f64, f64, f64, f64)>,
+    /// Per tick: the first wheel's angle about its axle (rad), as recorded.
+    wheel: Vec<f64>,
 }
 
 impl RunObserver for Track {
@@ -23,8 +25,21 @@ impl RunObserver for Track {
         let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
         self.samples
             .push((f.time_s, b.translation[0], b.translation[1], yaw));
+        self.wheel.push(f.robots[0].wheel_angles[0]);
         Ok(())
     }
+}
+
+/// The angle change from `a` to `b` in (−π, π].
+fn wrapped(a: f64, b: f64) -> f64 {
+    let mut d = b - a;
+    while d > std::f64::consts::PI {
+        d -= std::f64::consts::TAU;
+    }
+    while d < -std::f64::consts::PI {
+        d += std::f64::consts::TAU;
+    }
+    d
 }
 
 const MODELS: [WheelModel; 2] = [WheelModel::Joints, WheelModel::Contact];
@@ -42,6 +57,20 @@ fn one_robot(model: WheelModel, yaw: f64, duration_s: f64, factor: Option<f64>) 
 
 /// Mean forward speed and yaw rate over [t0, end] under a constant command.
 fn measure(model: WheelModel, yaw0: f64, v: f64, omega: f64, factor: Option<f64>) -> (f64, f64) {
+    let (v, w, _) = measure_rolling(model, yaw0, v, omega, factor);
+    (v, w)
+}
+
+/// [`measure`], and the first wheel's rolling distance over the same time
+/// (the recorded wheel angle turned × the wheel radius) over the distance
+/// the base covered.
+fn measure_rolling(
+    model: WheelModel,
+    yaw0: f64,
+    v: f64,
+    omega: f64,
+    factor: Option<f64>,
+) -> (f64, f64, f64) {
     let sc = one_robot(model, yaw0, 8.0, factor);
     let mut setup = runner::build(&sc, 1).unwrap();
     let mut track = Track::default();
@@ -59,17 +88,15 @@ fn measure(model: WheelModel, yaw0: f64, v: f64, omega: f64, factor: Option<f64>
     let mut dyaw = 0.0;
     for w in s[start..].windows(2) {
         dist += (w[1].1 - w[0].1).hypot(w[1].2 - w[0].2);
-        let mut d = w[1].3 - w[0].3;
-        while d > std::f64::consts::PI {
-            d -= std::f64::consts::TAU;
-        }
-        while d < -std::f64::consts::PI {
-            d += std::f64::consts::TAU;
-        }
-        dyaw += d;
+        dyaw += wrapped(w[0].3, w[1].3);
     }
     let t = s.last().unwrap().0 - s[start].0;
-    (dist / t, dyaw / t)
+    let turned: f64 = track.wheel[start..]
+        .windows(2)
+        .map(|w| wrapped(w[0], w[1]))
+        .sum();
+    let rolled = turned.abs() * setup.world.model.wheel_radius_m / dist;
+    (dist / t, dyaw / t, rolled)
 }
 
 fn within(found: f64, want: f64, rel: f64) -> bool {
@@ -90,6 +117,21 @@ fn straight_run_holds_half_a_metre_per_second() {
                 "{model:?}, heading {yaw}: drifting yaw rate {w} rad/s"
             );
         }
+    }
+}
+
+/// The wheels drawn in the recording turn as the robot rolls: on a
+/// straight run the wheel angle turned × radius is the distance covered,
+/// on both models (the joints' measured wheel, the contact model's
+/// integrated commanded rate).
+#[test]
+fn the_recorded_wheels_turn_as_the_robot_rolls() {
+    for model in MODELS {
+        let (_, _, rolled) = measure_rolling(model, 0.4, 0.5, 0.0, None);
+        assert!(
+            within(rolled, 1.0, 0.05),
+            "{model:?}: the wheel rolled {rolled} x the distance covered"
+        );
     }
 }
 
