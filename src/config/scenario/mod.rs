@@ -33,10 +33,14 @@
 
 mod avoidance;
 mod policy;
+mod robot;
 mod validate;
 
 pub use avoidance::AvoidanceConfig;
 pub use policy::{AfterHorizon, PolicyConfig};
+pub use robot::{
+    RobotConfig, WheelModel, CONTACT_EFFECTIVE_TRACK_FACTOR, DEFAULT_EFFECTIVE_TRACK_FACTOR,
+};
 pub use validate::validate_obstacle;
 
 use crate::config::{load_toml, Validator};
@@ -163,102 +167,6 @@ impl Default for WorldConfig {
         }
     }
 }
-
-/// `[robot]`: the robot model and its drive. Every field has a default (the
-/// shipped Husky on the default world), so `[robot]` may be left out.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct RobotConfig {
-    /// URDF file, relative to the scenario file's directory (default:
-    /// `../assets/husky/husky.urdf`, the shipped Husky seen from `scenarios/`).
-    pub urdf: PathBuf,
-    /// Names of the four wheel joints (default: the URDF's continuous joints).
-    pub wheel_joints: Option<Vec<String>>,
-    /// Friction coefficient of the robot's colliders, wheels and chassis
-    /// (default: 1.0).
-    pub wheel_friction: f64,
-    /// Linear damping of every link, 1/s (default: 0).
-    pub linear_damping: f64,
-    /// Angular damping of every link, 1/s (default: 0).
-    pub angular_damping: f64,
-    /// Multiplies every link's mass and inertia from the URDF (default: 1.0).
-    pub mass_scale: f64,
-    /// Torque limit of each wheel motor, N·m (default: 100).
-    pub motor_max_torque_nm: f64,
-    /// Stiffness of rapier's velocity motor, its `factor` (default: 1e5,
-    /// which holds the wheel speed within 0.5 %; 1e3 does not).
-    pub motor_factor: f64,
-    /// Forward speed limit |v|, m/s; commands are saturated here (default: 1.0).
-    pub max_speed_mps: f64,
-    /// Yaw rate limit |ω|, rad/s; commands are saturated here (default: 2.0).
-    pub max_yaw_rate_rps: f64,
-    /// Effective track = URDF track × this factor, used in the diff-drive
-    /// mapping to compensate for skid-steer scrubbing (default: the wheel
-    /// model's calibration, [`DEFAULT_EFFECTIVE_TRACK_FACTOR`] or
-    /// [`CONTACT_EFFECTIVE_TRACK_FACTOR`], from `tests/sim_drive.rs`).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub effective_track_factor: Option<f64>,
-    /// How the wheels are simulated (default `joints`).
-    pub wheel_model: WheelModel,
-}
-
-/// `robot.wheel_model`: how the wheels drive the robot.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum WheelModel {
-    /// The URDF as it is: five rigid bodies, each wheel on a revolute joint
-    /// with a velocity motor (torque limit `motor_max_torque_nm`).
-    #[default]
-    Joints,
-    /// One rigid body carrying the chassis and wheel colliders (the URDF's
-    /// shapes, masses and inertias combined); each wheel drives through its
-    /// ground contacts' tangent velocity, its surface speed at the commanded
-    /// wheel rate (a conveyor belt, friction-limited, no motor torque limit).
-    /// No joints to solve: about 2.2x fewer physics seconds per step
-    /// (docs/fleets.md); every trajectory differs from `joints`.
-    Contact,
-}
-
-impl RobotConfig {
-    /// `effective_track_factor`, or the wheel model's calibrated default.
-    pub fn effective_track_factor(&self) -> f64 {
-        self.effective_track_factor
-            .unwrap_or(match self.wheel_model {
-                WheelModel::Joints => DEFAULT_EFFECTIVE_TRACK_FACTOR,
-                WheelModel::Contact => CONTACT_EFFECTIVE_TRACK_FACTOR,
-            })
-    }
-}
-
-impl Default for RobotConfig {
-    fn default() -> Self {
-        Self {
-            urdf: PathBuf::from("../assets/husky/husky.urdf"),
-            wheel_joints: None,
-            wheel_friction: 1.0,
-            linear_damping: 0.0,
-            angular_damping: 0.0,
-            mass_scale: 1.0,
-            motor_max_torque_nm: 100.0,
-            motor_factor: 1e5,
-            max_speed_mps: 1.0,
-            max_yaw_rate_rps: 2.0,
-            effective_track_factor: None,
-            wheel_model: WheelModel::Joints,
-        }
-    }
-}
-
-/// The calibrated effective-track factor for the shipped URDF on the default
-/// world (cylinder wheels, friction 1.0, `simplified` friction model, 2
-/// substeps; 1.74 is best at 4 substeps). `tests/sim_drive.rs` holds turn
-/// rates within 5 % with it and prints the calibration sweep.
-pub const DEFAULT_EFFECTIVE_TRACK_FACTOR: f64 = 1.75;
-
-/// The same calibration for `robot.wheel_model = "contact"`: its turn rate
-/// is 0.48 x the commanded one per unit factor, nearly independent of the
-/// rate and speed (`tests/sim_drive.rs` calibration sweep).
-pub const CONTACT_EFFECTIVE_TRACK_FACTOR: f64 = 2.07;
 
 /// `[fleet]`: `count` robots, either drawn uniformly (`uniform`) or listed
 /// (`poses`), exactly one of the two.
