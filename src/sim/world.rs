@@ -111,7 +111,7 @@ impl SimWorld {
             robots: Vec::new(),
             obstacle_colliders: Vec::new(),
             first_robot: self.robot_count,
-            wheels: ContactWheels::default(),
+            wheels: ContactWheels::new(self.model.wheel_radius_m),
         };
         for (o, field) in &self.obstacle_specs {
             let (collider, _) = obstacle_collider(o, Path::new(""), field)?;
@@ -305,7 +305,7 @@ impl SimWorld {
                 }
             }
             WheelHandles::Contact(_) => {
-                part.wheels.set(i % per, speeds, self.model.wheel_radius_m);
+                part.wheels.set(i % per, speeds);
             }
         }
     }

@@ -130,11 +130,11 @@ impl RobotModel {
 /// The contact wheels of one rapier world: which collider is which wheel,
 /// their commanded rates, and the angle each has turned (for drawing).
 /// Wheel slot = robot's index in the world × 4 + wheel (model order).
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct ContactWheels {
+    /// The wheels' rolling radius (m).
+    radius_m: f64,
     slots: HashMap<ColliderHandle, usize>,
-    /// Surface speed per slot (m/s).
-    surface_mps: Vec<Real>,
     /// Commanded rate per slot (rad/s).
     rate_rps: Vec<f64>,
     /// Angle turned per slot (rad).
@@ -142,6 +142,16 @@ pub struct ContactWheels {
 }
 
 impl ContactWheels {
+    /// No wheels yet; they roll on radius `radius_m`.
+    pub fn new(radius_m: f64) -> Self {
+        Self {
+            radius_m,
+            slots: HashMap::new(),
+            rate_rps: Vec::new(),
+            angle_rad: Vec::new(),
+        }
+    }
+
     /// Register the next robot's wheels (`WheelHandles::Contact`).
     pub fn add_robot(&mut self, wheels: &[Vec<ColliderHandle>; 4]) {
         let first = self.rate_rps.len();
@@ -150,23 +160,19 @@ impl ContactWheels {
                 self.slots.insert(c, first + k);
             }
         }
-        self.surface_mps.extend([0.0; 4]);
         self.rate_rps.extend([0.0; 4]);
         self.angle_rad.extend([0.0; 4]);
     }
 
-    /// Set robot `robot`'s (index in this world) wheel rates (rad/s); the
-    /// wheels roll on radius `radius_m`.
-    pub fn set(&mut self, robot: usize, rates: &[f64; 4], radius_m: f64) {
-        for (k, &w) in rates.iter().enumerate() {
-            self.rate_rps[robot * 4 + k] = w;
-            self.surface_mps[robot * 4 + k] = (w * radius_m) as Real;
-        }
+    /// Set robot `robot`'s (index in this world) wheel rates (rad/s).
+    pub fn set(&mut self, robot: usize, rates: &[f64; 4]) {
+        self.rate_rps[robot * 4..robot * 4 + 4].copy_from_slice(rates);
     }
 
-    /// The angles robot `robot`'s wheels have turned (rad, model order).
+    /// The angles robot `robot`'s wheels have turned (rad in (−π, π], model
+    /// order), as the joint model's are read.
     pub fn angles(&self, robot: usize) -> [f64; 4] {
-        std::array::from_fn(|k| self.angle_rad[robot * 4 + k])
+        std::array::from_fn(|k| crate::geom::wrap_angle(self.angle_rad[robot * 4 + k]))
     }
 
     /// After a step of `dt_s`: every wheel has turned at its rate.
@@ -199,7 +205,7 @@ impl PhysicsHooks for ContactWheels {
             return;
         };
         let forward = ctx.bodies[body].position().rotation * Vector::X;
-        let speed = sign * self.surface_mps[wheel.1];
+        let speed = sign * (self.rate_rps[wheel.1] * self.radius_m) as Real;
         let Some(m) = ctx.rigid_mut() else {
             return;
         };
