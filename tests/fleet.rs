@@ -53,16 +53,17 @@ fn sixteen_huskies_pack_around_the_target_without_tipping_or_touching() {
         assert_eq!(i.robots_separated, 16, "seed {seed}");
         // ... and still packed near the target: a perfect hexagonal packing
         // of 16 footprints (with the margin) has a radius of about 2.1 m;
-        // the layer leaves the pack looser: over seeds 1-8 and 101-116 the
-        // farthest robot ends 2.6-4.1 m out (docs/fleets.md; seeds 1-3:
-        // 2.6-2.9 m); the issue asks for 3 m. Without the slide round the
-        // crowd these seeds ended up to 4.8 m out.
+        // the layer leaves the pack looser: over seeds 1-8, 101-116 and
+        // 201-216 the farthest robot ends 2.4-3.6 m out, within the
+        // issue's 3 m at 30 of 40 seeds (docs/fleets.md; seeds 1-3:
+        // 2.5-2.8 m). Without the slide round the crowd these seeds ended
+        // up to 4.8 m out.
         assert!(max_distance(&r) <= 3.5, "seed {seed}: {}", max_distance(&r));
         assert!(r.fleet.physics.median_m <= 2.3, "seed {seed}");
         // Calmly: blocked robots slide round the crowd instead of turning
         // and backing off in turn at its edge (a median of 45-50 speed
-        // reversals per robot before the slide, 3-20 with it; seeds 1-3:
-        // 5-15).
+        // reversals per robot before the slide, 2-14 with it over the 40
+        // seeds; seeds 1-3: 3-10).
         let reversals = r.fleet.drive.speed_reversals.unwrap().median;
         assert!(reversals <= 20.0, "seed {seed}: {reversals} reversals");
         // Far too many robots for the target: the distribution match tells
@@ -91,7 +92,9 @@ fn sixty_four_huskies_pack_around_the_target_without_tipping() {
     println!("{}", r.summary());
     assert_eq!(r.fleet.robots_tipped_over, 0);
     assert_eq!(r.fleet.interaction.robots_touching_robots, 0);
-    // Seeds 1-8: p95 5.3-5.9 m, median 3.5-3.7 m (docs/fleets.md).
+    // Seeds 1-8 and 101-108: p95 4.8-5.6 m, median 3.4-3.7 m; the
+    // farthest robot within the issue's 6 m at 11 of the 16 seeds, at
+    // worst 7.3 m (docs/fleets.md).
     assert!(r.fleet.physics.p95_m <= 6.5, "{:?}", r.fleet.physics);
     assert!(r.fleet.physics.median_m <= 4.0, "{:?}", r.fleet.physics);
     let reversals = r.fleet.drive.speed_reversals.unwrap().median;

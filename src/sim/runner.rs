@@ -23,7 +23,7 @@ pub use crate::sim::setup::{
     target_reference_median, RunSetup,
 };
 
-use crate::config::scenario::Scenario;
+use crate::config::scenario::{Scenario, WheelModel};
 use crate::error::Result;
 use crate::geom::wrap_angle;
 use crate::interrupt;
@@ -34,7 +34,7 @@ use crate::sim::events::EventDetector;
 use crate::sim::observe::{RobotFrame, RunEvent, RunObserver, TickFrame, UnicycleState};
 use crate::sim::reentry::ScheduleReentry;
 use crate::sim::safety::SlideFilter;
-use crate::sim::separation::{Footprint, SeparationFilter};
+use crate::sim::separation::{Footprint, SeparationFilter, EXACT_MOTION_CLOSING_MPS};
 use crate::sim::setup::radius_of_extent;
 use crate::sim::world::SimWorld;
 use std::path::Path;
@@ -230,7 +230,13 @@ fn run_inner(
             [drive.max_speed_mps, drive.max_yaw_rate_rps],
             period,
             target,
-        );
+        )
+        .with_relaxed_closing(match sc.file.robot.wheel_model {
+            WheelModel::Contact => EXACT_MOTION_CLOSING_MPS,
+            WheelModel::Joints => 0.0,
+        });
+        // The twins get the robots' layer, so the transfer gap compares
+        // like with like.
         (layer.clone(), layer)
     });
     let mut separated = vec![false; rows];

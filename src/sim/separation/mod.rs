@@ -30,7 +30,9 @@
 //! projections on each constraint line and the lines' crossings, the nearest
 //! feasible one). Where no command keeps them all (robots already closer
 //! than the margin, pressed from several sides), the constraints relax to
-//! "do not close in", which standing still always meets.
+//! "do not close in", which standing still always meets (for robots that
+//! move exactly as commanded, "not faster than 1 mm/s": see
+//! [`SeparationFilter::with_relaxed_closing`]).
 //!
 //! A barrier alone can deadlock: a robot blocked head-on has no constraint
 //! that a turn would relieve, so it stops and waits for ever, and two or
@@ -108,6 +110,11 @@ const SLIDE_INWARD: f64 = 0.3;
 /// yaw-rate limit).
 const SLIDE_TURN_GAIN: f64 = 1.0;
 
+/// How fast (m/s) a gap may close, where no command keeps every constraint,
+/// for robots that move exactly as commanded (the contact wheel model, see
+/// [`SeparationFilter::with_relaxed_closing`]).
+pub const EXACT_MOTION_CLOSING_MPS: f64 = 1e-3;
+
 /// The layer of one run, for a group of robots that can meet each other.
 #[derive(Debug, Clone)]
 pub struct SeparationFilter {
@@ -130,6 +137,9 @@ pub struct SeparationFilter {
     /// Control ticks a blocked robot that comes first in fleet order, and
     /// every robot that constrains it, stand still before it yields.
     stall_ticks: u32,
+    /// How fast (m/s) a gap may close where no command keeps every
+    /// constraint (0: not at all).
+    relaxed_closing_mps: f64,
 }
 
 /// What one robot of the layer is in the middle of, carried from tick to
@@ -182,7 +192,20 @@ impl SeparationFilter {
             target,
             slide_ticks: ticks_in(SLIDE_S, period_s),
             stall_ticks: ticks_in(STALL_S, period_s),
+            relaxed_closing_mps: 0.0,
         }
+    }
+
+    /// Let gaps close at up to `mps` where no command keeps every
+    /// constraint. Robots whose wheels slip break ties on their own; robots
+    /// that move exactly as commanded can end alongside with headings a
+    /// hair apart (0.0002 rad), inside the margin, where driving either way
+    /// closes their gap by a fraction of a millimetre per second: "not at
+    /// all" then left pairs standing, or rocking back and forth together,
+    /// 10-14 m out for the rest of a run (docs/fleets.md).
+    pub fn with_relaxed_closing(mut self, mps: f64) -> Self {
+        self.relaxed_closing_mps = mps;
+        self
     }
 
     /// Filter the commands (`controls`, rows × (v, ω), already within the
@@ -253,7 +276,7 @@ impl SeparationFilter {
                 continue;
             }
             let u0 = [c[0] / self.limits[0], c[1] / self.limits[1]];
-            let mut u = solve(u0, cons);
+            let mut u = solve(u0, cons, self.relaxed_closing_mps);
             let asked = u0[0].hypot(u0[1]);
             let change = (u[0] - u0[0]).hypot(u[1] - u0[1]);
             let blocked = asked > BLOCKED_MIN_COMMAND && change > 0.5 * asked;
@@ -268,16 +291,21 @@ impl SeparationFilter {
                 // The policy's way is open again.
                 sliding.0 = 0;
             }
+            let (yield_ticks, closing, first) =
+                (self.yield_ticks, self.relaxed_closing_mps, !yields[row]);
+            let yield_now = |backing: &mut (u32, f64)| {
+                start_yielding(backing, yield_ticks, u0, cons, closing, first)
+            };
             if backing.0 > 0 {
                 backing.0 -= 1;
-                u = back_off_command(backing.1, u0, cons);
+                u = back_off_command(backing.1, u0, cons, closing);
             } else if sliding.0 > 0 {
                 sliding.0 -= 1;
                 let slide = slide_command(&states[3 * row..3 * row + 3], self.target, sliding.1);
                 if let Some(t) = closest_feasible(slide, cons) {
                     u = t;
                 } else if must_yield {
-                    u = start_yielding(backing, self.yield_ticks, u0, cons, !yields[row]);
+                    u = yield_now(backing);
                 }
             } else if blocked {
                 // Blocked: the nearest command that turns right (left when
@@ -292,7 +320,7 @@ impl SeparationFilter {
                     // swings a corner into it): the later robot in fleet
                     // order backs off for `YIELD_S` and makes room for the
                     // earlier one.
-                    u = start_yielding(backing, self.yield_ticks, u0, cons, !yields[row]);
+                    u = yield_now(backing);
                 }
             }
             *stalled = if u[0].hypot(u[1]) < BLOCKED_MIN_COMMAND {
@@ -372,18 +400,19 @@ fn start_yielding(
     yield_ticks: u32,
     u0: [f64; 2],
     cons: &[HalfPlane],
+    closing_mps: f64,
     first: bool,
 ) -> [f64; 2] {
     let sense = driving_sense(u0);
     if first {
-        let on = back_off_command(-sense, u0, cons);
+        let on = back_off_command(-sense, u0, cons, closing_mps);
         if on[0] * sense >= 0.5 * YIELD_SPEED {
             *backing = (yield_ticks, -sense);
             return on;
         }
     }
     *backing = (yield_ticks, sense);
-    back_off_command(sense, u0, cons)
+    back_off_command(sense, u0, cons, closing_mps)
 }
 
 /// The command of a robot backing off against `sense`: at `YIELD_SPEED`,
@@ -393,12 +422,12 @@ fn start_yielding(
 /// about pure translation (any turn swings a corner into the other), and
 /// the nearest point of it to a turning command is standing still: such a
 /// pair stood side by side for ever (docs/fleets.md).
-fn back_off_command(sense: f64, u0: [f64; 2], cons: &[HalfPlane]) -> [f64; 2] {
-    let turning = solve([-sense * YIELD_SPEED, u0[1]], cons);
+fn back_off_command(sense: f64, u0: [f64; 2], cons: &[HalfPlane], closing_mps: f64) -> [f64; 2] {
+    let turning = solve([-sense * YIELD_SPEED, u0[1]], cons, closing_mps);
     if turning[0].abs() >= 0.5 * YIELD_SPEED {
         return turning;
     }
-    let straight = solve([-sense * YIELD_SPEED, 0.0], cons);
+    let straight = solve([-sense * YIELD_SPEED, 0.0], cons, closing_mps);
     if straight[0].abs() > turning[0].abs() {
         straight
     } else {

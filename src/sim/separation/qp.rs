@@ -6,10 +6,14 @@
 pub(super) type HalfPlane = ([f64; 2], f64);
 
 /// The nearest command to `u0` that keeps the constraints `cons`, else the
-/// nearest one that does not close in, else standing still.
-pub(super) fn solve(u0: [f64; 2], cons: &[HalfPlane]) -> [f64; 2] {
+/// nearest one that does not close in faster than `closing_mps` (m/s),
+/// else standing still.
+pub(super) fn solve(u0: [f64; 2], cons: &[HalfPlane], closing_mps: f64) -> [f64; 2] {
     closest_feasible(u0, cons).unwrap_or_else(|| {
-        let relaxed: Vec<HalfPlane> = cons.iter().map(|&(a, b)| (a, b.min(0.0))).collect();
+        let relaxed: Vec<HalfPlane> = cons
+            .iter()
+            .map(|&(a, b)| (a, b.min(0.0) - closing_mps))
+            .collect();
         closest_feasible(u0, &relaxed).unwrap_or([0.0, 0.0])
     })
 }

@@ -266,6 +266,25 @@ fn the_nearest_feasible_command_is_exact() {
 }
 
 #[test]
+fn a_pair_alongside_may_close_in_a_hair_where_the_motion_is_exact() {
+    // The constraints of a robot alongside another inside the margin, its
+    // heading 0.0002 rad off the other's (from a jammed fleet64 run of the
+    // contact model): no command keeps both (omega >= 0.0017 and
+    // omega <= -0.0014), and backing off at the yield speed closes the gap
+    // by 2e-5 m/s. Relaxed to "not at all", it stands still; with the
+    // exact-motion tolerance it backs off straight.
+    let cons = [([0.0, 0.733], 0.00125), ([5.8e-5, -0.987], 0.00138)];
+    assert!(closest_feasible([-0.3, 0.0], &cons).is_none());
+    assert_eq!(solve([-0.3, 0.0], &cons, 0.0), [0.0, 0.0]);
+    let u = solve([-0.3, 0.0], &cons, EXACT_MOTION_CLOSING_MPS);
+    assert!((u[0] + 0.3).abs() < 1e-12 && u[1].abs() < 1e-3, "{u:?}");
+    // A robot pressed head-on closes in no faster than the tolerance.
+    let pressed = [([-1.0, 0.0], 0.05), ([1.0, 0.0], 0.05)];
+    let u = solve([1.0, 0.0], &pressed, EXACT_MOTION_CLOSING_MPS);
+    assert!(u[0].abs() <= EXACT_MOTION_CLOSING_MPS + 1e-12, "{u:?}");
+}
+
+#[test]
 fn robots_pressed_together_may_only_move_apart() {
     // Three in a row, nose to tail and touching (0.1 m inside the
     // margin). The rear robot must back off at γ · 0.1 / 2 = 0.1 m/s;
