@@ -32,14 +32,7 @@ impl RunObserver for Track {
 
 /// The angle change from `a` to `b` in (−π, π].
 fn wrapped(a: f64, b: f64) -> f64 {
-    let mut d = b - a;
-    while d > std::f64::consts::PI {
-        d -= std::f64::consts::TAU;
-    }
-    while d < -std::f64::consts::PI {
-        d += std::f64::consts::TAU;
-    }
-    d
+    husky_sim::geom::wrap_angle(b - a)
 }
 
 const MODELS: [WheelModel; 2] = [WheelModel::Joints, WheelModel::Contact];

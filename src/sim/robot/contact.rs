@@ -12,7 +12,6 @@
 use super::{RobotHandles, RobotModel, WheelHandles};
 use rapier3d::math::{Pose, Real, Vector};
 use rapier3d::prelude::*;
-use std::collections::HashMap;
 
 /// One collider of the template, in the base frame.
 #[derive(Clone)]
@@ -134,7 +133,11 @@ impl RobotModel {
 pub struct ContactWheels {
     /// The wheels' rolling radius (m).
     radius_m: f64,
-    slots: HashMap<ColliderHandle, usize>,
+    /// Per collider arena index (the world's colliders are never removed,
+    /// so the index alone names one): its wheel slot + 1, or 0 for a
+    /// collider that is no wheel. Looked up for every contact pair of every
+    /// step, so an array, not a hash map.
+    slot_of_collider: Vec<u32>,
     /// Commanded rate per slot (rad/s).
     rate_rps: Vec<f64>,
     /// Angle turned per slot (rad).
@@ -146,7 +149,7 @@ impl ContactWheels {
     pub fn new(radius_m: f64) -> Self {
         Self {
             radius_m,
-            slots: HashMap::new(),
+            slot_of_collider: Vec::new(),
             rate_rps: Vec::new(),
             angle_rad: Vec::new(),
         }
@@ -157,7 +160,11 @@ impl ContactWheels {
         let first = self.rate_rps.len();
         for (k, colliders) in wheels.iter().enumerate() {
             for &c in colliders {
-                self.slots.insert(c, first + k);
+                let index = c.into_raw_parts().0 as usize;
+                if self.slot_of_collider.len() <= index {
+                    self.slot_of_collider.resize(index + 1, 0);
+                }
+                self.slot_of_collider[index] = (first + k + 1) as u32;
             }
         }
         self.rate_rps.extend([0.0; 4]);
@@ -184,7 +191,16 @@ impl ContactWheels {
 
     /// Whether there are contact wheels at all.
     pub fn is_empty(&self) -> bool {
-        self.slots.is_empty()
+        self.rate_rps.is_empty()
+    }
+
+    /// The wheel slot of collider `c`, if it is a wheel.
+    fn slot(&self, c: ColliderHandle) -> Option<usize> {
+        let index = c.into_raw_parts().0 as usize;
+        match self.slot_of_collider.get(index) {
+            Some(&s) if s > 0 => Some(s as usize - 1),
+            _ => None,
+        }
     }
 }
 
@@ -193,12 +209,9 @@ impl PhysicsHooks for ContactWheels {
         // The solver drives the velocity of collider 2's surface relative to
         // collider 1's towards the tangent velocity: a wheel that pushes its
         // robot forward at s m/s moves the ground backwards under it.
-        let (wheel, sign) = match (
-            self.slots.get(&ctx.collider1),
-            self.slots.get(&ctx.collider2),
-        ) {
-            (Some(&slot), _) => ((ctx.collider1, slot), -1.0),
-            (None, Some(&slot)) => ((ctx.collider2, slot), 1.0),
+        let (wheel, sign) = match (self.slot(ctx.collider1), self.slot(ctx.collider2)) {
+            (Some(slot), _) => ((ctx.collider1, slot), -1.0),
+            (None, Some(slot)) => ((ctx.collider2, slot), 1.0),
             (None, None) => return,
         };
         let Some(body) = ctx.colliders[wheel.0].parent() else {
