@@ -63,8 +63,13 @@
 //! circle about the target, a little inwards, at 0.4 of the speed limit, the
 //! nearest such command that keeps the constraints, until the policy's own
 //! command is free again. A crowd forms on the side its robots came from,
-//! so each slide goes round towards the crowd's thin side: away from where
-//! the robots nearer the target lie (docs/fleets.md has the figures).
+//! so each slide goes round towards the crowd's thin side: the side, within
+//! 60° of the robot's bearing from the target, where fewer robots lie.
+//!
+//! Two robots that meet alongside, nearly parallel, hold each other's turn
+//! and would drive on in lockstep; the later one in fleet order waits while
+//! its turn is held and its way ahead is free, so the earlier one draws
+//! ahead (docs/fleets.md has the figures).
 
 mod footprint;
 mod qp;
@@ -109,6 +114,14 @@ const SLIDE_INWARD: f64 = 0.3;
 /// Yaw rate per radian of heading error of a sliding robot (in units of the
 /// yaw-rate limit).
 const SLIDE_TURN_GAIN: f64 = 1.0;
+
+/// The half-width (rad) of the sectors about the target, on either side of
+/// a sliding robot's bearing, whose robots tell the crowd's thin side.
+const THIN_SIDE_SECTOR_RAD: f64 = std::f64::consts::FRAC_PI_3;
+
+/// Two robots whose headings differ by less than this (rad) and whose
+/// centres are abreast drive alongside each other.
+const ALONGSIDE_HEADING_RAD: f64 = 0.2;
 
 /// How fast (m/s) a gap may close, where no command keeps every constraint,
 /// for robots that move exactly as commanded (the contact wheel model, see
@@ -231,6 +244,8 @@ impl SeparationFilter {
             .map(|r| r.stalled >= self.stall_ticks)
             .collect();
         let mut neighbours_stuck = vec![true; rows];
+        // Whether a robot earlier in the fleet drives alongside this one.
+        let mut alongside = vec![false; rows];
         for (k, &i) in order.iter().enumerate() {
             for &j in &order[k + 1..] {
                 let dx = states[3 * j] - states[3 * i];
@@ -253,6 +268,9 @@ impl SeparationFilter {
                 }
                 neighbours_stuck[i] &= !grew_i || stuck_before[j];
                 neighbours_stuck[j] &= !grew_j || stuck_before[i];
+                if (grew_i || grew_j) && self.abreast(&states[3 * i..], &states[3 * j..]) {
+                    alongside[i.max(j)] = true;
+                }
                 inward_blocker[i] |= grew_i && self.in_the_way(&states[3 * i..], &states[3 * j..]);
                 inward_blocker[j] |= grew_j && self.in_the_way(&states[3 * j..], &states[3 * i..]);
             }
@@ -323,6 +341,18 @@ impl SeparationFilter {
                     u = yield_now(backing);
                 }
             }
+            // Two robots that meet alongside, nearly parallel, hold each
+            // other's turn (either turn swings a corner into the other) and
+            // drive on in lockstep, as far as the crowd (fleet64 seed 6: 10 m
+            // so, then jammed 9 m out). The later one in fleet order waits
+            // where its turn is held and its way ahead is free, so the
+            // earlier one draws ahead and both can turn.
+            let turn_held = u0[1].abs() > BLOCKED_MIN_COMMAND
+                && (u[1] - u0[1]).abs() > 0.5 * u0[1].abs()
+                && u0[0].abs() > BLOCKED_MIN_COMMAND;
+            if !blocked && alongside[row] && turn_held && backing.0 == 0 && sliding.0 == 0 {
+                u = solve([0.0, u0[1]], cons, self.relaxed_closing_mps);
+            }
             *stalled = if u[0].hypot(u[1]) < BLOCKED_MIN_COMMAND {
                 *stalled + 1
             } else {
@@ -344,6 +374,21 @@ impl SeparationFilter {
         let to_other = [other[0] - s[0], other[1] - s[1]];
         let dot = to_target[0] * to_other[0] + to_target[1] * to_other[1];
         dot > 0.5 * to_target[0].hypot(to_target[1]) * to_other[0].hypot(to_other[1])
+    }
+
+    /// Whether robots at `s` and `other` (x, y, θ, …) drive alongside each
+    /// other: headings within [`ALONGSIDE_HEADING_RAD`], the centres abreast
+    /// (within half a length along `s`'s heading) and side by side (within
+    /// a width and both margins across it).
+    fn abreast(&self, s: &[f64], other: &[f64]) -> bool {
+        let (sin, cos) = s[2].sin_cos();
+        let d = [other[0] - s[0], other[1] - s[1]];
+        let along = d[0] * cos + d[1] * sin;
+        let across = d[1] * cos - d[0] * sin;
+        let [length, width] = [0, 1].map(|k| self.footprint.max[k] - self.footprint.min[k]);
+        crate::geom::wrap_angle(s[2] - other[2]).abs() < ALONGSIDE_HEADING_RAD
+            && along.abs() < 0.5 * length
+            && across.abs() < width + 2.0 * self.margin_m
     }
 
     /// The constraints from robot `a`'s corners against robot `b`'s
@@ -436,22 +481,22 @@ fn back_off_command(sense: f64, u0: [f64; 2], cons: &[HalfPlane], closing_mps: f
 }
 
 /// Which way round `target` row `row` of `states` slides (+1
-/// counterclockwise): away from where the robots nearer the target than it
-/// lie, towards the thin side of the crowd, where the gaps are (a crowd forms
-/// on the side its robots came from). Counterclockwise where they lie
-/// straight ahead.
+/// counterclockwise): towards the crowd's thin side, the one of the two
+/// sectors about the target within [`THIN_SIDE_SECTOR_RAD`] of the robot's
+/// bearing that holds fewer robots (a crowd forms on the side its robots
+/// came from, and its rim is nearest the target where the fewest lie).
+/// Counterclockwise on a tie.
 fn slide_sense(states: &[f64], row: usize, target: [f64; 2]) -> f64 {
-    let at = |k: usize| [states[3 * k] - target[0], states[3 * k + 1] - target[1]];
-    let p = at(row);
-    let r = p[0].hypot(p[1]);
-    // Σ p × q over the robots q nearer the target: > 0 where they lie
-    // counterclockwise of p.
-    let crowd_side: f64 = (0..states.len() / 3)
-        .map(at)
-        .filter(|q| q[0].hypot(q[1]) < r)
-        .map(|q| p[0] * q[1] - p[1] * q[0])
+    let bearing = |k: usize| (states[3 * k + 1] - target[1]).atan2(states[3 * k] - target[0]);
+    let own = bearing(row);
+    // Robots in the counterclockwise sector minus those in the clockwise one.
+    let balance: i64 = (0..states.len() / 3)
+        .filter(|&k| k != row)
+        .map(|k| crate::geom::wrap_angle(bearing(k) - own))
+        .filter(|d| d.abs() <= THIN_SIDE_SECTOR_RAD)
+        .map(|d| if d > 0.0 { 1 } else { -1 })
         .sum();
-    if crowd_side > 0.0 {
+    if balance > 0 {
         -1.0
     } else {
         1.0

@@ -54,26 +54,39 @@ fn a_robot_blocked_on_its_way_to_the_target_slides_round_the_crowd() {
 
 #[test]
 fn a_blocked_robot_slides_towards_the_thin_side_of_the_crowd() {
-    // A robot west of the target, the robots nearer the target south of
-    // it (counterclockwise): it slides clockwise, north, towards the
-    // gap; with them north, counterclockwise.
-    let west = [-3.0, 0.0, 0.0];
-    let south = [-1.0, -1.5, 0.0, 0.0, -2.0, 0.0];
-    let states: Vec<f64> = west.iter().chain(&south).copied().collect();
+    // A robot west of the target (bearing 180°), two robots within 60°
+    // counterclockwise of its bearing (south-west, 200° and 220°) and one
+    // clockwise (north-west, 160°): it slides clockwise, north-west; with
+    // the crowd mirrored, counterclockwise.
+    let at = |bearing_deg: f64, r: f64| {
+        let b = bearing_deg.to_radians();
+        [r * b.cos(), r * b.sin(), 0.0]
+    };
+    let crowd = |mirror: f64| -> Vec<f64> {
+        [at(180.0, 3.0), at(180.0 + mirror * 20.0, 2.0)]
+            .into_iter()
+            .chain([
+                at(180.0 + mirror * 40.0, 2.5),
+                at(180.0 - mirror * 20.0, 1.5),
+            ])
+            .flatten()
+            .collect()
+    };
+    assert_eq!(slide_sense(&crowd(1.0), 0, [0.0, 0.0]), -1.0);
+    assert_eq!(slide_sense(&crowd(-1.0), 0, [0.0, 0.0]), 1.0);
+    // Robots beyond 60° do not count, nearer the target or farther out.
+    let mut states = crowd(1.0);
+    for bearing in [110.0, 115.0, 250.0 + 30.0] {
+        states.extend(at(bearing, 2.0));
+    }
     assert_eq!(slide_sense(&states, 0, [0.0, 0.0]), -1.0);
-    let north: Vec<f64> = south
-        .chunks_exact(3)
-        .flat_map(|q| [q[0], -q[1], q[2]])
-        .collect();
-    let states: Vec<f64> = west.iter().chain(&north).copied().collect();
+    // Within 60°, a robot farther out counts as one nearer does: two more
+    // clockwise tip the balance.
+    states.extend(at(165.0, 4.0));
+    states.extend(at(150.0, 1.0));
     assert_eq!(slide_sense(&states, 0, [0.0, 0.0]), 1.0);
-    // Robots farther out do not count.
-    let states: Vec<f64> = west
-        .iter()
-        .chain(&north)
-        .chain(&[-4.0, -3.0, 0.0])
-        .copied()
-        .collect();
+    // A tie slides counterclockwise.
+    states.extend(at(230.0, 3.5));
     assert_eq!(slide_sense(&states, 0, [0.0, 0.0]), 1.0);
     // The slide command heads along the circle in that sense: facing
     // north, the clockwise slide from the west drives on.
@@ -124,6 +137,46 @@ fn a_pair_alongside_inside_the_margin_gets_free() {
         along > 1.0 || gap > 0.1,
         "still jammed: along {along}, gap {gap}, {s:?}"
     );
+}
+
+#[test]
+fn robots_alongside_that_both_want_to_turn_get_staggered() {
+    // Robots 0 and 1 side by side at the margin, parallel, both heading
+    // for a target ahead and to the right (27° off their heading): either
+    // turn swings a corner into the other, so without the waiting rule
+    // both drove on straight in lockstep. The later one waits, the
+    // earlier draws ahead, and both turn onto the target within 3 s.
+    let target = [30.0, -15.0];
+    let mut f = filter_towards(target);
+    let mut s = vec![0.0, 0.0, 0.0, 0.0, -0.8, 0.0];
+    let heading_error = |s: &[f64], r: usize| {
+        let want = (target[1] - s[3 * r + 1]).atan2(target[0] - s[3 * r]);
+        crate::geom::wrap_angle(want - s[3 * r + 2]).abs()
+    };
+    let mut nearest = f64::INFINITY;
+    let mut waited = 0;
+    for _ in 0..60 {
+        let mut controls = vec![0.0; 4];
+        for r in 0..2 {
+            let want = (target[1] - s[3 * r + 1]).atan2(target[0] - s[3 * r]);
+            let err = crate::geom::wrap_angle(want - s[3 * r + 2]);
+            controls[2 * r] = 1.0;
+            controls[2 * r + 1] = (2.0 * err).clamp(-2.0, 2.0);
+        }
+        let mut changed = [false; 2];
+        f.apply(&s, &mut controls, &mut changed);
+        waited += usize::from(controls[2].abs() < 0.05);
+        step_unicycles(&mut s, &controls);
+        nearest = nearest.min(footprint_gap(&f, &s[..3], &s[3..]));
+    }
+    assert!(waited > 0, "robot 1 never waited: {s:?}");
+    for r in 0..2 {
+        assert!(
+            heading_error(&s, r) < 0.1,
+            "robot {r} did not turn onto the target: {s:?}"
+        );
+    }
+    assert!(nearest > 0.1 - 0.02, "nearest {nearest}");
 }
 
 /// Two robots on the x axis, `gap` m between their noses, facing each
