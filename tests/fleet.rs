@@ -54,20 +54,20 @@ fn sixteen_huskies_pack_around_the_target_without_tipping_or_touching() {
         // ... and still packed near the target: a perfect hexagonal packing
         // of 16 footprints (with the margin) has a radius of about 2.1 m;
         // the layer leaves the pack looser: over seeds 1-8, 101-116 and
-        // 201-216 the farthest robot ends 2.4-3.6 m out, within the
-        // issue's 3 m at 30 of 40 seeds (docs/fleets.md; seeds 1-3:
-        // 2.5-2.8 m). Without the slide round the crowd these seeds ended
+        // 201-216 the farthest robot ends 2.4-3.4 m out, within the
+        // issue's 3 m at 32 of 40 seeds (docs/fleets.md; seeds 1-3:
+        // 2.5-3.0 m). Without the slide round the crowd these seeds ended
         // up to 4.8 m out.
         assert!(max_distance(&r) <= 3.5, "seed {seed}: {}", max_distance(&r));
         assert!(r.fleet.physics.median_m <= 2.3, "seed {seed}");
         // Calmly: blocked robots slide round the crowd instead of turning
         // and backing off in turn at its edge (a median of 45-50 speed
-        // reversals per robot before the slide, 2-14 with it over the 40
-        // seeds; seeds 1-3: 3-10).
+        // reversals per robot before the slide, 2-8 with it over the 40
+        // seeds; seeds 1-3: 2-7).
         let reversals = r.fleet.drive.speed_reversals.unwrap().median;
         assert!(reversals <= 20.0, "seed {seed}: {reversals} reversals");
         // Far too many robots for the target: the distribution match tells
-        // (seeds 1-3: 0.46-0.77 m against floor p95s of 0.08-0.13 m for
+        // (seeds 1-3: 0.42-0.54 m against floor p95s of 0.08-0.13 m for
         // 16 samples of p_target).
         let m = i.distribution.unwrap();
         assert!(m.energy_distance_m > 2.5 * m.floor_p95_m, "{m:?}");
@@ -92,9 +92,9 @@ fn sixty_four_huskies_pack_around_the_target_without_tipping() {
     println!("{}", r.summary());
     assert_eq!(r.fleet.robots_tipped_over, 0);
     assert_eq!(r.fleet.interaction.robots_touching_robots, 0);
-    // Seeds 1-8 and 101-108: p95 4.8-5.6 m, median 3.4-3.7 m; the
-    // farthest robot within the 6 m at 11 of the 16 seeds, at
-    // worst 7.3 m (docs/fleets.md).
+    // Seeds 1-8 and 101-108: p95 4.8-5.5 m, median 3.4-3.7 m; the
+    // farthest robot within the 6 m at 13 of the 16 seeds, at
+    // worst 6.3 m (docs/fleets.md).
     assert!(r.fleet.physics.p95_m <= 6.5, "{:?}", r.fleet.physics);
     assert!(r.fleet.physics.median_m <= 4.0, "{:?}", r.fleet.physics);
     let reversals = r.fleet.drive.speed_reversals.unwrap().median;
