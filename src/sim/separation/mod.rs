@@ -351,7 +351,7 @@ impl SeparationFilter {
                 && (u[1] - u0[1]).abs() > 0.5 * u0[1].abs()
                 && u0[0].abs() > BLOCKED_MIN_COMMAND;
             if !blocked && alongside[row] && turn_held && backing.0 == 0 && sliding.0 == 0 {
-                u = solve([0.0, u0[1]], cons, self.relaxed_closing_mps);
+                u = solve([0.0, u0[1]], cons, closing);
             }
             *stalled = if u[0].hypot(u[1]) < BLOCKED_MIN_COMMAND {
                 *stalled + 1

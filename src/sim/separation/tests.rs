@@ -149,19 +149,13 @@ fn robots_alongside_that_both_want_to_turn_get_staggered() {
     let target = [30.0, -15.0];
     let mut f = filter_towards(target);
     let mut s = vec![0.0, 0.0, 0.0, 0.0, -0.8, 0.0];
-    let heading_error = |s: &[f64], r: usize| {
-        let want = (target[1] - s[3 * r + 1]).atan2(target[0] - s[3 * r]);
-        crate::geom::wrap_angle(want - s[3 * r + 2]).abs()
-    };
     let mut nearest = f64::INFINITY;
     let mut waited = 0;
     for _ in 0..60 {
         let mut controls = vec![0.0; 4];
         for r in 0..2 {
-            let want = (target[1] - s[3 * r + 1]).atan2(target[0] - s[3 * r]);
-            let err = crate::geom::wrap_angle(want - s[3 * r + 2]);
             controls[2 * r] = 1.0;
-            controls[2 * r + 1] = (2.0 * err).clamp(-2.0, 2.0);
+            controls[2 * r + 1] = (2.0 * heading_error(&s, r, target)).clamp(-2.0, 2.0);
         }
         let mut changed = [false; 2];
         f.apply(&s, &mut controls, &mut changed);
@@ -172,7 +166,7 @@ fn robots_alongside_that_both_want_to_turn_get_staggered() {
     assert!(waited > 0, "robot 1 never waited: {s:?}");
     for r in 0..2 {
         assert!(
-            heading_error(&s, r) < 0.1,
+            heading_error(&s, r, target).abs() < 0.1,
             "robot {r} did not turn onto the target: {s:?}"
         );
     }
@@ -284,8 +278,7 @@ fn robots_driven_at_each_other_keep_the_margin_and_pass() {
             for r in 0..2 {
                 // Each heads for the other's start.
                 let goal = if r == 0 { 4.0 } else { -4.0 };
-                let want = (0.0 - s[3 * r + 1]).atan2(goal - s[3 * r]);
-                let err = crate::geom::wrap_angle(want - s[3 * r + 2]);
+                let err = heading_error(&s, r, [goal, 0.0]);
                 controls[2 * r + 1] = (2.0 * err).clamp(-2.0, 2.0);
                 if (goal - s[3 * r]).abs() < 0.2 {
                     controls[2 * r] = 0.0;
@@ -356,6 +349,13 @@ fn robots_pressed_together_may_only_move_apart() {
     assert!(controls[2].abs() < 1e-9, "middle robot {controls:?}");
     assert_eq!(&controls[4..], &[1.0, 0.0], "front robot");
     assert_eq!(changed, [true, true, false]);
+}
+
+/// How far (rad, wrapped) row `r` of `s` (rows of x, y, θ) must turn to
+/// face `goal`.
+fn heading_error(s: &[f64], r: usize, goal: [f64; 2]) -> f64 {
+    let want = (goal[1] - s[3 * r + 1]).atan2(goal[0] - s[3 * r]);
+    crate::geom::wrap_angle(want - s[3 * r + 2])
 }
 
 /// One 0.05 s Euler step of unicycles at `s` (rows of x, y, θ) driven by
