@@ -101,25 +101,22 @@ fn sixty_four_huskies_pack_around_the_target_without_tipping() {
     assert!(reversals <= 15.0, "{reversals} reversals");
 }
 
-/// 40 Huskies that cannot touch, 10 s: two rapier worlds (32 + 8).
-fn split_fleet() -> Scenario {
+/// 40 Huskies that cannot touch, 10 s, on `wheel_model`: two rapier worlds
+/// (32 + 8).
+fn split_fleet(wheel_model: &str) -> Scenario {
     with(
         "four_husky.toml",
-        &[("fleet.count", 40i64.into()), ("duration_s", 10.0.into())],
+        &[
+            ("fleet.count", 40i64.into()),
+            ("duration_s", 10.0.into()),
+            ("robot.wheel_model", wheel_model.into()),
+        ],
     )
 }
 
 #[test]
 fn a_split_fleet_gives_the_same_results_on_one_and_two_threads() {
-    let contact = with(
-        "four_husky.toml",
-        &[
-            ("fleet.count", 40i64.into()),
-            ("duration_s", 10.0.into()),
-            ("robot.wheel_model", "contact".into()),
-        ],
-    );
-    for scenario in [split_fleet(), contact] {
+    for scenario in [split_fleet("contact"), split_fleet("joints")] {
         let (setup, _) = runner::prepare(&scenario, Some(5)).unwrap();
         assert_eq!(setup.world.world_count(), 2);
         let on = |threads: usize| {
@@ -135,11 +132,16 @@ fn a_split_fleet_gives_the_same_results_on_one_and_two_threads() {
     }
 }
 
+/// On the joint wheels, robot 35 (in the second world, with 7 others) run
+/// alone from the same pose ends at the same place to the bit: the worlds
+/// are independent. (On the contact wheels, one body with eight ground
+/// contacts, a robot's path differs from its path alone by rounding, 4 mm
+/// after 10 s here, apparently because rapier orders a body's contacts by
+/// the world's contact pairs. Each world is still deterministic, on any
+/// thread count: the test above.)
 #[test]
 fn a_robot_alone_drives_exactly_as_in_a_split_fleet() {
-    // Robot 35 is in the second world (with 7 others); run alone from the
-    // same pose, it ends at the same place to the bit.
-    let scenario = split_fleet();
+    let scenario = split_fleet("joints");
     let fleet = run(&scenario, 5);
     let (setup, _) = runner::prepare(&scenario, Some(5)).unwrap();
     let [x, y, yaw] = setup.initial[35];
@@ -153,6 +155,7 @@ fn a_robot_alone_drives_exactly_as_in_a_split_fleet() {
             ("fleet.uniform.x_m", at(x)),
             ("fleet.uniform.y_m", at(y)),
             ("fleet.uniform.yaw_rad", at(yaw)),
+            ("robot.wheel_model", "joints".into()),
         ],
     );
     let single = run(&alone, 5);

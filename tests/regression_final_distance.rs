@@ -304,20 +304,21 @@ fn a_miscalibrated_effective_track_still_meets_the_bar() {
     assert!(bar.is_empty(), "effective_track_factor 1.0: {bar:#?}");
 }
 
-/// The contact wheel model (`robot.wheel_model = "contact"`, with its own
-/// track calibration, which the scenarios leave to the model) meets every bar of the joint model's scenarios: the policy
-/// transfers to it as well (measured over seeds 1001-1032 of four_husky:
-/// median 0.463 m against 0.469, success 0.953 both; docs/fleets.md).
+/// The joint wheel model (`robot.wheel_model = "joints"`: motorised wheel
+/// joints, with its own track calibration, which the scenarios leave to the
+/// model) meets every bar of the default contact model's scenarios: the
+/// policy transfers to both (measured over seeds 1001-1032 of four_husky:
+/// median 0.469 m against 0.463, success 0.953 both; docs/fleets.md).
 #[test]
-fn the_contact_wheel_model_meets_the_bar() {
-    let contact = set("robot.wheel_model", toml::Value::String("contact".into()));
+fn the_joint_wheel_model_meets_the_bar() {
+    let joints = set("robot.wheel_model", toml::Value::String("joints".into()));
     for golden in ["four_husky.json", "obstacles.json"] {
-        let failures = compare(golden, &contact, false);
+        let failures = compare(golden, &joints, false);
         let bar: Vec<&String> = failures.iter().filter(|f| f.contains("the bar")).collect();
-        assert!(bar.is_empty(), "{golden}, contact wheels: {bar:#?}");
+        assert!(bar.is_empty(), "{golden}, joint wheels: {bar:#?}");
         assert!(
             !failures.is_empty(),
-            "{golden}: the contact wheels drive other trajectories than the golden joints"
+            "{golden}: the joints drive other trajectories than the golden contact wheels"
         );
     }
 }
@@ -375,26 +376,39 @@ fn a_flipped_yaw_rate_sign_fails_the_bar() {
 
 #[test]
 fn the_spinning_policy_of_the_first_recipe_fails_the_drive_bar() {
-    // husky_wrapped.json reaches the target as well (success 1.0) but spins
-    // at its yaw limit and flips v with the heading: only the drive bars
-    // tell it from the shipped policy.
+    // husky_wrapped.json spins at its yaw limit and flips v with the
+    // heading. On the joints it reaches the target as well (success 1.0) and
+    // only the drive bars tell it from the shipped policy; on the contact
+    // wheels it also misses the success bar (0.805 on seeds 1001-1032), and
+    // its median of reversals sits at the bar (3 here, 4.5 there), so the
+    // backward driving is the drive bar that must catch it on both.
     let policy = root().join("assets/policies/husky_wrapped.json");
-    let failures = compare(
-        "four_husky.json",
-        &set(
-            "policy.file",
-            toml::Value::String(policy.display().to_string()),
-        ),
-        false,
+    let wrapped = (
+        "policy.file".to_string(),
+        toml::Value::String(policy.display().to_string()),
     );
-    let drive: Vec<&String> = failures
-        .iter()
-        .filter(|f| f.starts_with("median") && f.contains("the bar"))
-        .collect();
-    assert!(
-        drive.len() >= 2,
-        "reversals and backward driving should both miss their bars: {failures:#?}"
-    );
+    for (model, drive_bars) in [("contact", 1), ("joints", 2)] {
+        let assignment = vec![
+            wrapped.clone(),
+            (
+                "robot.wheel_model".to_string(),
+                toml::Value::String(model.into()),
+            ),
+        ];
+        let failures = compare("four_husky.json", &assignment, false);
+        let drive: Vec<&String> = failures
+            .iter()
+            .filter(|f| f.starts_with("median") && f.contains("the bar"))
+            .collect();
+        assert!(
+            drive.len() >= drive_bars
+                && drive
+                    .iter()
+                    .any(|f| f.starts_with("median backward fraction")),
+            "{model}: backward driving (and on the joints reversals too) should miss the bar: \
+             {failures:#?}"
+        );
+    }
 }
 
 /// The shipped config trained for `epochs` instead of its own, as a policy file.

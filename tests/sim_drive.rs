@@ -39,7 +39,7 @@ const MODELS: [WheelModel; 2] = [WheelModel::Joints, WheelModel::Contact];
 
 fn one_robot(model: WheelModel, yaw: f64, duration_s: f64, factor: Option<f64>) -> Scenario {
     let mut file = flat_scenario(1, duration_s).unwrap().file;
-    file.robot.wheel_model = model;
+    file.robot.wheel_model = Some(model);
     file.fleet.uniform = None;
     file.fleet.poses = Some(vec![[0.0, 0.0, yaw]]);
     if let Some(f) = factor {

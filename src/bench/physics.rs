@@ -1,9 +1,9 @@
 //! `husky-sim bench physics` and `husky-sim bench run`.
 //!
 //! - **physics**: Huskies on flat ground at 240 Hz (2 rapier substeps, the
-//!   default; 256 also at 4; 256 and 1024 also with `robot.wheel_model =
-//!   "contact"`), with robot collisions off (4, 64, 256, 1024
-//!   robots: the fleet split into worlds of
+//!   default; 256 also at 4) on the default contact wheels (256 and 1024
+//!   also with `robot.wheel_model = "joints"`), with robot collisions off
+//!   (4, 64, 256, 1024 robots: the fleet split into worlds of
 //!   [`crate::sim::world::ROBOTS_PER_WORLD`], stepped in parallel) and on
 //!   (256 robots: one world, the separation layer), each on 1 thread and on
 //!   all of rayon's: (a) bare physics steps with fixed wheel commands, and
@@ -267,9 +267,9 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
     };
     let cores = rayon::current_num_threads();
     println!(
-        "husky-sim bench physics: 240 Hz, flat ground; on 1 thread and on {cores}; wheels on \
-         motorised impulse joints, or `contact` (robot.wheel_model: one body, wheels driven by \
-         contact tangent velocity)"
+        "husky-sim bench physics: 240 Hz, flat ground; on 1 thread and on {cores}; wheels driven \
+         by contact tangent velocity (the default robot.wheel_model, one body per robot), or on \
+         motorised impulse joints (`joints`)"
     );
     println!("policy in the loop: {policy_name}, 20 Hz, with the kinematic unicycles");
     println!(
@@ -282,15 +282,15 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
     // the default world has 2 substeps.
     use crate::config::scenario::WheelModel::{Contact, Joints};
     let configs = [
-        (2, 4, false, 20.0, Joints),
-        (2, 64, false, 10.0, Joints),
-        (2, 256, false, 5.0, Joints),
-        (2, 1024, false, 2.0, Joints),
-        (2, 256, true, 5.0, Joints),
-        (4, 256, false, 5.0, Joints),
+        (2, 4, false, 20.0, Contact),
+        (2, 64, false, 10.0, Contact),
         (2, 256, false, 5.0, Contact),
         (2, 1024, false, 2.0, Contact),
         (2, 256, true, 5.0, Contact),
+        (4, 256, false, 5.0, Contact),
+        (2, 256, false, 5.0, Joints),
+        (2, 1024, false, 2.0, Joints),
+        (2, 256, true, 5.0, Joints),
     ];
     let mut thread_counts = vec![1];
     if cores > 1 {
@@ -300,12 +300,12 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
         let mut sc = flat_scenario(n, duration)?;
         sc.file.world.substeps = substeps;
         sc.file.world.robot_collisions = collisions;
-        sc.file.robot.wheel_model = wheels;
+        sc.file.robot.wheel_model = Some(wheels);
         let dt = sc.file.world.timestep_s;
         let steps = sc.ticks * sc.steps_per_tick as u64;
         let label = format!(
             "{}{substeps} substeps, collisions {}",
-            if wheels == Contact { "contact, " } else { "" },
+            if wheels == Joints { "joints, " } else { "" },
             if collisions { "on" } else { "off" }
         );
         for &threads in &thread_counts {

@@ -19,6 +19,11 @@ pub use stats::{median, DistanceStats, Spread};
 use crate::config::scenario::WheelModel;
 use serde::{Deserialize, Serialize};
 
+/// The wheel model of a report written before `wheel_model` was recorded.
+fn joints_before_the_field() -> WheelModel {
+    WheelModel::Joints
+}
+
 /// Format tag of report files.
 pub const REPORT_FORMAT: &str = "husky-sim-run-report";
 /// Version of the report layout.
@@ -294,7 +299,7 @@ pub struct RunReport {
     pub effective_track_factor: f64,
     /// The wheel model (`robot.wheel_model`); reports written before it
     /// existed were all `joints`.
-    #[serde(default)]
+    #[serde(default = "joints_before_the_field")]
     pub wheel_model: WheelModel,
     /// Target.
     pub target: TargetReport,

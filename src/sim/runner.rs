@@ -110,7 +110,7 @@ pub fn run_loop(
         control_rate_hz: sc.file.control_rate_hz,
         timestep_s: sc.file.world.timestep_s,
         effective_track_factor: sc.file.robot.effective_track_factor(),
-        wheel_model: sc.file.robot.wheel_model,
+        wheel_model: sc.file.robot.wheel_model(),
         target: TargetReport {
             mean_m: sc.file.target.mean_m,
             covariance_m2: sc.file.target.covariance_m2,
@@ -231,7 +231,7 @@ fn run_inner(
             period,
             target,
         )
-        .with_relaxed_closing(match sc.file.robot.wheel_model {
+        .with_relaxed_closing(match sc.file.robot.wheel_model() {
             WheelModel::Contact => EXACT_MOTION_CLOSING_MPS,
             WheelModel::Joints => 0.0,
         });

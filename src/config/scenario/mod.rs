@@ -39,7 +39,7 @@ mod validate;
 pub use avoidance::AvoidanceConfig;
 pub use policy::{AfterHorizon, PolicyConfig};
 pub use robot::{
-    RobotConfig, WheelModel, CONTACT_EFFECTIVE_TRACK_FACTOR, DEFAULT_EFFECTIVE_TRACK_FACTOR,
+    RobotConfig, WheelModel, CONTACT_EFFECTIVE_TRACK_FACTOR, JOINTS_EFFECTIVE_TRACK_FACTOR,
 };
 pub use validate::validate_obstacle;
 

@@ -91,27 +91,23 @@ impl ScenarioFile {
                 format!("at most {MAX_MASS_SCALE}, found {}", r.mass_scale),
             ));
         }
-        v.positive("robot.motor_max_torque_nm", r.motor_max_torque_nm)?;
-        v.positive("robot.motor_factor", r.motor_factor)?;
-        if r.wheel_model == WheelModel::Contact {
+        v.positive("robot.motor_max_torque_nm", r.motor_max_torque_nm())?;
+        v.positive("robot.motor_factor", r.motor_factor())?;
+        if r.wheel_model == Some(WheelModel::Contact) {
             // The contact wheels have no motor: a motor setting would be
             // silently ignored.
-            let d = RobotConfig::default();
-            for (field, value, default) in [
-                (
-                    "robot.motor_max_torque_nm",
-                    r.motor_max_torque_nm,
-                    d.motor_max_torque_nm,
-                ),
-                ("robot.motor_factor", r.motor_factor, d.motor_factor),
+            for (field, set) in [
+                ("robot.motor_max_torque_nm", r.motor_max_torque_nm),
+                ("robot.motor_factor", r.motor_factor),
             ] {
-                if value != default {
+                if let Some(value) = set {
                     return Err(v.fail(
                         field,
                         format!(
-                            "{default} (the default) with robot.wheel_model = \"contact\", whose \
-                             wheels have no motor (the drive force is limited by friction only; \
-                             use \"joints\" for a motor model), found {value}"
+                            "no motor setting with robot.wheel_model = \"contact\", whose wheels \
+                             have no motor (the drive force is limited by friction only; remove \
+                             the field, or set wheel_model = \"joints\" for a motor model), \
+                             found {value}"
                         ),
                     ));
                 }

@@ -68,10 +68,10 @@ impl RobotParams {
             linear_damping: robot.linear_damping,
             angular_damping: robot.angular_damping,
             mass_scale: robot.mass_scale,
-            motor_max_torque_nm: robot.motor_max_torque_nm,
-            motor_factor: robot.motor_factor,
+            motor_max_torque_nm: robot.motor_max_torque_nm(),
+            motor_factor: robot.motor_factor(),
             robot_collisions: world.robot_collisions,
-            wheel_model: robot.wheel_model,
+            wheel_model: robot.wheel_model(),
         }
     }
 }
