@@ -53,10 +53,10 @@ fn sixteen_huskies_pack_around_the_target_without_tipping_or_touching() {
         assert_eq!(i.robots_separated, 16, "seed {seed}");
         // ... and still packed near the target: a perfect hexagonal packing
         // of 16 footprints (with the margin) has a radius of about 2.1 m;
-        // the layer leaves the pack looser: over seeds 1-8, 101-116 and
-        // 201-216 the farthest robot ends 2.4-3.4 m out, within the
-        // issue's 3 m at 32 of 40 seeds (docs/fleets.md; seeds 1-3:
-        // 2.5-3.0 m). Without the slide round the crowd these seeds ended
+        // the layer leaves the pack looser: over seeds 1-8, 101-116,
+        // 201-216 and 301-340 the farthest robot ends 2.4-3.6 m out,
+        // within the 3 m at 60 of 80 seeds (docs/fleets.md; seeds
+        // 1-3: 2.5-3.0 m). Without the slide round the crowd these seeds ended
         // up to 4.8 m out.
         assert!(max_distance(&r) <= 3.5, "seed {seed}: {}", max_distance(&r));
         assert!(r.fleet.physics.median_m <= 2.3, "seed {seed}");
@@ -94,7 +94,8 @@ fn sixty_four_huskies_pack_around_the_target_without_tipping() {
     assert_eq!(r.fleet.interaction.robots_touching_robots, 0);
     // Seeds 1-8 and 101-108: p95 4.8-5.5 m, median 3.4-3.7 m; the
     // farthest robot within the 6 m at 13 of the 16 seeds, at
-    // worst 6.3 m (docs/fleets.md).
+    // worst 6.3 m; with seeds 201-216 at 21 of 32, at worst 11.2 m, and
+    // at seed 201 two robots touched (docs/fleets.md).
     assert!(r.fleet.physics.p95_m <= 6.5, "{:?}", r.fleet.physics);
     assert!(r.fleet.physics.median_m <= 4.0, "{:?}", r.fleet.physics);
     let reversals = r.fleet.drive.speed_reversals.unwrap().median;
