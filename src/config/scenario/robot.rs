@@ -127,8 +127,9 @@ impl Default for RobotConfig {
 
 /// The calibrated effective-track factor of `wheel_model = "joints"` for
 /// the shipped URDF on the default world (cylinder wheels, friction 1.0,
-/// `simplified` friction model, 2 substeps; 1.74 is best at 4 substeps). `tests/sim_drive.rs` holds turn
-/// rates within 5 % with it and prints the calibration sweep.
+/// `simplified` friction model, 2 substeps; 1.74 is best at 4 substeps).
+/// `tests/sim_drive.rs` holds turn rates within 5 % with it and prints the
+/// calibration sweep.
 pub const JOINTS_EFFECTIVE_TRACK_FACTOR: f64 = 1.75;
 
 /// The same calibration for `robot.wheel_model = "contact"`: its turn rate
