@@ -6,8 +6,9 @@
 //! - with the separation layer off, the same robots do collide (the layer is
 //!   what keeps them apart);
 //! - robots that cannot touch are split over several rapier worlds and
-//!   stepped in parallel: results are the same on 1 and 2 threads, and a
-//!   robot's run does not depend on the other robots of its world.
+//!   stepped in parallel: results are the same on 1 and 2 threads, and (on
+//!   the joint wheels) a robot's run does not depend on the other robots of
+//!   its world.
 
 use husky_sim::config::scenario::Scenario;
 use husky_sim::report::RunReport;

@@ -290,7 +290,7 @@ fn set(field: &str, value: toml::Value) -> Assignment {
 
 /// The policy turns once and then drives straight (issue 14), so the
 /// skid-steer calibration, which only scales turns, no longer decides the
-/// transfer: the URDF track without the factor (turns too fast by 1.75×)
+/// transfer: the URDF track without the factor (turns too fast by about 2×)
 /// still meets every bar. The spinning policies before it missed the bar
 /// with a factor of 1.3 (docs/regression.md).
 #[test]
@@ -324,6 +324,9 @@ fn the_joint_wheel_model_meets_the_bar() {
 }
 
 /// A motor too weak for the Husky (10 N m instead of 100) misses the bar.
+/// Setting the torque selects the joint wheels, the only model with motors;
+/// the default contact wheels are friction-limited and have no motor to
+/// weaken.
 #[test]
 fn a_weak_motor_fails_the_bar() {
     assert_misses_the_bar(

@@ -144,7 +144,8 @@ impl husky_sim::sim::observe::RunObserver for FollowEvents {
 }
 
 /// pocket.toml is a trap: without the avoidance most robots are held at the
-/// bottom of the U (stuck) or, without the slide filter too, drive into it.
+/// bottom of the U (some reported stuck) or, without the slide filter too,
+/// drive into it.
 /// With the avoidance and without the filter, they follow the wall out and
 /// round, and reach the target untouched; none is stuck.
 #[test]

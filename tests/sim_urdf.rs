@@ -1,6 +1,7 @@
 //! The shipped Husky URDF loads through rapier3d-urdf with the real Husky's
 //! mass, wheel radius, track and wheelbase, and bad URDFs are refused.
 
+use husky_sim::config::scenario::WheelModel;
 use husky_sim::sim::robot::{RobotModel, RobotParams};
 use husky_sim::Error;
 use rapier3d::prelude::*;
@@ -52,25 +53,42 @@ fn rapier_mass(params: &RobotParams) -> f64 {
     h.bodies.iter().map(|&b| w.bodies[b].mass() as f64).sum()
 }
 
+/// The robot's parameters on one wheel model, the rest as by default.
+fn on(wheel_model: WheelModel) -> RobotParams {
+    RobotParams {
+        wheel_model,
+        ..RobotParams::default()
+    }
+}
+
+/// The five links of the joints and the one body of the contact wheels
+/// both carry the URDF's mass.
 #[test]
 fn rapier_bodies_carry_the_urdf_masses() {
-    let total = rapier_mass(&RobotParams::default());
-    assert!(
-        (total - EXPECTED_MASS).abs() < 1e-3,
-        "rapier total mass {total}"
-    );
+    for model in [WheelModel::Joints, WheelModel::Contact] {
+        let total = rapier_mass(&on(model));
+        assert!(
+            (total - EXPECTED_MASS).abs() < 1e-3,
+            "{model:?}: rapier total mass {total}"
+        );
+    }
 }
 
 #[test]
 fn mass_scale_scales_every_link() {
-    let p = RobotParams {
-        mass_scale: 1.5,
-        ..RobotParams::default()
-    };
-    let total = rapier_mass(&p);
-    assert!((total - 1.5 * EXPECTED_MASS).abs() < 2e-3, "{total}");
-    let m = RobotModel::load(&urdf(), &p).unwrap();
-    assert!((m.total_mass_kg - 1.5 * EXPECTED_MASS).abs() < 1e-9);
+    for model in [WheelModel::Joints, WheelModel::Contact] {
+        let p = RobotParams {
+            mass_scale: 1.5,
+            ..on(model)
+        };
+        let total = rapier_mass(&p);
+        assert!(
+            (total - 1.5 * EXPECTED_MASS).abs() < 2e-3,
+            "{model:?}: {total}"
+        );
+        let m = RobotModel::load(&urdf(), &p).unwrap();
+        assert!((m.total_mass_kg - 1.5 * EXPECTED_MASS).abs() < 1e-9);
+    }
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {

@@ -303,9 +303,15 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
         sc.file.robot.wheel_model = Some(wheels);
         let dt = sc.file.world.timestep_s;
         let steps = sc.ticks * sc.steps_per_tick as u64;
+        // Every label names its wheel model: an unnamed row meant the
+        // joints until the contact wheels became the default.
         let label = format!(
-            "{}{substeps} substeps, collisions {}",
-            if wheels == Joints { "joints, " } else { "" },
+            "{}, {substeps} substeps, collisions {}",
+            if wheels == Joints {
+                "joints"
+            } else {
+                "contact"
+            },
             if collisions { "on" } else { "off" }
         );
         for &threads in &thread_counts {
@@ -374,7 +380,7 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
     push_row(
         &mut rows,
         &format!(
-            "2 substeps, collisions off, loop, constant, {} thr",
+            "contact, 2 substeps, collisions off, loop, constant, {} thr",
             rayon::current_num_threads()
         ),
         256,
