@@ -192,6 +192,31 @@ fn shards_merged_equal_one_sweep_and_write_no_tables() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(!again.exists());
+    // So is a shard of the same sweep whose runs drove another wheel model
+    // (e.g. run before the default model changed): the runs record it.
+    let mut shard: serde_json::Value =
+        serde_json::from_str(&read(&shared.join(&names[1]))).unwrap();
+    for run in shard["runs"].as_array_mut().unwrap() {
+        assert_eq!(run["wheel_model"], "contact", "{run}");
+        run["wheel_model"] = "joints".into();
+    }
+    let other = dir.path().join("joints-1-of-3.json");
+    std::fs::write(&other, shard.to_string()).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+        .args([
+            "sweep",
+            "--merge",
+            &parts[0],
+            other.to_str().unwrap(),
+            &parts[2],
+        ])
+        .args(["--out", again.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("runs.wheel_model"), "{err}");
+    assert!(!again.exists());
 }
 
 #[test]

@@ -14,7 +14,7 @@ use crate::report::RobotDrive;
 pub use crate::report::{DistanceStats, DriveStats};
 pub use table::{describe, table, table_csv, table_text, VariantRow};
 
-use crate::config::scenario::{Scenario, ScenarioFile};
+use crate::config::scenario::{Scenario, ScenarioFile, WheelModel};
 use crate::error::{Error, Result};
 use crate::sim::runner::{prepare, run_loop, RunOptions};
 use serde::{Deserialize, Serialize};
@@ -176,6 +176,11 @@ pub struct SweepRun {
     pub target: Option<TargetShape>,
     /// Success radius (m).
     pub success_radius_m: f64,
+    /// The wheel model the run resolved (none in run lists written before
+    /// it was recorded, when a scenario without `robot.wheel_model` meant
+    /// the joints).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wheel_model: Option<WheelModel>,
 }
 
 /// One robot's end and its encounters with the other robots.
@@ -392,6 +397,7 @@ pub fn run_sweep(
                             fleet: f.fleet,
                             target: Some(f.target),
                             success_radius_m: f.success_radius_m,
+                            wheel_model: Some(f.wheel_model),
                         }),
                     // A run cut short by Ctrl-C is not a result.
                     Err(Error::Interrupted) => break,
@@ -446,6 +452,8 @@ pub struct FinalDistances {
     pub target: TargetShape,
     /// Success radius (m).
     pub success_radius_m: f64,
+    /// The wheel model the run resolved (`robot.wheel_model`).
+    pub wheel_model: WheelModel,
 }
 
 /// Run `scenario` at `seed` without recording.
@@ -481,6 +489,7 @@ pub fn final_distances(scenario: &Scenario, seed: u64) -> Result<FinalDistances>
             covariance_m2: r.target.covariance_m2,
         },
         success_radius_m: r.target.success_radius_m,
+        wheel_model: r.wheel_model,
     })
 }
 
@@ -494,8 +503,27 @@ pub fn merge(parts: Vec<(PathBuf, SweepRuns)>) -> Result<SweepRuns> {
         .ok_or_else(|| Error::arg("--merge", "", "at least one runs*.json file"))?;
     let total = merged.total_runs;
     let mut seen: Vec<Option<PathBuf>> = vec![None; total];
+    // Each variant's wheel model, and the shard it was first seen in: shards
+    // run before and after the default model changed must not mix.
+    let mut models: std::collections::BTreeMap<usize, (Option<WheelModel>, PathBuf)> =
+        Default::default();
     let mut note = |path: &Path, runs: &[SweepRun]| -> Result<()> {
         for r in runs {
+            let (model, first) = models
+                .entry(r.variant)
+                .or_insert_with(|| (r.wheel_model, path.to_path_buf()));
+            if *model != r.wheel_model {
+                return Err(Error::invalid(
+                    path,
+                    "runs.wheel_model",
+                    format!(
+                        "the wheel model of variant {} in {} ({model:?}), found {:?}",
+                        r.variant,
+                        first.display(),
+                        r.wheel_model
+                    ),
+                ));
+            }
             let slot = seen.get_mut(r.index).ok_or_else(|| {
                 Error::invalid(
                     path,
