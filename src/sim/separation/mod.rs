@@ -138,6 +138,10 @@ pub struct SeparationFilter {
     /// Base origins farther apart than this cannot constrain each other
     /// within the limits (m).
     range_m: f64,
+    /// How far apart (m) two robots' centres may be, along and across the
+    /// heading, and still be [`Self::abreast`]: half a length, and a width
+    /// plus both margins.
+    abreast_within_m: [f64; 2],
     /// Control ticks a robot that yields keeps backing off.
     yield_ticks: u32,
     /// Per row: what each robot is in the middle of.
@@ -194,12 +198,15 @@ impl SeparationFilter {
         let reach = footprint.reach();
         // |n · ṗ| ≤ v_max + ω_max · reach, so a gap wider than this never binds.
         let binding_gap = 2.0 * (limits[0] + limits[1] * reach) / config.rate_hz;
+        let [length, width] = [0, 1].map(|k| footprint.max[k] - footprint.min[k]);
+        let abreast_within_m = [0.5 * length, width + 2.0 * config.margin_m];
         Self {
             footprint,
             margin_m: config.margin_m,
             rate: config.rate_hz,
             limits,
             range_m: 2.0 * reach + config.margin_m + binding_gap,
+            abreast_within_m,
             yield_ticks: ticks_in(YIELD_S, period_s),
             rows: Vec::new(),
             target,
@@ -385,10 +392,10 @@ impl SeparationFilter {
         let d = [other[0] - s[0], other[1] - s[1]];
         let along = d[0] * cos + d[1] * sin;
         let across = d[1] * cos - d[0] * sin;
-        let [length, width] = [0, 1].map(|k| self.footprint.max[k] - self.footprint.min[k]);
+        let [along_within, across_within] = self.abreast_within_m;
         crate::geom::wrap_angle(s[2] - other[2]).abs() < ALONGSIDE_HEADING_RAD
-            && along.abs() < 0.5 * length
-            && across.abs() < width + 2.0 * self.margin_m
+            && along.abs() < along_within
+            && across.abs() < across_within
     }
 
     /// The constraints from robot `a`'s corners against robot `b`'s
