@@ -3,7 +3,7 @@
 //! file under the final name (and never clobbers a good previous one).
 
 use crate::error::{Error, Result};
-use std::path::{Path, PathBuf};
+use std::path::{Component, Path, PathBuf};
 
 /// The temporary name used while `path` is being written.
 pub fn temp_path(path: &Path) -> PathBuf {
@@ -118,6 +118,64 @@ pub fn check_output_file(path: &Path, origin: Origin) -> Result<()> {
     check_writable_ancestor(path.parent().unwrap_or(Path::new(".")), origin)
 }
 
+/// Refuse an output that is one of the command's inputs (writing it would
+/// destroy the input) or another of its outputs (one would replace the
+/// other). `inputs` are (path, what it is, e.g. "the policy file p.json");
+/// `outputs` (path, where it came from, what it is), in order: an output
+/// is refused against an earlier one, so list those the user names last.
+/// Paths are compared as [`resolved`].
+pub fn check_distinct(
+    inputs: &[(&Path, String)],
+    outputs: &[(&Path, Origin, String)],
+) -> Result<()> {
+    let inputs: Vec<(PathBuf, &str)> = inputs
+        .iter()
+        .map(|(p, what)| (resolved(p), what.as_str()))
+        .collect();
+    let mut written: Vec<(PathBuf, &str)> = Vec::new();
+    for (path, origin, what) in outputs {
+        let r = resolved(path);
+        if let Some((_, input)) = inputs.iter().find(|(p, _)| *p == r) {
+            return Err(origin.refuse(
+                path,
+                format!("a path other than {input}, which this command reads"),
+            ));
+        }
+        if let Some((_, other)) = written.iter().find(|(p, _)| *p == r) {
+            return Err(origin.refuse(
+                path,
+                format!("a path other than {other}, which this command also writes"),
+            ));
+        }
+        written.push((r, what.as_str()));
+    }
+    Ok(())
+}
+
+/// `path` made absolute with every existing prefix canonicalised (symbolic
+/// links and `..` resolved as the OS would) and the part that does not
+/// exist yet appended as written (`.` dropped, `..` taken lexically), so an
+/// output that does not exist yet compares equal to another spelling of it.
+pub fn resolved(path: &Path) -> PathBuf {
+    let absolute = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    let mut out = PathBuf::new();
+    for c in absolute.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => {
+                out.pop();
+            }
+            other => {
+                out.push(other);
+                if let Ok(canonical) = out.canonicalize() {
+                    out = canonical;
+                }
+            }
+        }
+    }
+    out
+}
+
 /// The nearest existing ancestor of `path` (itself included) must be a
 /// directory we can create a file in; probed with a file that is removed.
 fn check_writable_ancestor(path: &Path, origin: Origin) -> Result<()> {
@@ -152,5 +210,40 @@ fn check_writable_ancestor(path: &Path, origin: Origin) -> Result<()> {
             path,
             format!("a writable location ({}: {e})", probe_dir.display()),
         )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resolved_paths_compare_equal_across_spellings() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        std::fs::create_dir(d.join("a")).unwrap();
+        std::fs::write(d.join("a/p.json"), "{}").unwrap();
+        // An existing file, and a file that does not exist yet.
+        assert_eq!(
+            resolved(&d.join("a/./p.json")),
+            resolved(&d.join("a/../a/p.json"))
+        );
+        assert_eq!(
+            resolved(&d.join("a/new/../x.rrd")),
+            resolved(&d.join("a/x.rrd"))
+        );
+        assert_ne!(resolved(&d.join("a/x.rrd")), resolved(&d.join("a/p.json")));
+        #[cfg(unix)]
+        {
+            std::os::unix::fs::symlink(d.join("a"), d.join("link")).unwrap();
+            assert_eq!(
+                resolved(&d.join("link/p.json")),
+                resolved(&d.join("a/p.json"))
+            );
+            assert_eq!(
+                resolved(&d.join("link/y.rrd")),
+                resolved(&d.join("a/y.rrd"))
+            );
+        }
     }
 }

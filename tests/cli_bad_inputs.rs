@@ -175,6 +175,17 @@ fn bad_flags_exit_2_and_name_the_flag() {
         &["sweep", "s.toml", "--seeds", "1000000000000000000"],
         &["--seeds"],
     );
+    c.refused(
+        &[
+            "sweep",
+            "s.toml",
+            "--seeds",
+            "1000000",
+            "--set",
+            "robot.wheel_friction=0.5,1.0",
+        ],
+        &["--set", "at most 1000000 runs"],
+    );
     c.refused(&["sweep", "s.toml", "--jobs", "0"], &["--jobs"]);
     c.refused(&["sweep", "s.toml", "--jobs", "100000000"], &["--jobs"]);
     c.refused(
@@ -187,6 +198,14 @@ fn bad_flags_exit_2_and_name_the_flag() {
     );
     c.refused(&["eval", "p.json", "--samples", "0"], &["--samples"]);
     c.refused(&["train", "t.toml", "--epochs", "-1"], &["--epochs"]);
+    c.refused(
+        &["train", "t.toml", "--epochs", "1000000000000"],
+        &["--epochs", "1..=1000000"],
+    );
+    c.refused(
+        &["figures", "--epochs", "1000000000000", "--out", "f"],
+        &["--epochs", "1..=1000000"],
+    );
     c.refused(&["train", "t.toml", "--rrd-every", "5"], &["--rrd"]);
     c.refused(&["bench", "train", "--reps", "0"], &["--reps"]);
     c.refused(
@@ -215,11 +234,24 @@ fn bad_scenarios_name_the_field() {
         ("dir = \"o\"", "dir = \"\"", &["s.toml", "output.dir"]),
         ("name = \"bad\"", "name = \"..\"", &["s.toml", "name"]),
         ("[robot]\n", "[robot]\nmass_scale = 1e300\n", &["s.toml", "robot.mass_scale"]),
+        ("[robot]\n", "[robot]\nmass_scale = 1e-30\n", &["s.toml", "robot.mass_scale", "froze"]),
+        ("[robot]\n", "[robot]\nlinear_damping = 1e30\n", &["s.toml", "robot.linear_damping", "1e3"]),
+        ("[robot]\n", "[robot]\nangular_damping = 1e39\n", &["s.toml", "robot.angular_damping", "1e3"]),
+        ("[robot]\n", "[robot]\nwheel_friction = 1e30\n", &["s.toml", "robot.wheel_friction", "friction"]),
+        ("[world]\n", "[world]\nground_friction = 1e39\n", &["s.toml", "world.ground_friction", "friction"]),
         ("[robot]\n", "[robot]\nwheel_model = \"tracks\"\n", &["s.toml", "wheel_model", "joints", "contact"]),
         ("[robot]\n", "[robot]\nwheel_model = \"contact\"\nmotor_max_torque_nm = 15.0\n", &["s.toml", "robot.motor_max_torque_nm", "no motor"]),
         ("[world]\n", "[world]\nsubsteps = 1000000000\n", &["s.toml", "world.substeps"]),
         ("[world]\n", "[world]\ngravity_mps2 = [0.0, 0.0, 9.81]\n", &["s.toml", "world.gravity_mps2"]),
         ("dir = \"o\"", "dir = \"s.toml\"", &["s.toml", "output.dir", "existing file"]),
+        // Values beyond f32 (the physics) froze the robots without an error.
+        ("[world]\n", "[world]\ngravity_mps2 = [0.0, 0.0, -1e39]\n", &["s.toml", "world.gravity_mps2", "at most 1000"]),
+        ("[robot]\n", "[robot]\neffective_track_factor = 1e308\n", &["s.toml", "robot.effective_track_factor", "at most 10"]),
+        ("uniform = { x_m = [-5.0, 5.0], y_m = [-5.0, 5.0] }", "poses = [[1.0, 1.0, 1e39], [-1.0, -1.0, 0.0]]", &["s.toml", "fleet.poses[0][2]", "1e3"]),
+        ("position_m = [3.0, 3.0, 0.5]", "position_m = [3.0, 3.0, 0.5]\nyaw_rad = -1e39", &["s.toml", "obstacles[0].yaw_rad"]),
+        // Finite ends whose span overflows f64 (the uniform draw computes it).
+        ("x_m = [-5.0, 5.0]", "x_m = [-1e308, 1e308]", &["s.toml", "fleet.uniform.x_m", "span"]),
+        ("y_m = [-5.0, 5.0]", "y_m = [-5.0, 5.0], yaw_rad = [-1e308, 1e308]", &["s.toml", "fleet.uniform.yaw_rad"]),
     ] {
         let c = Case::new();
         c.edit("s.toml", from, to);
@@ -260,6 +292,10 @@ fn bad_urdfs_name_the_link_or_joint() {
     for (from, to, needles) in [
         (format!("radius=\"{wheel_radius}\""), "radius=\"-0.1651\"".to_string(), &["husky.urdf", "cylinder radius"][..]),
         (format!("radius=\"{wheel_radius}\""), "radius=\"NaN\"".to_string(), &["husky.urdf", "cylinder radius"]),
+        // Zero in f32: the robot stood still without an error.
+        (format!("radius=\"{wheel_radius}\""), "radius=\"1e-300\"".to_string(), &["husky.urdf", "cylinder radius", "1e-4"]),
+        ("<box size=\"0.9874".to_string(), "<box size=\"1e39".to_string(), &["husky.urdf", "box size", "1e3"]),
+        ("<mass value=\"46.0\"".to_string(), "<mass value=\"1e300\"".to_string(), &["husky.urdf", "mass", "1e6"]),
         (format!("<child link=\"{child}\""), "<child link=\"ghost\"".to_string(), &["husky.urdf", "ghost", "does not exist"]),
         (
             "</robot>".to_string(),
@@ -310,6 +346,23 @@ fn bad_policies_are_refused_before_anything_runs() {
         v["meta"]["train_config_toml"] = serde_json::json!(toml);
     });
     c.refused(&["eval", "p.json"], &["p.json", "does not match"]);
+    // A layer of zero outputs feeding one of zero inputs: consistent shapes,
+    // but no network.
+    let c = Case::new();
+    c.edit_policy(|v| {
+        let layers = v["network"]["layers"].as_array_mut().unwrap();
+        let last = layers.pop().unwrap();
+        layers.truncate(1);
+        layers[0]["outputs"] = serde_json::json!(0);
+        layers[0]["weight"] = serde_json::json!([]);
+        layers[0]["bias"] = serde_json::json!([]);
+        let mut empty_in = last.clone();
+        empty_in["inputs"] = serde_json::json!(0);
+        empty_in["weight"] = serde_json::json!([]);
+        layers.push(empty_in);
+    });
+    c.refused(&RUN, &["p.json", "network.layers[0]", "0 outputs"]);
+    c.refused(&["eval", "p.json"], &["p.json", "network.layers[0]"]);
     let c = Case::new();
     let noise: Vec<u8> = (0..4096u32)
         .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
@@ -361,6 +414,22 @@ fn bad_training_configs_name_the_field() {
             "kind = \"moments\"\nangle_weight = 1.0",
             &["t.toml", "cost.angle_weight", "kl"],
         ),
+        (
+            "epochs = 150",
+            "epochs = 1000000000000",
+            &["t.toml", "optim.epochs", "1..=1000000"],
+        ),
+        // A domain a policy file cannot hold is refused before training.
+        (
+            "low = [-3.0, -3.0, -3.0]",
+            "low = [-1e308, -3.0, -3.0]",
+            &["t.toml", "domain.low[0]", "1e12"],
+        ),
+        (
+            "high = [3.0, 3.0, 3.0]",
+            "high = [1e13, 3.0, 3.0]",
+            &["t.toml", "domain.high[0]", "1e12"],
+        ),
     ] {
         let c = Case::new();
         c.edit("t.toml", from, to);
@@ -371,6 +440,81 @@ fn bad_training_configs_name_the_field() {
         &["train", "t.toml", "--policy", "s.toml/p.json"],
         &["--policy"],
     );
+}
+
+/// No output may replace an input of the same command (scenario, policy,
+/// URDF, training config, run list) or another of its outputs; paths are
+/// compared however they are spelled.
+#[test]
+fn outputs_that_would_replace_inputs_or_each_other_are_refused() {
+    let c = Case::new();
+    c.refused(
+        &[RUN[0], RUN[1], "--rrd", "p.json"],
+        &["--rrd", "p.json", "policy.file", "reads"],
+    );
+    c.refused(
+        &[RUN[0], RUN[1], "--rrd", "./s.toml"],
+        &["--rrd", "the scenario"],
+    );
+    c.refused(
+        &[RUN[0], RUN[1], "--rrd", "husky.urdf"],
+        &["--rrd", "robot.urdf"],
+    );
+    c.refused(
+        &[RUN[0], RUN[1], "--rrd", "o/../o/report.json"],
+        &["--rrd", "the report", "also writes"],
+    );
+    c.refused(
+        &["train", "t.toml", "--policy", "t.toml"],
+        &["--policy", "t.toml", "reads"],
+    );
+    c.refused(
+        &["train", "t.toml", "--rrd", "tp.json"],
+        &["--rrd", "the policy", "also writes"],
+    );
+    c.refused(
+        &["train", "t.toml", "--policy", "to/eval.json"],
+        &["--policy", "eval.json", "also writes"],
+    );
+    std::fs::copy(c.path("p.json"), c.path("eval.json")).unwrap();
+    c.refused(
+        &["eval", "eval.json", "--out", "."],
+        &["--out", "eval.json", "reads"],
+    );
+    // The report beside the scenario, under the policy's name.
+    let c = Case::new();
+    c.edit("s.toml", "dir = \"o\"", "dir = \".\"\nreport = \"p.json\"");
+    c.refused(&RUN, &["s.toml", "output.report", "policy.file"]);
+}
+
+/// Every variant of a sweep is prepared as `run` prepares it before the
+/// first run: a bad one exits 2 with the run's message and leaves an earlier
+/// sweep's outputs in the same --out as they were.
+#[test]
+fn bad_sweep_variants_are_refused_before_any_run() {
+    let c = Case::new();
+    let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+        .current_dir(c.dir.path())
+        .args(["sweep", "s.toml", "--seeds", "1", "--out", "sw"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let sweep = ["sweep", "s.toml", "--seeds", "2", "--out", "sw", "--set"];
+    let with = |set: &'static str| [&sweep[..], &[set]].concat();
+    c.refused(
+        &with("policy.file=\"nope.json\""),
+        &["s.toml", "policy.file", "nope.json"],
+    );
+    c.refused(
+        &with("robot.max_speed_mps=2.0,0.1"),
+        &["p.json", "more than robot.max_speed_mps"],
+    );
+    c.refused(&with("robot.urdf=\"s.toml\""), &["URDF", "s.toml"]);
 }
 
 #[test]
@@ -404,6 +548,28 @@ fn bad_run_lists_are_refused_by_merge() {
     );
     std::fs::write(c.path("r.json"), "{\"format\": 3}").unwrap();
     c.refused(&["sweep", "--merge", "r.json", "--out", "m"], &["r.json"]);
+    // 10 values on each of 9 axes: 1e9 variants, refused before any is built.
+    let mut bomb = runs.clone();
+    bomb["axes"] = (0..9)
+        .map(|i| serde_json::json!({"field": format!("f{i}"), "values": (0..10).collect::<Vec<_>>()}))
+        .collect();
+    bomb["seeds"] = serde_json::json!([1]);
+    bomb["total_runs"] = serde_json::json!(1_000_000_000u64);
+    bomb["runs"] = serde_json::json!([]);
+    std::fs::write(c.path("r.json"), serde_json::to_string(&bomb).unwrap()).unwrap();
+    c.refused(
+        &["sweep", "--merge", "r.json", "--out", "m"],
+        &["r.json", "axes", "at most 1000000 runs"],
+    );
+    // A merge into the directory of its input would replace it.
+    let mut good = runs.clone();
+    good["runs"][0]["seed"] = serde_json::json!(1);
+    std::fs::create_dir(c.path("m")).unwrap();
+    std::fs::write(c.path("m/runs.json"), serde_json::to_string(&good).unwrap()).unwrap();
+    c.refused(
+        &["sweep", "--merge", "m/runs.json", "--out", "m"],
+        &["--out", "runs.json", "reads"],
+    );
 }
 
 /// A policy file whose training config cannot be read still runs, but the

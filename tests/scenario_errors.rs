@@ -142,7 +142,12 @@ fn unknown_field_in_fleet_box() {
 fn zero_robots() {
     Case::new().refused(
         |s| s.replace("count = 2", "count = 0"),
-        &["case.toml", "fleet.count", ">= 1"],
+        &["case.toml", "fleet.count", "1..=4096"],
+    );
+    // The old cap of 100000 ran for hours (pair costs grow with n²).
+    Case::new().refused(
+        |s| s.replace("count = 2", "count = 100000"),
+        &["case.toml", "fleet.count", "1..=4096", "100000"],
     );
 }
 
@@ -179,6 +184,35 @@ fn bad_covariance_and_rate() {
     Case::new().refused(
         |s| s.replace("control_rate_hz = 20.0", "control_rate_hz = 7.0"),
         &["control_rate_hz", "whole number"],
+    );
+}
+
+/// A run checks for Ctrl-C between control ticks, so a tick has a bounded
+/// number of physics steps, and a run a bounded total.
+#[test]
+fn too_many_physics_steps() {
+    Case::new().refused(
+        |s| {
+            s.replace("duration_s = 1.0", "duration_s = 0.05").replace(
+                "ground_friction = 1.0",
+                "ground_friction = 1.0\ntimestep_s = 1e-8",
+            )
+        },
+        &[
+            "case.toml",
+            "world.timestep_s",
+            "at most 1000 physics steps per control tick",
+            "5000000",
+        ],
+    );
+    Case::new().refused(
+        |s| s.replace("duration_s = 1.0", "duration_s = 1e6"),
+        &[
+            "case.toml",
+            "duration_s",
+            "at most 10000000 physics steps in all",
+            "2.400e8",
+        ],
     );
 }
 
@@ -360,6 +394,46 @@ fn bad_avoidance_section() {
     Case::new().refused(
         |s| s + "\n[avoidance]\nenable = true\n",
         &["case.toml", "enable"],
+    );
+}
+
+/// The rate-bound defaults of a layer that does not act are not checked: a
+/// slow control rate runs without robot collisions, obstacles or the slide
+/// filter, and is refused where a layer acts on its default.
+#[test]
+fn slow_control_rates_run_where_no_layer_acts() {
+    let c = Case::new();
+    for rate in ["8.0", "2.0"] {
+        let p = c.scenario(|s| {
+            s.replace(
+                "control_rate_hz = 20.0",
+                &format!("control_rate_hz = {rate}"),
+            )
+            .replace("[world]", "[world]\nrobot_collisions = false")
+        });
+        let (code, _, stderr) = c.run(&p);
+        assert_eq!(code, 0, "{rate} Hz: {stderr}");
+    }
+    let c = Case::new();
+    c.refused(
+        |s| s.replace("control_rate_hz = 20.0", "control_rate_hz = 8.0"),
+        &["case.toml", "separation.rate_hz", "half the control rate"],
+    );
+    c.refused(
+        |s| {
+            s.replace("control_rate_hz = 20.0", "control_rate_hz = 2.0")
+                .replace("[world]", "[world]\nrobot_collisions = false")
+                + "\n[avoidance]\nenabled = true\n"
+        },
+        &["case.toml", "avoidance.turn_time_s", "one control period"],
+    );
+    c.refused(
+        |s| {
+            s.replace("control_rate_hz = 20.0", "control_rate_hz = 2.0")
+                .replace("[world]", "[world]\nrobot_collisions = false")
+                + "\n[safety]\nslide_filter = true\n"
+        },
+        &["case.toml", "safety.turn_time_s", "one control period"],
     );
 }
 

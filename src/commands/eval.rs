@@ -36,6 +36,12 @@ struct Draws {
     mean_xy_distance_spread: Option<Spread>,
 }
 
+/// The evaluation summary `eval` (and `train`) write into their output
+/// directory.
+pub const EVAL_JSON: &str = "eval.json";
+/// The figure of the test states [`write_figures`] writes.
+pub const CLOUDS_PNG: &str = "clouds.png";
+
 /// Execute `husky-sim eval`.
 pub fn execute(args: &EvalArgs) -> Result<()> {
     if !(2..=MAX_EVAL_SAMPLES).contains(&args.samples) {
@@ -48,6 +54,23 @@ pub fn execute(args: &EvalArgs) -> Result<()> {
     let policy = Policy::load(&args.policy)?;
     let config = config_of(&policy, &args.policy)?;
     crate::io::check_output_dir(&args.out, crate::io::Origin::Flag("--out"))?;
+    let outputs = [EVAL_JSON, CLOUDS_PNG].map(|name| args.out.join(name));
+    crate::io::check_distinct(
+        &[(
+            args.policy.as_path(),
+            format!("the policy {}", args.policy.display()),
+        )],
+        &outputs
+            .iter()
+            .map(|p| {
+                (
+                    p.as_path(),
+                    crate::io::Origin::Flag("--out"),
+                    p.display().to_string(),
+                )
+            })
+            .collect::<Vec<_>>(),
+    )?;
     if !(1..=MAX_DRAWS).contains(&args.draws) {
         return Err(Error::arg(
             "--draws",
@@ -77,7 +100,7 @@ pub fn execute(args: &EvalArgs) -> Result<()> {
         draws,
     };
     let json = serde_json::to_string_pretty(&file).expect("plain data");
-    crate::io::write_atomic(&args.out.join("eval.json"), json.as_bytes())?;
+    crate::io::write_atomic(&args.out.join(EVAL_JSON), json.as_bytes())?;
     write_figures(&args.out, &config, &report)?;
     let s = &report.summary;
     println!(
@@ -184,7 +207,7 @@ pub fn outlines(obstacles: &[ObstacleSpec]) -> Vec<Outline> {
 /// `clouds.png`: the initial test states and the final states beside p_target
 /// samples, in the x–y plane (the paper's figures 1 and 4).
 pub fn write_figures(dir: &Path, config: &TrainConfig, report: &EvalReport) -> Result<()> {
-    write_clouds(&dir.join("clouds.png"), config, report)
+    write_clouds(&dir.join(CLOUDS_PNG), config, report)
 }
 
 /// The initial and final test states (and p_target samples) of `report`,

@@ -75,9 +75,7 @@ impl TrainObserver for Curve<'_> {
 
 /// Execute `husky-sim figures`.
 pub fn execute(args: &FiguresArgs) -> Result<()> {
-    if args.epochs == Some(0) {
-        return Err(Error::arg("--epochs", 0, "at least 1 epoch"));
-    }
+    crate::config::train::check_epochs_flag(args.epochs)?;
     let which: Vec<FigureId> = if args.figures.is_empty() {
         vec![FigureId::One, FigureId::Three, FigureId::Four]
     } else {

@@ -47,6 +47,27 @@ fn open_recorder(
         .map(|r| Box::new(r) as Box<dyn RunObserver>))
 }
 
+/// The files a run of `scenario` reads, which no output may replace.
+pub fn run_inputs(scenario: &Scenario) -> [(&std::path::Path, String); 3] {
+    [
+        (
+            scenario.path.as_path(),
+            format!("the scenario {}", scenario.path.display()),
+        ),
+        (
+            scenario.policy_path.as_path(),
+            format!(
+                "the policy file {} (policy.file)",
+                scenario.policy_path.display()
+            ),
+        ),
+        (
+            scenario.urdf_path.as_path(),
+            format!("the URDF {} (robot.urdf)", scenario.urdf_path.display()),
+        ),
+    ]
+}
+
 /// Execute `husky-sim run`.
 pub fn execute(args: &RunArgs) -> Result<()> {
     let mut scenario = Scenario::load(&args.scenario)?;
@@ -68,10 +89,13 @@ pub fn execute(args: &RunArgs) -> Result<()> {
         Origin::Field(&args.scenario, "output.dir")
     };
     crate::io::check_output_dir(&scenario.out_dir, out_origin)?;
-    crate::io::check_output_file(
-        &scenario.report_path,
-        Origin::Field(&args.scenario, "output.report"),
-    )?;
+    let report_origin = Origin::Field(&args.scenario, "output.report");
+    crate::io::check_output_file(&scenario.report_path, report_origin)?;
+    let mut outputs = vec![(
+        scenario.report_path.as_path(),
+        report_origin,
+        format!("the report {}", scenario.report_path.display()),
+    )];
     if let RecordTarget::File(rrd) = &target {
         let origin = if args.rrd.is_some() {
             Origin::Flag("--rrd")
@@ -79,7 +103,9 @@ pub fn execute(args: &RunArgs) -> Result<()> {
             out_origin
         };
         crate::io::check_output_file(rrd, origin)?;
+        outputs.push((rrd, origin, format!("the recording {}", rrd.display())));
     }
+    crate::io::check_distinct(&run_inputs(&scenario), &outputs)?;
     let mut recorder = open_recorder(&target, &scenario)?;
 
     interrupt::reset();

@@ -5,7 +5,8 @@ use crate::cli::SweepArgs;
 use crate::error::{Error, Result};
 use crate::plot::Series;
 use crate::sweep::{
-    merge, run_sweep, table, table_csv, table_text, Axis, Shard, SweepRuns, VariantRow,
+    merge, run_count, run_sweep, table, table_csv, table_text, Axis, Shard, SweepRuns, VariantRow,
+    MAX_RUNS,
 };
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -55,6 +56,16 @@ pub fn execute(args: &SweepArgs) -> Result<()> {
         )
     })?;
     let seeds: Vec<u64> = (args.first_seed..=last_seed).collect();
+    let total = run_count(&axes, seeds.len()).ok_or_else(|| {
+        Error::arg(
+            "--set",
+            args.set.join(" "),
+            format!(
+                "at most {MAX_RUNS} runs (the --set value counts multiplied, times --seeds {})",
+                seeds.len()
+            ),
+        )
+    })?;
     let shard = match &args.shard {
         Some(s) => Shard::parse(s)?,
         None => Shard { index: 0, count: 1 },
@@ -84,11 +95,18 @@ pub fn execute(args: &SweepArgs) -> Result<()> {
     } else {
         format!("runs-{}-of-{}.json", shard.index, shard.count)
     };
+    let scenario_input = [(
+        scenario.as_path(),
+        format!("the scenario {}", scenario.display()),
+    )];
     if shard.count == 1 {
-        check_outputs(&out, &[&runs_name, TABLES[0], TABLES[1], TABLES[2]])?;
+        check_outputs(
+            &out,
+            &[&runs_name, TABLES[0], TABLES[1], TABLES[2]],
+            &scenario_input,
+        )?;
     } else {
-        check_outputs(&out, &[&runs_name])?;
-        let total = seeds.len() * axes.iter().map(|a| a.values.len()).product::<usize>();
+        check_outputs(&out, &[&runs_name], &scenario_input)?;
         if shard.index >= total {
             return Err(Error::arg(
                 "--shard",
@@ -113,6 +131,18 @@ pub fn execute(args: &SweepArgs) -> Result<()> {
         runs.runs.len(),
         started.elapsed().as_secs_f64()
     );
+    let stopped_by = outcome.stopped_by;
+    if runs.runs.is_empty() {
+        if let Some(e) = stopped_by {
+            // Nothing finished: an empty run list would only replace the
+            // outputs of an earlier sweep into the same --out.
+            eprintln!(
+                "sweep: stopped before any run finished; nothing written to {}",
+                out.display()
+            );
+            return Err(e);
+        }
+    }
     if shard.count == 1 {
         write_outputs(&out, &runs_name, &runs)?;
     } else {
@@ -129,7 +159,7 @@ pub fn execute(args: &SweepArgs) -> Result<()> {
             shard.count
         );
     }
-    match outcome.stopped_by {
+    match stopped_by {
         None => Ok(()),
         Some(e) => {
             eprintln!(
@@ -161,7 +191,16 @@ fn execute_merge(args: &SweepArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join("sweep_merged"));
     crate::io::check_output_dir(&out, crate::io::Origin::Flag("--out"))?;
-    check_outputs(&out, &["runs.json", TABLES[0], TABLES[1], TABLES[2]])?;
+    let inputs: Vec<_> = args
+        .merge
+        .iter()
+        .map(|p| (p.as_path(), format!("the run list {}", p.display())))
+        .collect();
+    check_outputs(
+        &out,
+        &["runs.json", TABLES[0], TABLES[1], TABLES[2]],
+        &inputs,
+    )?;
     write_outputs(&out, "runs.json", &merged)
 }
 
@@ -172,12 +211,19 @@ const MAX_JOBS: usize = 1024;
 /// The table files a whole sweep writes beside its run list.
 const TABLES: [&str; 3] = ["sweep.csv", "sweep.json", "sweep.png"];
 
-/// Refuse, before any run, output names in `out` that are existing directories.
-fn check_outputs(out: &Path, names: &[&str]) -> Result<()> {
-    for name in names {
-        crate::io::check_output_file(&out.join(name), crate::io::Origin::Flag("--out"))?;
+/// Refuse, before any run, output names in `out` that are existing
+/// directories or would replace one of the `inputs`.
+fn check_outputs(out: &Path, names: &[&str], inputs: &[(&Path, String)]) -> Result<()> {
+    let origin = crate::io::Origin::Flag("--out");
+    let paths: Vec<PathBuf> = names.iter().map(|name| out.join(name)).collect();
+    for path in &paths {
+        crate::io::check_output_file(path, origin)?;
     }
-    Ok(())
+    let outputs: Vec<_> = paths
+        .iter()
+        .map(|p| (p.as_path(), origin, p.display().to_string()))
+        .collect();
+    crate::io::check_distinct(inputs, &outputs)
 }
 
 /// Write a run list (atomically).

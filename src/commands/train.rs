@@ -1,6 +1,7 @@
 //! `husky-sim train <config>`: Algorithm 1, then the policy file, the training
 //! log (CSV), the plots and the final evaluation.
 
+use super::eval::{CLOUDS_PNG, EVAL_JSON};
 use crate::cli::TrainArgs;
 use crate::config::scenario::Scenario;
 use crate::config::train::TrainConfig;
@@ -11,7 +12,7 @@ use crate::io::Origin;
 use crate::record::TrainRecorder;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// A progress bar on a terminal (silence otherwise) and the optional rerun
 /// recording of costs and sample clouds.
@@ -57,17 +58,83 @@ impl TrainObserver for Progress {
     }
 }
 
+/// The training log `train` writes into its output directory.
+const LOG_CSV: &str = "training_log.csv";
+/// The plot of the cost per epoch.
+const COST_PNG: &str = "cost.png";
+/// Where a policy that did not learn goes instead of the policy path.
+const REJECTED_POLICY: &str = "rejected_policy.json";
+/// Every file `train` writes into its output directory.
+const OUT_DIR_FILES: [&str; 5] = [LOG_CSV, EVAL_JSON, COST_PNG, CLOUDS_PNG, REJECTED_POLICY];
+
+/// Refuse an output of `train` that is one of its inputs (the config or
+/// scenario, the scenario's URDF, the policy to start from) or another of
+/// its outputs (the policy, the recording, the output directory's files).
+fn check_distinct_files(
+    config: &TrainConfig,
+    source: &Path,
+    scenario: Option<&Scenario>,
+    (policy, policy_origin): (&Path, Origin),
+    (out_dir, dir_origin): (&Path, Origin),
+    rrd: Option<&Path>,
+) -> Result<()> {
+    let what = if scenario.is_some() {
+        "the scenario"
+    } else {
+        "the training config"
+    };
+    let mut inputs = vec![(source, format!("{what} {}", source.display()))];
+    if let Some(s) = scenario {
+        inputs.push((
+            s.urdf_path.as_path(),
+            format!("the URDF {} (robot.urdf)", s.urdf_path.display()),
+        ));
+    }
+    if let Some(init) = &config.policy.init_from {
+        inputs.push((
+            init.as_path(),
+            format!(
+                "the policy to start from {} (policy.init_from)",
+                init.display()
+            ),
+        ));
+    }
+    let in_dir: Vec<PathBuf> = OUT_DIR_FILES.iter().map(|n| out_dir.join(n)).collect();
+    let mut outputs: Vec<(&Path, Origin, String)> = in_dir
+        .iter()
+        .map(|p| {
+            let what = format!("{} (a file of the output directory)", p.display());
+            (p.as_path(), dir_origin, what)
+        })
+        .collect();
+    outputs.push((
+        policy,
+        policy_origin,
+        format!("the policy {}", policy.display()),
+    ));
+    if let Some(rrd) = rrd {
+        outputs.push((
+            rrd,
+            Origin::Flag("--rrd"),
+            format!("the recording {}", rrd.display()),
+        ));
+    }
+    crate::io::check_distinct(&inputs, &outputs)
+}
+
 /// Execute `husky-sim train`.
 pub fn execute(args: &TrainArgs) -> Result<()> {
-    let (mut config, source) = match (&args.config, &args.scenario) {
-        (Some(path), _) => (TrainConfig::load(path)?, path.clone()),
+    let (mut config, source, scenario) = match (&args.config, &args.scenario) {
+        (Some(path), _) => (TrainConfig::load(path)?, path.clone(), None),
         (None, Some(path)) => {
             let scenario = Scenario::load(path)?;
             let radius = crate::sim::setup::footprint_radius(&scenario)?;
-            (TrainConfig::from_scenario(&scenario, radius)?, path.clone())
+            let config = TrainConfig::from_scenario(&scenario, radius)?;
+            (config, path.clone(), Some(scenario))
         }
         (None, None) => unreachable!("clap requires a config or --scenario"),
     };
+    crate::config::train::check_epochs_flag(args.epochs)?;
     if let Some(e) = args.epochs {
         config.optim.epochs = e;
     }
@@ -97,36 +164,31 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
     }
     let policy_path = args.policy.clone().unwrap_or_else(|| config.policy_path());
     let out_dir = args.out.clone().unwrap_or_else(|| config.output_dir());
-    let origin = |given: bool, flag: &'static str, field: &'static str| {
-        if given {
-            Origin::Flag(flag)
-        } else {
-            Origin::Field(&source, field)
-        }
+    let policy_origin = if args.policy.is_some() {
+        Origin::Flag("--policy")
+    } else if args.scenario.is_some() {
+        Origin::Field(&source, "policy.file")
+    } else {
+        Origin::Field(&source, "output.policy")
     };
-    crate::io::check_output_file(
-        &policy_path,
-        origin(
-            args.policy.is_some(),
-            "--policy",
-            if args.scenario.is_some() {
-                "policy.file"
-            } else {
-                "output.policy"
-            },
-        ),
-    )?;
-    crate::io::check_output_dir(
-        &out_dir,
-        if args.out.is_some() || args.scenario.is_some() {
-            Origin::Flag("--out")
-        } else {
-            Origin::Field(&source, "output.dir")
-        },
-    )?;
+    let dir_origin = if args.out.is_some() || args.scenario.is_some() {
+        Origin::Flag("--out")
+    } else {
+        Origin::Field(&source, "output.dir")
+    };
+    crate::io::check_output_file(&policy_path, policy_origin)?;
+    crate::io::check_output_dir(&out_dir, dir_origin)?;
     if let Some(rrd) = &args.rrd {
         crate::io::check_output_file(rrd, Origin::Flag("--rrd"))?;
     }
+    check_distinct_files(
+        &config,
+        &source,
+        scenario.as_ref(),
+        (&policy_path, policy_origin),
+        (&out_dir, dir_origin),
+        args.rrd.as_deref(),
+    )?;
     if args.rrd_every == 0 {
         return Err(Error::arg(
             "--rrd-every",
@@ -171,14 +233,14 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
     let learned = outcome.eval.summary.learned_fraction();
     let rejected = learned.is_some_and(|f| f < MIN_LEARNED_FRACTION);
     let written_to = if rejected {
-        out_dir.join("rejected_policy.json")
+        out_dir.join(REJECTED_POLICY)
     } else {
         policy_path.clone()
     };
     crate::io::write_atomic(&written_to, json.as_bytes())?;
-    write_log(&out_dir.join("training_log.csv"), &outcome.log)?;
+    write_log(&out_dir.join(LOG_CSV), &outcome.log)?;
     let eval_json = serde_json::to_string_pretty(&outcome.eval.summary).expect("plain data");
-    crate::io::write_atomic(&out_dir.join("eval.json"), eval_json.as_bytes())?;
+    crate::io::write_atomic(&out_dir.join(EVAL_JSON), eval_json.as_bytes())?;
     super::eval::write_figures(&out_dir, &config, &outcome.eval)?;
     let cost: Vec<(f64, f64)> = outcome
         .log
@@ -186,7 +248,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         .map(|l| (l.epoch as f64, l.cost))
         .collect();
     crate::plot::plot_series(
-        &out_dir.join("cost.png"),
+        &out_dir.join(COST_PNG),
         &format!("{}: training cost", config.name),
         "epoch",
         "cost",

@@ -171,6 +171,36 @@ impl<'a> Validator<'a> {
         }
     }
 
+    /// `value` must be finite with `|value| <= max_abs`; `why` says where the
+    /// bound comes from.
+    pub fn bounded(&self, field: &str, value: f64, max_abs: f64, why: &str) -> Result<f64> {
+        if value.is_finite() && value.abs() <= max_abs {
+            Ok(value)
+        } else {
+            Err(self.fail(
+                field,
+                format!("a number with |value| <= {max_abs:e} ({why}), found {value:?}"),
+            ))
+        }
+    }
+
+    /// A `[low, high]` range that values are drawn uniformly from: finite
+    /// ends, `low <= high`, and a finite span, since the sampler computes
+    /// `high - low` (two finite ends near ±f64::MAX overflow it).
+    pub fn range(&self, field: &str, range: [f64; 2]) -> Result<()> {
+        self.all_finite(field, &range)?;
+        if range[0] > range[1] {
+            return Err(self.fail(field, "[low, high] with low <= high"));
+        }
+        if !(range[1] - range[0]).is_finite() {
+            return Err(self.fail(
+                field,
+                format!("[low, high] whose span high - low is a finite number, found {range:?}"),
+            ));
+        }
+        Ok(())
+    }
+
     /// Every element of a list must be finite.
     pub fn all_finite(&self, field: &str, values: &[f64]) -> Result<()> {
         for (i, v) in values.iter().enumerate() {

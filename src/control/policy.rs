@@ -20,6 +20,11 @@ use std::path::Path;
 pub const POLICY_FORMAT: &str = "husky-sim-policy";
 /// Version of the policy file layout. Bump on incompatible changes.
 pub const POLICY_FORMAT_VERSION: u32 = 1;
+/// Largest magnitude of a policy's domain corners, state offset and target
+/// mean (state units): bounded well inside f64 so that `(x - offset) / scale`
+/// and the span of the domain stay finite. A training config's domain is
+/// held to it up front, so training never writes a policy it cannot read.
+pub const MAX_ABS_STATE: f64 = 1e12;
 
 /// Everything a user of the weights must know.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -255,10 +260,12 @@ impl Policy {
             ("state_offset", &m.state_offset),
             ("target_mean", &m.target_mean),
         ] {
-            // Bounded well inside f64 so that (x - offset) / scale stays finite.
-            if values.iter().any(|v| !(v.is_finite() && v.abs() <= 1e12)) {
+            if values
+                .iter()
+                .any(|v| !(v.is_finite() && v.abs() <= MAX_ABS_STATE))
+            {
                 return Err(bad(format!(
-                    "`meta.{name}` must be finite (|value| <= 1e12)"
+                    "`meta.{name}` must be finite (|value| <= {MAX_ABS_STATE:e})"
                 )));
             }
         }
@@ -300,8 +307,16 @@ impl Policy {
         }
         let mut width = input_width(&file.meta);
         for (i, l) in net.layers.iter().enumerate() {
+            // An empty layer passes the shape checks but leaves the network
+            // with nothing to compute (inference walks its weight rows).
+            if l.inputs == 0 || l.outputs == 0 {
+                return Err(bad(format!(
+                    "`network.layers[{i}]` has {} inputs and {} outputs, expected at least 1 of each",
+                    l.inputs, l.outputs
+                )));
+            }
             if l.inputs != width
-                || l.weight.len() != l.inputs * l.outputs
+                || l.inputs.checked_mul(l.outputs) != Some(l.weight.len())
                 || l.bias.len() != l.outputs
             {
                 return Err(bad(format!(

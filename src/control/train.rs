@@ -166,7 +166,9 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
     let mut engine = EpochEngine::new(config, &problem, &device);
     let mut redraw_rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed_0002);
     let every = config.forward.resample_every;
-    let mut log = Vec::with_capacity(config.optim.epochs);
+    // Not pre-sized by the epoch budget: a plateau may stop training long
+    // before it, and the budget is the user's number.
+    let mut log = Vec::new();
     let mut best: Option<(f64, usize, Mlp)> = None;
     let mut plateau = PlateauWatch::new(config.optim.plateau_epochs);
     let mut stop = StopReason::Budget;

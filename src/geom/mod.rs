@@ -5,6 +5,12 @@
 
 pub mod obstacles;
 
+/// Largest magnitude of an angle an input may give (rad, about 159 turns):
+/// the physics holds poses in f32, whose spacing near 1000 is 6e-5 rad, so
+/// a larger heading turns into a coarse (and beyond f32's range, an
+/// infinite) one there, while a heading of more than a few turns is a typo.
+pub const MAX_ABS_ANGLE_RAD: f64 = 1000.0;
+
 /// Wrap an angle to (-π, π].
 pub fn wrap_angle(a: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;

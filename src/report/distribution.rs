@@ -24,11 +24,18 @@ pub const REFERENCE_SAMPLES: usize = 1000;
 /// Draws of the floor.
 pub const FLOOR_DRAWS: usize = 32;
 
+/// Most final positions the match compares. Its cost grows with the square
+/// of their number (all pairs, once for the positions and once per floor
+/// draw), so more positions (a sweep pooling many runs of a large fleet) are
+/// compared by a seeded subsample of this size, and the floor is that of
+/// this size.
+pub const MAX_MATCHED: usize = 4096;
+
 /// The energy distance of a set of final positions to p_target, with the
 /// floor of the estimator at that sample size.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DistributionMatch {
-    /// Final positions compared.
+    /// Final positions compared (at most [`MAX_MATCHED`]).
     pub samples: usize,
     /// Energy distance to the reference sample of p_target (m).
     pub energy_distance_m: f64,
@@ -45,6 +52,19 @@ impl DistributionMatch {
         if finals.is_empty() {
             return None;
         }
+        let subsample: Vec<[f64; 2]>;
+        let finals = if finals.len() > MAX_MATCHED {
+            // Its own stream: the reference and the floor stay those of the
+            // same seed and size.
+            let mut pick = ChaCha8Rng::seed_from_u64(seed ^ 0x5b5a_3b1e_0000_0003);
+            subsample = rand::seq::index::sample(&mut pick, finals.len(), MAX_MATCHED)
+                .into_iter()
+                .map(|i| finals[i])
+                .collect();
+            &subsample[..]
+        } else {
+            finals
+        };
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xd157_7a26_e7e5_0002);
         let reference = gaussian_samples(mean, cov, REFERENCE_SAMPLES, &mut rng);
         let within_reference = mean_pair_distance(&reference, &reference);
@@ -138,6 +158,22 @@ mod tests {
         let point = vec![[0.0, 0.0]; 64];
         let p = DistributionMatch::of(&point, [0.0, 0.0], COV, 1).unwrap();
         assert!(!p.within_floor(), "{p:?}");
+    }
+
+    /// More positions than [`MAX_MATCHED`] are matched by a seeded
+    /// subsample (n² pairs would take hours for a pooled sweep), which still
+    /// tells a shifted fleet from the target.
+    #[test]
+    fn many_positions_are_matched_by_a_subsample() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let many = gaussian_samples([0.0, 0.0], COV, MAX_MATCHED + 1000, &mut rng);
+        let m = DistributionMatch::of(&many, [0.0, 0.0], COV, 1).unwrap();
+        assert_eq!(m.samples, MAX_MATCHED);
+        assert_eq!(Some(m), DistributionMatch::of(&many, [0.0, 0.0], COV, 1));
+        assert!(m.within_floor(), "{m:?}");
+        let shifted: Vec<[f64; 2]> = many.iter().map(|p| [p[0] + 0.5, p[1]]).collect();
+        let s = DistributionMatch::of(&shifted, [0.0, 0.0], COV, 1).unwrap();
+        assert!(!s.within_floor(), "{s:?}");
     }
 
     #[test]

@@ -7,6 +7,7 @@
 use crate::config::scenario::ObstacleConfig;
 use crate::geom::obstacles::{ObstacleField, ObstacleSpec};
 use crate::sim::observe::{RobotFrame, RunEvent, UnicycleState};
+use std::collections::BTreeSet;
 
 /// A robot counts as tipped over when its up axis' world-Z component drops
 /// below this (60° from vertical).
@@ -94,10 +95,12 @@ pub struct EventDetector {
     /// during the last one.
     touching: Vec<bool>,
     was_touching: Vec<bool>,
-    /// Upper-triangle `n × n` flags of robot pairs touching during this tick
-    /// and the last one (empty until robots can touch).
-    robots_touching: Vec<bool>,
-    robots_were_touching: Vec<bool>,
+    /// Robot pairs `(a, b)`, `a < b`, touching during this tick and during
+    /// the last one: sets, not `n × n` flags, since few of a fleet's pairs
+    /// touch at once (the flags of 100 000 robots took 20 GB); ordered, so
+    /// the contact events come in pair order.
+    robots_touching: BTreeSet<(usize, usize)>,
+    robots_were_touching: BTreeSet<(usize, usize)>,
 }
 
 impl EventDetector {
@@ -121,8 +124,8 @@ impl EventDetector {
             obstacle_names,
             touching: vec![false; cells],
             was_touching: vec![false; cells],
-            robots_touching: Vec::new(),
-            robots_were_touching: Vec::new(),
+            robots_touching: BTreeSet::new(),
+            robots_were_touching: BTreeSet::new(),
         }
     }
 
@@ -144,12 +147,7 @@ impl EventDetector {
 
     /// The flags the physics marks this tick's robot–robot contacts in
     /// ([`crate::sim::world::SimWorld::mark_robot_contacts`]).
-    pub fn robot_contacts_mut(&mut self) -> &mut [bool] {
-        let cells = self.robots.len() * self.robots.len();
-        if self.robots_touching.len() != cells {
-            self.robots_touching = vec![false; cells];
-            self.robots_were_touching = vec![false; cells];
-        }
+    pub fn robot_contacts_mut(&mut self) -> &mut BTreeSet<(usize, usize)> {
         &mut self.robots_touching
     }
 
@@ -246,29 +244,19 @@ impl EventDetector {
         frames: &mut [RobotFrame],
         events: &mut Vec<RunEvent>,
     ) {
-        let n = self.robots.len();
-        if self.robots_touching.is_empty() {
-            return;
-        }
-        for a in 0..n {
-            for b in a + 1..n {
-                let idx = a * n + b;
-                if !self.robots_touching[idx] {
-                    continue;
-                }
-                frames[a].touching_robot = true;
-                frames[b].touching_robot = true;
-                if !self.robots_were_touching[idx] {
-                    events.push(RunEvent::RobotContact {
-                        robot: a,
-                        other: b,
-                        time_s,
-                    });
-                }
+        for &(a, b) in &self.robots_touching {
+            frames[a].touching_robot = true;
+            frames[b].touching_robot = true;
+            if !self.robots_were_touching.contains(&(a, b)) {
+                events.push(RunEvent::RobotContact {
+                    robot: a,
+                    other: b,
+                    time_s,
+                });
             }
         }
         std::mem::swap(&mut self.robots_touching, &mut self.robots_were_touching);
-        self.robots_touching.fill(false);
+        self.robots_touching.clear();
     }
 
     /// The hold window: it restarts whenever the robot gets more than
@@ -351,6 +339,37 @@ mod tests {
             last = frames[0];
         }
         (all, last)
+    }
+
+    /// A pair that starts touching is one event, however many ticks it
+    /// stays in touch; events come in pair order, and every robot of a
+    /// touching pair is flagged.
+    #[test]
+    fn robot_contacts_are_events_when_a_pair_starts_touching() {
+        let mut d = EventDetector::new(3, 0, &[], Vec::new(), 0.1);
+        let start = [frame(5.0, 0.0, false); 3];
+        d.start(&start);
+        let mut contacts = Vec::new();
+        let mut events = Vec::new();
+        let ticks: [&[(usize, usize)]; 4] = [&[(1, 2), (0, 2)], &[(0, 2)], &[], &[(0, 2)]];
+        for (k, pairs) in ticks.into_iter().enumerate() {
+            d.robot_contacts_mut().extend(pairs);
+            let mut frames = start;
+            let t = 0.05 * k as f64;
+            d.detect(t, t + 0.05, &mut frames, |_| 1.0, &[], &mut events);
+            let touching: Vec<bool> = frames.iter().map(|f| f.touching_robot).collect();
+            assert_eq!(
+                touching,
+                (0..3)
+                    .map(|i| pairs.iter().any(|&(a, b)| a == i || b == i))
+                    .collect::<Vec<_>>()
+            );
+            contacts.extend(events.iter().filter_map(|e| match *e {
+                RunEvent::RobotContact { robot, other, .. } => Some((k, robot, other)),
+                _ => None,
+            }));
+        }
+        assert_eq!(contacts, [(0, 0, 2), (0, 1, 2), (3, 0, 2)]);
     }
 
     #[test]

@@ -18,6 +18,7 @@ use crate::sim::robot::{
 };
 use rapier3d::math::{Pose, Real, Rotation, Vector};
 use rapier3d::prelude::*;
+use std::collections::BTreeSet;
 use std::path::Path;
 
 /// A contact closer than this (m) counts as touching an obstacle.
@@ -455,11 +456,10 @@ impl Part {
 }
 
 impl SimWorld {
-    /// Mark `touching[a * n + b] = true` (a < b, n robots) for every pair of
-    /// robots whose colliders are closer than [`CONTACT_DISTANCE_M`] (exact
-    /// parry distance, for the pairs rapier's broad phase reports).
-    pub fn mark_robot_contacts(&self, touching: &mut [bool]) {
-        let n = self.robot_count;
+    /// Add `(a, b)` (a < b) to `touching` for every pair of robots whose
+    /// colliders are closer than [`CONTACT_DISTANCE_M`] (exact parry
+    /// distance, for the pairs rapier's broad phase reports).
+    pub fn mark_robot_contacts(&self, touching: &mut BTreeSet<(usize, usize)>) {
         // Robots that can touch share one world.
         let Some(part) = self.parts.first().filter(|_| self.parts.len() == 1) else {
             return;
@@ -476,9 +476,9 @@ impl SimWorld {
                 c1.user_data.min(c2.user_data),
                 c1.user_data.max(c2.user_data),
             );
-            let idx = (a - 1) as usize * n + (b - 1) as usize;
-            if !touching[idx] && parry_distance(c1, c2) <= CONTACT_DISTANCE_M {
-                touching[idx] = true;
+            let pair = ((a - 1) as usize, (b - 1) as usize);
+            if !touching.contains(&pair) && parry_distance(c1, c2) <= CONTACT_DISTANCE_M {
+                touching.insert(pair);
             }
         }
     }

@@ -8,17 +8,20 @@
 //! always computed from the run list, so a merged table equals the table of an
 //! unsharded sweep.
 
+mod merge;
 mod table;
 
 use crate::report::RobotDrive;
 pub use crate::report::{DistanceStats, DriveStats};
+pub use merge::merge;
 pub use table::{describe, table, table_csv, table_text, VariantRow};
 
 use crate::config::scenario::{Scenario, ScenarioFile, WheelModel};
 use crate::error::{Error, Result};
 use crate::sim::runner::{prepare, run_loop, RunOptions};
+use crate::sim::setup::initial_poses;
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
@@ -108,6 +111,20 @@ fn set_field(doc: &mut toml::Table, field: &str, value: toml::Value, path: &Path
     };
     table.insert(last.to_string(), value);
     Ok(())
+}
+
+/// Most runs of one sweep (variants × seeds, and of a run list read back):
+/// the run list is held in memory and every combination of the axes is
+/// built before the first run, so the count is checked first (10 values on
+/// each of 9 axes, 1e9 variants, hung a `--merge`).
+pub const MAX_RUNS: usize = 1_000_000;
+
+/// The number of runs (variants × `seeds`) of a sweep over `axes`, counted
+/// without building them; `None` beyond [`MAX_RUNS`].
+pub fn run_count(axes: &[Axis], seeds: usize) -> Option<usize> {
+    axes.iter()
+        .try_fold(seeds, |n, a| n.checked_mul(a.values.len()))
+        .filter(|&n| n <= MAX_RUNS)
 }
 
 /// One variant: a value per axis.
@@ -230,6 +247,16 @@ impl SweepRuns {
     /// Check a run list read from `path`: its size follows from its axes and
     /// seeds, and every run's variant, values and seed from its index.
     pub fn validate(&self, path: &Path) -> Result<()> {
+        if run_count(&self.axes, self.seeds.len()).is_none() {
+            return Err(Error::invalid(
+                path,
+                "axes",
+                format!(
+                    "at most {MAX_RUNS} runs (the axes' value counts multiplied, times {} seeds)",
+                    self.seeds.len()
+                ),
+            ));
+        }
         let all = variants(&self.axes);
         let total = all.len() * self.seeds.len();
         if self.total_runs != total || total == 0 {
@@ -363,6 +390,7 @@ pub fn run_sweep(
     let mine: Vec<usize> = (0..total)
         .filter(|i| i % shard.count == shard.index)
         .collect();
+    check_runs(&scenarios, seeds, &mine)?;
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let finished: Mutex<Vec<SweepRun>> = Mutex::new(Vec::new());
@@ -434,6 +462,27 @@ pub fn run_sweep(
     })
 }
 
+/// Everything a run checks before it starts, for every run of `mine`: each
+/// variant's policy, URDF and the policy against the robot once (at its
+/// first seed, by building the world as the run will), and the start poses
+/// of every seed. A bad variant is then bad input, refused with the message
+/// `run` gives, before the first run, instead of a failed run midway.
+fn check_runs(scenarios: &[Scenario], seeds: &[u64], mine: &[usize]) -> Result<()> {
+    let mut prepared = vec![false; scenarios.len()];
+    for &index in mine {
+        if crate::interrupt::requested() {
+            return Err(Error::Interrupted);
+        }
+        let (variant, seed) = (index / seeds.len(), seeds[index % seeds.len()]);
+        if std::mem::replace(&mut prepared[variant], true) {
+            initial_poses(&scenarios[variant], seed)?;
+        } else {
+            prepare(&scenarios[variant], Some(seed))?;
+        }
+    }
+    Ok(())
+}
+
 /// What a sweep keeps of one run: per robot, its final distances (physics,
 /// kinematic) and obstacle contacts, and the success radius.
 #[derive(Debug, Clone, PartialEq)]
@@ -491,83 +540,4 @@ pub fn final_distances(scenario: &Scenario, seed: u64) -> Result<FinalDistances>
         success_radius_m: r.target.success_radius_m,
         wheel_model: r.wheel_model,
     })
-}
-
-/// Join the run lists of the shards of one sweep. They must describe the same
-/// sweep (scenario, axes, seeds) and together hold each run at most once. The
-/// result is complete when every run is present.
-pub fn merge(parts: Vec<(PathBuf, SweepRuns)>) -> Result<SweepRuns> {
-    let mut iter = parts.into_iter();
-    let (first_path, mut merged) = iter
-        .next()
-        .ok_or_else(|| Error::arg("--merge", "", "at least one runs*.json file"))?;
-    let total = merged.total_runs;
-    let mut seen: Vec<Option<PathBuf>> = vec![None; total];
-    // Each variant's wheel model, and the shard it was first seen in: shards
-    // run before and after the default model changed must not mix.
-    let mut models: std::collections::BTreeMap<usize, (Option<WheelModel>, PathBuf)> =
-        Default::default();
-    let mut note = |path: &Path, runs: &[SweepRun]| -> Result<()> {
-        for r in runs {
-            let (model, first) = models
-                .entry(r.variant)
-                .or_insert_with(|| (r.wheel_model, path.to_path_buf()));
-            if *model != r.wheel_model {
-                return Err(Error::invalid(
-                    path,
-                    "runs.wheel_model",
-                    format!(
-                        "the wheel model of variant {} in {} ({model:?}), found {:?}",
-                        r.variant,
-                        first.display(),
-                        r.wheel_model
-                    ),
-                ));
-            }
-            let slot = seen.get_mut(r.index).ok_or_else(|| {
-                Error::invalid(
-                    path,
-                    "runs.index",
-                    format!("an index below total_runs ({total}), found {}", r.index),
-                )
-            })?;
-            if let Some(other) = slot.replace(path.to_path_buf()) {
-                return Err(Error::invalid(
-                    path,
-                    "runs.index",
-                    format!(
-                        "each run in one shard only; run {} is also in {}",
-                        r.index,
-                        other.display()
-                    ),
-                ));
-            }
-        }
-        Ok(())
-    };
-    note(&first_path, &merged.runs)?;
-    for (path, p) in iter {
-        for (field, same) in [
-            ("scenario", p.scenario == merged.scenario),
-            ("axes", p.axes == merged.axes),
-            ("seeds", p.seeds == merged.seeds),
-            ("total_runs", p.total_runs == merged.total_runs),
-        ] {
-            if !same {
-                return Err(Error::invalid(
-                    &path,
-                    field,
-                    format!(
-                        "the same sweep as {} (its `{field}` differs)",
-                        first_path.display()
-                    ),
-                ));
-            }
-        }
-        note(&path, &p.runs)?;
-        merged.runs.extend(p.runs);
-    }
-    merged.runs.sort_by_key(|r| r.index);
-    merged.complete = merged.runs.len() == merged.total_runs;
-    Ok(merged)
 }

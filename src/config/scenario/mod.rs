@@ -55,6 +55,29 @@ pub const MAX_SUBSTEPS: usize = 64;
 pub const MAX_SOLVER_ITERATIONS: usize = 1000;
 /// Largest `robot.mass_scale` (beyond it the masses stop being a robot's).
 pub const MAX_MASS_SCALE: f64 = 1000.0;
+/// Largest gravity (m/s², about 100 g): the physics runs in f32, and a
+/// beyond-f32 gravity froze the robots without an error.
+pub const MAX_GRAVITY_MPS2: f64 = 1000.0;
+/// Largest `robot.effective_track_factor`: skid-steer factors are 1 to 3
+/// (the Husky's 2.07 and 1.75); far beyond them the wheel speeds of a turn
+/// overflow f32 and the robot stands still.
+pub const MAX_TRACK_FACTOR: f64 = 10.0;
+/// Most robots of a fleet (`fleet.count`). What a run costs beyond the
+/// physics grows with the square of the fleet (the start draw's spacing
+/// check, the report's distribution match over all pairs of final
+/// positions): 4096 runs in seconds, four times the largest fleet
+/// `husky-sim bench physics` measures (1024) and 64 times the largest
+/// shipped scenario, where 100 000 effectively hung.
+pub const MAX_FLEET: usize = 4096;
+/// Most physics steps per control tick (`1 / control_rate_hz /
+/// world.timestep_s`; the shipped scenarios take 12). A run checks for
+/// Ctrl-C between ticks, so one tick must end in reasonable time; 1000 still
+/// allows a 1/20000 s timestep at 20 Hz, or a 0.24 Hz control rate at 1/240 s.
+pub const MAX_STEPS_PER_TICK: usize = 1000;
+/// Most physics steps of a whole run (`duration_s / world.timestep_s`): about
+/// 11.6 simulated hours at the default 1/240 s (the shipped scenarios take at
+/// most 26 400), beyond which a run is a hang, not an experiment.
+pub const MAX_PHYSICS_STEPS: u64 = 10_000_000;
 
 /// The whole scenario file.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -130,7 +153,8 @@ pub enum FrictionModelConfig {
 pub struct WorldConfig {
     /// Gravity, m/s², world frame Z-up (default: `[0, 0, -9.81]`).
     pub gravity_mps2: [f64; 3],
-    /// Physics timestep, s, one rapier step (default: 1/240).
+    /// Physics timestep, s, one rapier step (default: 1/240; at most 0.05 s,
+    /// at least 1 / [`MAX_STEPS_PER_TICK`] of the control period).
     pub timestep_s: f64,
     /// rapier solver substeps per timestep (`num_solver_iterations`; rapier's
     /// TGS-soft solver integrates positions once per substep). Default 2: the
@@ -173,7 +197,7 @@ impl Default for WorldConfig {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct FleetConfig {
-    /// Number of robots (≥ 1).
+    /// Number of robots (1 ..= [`MAX_FLEET`]).
     pub count: usize,
     /// Uniform initial poses in a box.
     #[serde(default)]

@@ -1,6 +1,22 @@
 //! Range and consistency checks of a scenario: every failure names its field.
 
 use super::*;
+use crate::geom::MAX_ABS_ANGLE_RAD;
+
+/// Why [`MAX_ABS_ANGLE_RAD`] bounds an angle, for its messages.
+const ANGLE_WHY: &str = "a heading the f32 physics holds";
+
+/// The largest friction coefficient (real ones are below about 2).
+const MAX_FRICTION: f64 = 1e3;
+const FRICTION_WHY: &str = "real friction coefficients are below about 2";
+
+/// The largest damping (1/s): at 1e3 /s a robot's speed decays within a
+/// millisecond; at 1e30 the robots froze silently.
+const MAX_DAMPING_PER_S: f64 = 1e3;
+const DAMPING_WHY: &str = "damping of 1e3 /s stops a robot within a millisecond";
+
+/// The smallest `robot.mass_scale`: at 1e-30 the robots froze silently.
+const MIN_MASS_SCALE: f64 = 1e-3;
 
 impl ScenarioFile {
     /// Range and consistency checks. Returns (physics steps per control tick,
@@ -21,6 +37,15 @@ impl ScenarioFile {
         // [world]
         let w = &self.world;
         v.all_finite("world.gravity_mps2", &w.gravity_mps2)?;
+        let g = w.gravity_mps2.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if g > MAX_GRAVITY_MPS2 {
+            return Err(v.fail(
+                "world.gravity_mps2",
+                format!(
+                    "a gravity of at most {MAX_GRAVITY_MPS2} m/s² (about 100 g), found {g:?} m/s²"
+                ),
+            ));
+        }
         if w.gravity_mps2[2] >= 0.0 {
             return Err(v.fail(
                 "world.gravity_mps2",
@@ -45,9 +70,25 @@ impl ScenarioFile {
             MAX_SOLVER_ITERATIONS,
         )?;
         v.non_negative("world.ground_friction", w.ground_friction)?;
+        v.bounded(
+            "world.ground_friction",
+            w.ground_friction,
+            MAX_FRICTION,
+            FRICTION_WHY,
+        )?;
         v.positive("world.ground_half_extent_m", w.ground_half_extent_m)?;
         let period = 1.0 / self.control_rate_hz;
         let steps = period / w.timestep_s;
+        if steps > MAX_STEPS_PER_TICK as f64 + 0.5 {
+            return Err(v.fail(
+                "world.timestep_s",
+                format!(
+                    "at most {MAX_STEPS_PER_TICK} physics steps per control tick (1 / \
+                     control_rate_hz / world.timestep_s = 1 / {:?} Hz / {:?} s), found {steps:.0}",
+                    self.control_rate_hz, w.timestep_s
+                ),
+            ));
+        }
         let steps_per_tick = steps.round();
         if steps_per_tick < 1.0 || (steps - steps_per_tick).abs() > 1e-6 * steps.max(1.0) {
             return Err(v.fail(
@@ -60,10 +101,24 @@ impl ScenarioFile {
             ));
         }
         let ticks = (self.duration_s * self.control_rate_hz).round();
-        if !(1.0..=1e9).contains(&ticks) {
+        if ticks < 1.0 {
             return Err(v.fail(
                 "duration_s",
-                "a duration of at least one control period and at most 1e9 ticks",
+                format!(
+                    "a duration of at least one control period, found {:?} s",
+                    self.duration_s
+                ),
+            ));
+        }
+        let total = ticks * steps_per_tick;
+        if total > MAX_PHYSICS_STEPS as f64 {
+            return Err(v.fail(
+                "duration_s",
+                format!(
+                    "at most {MAX_PHYSICS_STEPS} physics steps in all (duration_s / \
+                     world.timestep_s = {:?} s / {:?} s), found {total:.3e}",
+                    self.duration_s, w.timestep_s
+                ),
             ));
         }
 
@@ -82,13 +137,28 @@ impl ScenarioFile {
             }
         }
         v.non_negative("robot.wheel_friction", r.wheel_friction)?;
-        v.non_negative("robot.linear_damping", r.linear_damping)?;
-        v.non_negative("robot.angular_damping", r.angular_damping)?;
+        v.bounded(
+            "robot.wheel_friction",
+            r.wheel_friction,
+            MAX_FRICTION,
+            FRICTION_WHY,
+        )?;
+        for (field, damping) in [
+            ("robot.linear_damping", r.linear_damping),
+            ("robot.angular_damping", r.angular_damping),
+        ] {
+            v.non_negative(field, damping)?;
+            v.bounded(field, damping, MAX_DAMPING_PER_S, DAMPING_WHY)?;
+        }
         v.positive("robot.mass_scale", r.mass_scale)?;
-        if r.mass_scale > MAX_MASS_SCALE {
+        if !(MIN_MASS_SCALE..=MAX_MASS_SCALE).contains(&r.mass_scale) {
             return Err(v.fail(
                 "robot.mass_scale",
-                format!("at most {MAX_MASS_SCALE}, found {}", r.mass_scale),
+                format!(
+                    "{MIN_MASS_SCALE} to {MAX_MASS_SCALE} (at 1e-30 the robots froze in the \
+                     f32 physics), found {:e}",
+                    r.mass_scale
+                ),
             ));
         }
         v.positive("robot.motor_max_torque_nm", r.motor_max_torque_nm())?;
@@ -116,13 +186,19 @@ impl ScenarioFile {
         v.positive("robot.max_speed_mps", r.max_speed_mps)?;
         v.positive("robot.max_yaw_rate_rps", r.max_yaw_rate_rps)?;
         v.positive("robot.effective_track_factor", r.effective_track_factor())?;
+        if r.effective_track_factor() > MAX_TRACK_FACTOR {
+            return Err(v.fail(
+                "robot.effective_track_factor",
+                format!(
+                    "at most {MAX_TRACK_FACTOR} (skid-steer factors are 1 to 3), found {:?}",
+                    r.effective_track_factor()
+                ),
+            ));
+        }
 
         // [fleet]
         let f = &self.fleet;
-        v.at_least("fleet.count", f.count, 1)?;
-        if f.count > 100_000 {
-            return Err(v.fail("fleet.count", "at most 100000 robots"));
-        }
+        v.in_range("fleet.count", f.count, 1, MAX_FLEET)?;
         v.non_negative("fleet.min_separation_m", f.min_separation_m)?;
         match (&f.uniform, &f.poses) {
             (Some(_), Some(_)) | (None, None) => {
@@ -133,17 +209,19 @@ impl ScenarioFile {
             }
             (Some(b), None) => {
                 for (name, range) in [("x_m", b.x_m), ("y_m", b.y_m), ("yaw_rad", b.yaw_rad)] {
-                    let field = format!("fleet.uniform.{name}");
-                    v.all_finite(&field, &range)?;
-                    if range[0] > range[1] {
-                        return Err(v.fail(&field, "[low, high] with low <= high"));
-                    }
+                    v.range(&format!("fleet.uniform.{name}"), range)?;
+                }
+                for (k, end) in b.yaw_rad.iter().enumerate() {
+                    let field = format!("fleet.uniform.yaw_rad[{k}]");
+                    v.bounded(&field, *end, MAX_ABS_ANGLE_RAD, ANGLE_WHY)?;
                 }
             }
             (None, Some(poses)) => {
                 v.len("fleet.poses", poses.len(), f.count)?;
                 for (i, p) in poses.iter().enumerate() {
                     v.all_finite(&format!("fleet.poses[{i}]"), p)?;
+                    let field = format!("fleet.poses[{i}][2]");
+                    v.bounded(&field, p[2], MAX_ABS_ANGLE_RAD, ANGLE_WHY)?;
                     for (k, o) in self.obstacles.iter().enumerate() {
                         let d = footprint_distance(o, p[0], p[1]);
                         if d < INITIAL_OBSTACLE_CLEARANCE_M {
@@ -183,19 +261,35 @@ impl ScenarioFile {
         v.non_negative("safety.inflate_m", self.safety.inflate_m)?;
         v.positive("safety.lookahead_s", self.safety.lookahead_s)?;
         v.positive("safety.turn_time_s", self.safety.turn_time_s)?;
-        v.at_least_one_period(
-            "safety.turn_time_s",
+        let safety_default = SafetyConfig::default();
+        if rate_bound_applies(
+            self.safety.slide_filter,
             self.safety.turn_time_s,
-            self.control_rate_hz,
-        )?;
+            safety_default.turn_time_s,
+        ) {
+            v.at_least_one_period(
+                "safety.turn_time_s",
+                self.safety.turn_time_s,
+                self.control_rate_hz,
+            )?;
+        }
 
-        self.avoidance.validate(&v, self.control_rate_hz)?;
+        let avoidance_on = self.avoidance.active(!self.obstacles.is_empty());
+        self.avoidance
+            .validate(&v, self.control_rate_hz, avoidance_on)?;
 
         // [separation]
         let sep = &self.separation;
         v.non_negative("separation.margin_m", sep.margin_m)?;
         v.positive("separation.rate_hz", sep.rate_hz)?;
-        v.at_most_half_rate("separation.rate_hz", sep.rate_hz, self.control_rate_hz)?;
+        let separation_on = sep.active(w.robot_collisions);
+        if rate_bound_applies(
+            separation_on,
+            sep.rate_hz,
+            SeparationConfig::default().rate_hz,
+        ) {
+            v.at_most_half_rate("separation.rate_hz", sep.rate_hz, self.control_rate_hz)?;
+        }
 
         // [target]
         let t = &self.target;
@@ -261,10 +355,25 @@ impl ScenarioFile {
     }
 }
 
+/// Whether a safety layer's value must fit the control rate (a turn time of
+/// at least one period, a barrier rate of at most half the rate): where
+/// the layer acts, or where the value is not its default, i.e. the user
+/// wrote it. A default of a layer that does not act is never used, and
+/// refusing it refused valid scenarios (`control_rate_hz = 8` without robot
+/// collisions failed on `separation.rate_hz`).
+pub(super) fn rate_bound_applies(layer_active: bool, value: f64, default: f64) -> bool {
+    layer_active || value != default
+}
+
 /// Range and shape checks of one `[[obstacles]]` entry, naming `field`.
 pub fn validate_obstacle(v: &Validator<'_>, field: &str, o: &ObstacleConfig) -> Result<()> {
     v.all_finite(&format!("{field}.position_m"), &o.position_m)?;
-    v.finite(&format!("{field}.yaw_rad"), o.yaw_rad)?;
+    v.bounded(
+        &format!("{field}.yaw_rad"),
+        o.yaw_rad,
+        MAX_ABS_ANGLE_RAD,
+        ANGLE_WHY,
+    )?;
     v.non_negative(&format!("{field}.friction"), o.friction)?;
     let need = |name: &str, present: bool| -> Result<()> {
         if present {

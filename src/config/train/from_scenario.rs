@@ -274,8 +274,22 @@ impl TrainConfig {
         // poses and (−28, 28)² studies of docs/train_from_scenario.md).
         let drive_price = reference_drive_time_s() / (spread_std / v_max);
         let pi = std::f64::consts::PI;
+        // A scenario's name may hold spaces or dots; a training config's
+        // names files, so the others become '_' (`name with.space` trains
+        // as `name_with_space`).
+        let name: String = scenario
+            .name
+            .chars()
+            .map(|c| {
+                if super::validate::name_char(c) {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
         let config = TrainConfig {
-            name: scenario.name.clone(),
+            name: name.clone(),
             seed: f.seed,
             system: "unicycle".into(),
             domain: DomainConfig {
@@ -357,7 +371,7 @@ impl TrainConfig {
             },
             output: OutputConfig {
                 policy: Some(scenario.policy_path.clone()),
-                dir: Some(PathBuf::from("out").join(format!("train_{}", scenario.name))),
+                dir: Some(PathBuf::from("out").join(format!("train_{name}"))),
             },
         };
         // The derivation must give a valid config; if not, that is a bug
@@ -369,5 +383,26 @@ impl TrainConfig {
             ))
         })?;
         Ok(config)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A scenario named with characters a training config's name refuses
+    /// (its file stem, e.g. `name with.space.toml`) derives a valid config
+    /// named with '_' in their place, not an internal error.
+    #[test]
+    fn a_scenario_name_with_spaces_and_dots_derives_a_valid_name() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let mut scenario = Scenario::load(&root.join("scenarios/four_husky.toml")).unwrap();
+        scenario.name = "name with.space é".into();
+        let config = TrainConfig::from_scenario(&scenario, 0.6).unwrap();
+        assert_eq!(config.name, "name_with_space__");
+        assert_eq!(
+            config.output.dir,
+            Some(PathBuf::from("out/train_name_with_space__"))
+        );
     }
 }

@@ -552,6 +552,24 @@ pub const MAX_STEPS: usize = 100_000;
 pub const MAX_HIDDEN_WIDTH: usize = 4096;
 /// Most hidden layers.
 pub const MAX_HIDDEN_LAYERS: usize = 16;
+/// Most epochs of one training (`optim.epochs`, `--epochs`): the shipped
+/// recipes use hundreds; a million is weeks of the fastest epoch, and a
+/// larger count is a typo, not a budget.
+pub const MAX_EPOCHS: usize = 1_000_000;
+
+/// Refuse an `--epochs` override outside `1..=`[`MAX_EPOCHS`], naming the
+/// flag (the config's own `optim.epochs` is checked by validation against
+/// the same bound).
+pub fn check_epochs_flag(epochs: Option<usize>) -> Result<()> {
+    match epochs {
+        Some(e) if !(1..=MAX_EPOCHS).contains(&e) => Err(crate::Error::arg(
+            "--epochs",
+            e,
+            format!("an integer in 1..={MAX_EPOCHS} (it replaces optim.epochs)"),
+        )),
+        _ => Ok(()),
+    }
+}
 
 /// The control-affine systems a config may name: (name, state dimension,
 /// control dimension). The dynamics are `control::system`'s; a test checks

@@ -3,6 +3,7 @@
 //! (`control::train::check_engine`).
 
 use super::*;
+use crate::control::policy::MAX_ABS_STATE;
 
 impl TrainConfig {
     /// Range and consistency checks; each failure names its field.
@@ -18,18 +19,24 @@ impl TrainConfig {
                 ),
             )
         })?;
-        if self.name.is_empty()
-            || !self
-                .name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-        {
+        if self.name.is_empty() || !self.name.chars().all(name_char) {
             return Err(v.fail("name", "a non-empty name of letters, digits, '_' or '-'"));
         }
         v.len("domain.low", self.domain.low.len(), d)?;
         v.len("domain.high", self.domain.high.len(), d)?;
-        v.all_finite("domain.low", &self.domain.low)?;
-        v.all_finite("domain.high", &self.domain.high)?;
+        // The policy file holds the domain only within MAX_ABS_STATE (and
+        // the uniform draws in it need a finite span): refused here, not
+        // after every epoch has trained.
+        for (name, values) in [("low", &self.domain.low), ("high", &self.domain.high)] {
+            for (i, x) in values.iter().enumerate() {
+                v.bounded(
+                    &format!("domain.{name}[{i}]"),
+                    *x,
+                    MAX_ABS_STATE,
+                    "the largest domain a policy file holds",
+                )?;
+            }
+        }
         for i in 0..d {
             if self.domain.low[i] >= self.domain.high[i] {
                 return Err(v.fail(
@@ -232,7 +239,7 @@ impl TrainConfig {
                 v.positive(&format!("policy.control_bounds[{i}]"), *x)?;
             }
         }
-        v.at_least("optim.epochs", self.optim.epochs, 1)?;
+        v.in_range("optim.epochs", self.optim.epochs, 1, MAX_EPOCHS)?;
         v.positive("optim.learning_rate", self.optim.learning_rate)?;
         if let Some(end) = self.optim.final_learning_rate {
             v.positive("optim.final_learning_rate", end)?;
@@ -250,6 +257,12 @@ impl TrainConfig {
         }
         Ok(())
     }
+}
+
+/// Whether `c` may appear in a training config's `name` (which names output
+/// files): an ASCII letter or digit, `_` or `-`.
+pub fn name_char(c: char) -> bool {
+    c.is_ascii_alphanumeric() || c == '_' || c == '-'
 }
 
 fn check_dims(v: &Validator<'_>, field: &str, dims: Option<&[usize]>, d: usize) -> Result<()> {

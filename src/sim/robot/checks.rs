@@ -2,17 +2,34 @@
 
 use super::urdf_err;
 use crate::error::Result;
+use crate::geom::MAX_ABS_ANGLE_RAD;
 use rapier3d_urdf::urdf_rs;
 use std::path::Path;
 
+/// Shape sizes (m) a robot's URDF may give. The physics runs in f32: a wheel
+/// radius of 1e-300 became 0 there (and a box of 1e39 infinite), and the
+/// robot stood still without an error. 0.1 mm to 1 km holds any robot.
+const SIZE_RANGE_M: (f64, f64) = (1e-4, 1e3);
+/// Mesh scales (visual meshes only): millimetre meshes scale by 1e-3.
+const MESH_SCALE_RANGE: (f64, f64) = (1e-6, 1e6);
+/// Largest offset (m) of an origin from its link or joint frame.
+const MAX_OFFSET_M: f64 = 1e3;
+/// Largest link mass (kg) and principal inertia (kg m²), far beyond any
+/// robot and well inside f32.
+const MAX_MASS_KG: f64 = 1e6;
+
 /// Check what rapier3d-urdf takes on trust (it panics on a joint to a
 /// missing link or a shape of negative size, and silently skips mesh
-/// collision shapes, which this build cannot load): link and joint names,
-/// finite poses, positive shape sizes, finite non-negative masses and
-/// inertias, and mesh files that exist.
+/// collision shapes, which this build cannot load), with bounds that keep
+/// every value a robot's in f32: link and joint names, poses (offsets up to
+/// [`MAX_OFFSET_M`], angles up to [`MAX_ABS_ANGLE_RAD`]), shape sizes in
+/// [`SIZE_RANGE_M`], masses and inertias in 0..=[`MAX_MASS_KG`], and mesh
+/// files that exist.
 pub(super) fn check_urdf(robot: &urdf_rs::Robot, path: &Path, mesh_dir: &Path) -> Result<()> {
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-    let pose_ok = |p: &urdf_rs::Pose| finite(&p.xyz.0) && finite(&p.rpy.0);
+    let within = |v: &[f64], max: f64| v.iter().all(|x| x.is_finite() && x.abs() <= max);
+    let pose_ok =
+        |p: &urdf_rs::Pose| within(&p.xyz.0, MAX_OFFSET_M) && within(&p.rpy.0, MAX_ABS_ANGLE_RAD);
     for (i, link) in robot.links.iter().enumerate() {
         let name = &link.name;
         if robot.links[..i].iter().any(|l| &l.name == name) {
@@ -21,13 +38,15 @@ pub(super) fn check_urdf(robot: &urdf_rs::Robot, path: &Path, mesh_dir: &Path) -
         let m = link.inertial.mass.value;
         let inertia = &link.inertial.inertia;
         let (ixx, iyy, izz) = (inertia.ixx, inertia.iyy, inertia.izz);
-        if !(m.is_finite() && m >= 0.0) {
+        if !(m.is_finite() && (0.0..=MAX_MASS_KG).contains(&m)) {
             return Err(urdf_err(
                 path,
-                format!("link `{name}`: mass {m}, expected a finite number >= 0"),
+                format!("link `{name}`: mass {m:?}, expected a number in 0..={MAX_MASS_KG:e} kg"),
             ));
         }
-        if !finite(&[ixx, iyy, izz, inertia.ixy, inertia.ixz, inertia.iyz])
+        let products = [inertia.ixy, inertia.ixz, inertia.iyz];
+        if !within(&[ixx, iyy, izz], MAX_MASS_KG)
+            || !within(&products, MAX_MASS_KG)
             || ixx < 0.0
             || iyy < 0.0
             || izz < 0.0
@@ -35,7 +54,7 @@ pub(super) fn check_urdf(robot: &urdf_rs::Robot, path: &Path, mesh_dir: &Path) -
         {
             return Err(urdf_err(
                 path,
-                format!("link `{name}`: inertia ({ixx}, {iyy}, {izz}) or its origin, expected finite values with ixx, iyy, izz >= 0"),
+                format!("link `{name}`: inertia ({ixx:?}, {iyy:?}, {izz:?}) or its origin, expected ixx, iyy, izz in 0..={MAX_MASS_KG:e} kg m², products at most that large, an origin within {MAX_OFFSET_M} m and {MAX_ABS_ANGLE_RAD} rad"),
             ));
         }
         let shapes = link
@@ -48,34 +67,35 @@ pub(super) fn check_urdf(robot: &urdf_rs::Robot, path: &Path, mesh_dir: &Path) -
                     .map(|v| ("visual", &v.geometry, &v.origin)),
             );
         for (kind, geometry, origin) in shapes {
-            let positive = |what: &str, v: &[f64]| -> Result<()> {
-                if v.iter().all(|x| x.is_finite() && *x > 0.0) {
+            let in_range = |what: &str, v: &[f64], (low, high): (f64, f64)| -> Result<()> {
+                if v.iter().all(|x| (low..=high).contains(x)) {
                     Ok(())
                 } else {
                     Err(urdf_err(
                         path,
-                        format!("link `{name}`: {kind} {what} {v:?}, expected finite values > 0"),
+                        format!("link `{name}`: {kind} {what} {v:?}, expected values in {low:e}..={high:e}"),
                     ))
                 }
             };
+            let size = |what: &str, v: &[f64]| in_range(what, v, SIZE_RANGE_M);
             if !pose_ok(origin) {
                 return Err(urdf_err(
                     path,
-                    format!("link `{name}`: {kind} origin is not finite"),
+                    format!("link `{name}`: {kind} origin, expected offsets within {MAX_OFFSET_M} m and angles within {MAX_ABS_ANGLE_RAD} rad"),
                 ));
             }
             match geometry {
-                urdf_rs::Geometry::Box { size } => positive("box size", &size.0)?,
+                urdf_rs::Geometry::Box { size: s } => size("box size (m)", &s.0)?,
                 urdf_rs::Geometry::Cylinder { radius, length } => {
-                    positive("cylinder radius and length", &[*radius, *length])?
+                    size("cylinder radius and length (m)", &[*radius, *length])?
                 }
                 urdf_rs::Geometry::Capsule { radius, length } => {
-                    positive("capsule radius and length", &[*radius, *length])?
+                    size("capsule radius and length (m)", &[*radius, *length])?
                 }
-                urdf_rs::Geometry::Sphere { radius } => positive("sphere radius", &[*radius])?,
+                urdf_rs::Geometry::Sphere { radius } => size("sphere radius (m)", &[*radius])?,
                 urdf_rs::Geometry::Mesh { filename, scale } => {
                     if let Some(s) = scale {
-                        positive("mesh scale", &s.0)?;
+                        in_range("mesh scale", &s.0, MESH_SCALE_RANGE)?;
                     }
                     let file = mesh_dir.join(filename.strip_prefix("file://").unwrap_or(filename));
                     if filename.starts_with("package://") || !file.is_file() {
@@ -111,7 +131,7 @@ pub(super) fn check_urdf(robot: &urdf_rs::Robot, path: &Path, mesh_dir: &Path) -
         if !pose_ok(&joint.origin) || !finite(axis) || axis.iter().all(|a| *a == 0.0) {
             return Err(urdf_err(
                 path,
-                format!("joint `{name}`: origin and axis must be finite, the axis non-zero"),
+                format!("joint `{name}`: origin and axis must be finite (offsets within {MAX_OFFSET_M} m, angles within {MAX_ABS_ANGLE_RAD} rad), the axis non-zero"),
             ));
         }
     }
