@@ -55,16 +55,17 @@ fn sixteen_huskies_pack_around_the_target_without_tipping_or_touching() {
         // ... and still packed near the target: a perfect hexagonal packing
         // of 16 footprints (with the margin) has a radius of about 2.1 m;
         // the layer leaves the pack looser: over seeds 1-8, 101-116,
-        // 201-216 and 301-340 the farthest robot ends 2.4-3.6 m out,
-        // within the 3 m at 60 of 80 seeds (docs/fleets.md; seeds
-        // 1-3: 2.5-3.0 m). Without the slide round the crowd these seeds ended
+        // 201-216 and 301-340 the farthest robot ends 2.2-4.0 m out,
+        // within the 3 m at 65 of 80 seeds (docs/fleets.md; seeds
+        // 1-3: 2.5-3.3 m). Without the slide round the crowd these seeds ended
         // up to 4.8 m out.
         assert!(max_distance(&r) <= 3.5, "seed {seed}: {}", max_distance(&r));
         assert!(r.fleet.physics.median_m <= 2.3, "seed {seed}");
         // Calmly: blocked robots slide round the crowd instead of turning
         // and backing off in turn at its edge (a median of 45-50 speed
-        // reversals per robot before the slide, 2-8 with it over the 40
-        // seeds; seeds 1-3: 2-7).
+        // reversals per robot before the slide, 2-8 with it; 6.5-19 over
+        // the 80 seeds since robots pinned in a pocket back out of it, two
+        // reversals at most every 10 s; seeds 1-3: 8-12.5).
         let reversals = r.fleet.drive.speed_reversals.unwrap().median;
         assert!(reversals <= 20.0, "seed {seed}: {reversals} reversals");
         // Far too many robots for the target: the distribution match tells
@@ -93,10 +94,11 @@ fn sixty_four_huskies_pack_around_the_target_without_tipping() {
     println!("{}", r.summary());
     assert_eq!(r.fleet.robots_tipped_over, 0);
     assert_eq!(r.fleet.interaction.robots_touching_robots, 0);
-    // Seeds 1-8 and 101-108: p95 4.8-5.5 m, median 3.4-3.7 m; the
-    // farthest robot within the 6 m at 13 of the 16 seeds, at
-    // worst 6.3 m; with seeds 201-216 at 21 of 32, at worst 11.2 m, and
-    // at seed 201 two robots touched (docs/fleets.md).
+    // Seeds 1-8, 101-108 and 201-216: p95 4.9-5.7 m, median 3.4-3.7 m;
+    // the farthest robot within the 6 m at 26 of the 32 seeds, at
+    // worst 8.0 m, and none touched another (before robots backed out of
+    // pockets: 21 of 32, at worst 11.2 m, two touched; docs/fleets.md).
+    // Median reversals per robot 8-14 (seed 1: 8).
     assert!(r.fleet.physics.p95_m <= 6.5, "{:?}", r.fleet.physics);
     assert!(r.fleet.physics.median_m <= 4.0, "{:?}", r.fleet.physics);
     let reversals = r.fleet.drive.speed_reversals.unwrap().median;

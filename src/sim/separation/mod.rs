@@ -65,6 +65,11 @@
 //! command is free again. A crowd forms on the side its robots came from,
 //! so each slide goes round towards the crowd's thin side: the side, within
 //! 60° of the robot's bearing from the target, where fewer robots lie.
+//! A robot pinned nose first in a pocket of the crowd cannot turn to
+//! slide (the nearest command to its slide is standing still, and it
+//! "slid" in place for the rest of the run, docs/fleets.md): it first
+//! backs out straight, away from the target, for at most a second of the
+//! slide, until a turn is free.
 //!
 //! Two robots that meet alongside, nearly parallel, hold each other's turn
 //! and would drive on in lockstep; the later one in fleet order waits while
@@ -103,6 +108,9 @@ const STALL_S: f64 = 2.0;
 /// How long (s) a blocked robot slides round the crowd before its policy
 /// has the command again (sooner where the policy's way opens).
 const SLIDE_S: f64 = 3.0;
+
+/// How often (s) at most a robot pinned in a pocket backs out of it.
+const BACK_OUT_EVERY_S: f64 = 10.0;
 
 /// The speed of a sliding robot, a fraction of the speed limit.
 const SLIDE_SPEED: f64 = 0.4;
@@ -151,6 +159,8 @@ pub struct SeparationFilter {
     target: [f64; 2],
     /// Control ticks a blocked robot keeps sliding.
     slide_ticks: u32,
+    /// Control ticks between the starts of two back-outs of one robot.
+    back_out_every_ticks: u32,
     /// Control ticks a blocked robot that comes first in fleet order, and
     /// every robot that constrains it, stand still before it yields.
     stall_ticks: u32,
@@ -172,6 +182,9 @@ struct RowState {
     /// Consecutive ticks standing still among others (blocked, backing off
     /// or parked).
     stalled: u32,
+    /// Ticks left of backing out of a pocket, and ticks since the last
+    /// back-out began.
+    backing_out: (u32, u32),
 }
 
 impl Default for RowState {
@@ -180,6 +193,7 @@ impl Default for RowState {
             backing: (0, 1.0),
             sliding: (0, 1.0),
             stalled: 0,
+            backing_out: (0, u32::MAX),
         }
     }
 }
@@ -211,6 +225,7 @@ impl SeparationFilter {
             rows: Vec::new(),
             target,
             slide_ticks: ticks_in(SLIDE_S, period_s),
+            back_out_every_ticks: ticks_in(BACK_OUT_EVERY_S, period_s),
             stall_ticks: ticks_in(STALL_S, period_s),
             relaxed_closing_mps: 0.0,
         }
@@ -293,10 +308,13 @@ impl SeparationFilter {
                 backing,
                 sliding,
                 stalled,
+                backing_out,
             } = &mut self.rows[row];
+            backing_out.1 = backing_out.1.saturating_add(1);
             if cons.is_empty() {
                 backing.0 = 0;
                 sliding.0 = 0;
+                backing_out.0 = 0;
                 *stalled = 0;
                 continue;
             }
@@ -312,6 +330,7 @@ impl SeparationFilter {
             let must_yield = yields[row] || (stuck_before[row] && neighbours_stuck[row]);
             if blocked && inward_blocker[row] && backing.0 == 0 && sliding.0 == 0 {
                 *sliding = (self.slide_ticks, slide_sense(states, row, self.target));
+                backing_out.0 = 0;
             } else if !blocked && change < 0.1 * asked {
                 // The policy's way is open again.
                 sliding.0 = 0;
@@ -326,9 +345,32 @@ impl SeparationFilter {
                 u = back_off_command(backing.1, u0, cons, closing);
             } else if sliding.0 > 0 {
                 sliding.0 -= 1;
-                let slide = slide_command(&states[3 * row..3 * row + 3], self.target, sliding.1);
+                let state = &states[3 * row..3 * row + 3];
+                let slide = slide_command(state, self.target, sliding.1);
                 if let Some(t) = closest_feasible(slide, cons) {
                     u = t;
+                    // Pinned nose first in a pocket of the crowd, a robot
+                    // cannot turn to slide: at the slide's start it backs
+                    // out, straight, away from the target, for `YIELD_S`
+                    // or until its slide is free; at most once every
+                    // `BACK_OUT_EVERY_S`, as each back-out is two speed
+                    // reversals.
+                    let slide_began = sliding.0 + yield_ticks >= self.slide_ticks;
+                    let pinned = t[0].hypot(t[1]) < BLOCKED_MIN_COMMAND;
+                    if pinned && slide_began && backing_out.1 >= self.back_out_every_ticks {
+                        *backing_out = (yield_ticks, 0);
+                    }
+                    if backing_out.0 > 0 {
+                        backing_out.0 -= 1;
+                        let out = outward_sense(state, self.target);
+                        let back = solve([out * YIELD_SPEED, 0.0], cons, closing);
+                        let sliding_free = t[0].hypot(t[1]) >= 0.5 * SLIDE_SPEED;
+                        if back[0] * out > 0.5 * YIELD_SPEED && !sliding_free {
+                            u = back;
+                        } else {
+                            backing_out.0 = 0;
+                        }
+                    }
                 } else if must_yield {
                     u = yield_now(backing);
                 }
@@ -439,6 +481,17 @@ fn driving_sense(u0: [f64; 2]) -> f64 {
         -1.0
     } else {
         1.0
+    }
+}
+
+/// +1 where driving forwards takes a robot at `s` (x, y, θ) away from
+/// `target`, −1 where reversing does.
+fn outward_sense(s: &[f64], target: [f64; 2]) -> f64 {
+    let outward = [s[0] - target[0], s[1] - target[1]];
+    if outward[0] * s[2].cos() + outward[1] * s[2].sin() >= 0.0 {
+        1.0
+    } else {
+        -1.0
     }
 }
 

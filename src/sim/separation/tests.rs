@@ -367,3 +367,53 @@ fn step_unicycles(s: &mut [f64], controls: &[f64]) {
         p[2] += 0.05 * u[1];
     }
 }
+
+#[test]
+fn a_robot_pinned_in_a_pocket_backs_out_at_the_start_of_its_slide() {
+    // Robot 0 faces the target (+x) with robot 1 across its way and robots
+    // 2 and 3 alongside, every gap at the margin: no turn is free, and the
+    // nearest command to its slide is standing still (where it stood for
+    // good before). It backs out, straight, whenever that is so in the
+    // slide's first second, and never later in the slide.
+    let states = [
+        0.0,
+        0.0,
+        0.0, // robot 0
+        0.95,
+        0.0,
+        std::f64::consts::FRAC_PI_2, // across its way
+        0.0,
+        0.8,
+        0.0, // alongside, left
+        0.0,
+        -0.8,
+        0.0, // alongside, right
+    ];
+    let mut f = filter_towards([5.0, 0.0]);
+    let mut s = states;
+    let mut changed = [false; 4];
+    let mut backing_ticks = 0;
+    for tick in 0..f.slide_ticks - 1 {
+        let mut controls = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        f.apply(&s, &mut controls, &mut changed);
+        assert!(f.rows[0].sliding.0 > 0, "tick {tick}: slides");
+        let backs_out = (controls[0] + YIELD_SPEED).abs() < 1e-9;
+        if tick == 0 {
+            assert!(backs_out && controls[1].abs() < 1e-9, "{controls:?}");
+        }
+        if backs_out {
+            assert!(tick < f.yield_ticks, "tick {tick}: backs out late");
+            backing_ticks += 1;
+        }
+        controls[2..].fill(0.0); // the others park
+        step_unicycles(&mut s, &controls);
+        for k in 1..4 {
+            let gap = footprint_gap(&f, &s[0..3], &s[3 * k..3 * k + 3]);
+            assert!(gap > 0.09, "tick {tick}, robot {k}: gap {gap}");
+        }
+    }
+    assert!(backing_ticks >= 6, "{backing_ticks} ticks backing out");
+    // Its slide still creeps forwards (the pocket holds its turn), but
+    // it ends out of the pocket it stood in.
+    assert!(s[0] < -0.02, "ends backed out: {s:?}");
+}
