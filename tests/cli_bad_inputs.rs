@@ -246,7 +246,7 @@ fn bad_scenarios_name_the_field() {
         ("dir = \"o\"", "dir = \"s.toml\"", &["s.toml", "output.dir", "existing file"]),
         // Values beyond f32 (the physics) froze the robots without an error.
         ("[world]\n", "[world]\ngravity_mps2 = [0.0, 0.0, -1e39]\n", &["s.toml", "world.gravity_mps2", "at most 1000"]),
-        ("[robot]\n", "[robot]\neffective_track_factor = 1e308\n", &["s.toml", "robot.effective_track_factor", "at most 10"]),
+        ("[robot]\n", "[robot]\neffective_track_factor = 1e308\n", &["s.toml", "robot.effective_track_factor", "<= 1e1", "skid-steer"]),
         ("uniform = { x_m = [-5.0, 5.0], y_m = [-5.0, 5.0] }", "poses = [[1.0, 1.0, 1e39], [-1.0, -1.0, 0.0]]", &["s.toml", "fleet.poses[0][2]", "1e3"]),
         ("position_m = [3.0, 3.0, 0.5]", "position_m = [3.0, 3.0, 0.5]\nyaw_rad = -1e39", &["s.toml", "obstacles[0].yaw_rad"]),
         // Finite ends whose span overflows f64 (the uniform draw computes it).

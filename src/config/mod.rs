@@ -184,6 +184,19 @@ impl<'a> Validator<'a> {
         }
     }
 
+    /// `value` must be finite with `min <= value <= max` (`why`: the reason
+    /// for the bounds, for the message).
+    pub fn within(&self, field: &str, value: f64, [min, max]: [f64; 2], why: &str) -> Result<f64> {
+        if value.is_finite() && (min..=max).contains(&value) {
+            Ok(value)
+        } else {
+            Err(self.fail(
+                field,
+                format!("a finite number >= {min:e} and <= {max:e} ({why}), found {value:?}"),
+            ))
+        }
+    }
+
     /// A `[low, high]` range that values are drawn uniformly from: finite
     /// ends, `low <= high`, and a finite span, since the sampler computes
     /// `high - low` (two finite ends near ±f64::MAX overflow it).

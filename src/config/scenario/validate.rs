@@ -69,11 +69,10 @@ impl ScenarioFile {
             1,
             MAX_SOLVER_ITERATIONS,
         )?;
-        v.non_negative("world.ground_friction", w.ground_friction)?;
-        v.bounded(
+        v.within(
             "world.ground_friction",
             w.ground_friction,
-            MAX_FRICTION,
+            [0.0, MAX_FRICTION],
             FRICTION_WHY,
         )?;
         v.positive("world.ground_half_extent_m", w.ground_half_extent_m)?;
@@ -136,31 +135,24 @@ impl ScenarioFile {
                 ));
             }
         }
-        v.non_negative("robot.wheel_friction", r.wheel_friction)?;
-        v.bounded(
+        v.within(
             "robot.wheel_friction",
             r.wheel_friction,
-            MAX_FRICTION,
+            [0.0, MAX_FRICTION],
             FRICTION_WHY,
         )?;
         for (field, damping) in [
             ("robot.linear_damping", r.linear_damping),
             ("robot.angular_damping", r.angular_damping),
         ] {
-            v.non_negative(field, damping)?;
-            v.bounded(field, damping, MAX_DAMPING_PER_S, DAMPING_WHY)?;
+            v.within(field, damping, [0.0, MAX_DAMPING_PER_S], DAMPING_WHY)?;
         }
-        v.positive("robot.mass_scale", r.mass_scale)?;
-        if !(MIN_MASS_SCALE..=MAX_MASS_SCALE).contains(&r.mass_scale) {
-            return Err(v.fail(
-                "robot.mass_scale",
-                format!(
-                    "{MIN_MASS_SCALE} to {MAX_MASS_SCALE} (at 1e-30 the robots froze in the \
-                     f32 physics), found {:e}",
-                    r.mass_scale
-                ),
-            ));
-        }
+        v.within(
+            "robot.mass_scale",
+            r.mass_scale,
+            [MIN_MASS_SCALE, MAX_MASS_SCALE],
+            "at 1e-30 the robots froze in the f32 physics",
+        )?;
         v.positive("robot.motor_max_torque_nm", r.motor_max_torque_nm())?;
         v.positive("robot.motor_factor", r.motor_factor())?;
         if r.wheel_model == Some(WheelModel::Contact) {
@@ -186,15 +178,12 @@ impl ScenarioFile {
         v.positive("robot.max_speed_mps", r.max_speed_mps)?;
         v.positive("robot.max_yaw_rate_rps", r.max_yaw_rate_rps)?;
         v.positive("robot.effective_track_factor", r.effective_track_factor())?;
-        if r.effective_track_factor() > MAX_TRACK_FACTOR {
-            return Err(v.fail(
-                "robot.effective_track_factor",
-                format!(
-                    "at most {MAX_TRACK_FACTOR} (skid-steer factors are 1 to 3), found {:?}",
-                    r.effective_track_factor()
-                ),
-            ));
-        }
+        v.bounded(
+            "robot.effective_track_factor",
+            r.effective_track_factor(),
+            MAX_TRACK_FACTOR,
+            "skid-steer factors are 1 to 3",
+        )?;
 
         // [fleet]
         let f = &self.fleet;
