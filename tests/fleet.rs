@@ -5,12 +5,14 @@
 //!   over or touches another, the fleet packs around the target;
 //! - with the separation layer off, the same robots do collide (the layer is
 //!   what keeps them apart);
+//! - a fleet from one side packs about the target, not beside it (the
+//!   re-centring after the horizon, `policy.after_horizon = "recentre"`);
 //! - robots that cannot touch are split over several rapier worlds and
 //!   stepped in parallel: results are the same on 1 and 2 threads, and (on
 //!   the joint wheels) a robot's run does not depend on the other robots of
 //!   its world.
 
-use husky_sim::config::scenario::Scenario;
+use husky_sim::config::scenario::{AfterHorizon, Scenario};
 use husky_sim::report::RunReport;
 use husky_sim::sim::runner::{self, RunOptions};
 use husky_sim::sweep::scenario_with;
@@ -55,9 +57,9 @@ fn sixteen_huskies_pack_around_the_target_without_tipping_or_touching() {
         // ... and still packed near the target: a perfect hexagonal packing
         // of 16 footprints (with the margin) has a radius of about 2.1 m;
         // the layer leaves the pack looser: over seeds 1-8, 101-116,
-        // 201-216 and 301-340 the farthest robot ends 2.2-4.0 m out,
-        // within the 3 m at 65 of 80 seeds (docs/fleets.md; seeds
-        // 1-3: 2.5-3.3 m). Without the slide round the crowd these seeds ended
+        // 201-216 and 301-340 the farthest robot ends 2.2-3.4 m out,
+        // within the 3 m at 66 of 80 seeds (docs/fleets.md; seeds
+        // 1-3: 2.5-3.2 m). Without the slide round the crowd these seeds ended
         // up to 4.8 m out.
         assert!(max_distance(&r) <= 3.5, "seed {seed}: {}", max_distance(&r));
         assert!(r.fleet.physics.median_m <= 2.3, "seed {seed}");
@@ -65,7 +67,7 @@ fn sixteen_huskies_pack_around_the_target_without_tipping_or_touching() {
         // and backing off in turn at its edge (a median of 45-50 speed
         // reversals per robot before the slide, 2-8 with it; 6.5-19 over
         // the 80 seeds since robots pinned in a pocket back out of it, two
-        // reversals at most every 10 s; seeds 1-3: 8-12.5).
+        // reversals at most every 10 s; seeds 1-3: 8-12).
         let reversals = r.fleet.drive.speed_reversals.unwrap().median;
         assert!(reversals <= 20.0, "seed {seed}: {reversals} reversals");
         // Far too many robots for the target: the distribution match tells
@@ -94,15 +96,71 @@ fn sixty_four_huskies_pack_around_the_target_without_tipping() {
     println!("{}", r.summary());
     assert_eq!(r.fleet.robots_tipped_over, 0);
     assert_eq!(r.fleet.interaction.robots_touching_robots, 0);
-    // Seeds 1-8, 101-108 and 201-216: p95 4.9-5.7 m, median 3.4-3.7 m;
-    // the farthest robot within the 6 m at 26 of the 32 seeds, at
+    // Seeds 1-8, 101-108 and 201-216: p95 4.8-6.0 m, median 3.4-3.7 m;
+    // the farthest robot within the 6 m at 25 of the 32 seeds, at
     // worst 8.0 m, and none touched another (before robots backed out of
     // pockets: 21 of 32, at worst 11.2 m, two touched; docs/fleets.md).
-    // Median reversals per robot 8-14 (seed 1: 8).
+    // Median reversals per robot 8-14 (seed 1: 8.5).
     assert!(r.fleet.physics.p95_m <= 6.5, "{:?}", r.fleet.physics);
     assert!(r.fleet.physics.median_m <= 4.0, "{:?}", r.fleet.physics);
     let reversals = r.fleet.drive.speed_reversals.unwrap().median;
     assert!(reversals <= 15.0, "{reversals} reversals");
+}
+
+/// The distance of a fleet's final centroid to the target mean (m).
+fn centroid_offset(r: &RunReport) -> f64 {
+    let n = r.robots.len() as f64;
+    let (x, y) = r.robots.iter().fold((0.0, 0.0), |(x, y), robot| {
+        (x + robot.final_pose.x_m / n, y + robot.final_pose.y_m / n)
+    });
+    let [mx, my] = r.target.mean_m;
+    (x - mx).hypot(y - my)
+}
+
+#[test]
+fn a_fleet_from_one_side_is_recentred_onto_the_target() {
+    // fleet16.toml with every start east of the target (x 5-20 m): the
+    // first arrivals take the target and the rest pack behind them, on the
+    // side they came from. Over seeds 1-16 the final centroid was 0.47-1.36
+    // m off the target (mean 0.88) holding the horizon's field, and
+    // 0.11-0.81 m (mean 0.42) re-centred, nearer at every seed
+    // (docs/fleets.md).
+    let mut recentred = Scenario::load(&scenario_path("fleet16.toml")).unwrap();
+    let starts = recentred.file.fleet.uniform.as_mut().unwrap();
+    (starts.x_m, starts.y_m) = ([5.0, 20.0], [-15.0, 15.0]);
+    let mut held = recentred.clone();
+    held.file.policy.after_horizon = Some(AfterHorizon::Hold);
+    assert_eq!(
+        recentred.file.policy.after_horizon_in(true),
+        AfterHorizon::Recentre
+    );
+    let (mut off_recentred, mut off_held) = (0.0, 0.0);
+    for seed in [1, 2, 3] {
+        let (a, b) = (run(&recentred, seed), run(&held, seed));
+        for r in [&a, &b] {
+            assert_eq!(r.fleet.robots_tipped_over, 0, "seed {seed}");
+            assert_eq!(r.fleet.interaction.robots_touching_robots, 0, "seed {seed}");
+        }
+        // The servo showed the policy the robots farther east than they
+        // were, at most by the radius of the fleet packed (2.4 m for 16
+        // Huskies with their margin); held, there is no offset.
+        let [ox, oy] = a.fleet.interaction.recentre_offset_m.unwrap();
+        println!(
+            "seed {seed}: centroid {:.2} m re-centred (offset ({ox:.2}, {oy:.2}) m), {:.2} m held",
+            centroid_offset(&a),
+            centroid_offset(&b)
+        );
+        assert!(ox > 0.2 && ox.hypot(oy) <= 2.4, "seed {seed}: ({ox}, {oy})");
+        assert_eq!(b.fleet.interaction.recentre_offset_m, None);
+        off_recentred += centroid_offset(&a) / 3.0;
+        off_held += centroid_offset(&b) / 3.0;
+    }
+    // Seeds 1-3: 0.47 m re-centred against 0.85 m held.
+    assert!(off_recentred <= 0.7, "{off_recentred} m");
+    assert!(
+        off_recentred <= 0.75 * off_held,
+        "{off_recentred} against {off_held} m"
+    );
 }
 
 /// 40 Huskies that cannot touch, 10 s, on `wheel_model`: two rapier worlds

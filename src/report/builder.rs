@@ -243,6 +243,7 @@ impl ReportBuilder {
                     meta.target.covariance_m2,
                     meta.seed,
                 ),
+                recentre_offset_m: meta.recentre_offset_m,
             },
         };
         RunReport {

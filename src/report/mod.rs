@@ -241,6 +241,12 @@ pub struct FleetInteraction {
     pub separation_ticks: u64,
     /// The final positions against p_target as a distribution.
     pub distribution: Option<DistributionMatch>,
+    /// The offset (m) the re-centring servo showed the policy the robots'
+    /// positions shifted by at the end (`policy.after_horizon =
+    /// "recentre"`; `None` without it): the crowd was sent to the target
+    /// mean minus this.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recentre_offset_m: Option<[f64; 2]>,
 }
 
 /// Wall-clock figures (not reproducible; everything else is).
@@ -377,6 +383,11 @@ impl RunReport {
                 if m.within_floor() { ": within the floor" } else { "" }
             );
         }
+        if let Some([x, y]) = i.recentre_offset_m {
+            s += &format!(
+                "  re-centred: the policy saw positions shifted by ({x:.2}, {y:.2}) m at the end\n"
+            );
+        }
         s += &format!(
             "  max commanded speed {:.3} m/s; {} touched obstacles; {} steered round obstacles ({} boundary follows, {} schedule re-entries); {} steered by the slide filter; {} tipped over; target median {:.3} m\n  {:.0} robot-steps/s, {:.1}x real time",
             self.fleet.max_cmd_speed_mps,
@@ -419,4 +430,6 @@ pub struct ReportMeta {
     pub target: TargetReport,
     /// Wall-clock figures.
     pub timing: Timing,
+    /// The re-centring servo's final offset, if it ran.
+    pub recentre_offset_m: Option<[f64; 2]>,
 }

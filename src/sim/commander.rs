@@ -21,6 +21,12 @@ pub trait Commander {
     fn schedule(&self) -> Option<&Schedule> {
         None
     }
+
+    /// The clock (run s) at which the field's trained schedule ends
+    /// (`None`: a field without a horizon).
+    fn horizon_s(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// A learned policy, with the scenario's coordinate and time mapping:
@@ -104,6 +110,10 @@ impl Commander for PolicyCommander {
 
     fn schedule(&self) -> Option<&Schedule> {
         self.schedule.as_ref()
+    }
+
+    fn horizon_s(&self) -> Option<f64> {
+        Some(self.policy.meta.horizon_s / self.time_scale)
     }
 }
 

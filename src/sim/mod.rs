@@ -16,6 +16,8 @@
 //!   a unicycle (optional, `[safety]`).
 //! - [`separation`]: the robot–robot safety layer, a control barrier function
 //!   on every two footprints (on where robots collide, `[separation]`).
+//! - [`recentre`]: after the policy's horizon, the fleet's centroid is
+//!   servoed onto the target mean (`policy.after_horizon = "recentre"`).
 //! - [`reentry`]: a robot the avoidance delayed re-enters the policy's
 //!   schedule at its distance when its clock reaches the horizon.
 //!
@@ -26,6 +28,7 @@ pub mod commander;
 pub mod drive;
 pub mod events;
 pub mod observe;
+pub mod recentre;
 pub mod reentry;
 pub mod robot;
 pub mod runner;

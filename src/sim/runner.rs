@@ -6,7 +6,9 @@
 //! 1. read every robot's base pose (x, y, yaw; yaw unwrapped over time);
 //! 2. one batched [`Commander::command`] call for all robots, the physical
 //!    ones and the kinematic-mode unicycles together (for a policy: map to the
-//!    policy's coordinates, one `Policy::act_batch`, map back);
+//!    policy's coordinates, one `Policy::act_batch`, map back; with
+//!    `after_horizon = "recentre"`, past the horizon, the positions it sees
+//!    are shifted by the fleet's re-centring offset, [`crate::sim::recentre`]);
 //! 3. saturate |v| ≤ max_speed, |ω| ≤ max_yaw_rate; with `[safety]`, the
 //!    slide filter ([`crate::sim::safety`]) then turns a robot whose
 //!    look-ahead point is in an obstacle's grown footprint along it, and the
@@ -23,7 +25,7 @@ pub use crate::sim::setup::{
     target_reference_median, RunSetup,
 };
 
-use crate::config::scenario::{Scenario, WheelModel};
+use crate::config::scenario::{AfterHorizon, Scenario, WheelModel};
 use crate::error::Result;
 use crate::geom::wrap_angle;
 use crate::interrupt;
@@ -32,6 +34,7 @@ use crate::sim::avoidance::ObstacleAvoidance;
 use crate::sim::drive::unicycle_step;
 use crate::sim::events::EventDetector;
 use crate::sim::observe::{RobotFrame, RunEvent, RunObserver, TickFrame, UnicycleState};
+use crate::sim::recentre::Recentring;
 use crate::sim::reentry::ScheduleReentry;
 use crate::sim::safety::SlideFilter;
 use crate::sim::separation::{Footprint, SeparationFilter, EXACT_MOTION_CLOSING_MPS};
@@ -96,7 +99,7 @@ pub fn run_loop(
             finish_err.get_or_insert(e);
         }
     }
-    let (interrupted, timing) = result?;
+    let (interrupted, timing, recentre_offset_m) = result?;
     if let Some(e) = finish_err {
         return Err(e);
     }
@@ -118,6 +121,7 @@ pub fn run_loop(
             reference_median_distance_m: target_reference_median(sc, setup.seed, 20_000),
         },
         timing,
+        recentre_offset_m,
     });
     Ok(RunOutcome {
         report,
@@ -131,7 +135,7 @@ fn run_inner(
     observers: &mut [&mut dyn RunObserver],
     builder: &mut ReportBuilder,
     opts: RunOptions,
-) -> Result<(bool, Timing)> {
+) -> Result<(bool, Timing, Option<[f64; 2]>)> {
     let n = setup.initial.len();
     let sc = &setup.scenario;
     let world = &mut setup.world;
@@ -240,6 +244,20 @@ fn run_inner(
         (layer.clone(), layer)
     });
     let mut separated = vec![false; rows];
+    // One servo for the robots and one for the twins, as for the layer.
+    let recentre = sc.file.policy.after_horizon_in(robots_collide) == AfterHorizon::Recentre;
+    let mut recentring = commander
+        .horizon_s()
+        .filter(|_| n > 0 && recentre)
+        .map(|from_s| {
+            let e = world.planar_extent(0);
+            let margin = sc.file.separation.margin_m;
+            let footprint_m2 = (e[1] - e[0] + margin) * (e[3] - e[2] + margin);
+            let t = &sc.file.target;
+            let servo = Recentring::new(t.mean_m, t.covariance_m2, n, footprint_m2, from_s, period);
+            (servo.clone(), servo)
+        });
+    let mut seen = vec![0.0f64; rows * 3];
     let mut reentry = commander
         .schedule()
         .filter(|_| avoidance.is_some() && sc.file.avoidance.schedule_reentry)
@@ -285,8 +303,16 @@ fn run_inner(
         for (u, s) in twins.iter().zip(twin_rows.chunks_exact_mut(3)) {
             s.copy_from_slice(&[u.x, u.y, u.theta]);
         }
-        // 2. one batched call.
-        commander.command(&clocks, &states, &mut controls);
+        // 2. one batched call (re-centred: on shifted positions).
+        if let Some((robot_servo, twin_servo)) = &mut recentring {
+            let (robot_rows, twin_rows) = states.split_at(3 * n);
+            let (robot_seen, twin_seen) = seen.split_at_mut(3 * n);
+            robot_servo.apply(&clocks[..n], robot_rows, robot_seen);
+            twin_servo.apply(&clocks[n..], twin_rows, twin_seen);
+            commander.command(&clocks, &seen, &mut controls);
+        } else {
+            commander.command(&clocks, &states, &mut controls);
+        }
         // 3-4. saturate (and with the slide filter, filter and saturate
         // again: its turn may ask for more than the limit), map, motors.
         // `controls` then holds the commands every row is driven with.
@@ -406,6 +432,7 @@ fn run_inner(
             robot_steps_per_s: steps_per_s * n as f64,
             real_time_factor: sim_s / wall_s.max(1e-12),
         },
+        recentring.map(|(robot_servo, _)| robot_servo.offset()),
     ))
 }
 

@@ -37,13 +37,14 @@ impl Default for PolicyConfig {
 impl PolicyConfig {
     /// `after_horizon`, or its default for a scenario with or without robot
     /// collisions: robots that yield in a crowd arrive after the horizon,
-    /// and the field of its end brings them in. A robot delayed by an
+    /// and the field of its end brings them in, re-centred so that the
+    /// crowd packs about the target mean (docs/fleets.md). A robot delayed by an
     /// obstacle needs no hold: its clock waits during the detour and it
     /// rejoins the schedule after it (`[avoidance] schedule_reentry`), and
     /// holding the field spreads the cloud (docs/obstacles.md).
     pub fn after_horizon_in(&self, robot_collisions: bool) -> AfterHorizon {
         self.after_horizon.unwrap_or(if robot_collisions {
-            AfterHorizon::Hold
+            AfterHorizon::Recentre
         } else {
             AfterHorizon::Stop
         })
@@ -61,4 +62,10 @@ pub enum AfterHorizon {
     Stop,
     /// Keep the field of the horizon's last instant (before 2026-12-18).
     Hold,
+    /// Keep the field of the horizon's last instant, shown positions
+    /// shifted so that the fleet's centroid comes onto the target mean
+    /// ([`crate::sim::recentre`]): a crowd packs around the target, not
+    /// on the side its robots came from (the default with robot
+    /// collisions since 2026-12-24; `hold` before).
+    Recentre,
 }
