@@ -41,6 +41,7 @@ fn drive(obs: &mut dyn RunObserver, sc: &SceneInfo) -> f64 {
             time_s: 0.0,
             robots: &robots,
             kinematic: &kin,
+            recentre_offset_m: None,
         },
     )
     .unwrap();
@@ -52,6 +53,7 @@ fn drive(obs: &mut dyn RunObserver, sc: &SceneInfo) -> f64 {
             time_s: k as f64 / rate,
             robots: &robots,
             kinematic: &kin,
+            recentre_offset_m: None,
         };
         obs.on_tick(&f).unwrap();
     }

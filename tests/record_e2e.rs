@@ -151,8 +151,12 @@ fn expected_from_report(
     } else {
         vec![filter_plot]
     };
-    // These scenarios leave robot collisions on, so the separation layer is.
+    // These scenarios leave robot collisions on, so the separation layer is,
+    // and the crowd is re-centred after the horizon.
     entities.push("/plots/separation".to_owned());
+    entities.push("/plots/recentre_offset".to_owned());
+    let offset = report["fleet"]["interaction"]["recentre_offset_m"].clone();
+    assert!(offset.is_array(), "the report gives the offset: {offset}");
     let mut layers = vec![serde_json::json!({
         "plot": "/plots/separation", "what": "separation layer", "ticks": separated
     })];
@@ -185,6 +189,7 @@ fn expected_from_report(
         "speed_reversals": reversals,
     });
     v["layer_ticks"] = serde_json::Value::Array(layers);
+    v["final_scalars"] = serde_json::json!([{"plot": "/plots/recentre_offset", "last": offset}]);
     let p = dir.join("expected.json");
     std::fs::write(&p, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
     p

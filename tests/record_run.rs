@@ -128,6 +128,7 @@ fn bad_frames_are_errors_not_panics() {
         time_s: 0.05,
         robots: &one,
         kinematic: &[],
+        recentre_offset_m: None,
     };
     assert!(rec.on_tick(&frame).is_err());
     feed(&mut rec, &sc, 2);

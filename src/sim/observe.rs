@@ -168,6 +168,10 @@ pub struct TickFrame<'a> {
     pub robots: &'a [RobotFrame],
     /// Kinematic-mode unicycles from the same initial states (empty if disabled).
     pub kinematic: &'a [UnicycleState],
+    /// The offset (m) the re-centring servo shows the policy the robots'
+    /// positions shifted by (`None`: no servo in this run; from tick 0 on
+    /// where there is one).
+    pub recentre_offset_m: Option<[f64; 2]>,
 }
 
 /// Something that happened to one robot.

@@ -275,6 +275,7 @@ fn run_inner(
                 time_s: 0.0,
                 robots: &frames,
                 kinematic: &twins,
+                recentre_offset_m: recentring.as_ref().map(|(servo, _)| servo.offset()),
             },
         )
     })?;
@@ -406,6 +407,7 @@ fn run_inner(
             time_s,
             robots: &frames,
             kinematic: &twins,
+            recentre_offset_m: recentring.as_ref().map(|(servo, _)| servo.offset()),
         };
         notify_all(observers, builder, |o| o.on_tick(&frame))?;
         for e in &events {

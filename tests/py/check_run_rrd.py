@@ -16,6 +16,8 @@ EXPECTED.json:
     "entities": ["/world", ...], # paths that must be present
     "absent": ["/plots/...", ...], # optional: paths that must not be
     "position_tol_m": 0.001,     # optional, default 1 mm
+    "final_scalars": [{"plot": "/plots/recentre_offset", "last": [x, y]}],
+                 # optional: plots with one row per tick from tick 0, and their last row
     "layer_ticks": [{"plot": "/plots/separation", "what": "...", "ticks": {"husky_0": k, ...}}]
                  # optional: per safety layer, the ticks its plot is not 0; the
                  # plot takes only the values in "levels" (default [0, 1])
@@ -97,15 +99,18 @@ def main() -> int:
                 f"{name}: last sim_time {max(times):.6f} s = last_tick / rate",
             )
 
-        if "final_distance" in exp:
-            ent = "/plots/distance"
+        def scalar_rows(ent):
+            """(tick, values) of a Scalars entity, by tick."""
             col = f"{ent}:Scalars:scalars"
             table = ds.filter_contents([ent]).reader(index="tick").to_arrow_table()
-            rows = sorted(
+            return sorted(
                 (t, v)
                 for t, v in zip(table.column("tick").to_pylist(), table.column(col).to_pylist())
                 if t is not None and v is not None
             )
+
+        if "final_distance" in exp:
+            rows = scalar_rows("/plots/distance")
             check(len([t for t, _ in rows if t >= 1]) == exp["control_ticks"], "plots/distance has one row per tick")
             last = rows[-1][1]
             want = [exp["final_distance"][n] for n in exp["robots"]]
@@ -114,15 +119,21 @@ def main() -> int:
                 f"plots/distance last row {last} == {want}",
             )
 
+        for plot_last in exp.get("final_scalars", []):
+            ent = plot_last["plot"]
+            rows = scalar_rows(ent)
+            want = [float(x) for x in plot_last["last"]]
+            last = rows[-1][1] if rows else []
+            check(
+                len(rows) == exp["control_ticks"] + 1
+                and len(last) == len(want)
+                and all(abs(a - b) < 1e-9 for a, b in zip(last, want)),
+                f"{ent}: {len(rows)} rows, last {last} == {want}",
+            )
+
         for layer in exp.get("layer_ticks", []):
             ent = layer["plot"]
-            col = f"{ent}:Scalars:scalars"
-            table = ds.filter_contents([ent]).reader(index="tick").to_arrow_table()
-            rows = [
-                v
-                for t, v in zip(table.column("tick").to_pylist(), table.column(col).to_pylist())
-                if t is not None and v is not None
-            ]
+            rows = [v for _, v in scalar_rows(ent)]
             check(len(rows) == exp["control_ticks"] + 1, f"{ent} has one row per tick ({len(rows)})")
             levels = [float(x) for x in layer.get("levels", [0, 1])]
             for k, name in enumerate(exp["robots"]):

@@ -239,6 +239,11 @@ pub fn kin_state(i: usize, k: u64, rate_hz: f64) -> UnicycleState {
     }
 }
 
+/// The re-centring offset (m) fed at tick `k`.
+pub fn synthetic_offset(k: u64) -> [f64; 2] {
+    [0.01 * k as f64, -0.005 * k as f64]
+}
+
 /// What a synthetic run fed to the observer.
 pub struct Fed {
     pub last: Vec<RobotFrame>,
@@ -264,6 +269,7 @@ pub fn feed(obs: &mut dyn RunObserver, scene: &SceneInfo, ticks_fed: u64) -> Fed
             time_s: 0.0,
             robots: &r0,
             kinematic: &k0,
+            recentre_offset_m: Some(synthetic_offset(0)),
         },
     )
     .expect("on_start");
@@ -276,6 +282,7 @@ pub fn feed(obs: &mut dyn RunObserver, scene: &SceneInfo, ticks_fed: u64) -> Fed
             time_s,
             robots: &r,
             kinematic: &kin,
+            recentre_offset_m: Some(synthetic_offset(k)),
         })
         .expect("on_tick");
         if k == 10 {
@@ -318,6 +325,7 @@ pub fn expected_json(scene: &SceneInfo, fed: &Fed, out: &Path) -> PathBuf {
         "/plots/cmd_v".into(),
         "/plots/cmd_omega".into(),
         "/plots/wheel_speed".into(),
+        "/plots/recentre_offset".into(),
         "/events".into(),
         "/world/obstacles/wall".into(),
         "/world/obstacles/rock".into(),
@@ -352,6 +360,9 @@ pub fn expected_json(scene: &SceneInfo, fed: &Fed, out: &Path) -> PathBuf {
         "kinematic": true,
         "entities": entities,
         "position_tol_m": 1e-3,
+        "final_scalars": [
+            {"plot": "/plots/recentre_offset", "last": synthetic_offset(fed.last_tick)}
+        ],
     });
     let p = out.join("expected.json");
     std::fs::write(&p, serde_json::to_vec_pretty(&v).unwrap()).unwrap();

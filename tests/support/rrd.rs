@@ -280,6 +280,20 @@ pub fn assert_run(rrd: &Path, expected: &Path) {
             ),
         );
     }
+    // Plots whose last row is known (one row per tick, from tick 0).
+    let finals = exp.get("final_scalars").and_then(Value::as_array);
+    for plot_last in finals.into_iter().flatten() {
+        let plot = plot_last["plot"].as_str().unwrap();
+        let want = f64s(&plot_last["last"]);
+        let rows = rec.rows(plot, "Scalars:scalars", "tick");
+        let last = rows.last().map(|(_, v)| f64s(v)).unwrap_or_default();
+        let same =
+            last.len() == want.len() && last.iter().zip(&want).all(|(a, b)| (a - b).abs() < 1e-9);
+        c.check(
+            rows.len() == control_ticks + 1 && same,
+            format!("{plot}: {} rows, last {last:?} == {want:?}", rows.len()),
+        );
+    }
     // The safety layers' 0/1 plots against the report's tick counts.
     let layers = exp.get("layer_ticks").and_then(Value::as_array);
     for layer in layers.into_iter().flatten() {

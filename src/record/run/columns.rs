@@ -57,6 +57,10 @@ impl RunRecorder {
                 b.wheel_speed.push(r.wheel_speeds[w]);
             }
         }
+        if layout.recentre {
+            b.recentre
+                .extend(frame.recentre_offset_m.unwrap_or([f64::NAN; 2]));
+        }
         let tgt = layout.target_xy;
         for (i, k) in frame.kinematic.iter().enumerate() {
             let p = [k.x as f32, k.y as f32, GHOST_Z];
@@ -152,6 +156,11 @@ impl RunRecorder {
                 "plots/avoidance",
                 &b.avoidance,
                 if layout.avoidance { n } else { 0 },
+            ),
+            (
+                "plots/recentre_offset",
+                &b.recentre,
+                if layout.recentre { 2 } else { 0 },
             ),
         ] {
             if per_row == 0 {

@@ -39,6 +39,7 @@
 //! | `plots/speed_reversals` | Scalars (one per robot) | reversals of the commanded speed so far (sign changes beyond a 0.05 m/s dead band) |
 //! | `plots/slide_filter` | Scalars (one per robot), only with the slide filter on | at tick k: 1 where the filter changed the command the robot drove with since tick k − 1, else 0 |
 //! | `plots/separation` | Scalars (one per robot), only with the separation layer on | the same for the separation layer (robots yielding to each other) |
+//! | `plots/recentre_offset` | Scalars (x, y), only where the crowd is re-centred (`policy.after_horizon = "recentre"`) | the offset the policy is shown the robots' positions shifted by (m) |
 //! | `plots/avoidance` | Scalars (one per robot), only with the obstacle avoidance on | 0 where the policy's command passed, 1 where the avoidance bent it round an obstacle, 2 while the robot followed a boundary |
 //! | `events` | TextLog | entered the success radius (INFO), left it (WARN), first action of the slide filter (DEBUG), stuck (WARN) and free again (INFO), a kinematic unicycle inside an obstacle (DEBUG), obstacle contact (WARN), tipped over (ERROR), run end |
 //!
@@ -187,6 +188,8 @@ struct Layout {
     separation: bool,
     /// Whether `plots/avoidance` is logged.
     avoidance: bool,
+    /// Whether `plots/recentre_offset` is logged.
+    recentre: bool,
     names: Vec<String>,
     robot_paths: Vec<EntityPath>,
     /// `[robot * nw + wheel]`: the wheel link (static joint origin).
@@ -235,6 +238,8 @@ struct Buffer {
     /// 0 free, 1 bent round an obstacle, 2 following its boundary (only
     /// with the avoidance on).
     avoidance: Vec<f64>,
+    /// The re-centring offset, x and y per row (only with the servo).
+    recentre: Vec<f64>,
 }
 
 impl Buffer {
@@ -259,6 +264,7 @@ impl Buffer {
             filtered: Vec::with_capacity(self.filtered.capacity()),
             separated: Vec::with_capacity(self.separated.capacity()),
             avoidance: Vec::with_capacity(self.avoidance.capacity()),
+            recentre: Vec::with_capacity(self.recentre.capacity()),
         };
     }
 }
@@ -341,6 +347,7 @@ impl RunObserver for RunRecorder {
             slide_filter: scene.slide_filter,
             separation: scene.separation,
             avoidance: scene.avoidance,
+            recentre: initial.recentre_offset_m.is_some(),
             names,
             robot_paths,
             wheel_paths,
@@ -497,6 +504,7 @@ mod tests {
             time_s: 0.0,
             robots: &robots,
             kinematic: &[],
+            recentre_offset_m: None,
         };
         let (eye, look) = field_eye(&scene(vec![rock]), &frame);
         // x from -21 (robot) to 32 (rock), y from -11 to 11: centre (5.5, 0).
@@ -518,6 +526,7 @@ mod tests {
             time_s: 0.0,
             robots: &robots,
             kinematic: &[],
+            recentre_offset_m: None,
         };
         let mut sc = scene(Vec::new());
         sc.target_xy = [f64::NAN, 0.0];

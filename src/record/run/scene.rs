@@ -201,6 +201,15 @@ impl RunRecorder {
             &SeriesLines::new().with_names(wnames).with_colors(wcols),
         )
         .map_err(e)?;
+        if layout.recentre {
+            rec.log_static(
+                "plots/recentre_offset",
+                &SeriesLines::new()
+                    .with_names(["offset x", "offset y"])
+                    .with_colors([Color::from_rgb(200, 60, 60), Color::from_rgb(60, 90, 200)]),
+            )
+            .map_err(e)?;
+        }
 
         let (eye, look_at) = field_eye(scene, initial);
         let [tx, ty] = [scene.target_xy[0] as f32, scene.target_xy[1] as f32];
@@ -238,6 +247,12 @@ impl RunRecorder {
                     &["+ $origin/separation"],
                 )
                 .with_legend(false),
+            );
+            plot_weights.push(1.5);
+        }
+        if layout.recentre {
+            plots.push(
+                plot("re-centring offset (m)", &["+ $origin/recentre_offset"]).with_legend(true),
             );
             plot_weights.push(1.5);
         }
