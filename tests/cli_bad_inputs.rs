@@ -249,6 +249,16 @@ fn bad_scenarios_name_the_field() {
         ("[robot]\n", "[robot]\neffective_track_factor = 1e308\n", &["s.toml", "robot.effective_track_factor", "<= 1e1", "skid-steer"]),
         ("uniform = { x_m = [-5.0, 5.0], y_m = [-5.0, 5.0] }", "poses = [[1.0, 1.0, 1e39], [-1.0, -1.0, 0.0]]", &["s.toml", "fleet.poses[0][2]", "1e3"]),
         ("position_m = [3.0, 3.0, 0.5]", "position_m = [3.0, 3.0, 0.5]\nyaw_rad = -1e39", &["s.toml", "obstacles[0].yaw_rad"]),
+        // Finite positions, sizes and limits far beyond a robot's world ran
+        // on without an error and meant nothing.
+        ("max_speed_mps = 1.0", "max_speed_mps = 1e30", &["s.toml", "robot.max_speed_mps", "<= 1e2"]),
+        ("max_yaw_rate_rps = 2.0", "max_yaw_rate_rps = 1e3", &["s.toml", "robot.max_yaw_rate_rps", "<= 1e2"]),
+        ("x_m = [-5.0, 5.0]", "x_m = [1e30, 1e30]", &["s.toml", "fleet.uniform.x_m[0]", "<= 1e5", "f32"]),
+        ("uniform = { x_m = [-5.0, 5.0], y_m = [-5.0, 5.0] }", "poses = [[1.0, 1e6, 0.0], [-1.0, -1.0, 0.0]]", &["s.toml", "fleet.poses[0][1]", "<= 1e5"]),
+        ("mean_m = [0.0, 0.0]", "mean_m = [0.0, -2e5]", &["s.toml", "target.mean_m[1]", "<= 1e5"]),
+        ("position_m = [3.0, 3.0, 0.5]", "position_m = [3e9, 3.0, 0.5]", &["s.toml", "obstacles[0].position_m[0]", "<= 1e5"]),
+        ("radius_m = 0.5", "radius_m = 1e30", &["s.toml", "obstacles[0].radius_m", "<= 1e5"]),
+        ("[world]\n", "[world]\nground_half_extent_m = 1e30\n", &["s.toml", "world.ground_half_extent_m", "<= 1e5"]),
         // Finite ends whose span overflows f64 (the uniform draw computes it).
         ("x_m = [-5.0, 5.0]", "x_m = [-1e308, 1e308]", &["s.toml", "fleet.uniform.x_m", "span"]),
         ("y_m = [-5.0, 5.0]", "y_m = [-5.0, 5.0], yaw_rad = [-1e308, 1e308]", &["s.toml", "fleet.uniform.yaw_rad"]),

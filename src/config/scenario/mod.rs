@@ -62,6 +62,17 @@ pub const MAX_GRAVITY_MPS2: f64 = 1000.0;
 /// (the Husky's 2.07 and 1.75); far beyond them the wheel speeds of a turn
 /// overflow f32 and the robot stands still.
 pub const MAX_TRACK_FACTOR: f64 = 10.0;
+/// Largest |coordinate| or size of anything placed in the world (m): the
+/// physics runs in f32, whose resolution at 1e5 m is 8 mm, about what a
+/// wheel's contact with the ground still tolerates; beyond it runs went on
+/// without an error and meant nothing (a fleet 1e30 m out "ran").
+pub const MAX_WORLD_M: f64 = 1e5;
+/// Largest `robot.max_speed_mps` (m/s) and `robot.max_yaw_rate_rps` (rad/s):
+/// the Husky's are 1 and 2; at 100 m/s a robot crosses its own length in
+/// a few physics steps of 1/240 s, past what the contacts resolve.
+pub const MAX_SPEED_MPS: f64 = 100.0;
+/// See [`MAX_SPEED_MPS`].
+pub const MAX_YAW_RATE_RPS: f64 = 100.0;
 /// Most robots of a fleet (`fleet.count`). What a run costs beyond the
 /// physics grows with the square of the fleet (the start draw's spacing
 /// check, the report's distribution match over all pairs of final

@@ -18,6 +18,17 @@ const DAMPING_WHY: &str = "damping of 1e3 /s stops a robot within a millisecond"
 /// The smallest `robot.mass_scale`: at 1e-30 the robots froze silently.
 const MIN_MASS_SCALE: f64 = 1e-3;
 
+/// Why [`MAX_WORLD_M`] bounds positions and sizes, for its messages.
+const WORLD_WHY: &str = "the f32 physics resolves 8 mm at 1e5 m";
+
+/// Every element of `values` (a position or size, m) within [`MAX_WORLD_M`].
+fn in_world(v: &Validator<'_>, field: &str, values: &[f64]) -> Result<()> {
+    for (k, x) in values.iter().enumerate() {
+        v.bounded(&format!("{field}[{k}]"), *x, MAX_WORLD_M, WORLD_WHY)?;
+    }
+    Ok(())
+}
+
 impl ScenarioFile {
     /// Range and consistency checks. Returns (physics steps per control tick,
     /// number of ticks).
@@ -76,6 +87,12 @@ impl ScenarioFile {
             FRICTION_WHY,
         )?;
         v.positive("world.ground_half_extent_m", w.ground_half_extent_m)?;
+        v.bounded(
+            "world.ground_half_extent_m",
+            w.ground_half_extent_m,
+            MAX_WORLD_M,
+            WORLD_WHY,
+        )?;
         let period = 1.0 / self.control_rate_hz;
         let steps = period / w.timestep_s;
         if steps > MAX_STEPS_PER_TICK as f64 + 0.5 {
@@ -176,7 +193,19 @@ impl ScenarioFile {
             }
         }
         v.positive("robot.max_speed_mps", r.max_speed_mps)?;
+        v.bounded(
+            "robot.max_speed_mps",
+            r.max_speed_mps,
+            MAX_SPEED_MPS,
+            "a ground robot; the Husky's is 1 m/s",
+        )?;
         v.positive("robot.max_yaw_rate_rps", r.max_yaw_rate_rps)?;
+        v.bounded(
+            "robot.max_yaw_rate_rps",
+            r.max_yaw_rate_rps,
+            MAX_YAW_RATE_RPS,
+            "a ground robot; the Husky's is 2 rad/s",
+        )?;
         v.positive("robot.effective_track_factor", r.effective_track_factor())?;
         v.bounded(
             "robot.effective_track_factor",
@@ -200,6 +229,8 @@ impl ScenarioFile {
                 for (name, range) in [("x_m", b.x_m), ("y_m", b.y_m), ("yaw_rad", b.yaw_rad)] {
                     v.range(&format!("fleet.uniform.{name}"), range)?;
                 }
+                in_world(&v, "fleet.uniform.x_m", &b.x_m)?;
+                in_world(&v, "fleet.uniform.y_m", &b.y_m)?;
                 for (k, end) in b.yaw_rad.iter().enumerate() {
                     let field = format!("fleet.uniform.yaw_rad[{k}]");
                     v.bounded(&field, *end, MAX_ABS_ANGLE_RAD, ANGLE_WHY)?;
@@ -209,6 +240,7 @@ impl ScenarioFile {
                 v.len("fleet.poses", poses.len(), f.count)?;
                 for (i, p) in poses.iter().enumerate() {
                     v.all_finite(&format!("fleet.poses[{i}]"), p)?;
+                    in_world(&v, &format!("fleet.poses[{i}]"), &p[..2])?;
                     let field = format!("fleet.poses[{i}][2]");
                     v.bounded(&field, p[2], MAX_ABS_ANGLE_RAD, ANGLE_WHY)?;
                     for (k, o) in self.obstacles.iter().enumerate() {
@@ -283,6 +315,7 @@ impl ScenarioFile {
         // [target]
         let t = &self.target;
         v.all_finite("target.mean_m", &t.mean_m)?;
+        in_world(&v, "target.mean_m", &t.mean_m)?;
         let c = t.covariance_m2;
         v.all_finite(
             "target.covariance_m2",
@@ -357,6 +390,7 @@ pub(super) fn rate_bound_applies(layer_active: bool, value: f64, default: f64) -
 /// Range and shape checks of one `[[obstacles]]` entry, naming `field`.
 pub fn validate_obstacle(v: &Validator<'_>, field: &str, o: &ObstacleConfig) -> Result<()> {
     v.all_finite(&format!("{field}.position_m"), &o.position_m)?;
+    in_world(v, &format!("{field}.position_m"), &o.position_m)?;
     v.bounded(
         &format!("{field}.yaw_rad"),
         o.yaw_rad,
@@ -420,12 +454,15 @@ pub fn validate_obstacle(v: &Validator<'_>, field: &str, o: &ObstacleConfig) -> 
         for (k, x) in h.iter().enumerate() {
             v.positive(&format!("{field}.half_extents_m[{k}]"), *x)?;
         }
+        in_world(v, &format!("{field}.half_extents_m"), &h)?;
     }
     if let Some(x) = o.radius_m {
         v.positive(&format!("{field}.radius_m"), x)?;
+        v.bounded(&format!("{field}.radius_m"), x, MAX_WORLD_M, WORLD_WHY)?;
     }
     if let Some(x) = o.half_height_m {
         v.positive(&format!("{field}.half_height_m"), x)?;
+        v.bounded(&format!("{field}.half_height_m"), x, MAX_WORLD_M, WORLD_WHY)?;
     }
     if let Some(p) = &o.points_m {
         let f = format!("{field}.points_m");
@@ -434,6 +471,7 @@ pub fn validate_obstacle(v: &Validator<'_>, field: &str, o: &ObstacleConfig) -> 
         }
         for (k, q) in p.iter().enumerate() {
             v.all_finite(&format!("{f}[{k}]"), q)?;
+            in_world(v, &format!("{f}[{k}]"), q)?;
         }
         if !crate::geom::is_strictly_convex(p) {
             return Err(v.fail(
