@@ -184,6 +184,13 @@ impl<'a> Validator<'a> {
         }
     }
 
+    /// `value` must be finite, > 0 and at most `max` (`why`: the reason for
+    /// the bound, for the message).
+    pub fn positive_at_most(&self, field: &str, value: f64, max: f64, why: &str) -> Result<f64> {
+        self.positive(field, value)?;
+        self.bounded(field, value, max, why)
+    }
+
     /// `value` must be finite with `min <= value <= max` (`why`: the reason
     /// for the bounds, for the message).
     pub fn within(&self, field: &str, value: f64, [min, max]: [f64; 2], why: &str) -> Result<f64> {

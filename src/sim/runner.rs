@@ -244,20 +244,19 @@ fn run_inner(
         (layer.clone(), layer)
     });
     let mut separated = vec![false; rows];
-    // One servo for the robots and one for the twins, as for the layer.
+    // One servo for the robots and one for the twins, as for the layer, and
+    // the states the policy is shown.
     let recentre = sc.file.policy.after_horizon_in(robots_collide) == AfterHorizon::Recentre;
     let mut recentring = commander
         .horizon_s()
         .filter(|_| n > 0 && recentre)
         .map(|from_s| {
-            let e = world.planar_extent(0);
-            let margin = sc.file.separation.margin_m;
-            let footprint_m2 = (e[1] - e[0] + margin) * (e[3] - e[2] + margin);
+            let footprint_m2 = Footprint::of_extent(world.planar_extent(0))
+                .packed_area_m2(sc.file.separation.margin_m);
             let t = &sc.file.target;
             let servo = Recentring::new(t.mean_m, t.covariance_m2, n, footprint_m2, from_s, period);
-            (servo.clone(), servo)
+            (servo.clone(), servo, vec![0.0f64; rows * 3])
         });
-    let mut seen = vec![0.0f64; rows * 3];
     let mut reentry = commander
         .schedule()
         .filter(|_| avoidance.is_some() && sc.file.avoidance.schedule_reentry)
@@ -275,7 +274,7 @@ fn run_inner(
                 time_s: 0.0,
                 robots: &frames,
                 kinematic: &twins,
-                recentre_offset_m: recentring.as_ref().map(|(servo, _)| servo.offset()),
+                recentre_offset_m: recentring.as_ref().map(|(servo, ..)| servo.offset()),
             },
         )
     })?;
@@ -305,12 +304,12 @@ fn run_inner(
             s.copy_from_slice(&[u.x, u.y, u.theta]);
         }
         // 2. one batched call (re-centred: on shifted positions).
-        if let Some((robot_servo, twin_servo)) = &mut recentring {
+        if let Some((robot_servo, twin_servo, seen)) = &mut recentring {
             let (robot_rows, twin_rows) = states.split_at(3 * n);
             let (robot_seen, twin_seen) = seen.split_at_mut(3 * n);
             robot_servo.apply(&clocks[..n], robot_rows, robot_seen);
             twin_servo.apply(&clocks[n..], twin_rows, twin_seen);
-            commander.command(&clocks, &seen, &mut controls);
+            commander.command(&clocks, seen, &mut controls);
         } else {
             commander.command(&clocks, &states, &mut controls);
         }
@@ -407,7 +406,7 @@ fn run_inner(
             time_s,
             robots: &frames,
             kinematic: &twins,
-            recentre_offset_m: recentring.as_ref().map(|(servo, _)| servo.offset()),
+            recentre_offset_m: recentring.as_ref().map(|(servo, ..)| servo.offset()),
         };
         notify_all(observers, builder, |o| o.on_tick(&frame))?;
         for e in &events {
@@ -434,7 +433,7 @@ fn run_inner(
             robot_steps_per_s: steps_per_s * n as f64,
             real_time_factor: sim_s / wall_s.max(1e-12),
         },
-        recentring.map(|(robot_servo, _)| robot_servo.offset()),
+        recentring.map(|(robot_servo, ..)| robot_servo.offset()),
     ))
 }
 

@@ -86,8 +86,7 @@ impl ScenarioFile {
             [0.0, MAX_FRICTION],
             FRICTION_WHY,
         )?;
-        v.positive("world.ground_half_extent_m", w.ground_half_extent_m)?;
-        v.bounded(
+        v.positive_at_most(
             "world.ground_half_extent_m",
             w.ground_half_extent_m,
             MAX_WORLD_M,
@@ -192,22 +191,19 @@ impl ScenarioFile {
                 }
             }
         }
-        v.positive("robot.max_speed_mps", r.max_speed_mps)?;
-        v.bounded(
+        v.positive_at_most(
             "robot.max_speed_mps",
             r.max_speed_mps,
             MAX_SPEED_MPS,
             "a ground robot; the Husky's is 1 m/s",
         )?;
-        v.positive("robot.max_yaw_rate_rps", r.max_yaw_rate_rps)?;
-        v.bounded(
+        v.positive_at_most(
             "robot.max_yaw_rate_rps",
             r.max_yaw_rate_rps,
             MAX_YAW_RATE_RPS,
             "a ground robot; the Husky's is 2 rad/s",
         )?;
-        v.positive("robot.effective_track_factor", r.effective_track_factor())?;
-        v.bounded(
+        v.positive_at_most(
             "robot.effective_track_factor",
             r.effective_track_factor(),
             MAX_TRACK_FACTOR,
@@ -452,17 +448,15 @@ pub fn validate_obstacle(v: &Validator<'_>, field: &str, o: &ObstacleConfig) -> 
     }
     if let Some(h) = o.half_extents_m {
         for (k, x) in h.iter().enumerate() {
-            v.positive(&format!("{field}.half_extents_m[{k}]"), *x)?;
+            let f = format!("{field}.half_extents_m[{k}]");
+            v.positive_at_most(&f, *x, MAX_WORLD_M, WORLD_WHY)?;
         }
-        in_world(v, &format!("{field}.half_extents_m"), &h)?;
     }
     if let Some(x) = o.radius_m {
-        v.positive(&format!("{field}.radius_m"), x)?;
-        v.bounded(&format!("{field}.radius_m"), x, MAX_WORLD_M, WORLD_WHY)?;
+        v.positive_at_most(&format!("{field}.radius_m"), x, MAX_WORLD_M, WORLD_WHY)?;
     }
     if let Some(x) = o.half_height_m {
-        v.positive(&format!("{field}.half_height_m"), x)?;
-        v.bounded(&format!("{field}.half_height_m"), x, MAX_WORLD_M, WORLD_WHY)?;
+        v.positive_at_most(&format!("{field}.half_height_m"), x, MAX_WORLD_M, WORLD_WHY)?;
     }
     if let Some(p) = &o.points_m {
         let f = format!("{field}.points_m");

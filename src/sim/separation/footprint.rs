@@ -20,6 +20,12 @@ impl Footprint {
         }
     }
 
+    /// The area (m²) one robot takes in a pack whose gaps are `margin_m`:
+    /// the rectangle grown by half the margin on every side.
+    pub fn packed_area_m2(&self, margin_m: f64) -> f64 {
+        (self.max[0] - self.min[0] + margin_m) * (self.max[1] - self.min[1] + margin_m)
+    }
+
     /// The corners in the base frame.
     pub(super) fn corners(&self) -> [[f64; 2]; 4] {
         let (a, b) = (self.min, self.max);
