@@ -42,6 +42,7 @@ fn drive(obs: &mut dyn RunObserver, sc: &SceneInfo) -> f64 {
             robots: &robots,
             kinematic: &kin,
             recentre_offset_m: None,
+            slots: None,
         },
     )
     .unwrap();
@@ -54,6 +55,7 @@ fn drive(obs: &mut dyn RunObserver, sc: &SceneInfo) -> f64 {
             robots: &robots,
             kinematic: &kin,
             recentre_offset_m: None,
+            slots: None,
         };
         obs.on_tick(&f).unwrap();
     }

@@ -6,13 +6,17 @@
 //! - with the separation layer off, the same robots do collide (the layer is
 //!   what keeps them apart);
 //! - a fleet from one side packs about the target, not beside it (the
-//!   re-centring after the horizon, `policy.after_horizon = "recentre"`);
+//!   slots, `policy.after_horizon = "pack"`, and the re-centring after
+//!   the horizon, `"recentre"`);
 //! - robots that cannot touch are split over several rapier worlds and
 //!   stepped in parallel: results are the same on 1 and 2 threads, and (on
 //!   the joint wheels) a robot's run does not depend on the other robots of
 //!   its world.
 
+mod support;
+
 use husky_sim::config::scenario::{AfterHorizon, Scenario};
+use husky_sim::record::{open_run_recorder, RecordTarget};
 use husky_sim::report::RunReport;
 use husky_sim::sim::runner::{self, RunOptions};
 use husky_sim::sweep::scenario_with;
@@ -52,24 +56,36 @@ fn sixteen_huskies_pack_around_the_target_without_tipping_or_touching() {
         let i = &r.fleet.interaction;
         assert_eq!(r.fleet.robots_tipped_over, 0, "seed {seed}");
         assert_eq!(i.robots_touching_robots, 0, "seed {seed}");
-        // Every robot met the others (the layer acted on all of them) ...
-        assert_eq!(i.robots_separated, 16, "seed {seed}");
-        // ... and still packed near the target: a perfect hexagonal packing
-        // of 16 footprints (with the margin) has a radius of about 2.1 m;
-        // the layer leaves the pack looser: over seeds 1-8, 101-116,
-        // 201-216 and 301-340 the farthest robot ends 2.2-3.4 m out,
-        // within the issue's 3 m at 66 of 80 seeds (docs/fleets.md; seeds
-        // 1-3: 2.5-3.2 m). Without the slide round the crowd these seeds ended
-        // up to 4.8 m out.
+        // The robots met each other (the layer acted on most of them) ...
+        assert!(i.robots_separated >= 12, "seed {seed}: {i:?}");
+        // ... and packed into their slots about the target (a hexagonal
+        // lattice of 1.40 m, the 16 slots within 2.75 m; docs/fleets.md):
+        // over seeds 1-8, 101-116, 201-216 and 301-340 the farthest robot
+        // ends within the issue's 3 m at 79 of 80 seeds, at worst 3.3 m,
+        // with 11-16 robots on their slots (loose and jammed before the
+        // slots: 66 of 80, at worst 3.4 m).
+        let p = i.packing.expect("fleet16's target is far too small: slots");
+        assert_eq!(p.slots, 16);
+        assert!(p.farthest_slot_m <= 2.8, "{p:?}");
+        assert!(p.robots_on_slot >= 10, "seed {seed}: {p:?}");
         assert!(max_distance(&r) <= 3.5, "seed {seed}: {}", max_distance(&r));
-        assert!(r.fleet.physics.median_m <= 2.3, "seed {seed}");
-        // Calmly: blocked robots slide round the crowd instead of turning
-        // and backing off in turn at its edge (a median of 45-50 speed
-        // reversals per robot before the slide, 2-8 with it; 6.5-19 over
-        // the 80 seeds since robots pinned in a pocket back out of it, two
-        // reversals at most every 10 s; seeds 1-3: 8-12).
+        let within = r
+            .robots
+            .iter()
+            .filter(|x| x.final_distance_m <= 3.0)
+            .count();
+        assert!(within >= 15, "seed {seed}: {within} of 16 within 3 m");
+        assert!(r.fleet.physics.median_m <= 2.4, "seed {seed}");
+        assert!(
+            centroid_offset(&r) <= 0.3,
+            "seed {seed}: {}",
+            centroid_offset(&r)
+        );
+        // Calmly: the robots drive to their own part of the pack instead of
+        // jamming at its centre (a median of 6.5-19 speed reversals per
+        // robot over the 80 seeds before the slots, 1-8.5 with them).
         let reversals = r.fleet.drive.speed_reversals.unwrap().median;
-        assert!(reversals <= 20.0, "seed {seed}: {reversals} reversals");
+        assert!(reversals <= 10.0, "seed {seed}: {reversals} reversals");
         // Far too many robots for the target: the distribution match tells
         // (seeds 1-3: 0.42-0.54 m against floor p95s of 0.08-0.13 m for
         // 16 samples of p_target).
@@ -79,14 +95,71 @@ fn sixteen_huskies_pack_around_the_target_without_tipping_or_touching() {
 }
 
 #[test]
+fn the_recording_shows_the_slots_of_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("fleet16.rrd");
+    let scenario = with("fleet16.toml", &[("duration_s", 2.0.into())]);
+    let (mut setup, mut commander) = runner::prepare(&scenario, Some(1)).unwrap();
+    let mut rec = open_run_recorder(&RecordTarget::File(rrd.clone()), &scenario.name)
+        .unwrap()
+        .unwrap();
+    let r = runner::run_loop(
+        &mut setup,
+        &mut commander,
+        &mut [&mut rec],
+        RunOptions::default(),
+    )
+    .unwrap()
+    .report;
+    let p = r.fleet.interaction.packing.unwrap();
+    let rows = support::rrd::Recording::read(&rrd)
+        .static_rows("/world/target/slots", "Points3D:positions");
+    assert_eq!(rows.len(), 1, "one static row of slots");
+    let slots: Vec<[f64; 2]> = rows[0]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|q| [q[0].as_f64().unwrap(), q[1].as_f64().unwrap()])
+        .collect();
+    assert_eq!(slots.len(), p.slots);
+    // f32 in the recording: the farthest slot and the spacing as reported.
+    let [mx, my] = r.target.mean_m;
+    let farthest = slots
+        .iter()
+        .map(|s| (s[0] - mx).hypot(s[1] - my))
+        .fold(0.0, f64::max);
+    assert!(
+        (farthest - p.farthest_slot_m).abs() < 1e-5,
+        "{farthest} {p:?}"
+    );
+    let mut closest = f64::INFINITY;
+    for (i, a) in slots.iter().enumerate() {
+        for b in &slots[i + 1..] {
+            closest = closest.min((a[0] - b[0]).hypot(a[1] - b[1]));
+        }
+    }
+    assert!((closest - p.spacing_m).abs() < 1e-5, "{closest} {p:?}");
+}
+
+#[test]
 fn without_the_separation_layer_the_same_robots_collide() {
-    let scenario = with("fleet16.toml", &[("separation.enabled", false.into())]);
-    let r = run(&scenario, 1);
-    println!("{}", r.summary());
-    let i = &r.fleet.interaction;
-    assert_eq!(i.robots_separated, 0);
-    assert!(i.robots_touching_robots >= 8, "{i:?}");
-    assert!(i.robot_contacts >= 8, "{i:?}");
+    // The policy alone (held past the horizon, no slots), and with the
+    // slots: both need the layer to keep the robots apart.
+    for (after, touching) in [("hold", 8), ("pack", 1)] {
+        let scenario = with(
+            "fleet16.toml",
+            &[
+                ("separation.enabled", false.into()),
+                ("policy.after_horizon", after.into()),
+            ],
+        );
+        let r = run(&scenario, 1);
+        println!("{after}: {}", r.summary());
+        let i = &r.fleet.interaction;
+        assert_eq!(i.robots_separated, 0);
+        assert!(i.robots_touching_robots >= touching, "{after}: {i:?}");
+        assert!(i.robot_contacts >= touching as u32, "{after}: {i:?}");
+    }
 }
 
 #[test]
@@ -96,15 +169,24 @@ fn sixty_four_huskies_pack_around_the_target_without_tipping() {
     println!("{}", r.summary());
     assert_eq!(r.fleet.robots_tipped_over, 0);
     assert_eq!(r.fleet.interaction.robots_touching_robots, 0);
-    // Seeds 1-8, 101-108 and 201-216: p95 4.8-6.0 m, median 3.4-3.7 m;
-    // the farthest robot within the issue's 6 m at 25 of the 32 seeds, at
-    // worst 8.0 m, and none touched another (before robots backed out of
-    // pockets: 21 of 32, at worst 11.2 m, two touched; docs/fleets.md).
-    // Median reversals per robot 8-14 (seed 1: 8.5).
-    assert!(r.fleet.physics.p95_m <= 6.5, "{:?}", r.fleet.physics);
-    assert!(r.fleet.physics.median_m <= 4.0, "{:?}", r.fleet.physics);
+    // Packed into 64 slots within 5.8 m: over seeds 1-8, 101-108 and
+    // 201-216 the farthest robot ends within the issue's 6 m at 31 of 32
+    // seeds, at worst 6.0 m, median 4.1 m, none touching (loose and
+    // jammed before the slots: 25 of 32, at worst 8.0 m; docs/fleets.md).
+    let p = r.fleet.interaction.packing.expect("slots");
+    assert_eq!(p.slots, 64);
+    assert!(p.farthest_slot_m <= 5.8, "{p:?}");
+    let within = r
+        .robots
+        .iter()
+        .filter(|x| x.final_distance_m <= 6.0)
+        .count();
+    assert!(within >= 63, "{within} of 64 within 6 m");
+    assert!(r.fleet.physics.p95_m <= 6.0, "{:?}", r.fleet.physics);
+    assert!(r.fleet.physics.median_m <= 4.4, "{:?}", r.fleet.physics);
+    assert!(centroid_offset(&r) <= 0.3, "{}", centroid_offset(&r));
     let reversals = r.fleet.drive.speed_reversals.unwrap().median;
-    assert!(reversals <= 15.0, "{reversals} reversals");
+    assert!(reversals <= 10.0, "{reversals} reversals");
 }
 
 /// The distance of a fleet's final centroid to the target mean (m).
@@ -118,44 +200,56 @@ fn centroid_offset(r: &RunReport) -> f64 {
 }
 
 #[test]
-fn a_fleet_from_one_side_is_recentred_onto_the_target() {
+fn a_fleet_from_one_side_packs_about_the_target() {
     // fleet16.toml with every start east of the target (x 5-20 m): the
     // first arrivals take the target and the rest pack behind them, on the
     // side they came from. Over seeds 1-16 the final centroid was 0.47-1.36
-    // m off the target (mean 0.88) holding the horizon's field, and
-    // 0.11-0.81 m (mean 0.42) re-centred, nearer at every seed
-    // (docs/fleets.md).
-    let mut recentred = Scenario::load(&scenario_path("fleet16.toml")).unwrap();
-    let starts = recentred.file.fleet.uniform.as_mut().unwrap();
+    // m off the target (mean 0.88) holding the horizon's field, 0.11-0.81
+    // m (mean 0.42) re-centred, and at most 0.04 m with the slots, whose
+    // farthest robot ended within 3 m at 16 of 16 seeds (held: 3 of 16;
+    // docs/fleets.md).
+    let mut packed = Scenario::load(&scenario_path("fleet16.toml")).unwrap();
+    let starts = packed.file.fleet.uniform.as_mut().unwrap();
     (starts.x_m, starts.y_m) = ([5.0, 20.0], [-15.0, 15.0]);
-    let mut held = recentred.clone();
-    held.file.policy.after_horizon = Some(AfterHorizon::Hold);
+    packed.file.policy.after_horizon = None;
     assert_eq!(
-        recentred.file.policy.after_horizon_in(true),
-        AfterHorizon::Recentre
+        packed.file.policy.after_horizon_in(true),
+        AfterHorizon::Pack
     );
-    let (mut off_recentred, mut off_held) = (0.0, 0.0);
+    let mut recentred = packed.clone();
+    recentred.file.policy.after_horizon = Some(AfterHorizon::Recentre);
+    let mut held = packed.clone();
+    held.file.policy.after_horizon = Some(AfterHorizon::Hold);
+    let (mut off_packed, mut off_recentred, mut off_held) = (0.0, 0.0, 0.0);
     for seed in [1, 2, 3] {
-        let (a, b) = (run(&recentred, seed), run(&held, seed));
-        for r in [&a, &b] {
+        let (a, b, c) = (run(&packed, seed), run(&recentred, seed), run(&held, seed));
+        for r in [&a, &b, &c] {
             assert_eq!(r.fleet.robots_tipped_over, 0, "seed {seed}");
             assert_eq!(r.fleet.interaction.robots_touching_robots, 0, "seed {seed}");
         }
         // The servo showed the policy the robots farther east than they
         // were, at most by the radius of the fleet packed (2.4 m for 16
-        // Huskies with their margin); held, there is no offset.
-        let [ox, oy] = a.fleet.interaction.recentre_offset_m.unwrap();
+        // Huskies with their margin); held or packed, there is no offset.
+        let [ox, oy] = b.fleet.interaction.recentre_offset_m.unwrap();
         println!(
-            "seed {seed}: centroid {:.2} m re-centred (offset ({ox:.2}, {oy:.2}) m), {:.2} m held",
+            "seed {seed}: centroid {:.2} m packed (farthest {:.2} m), {:.2} m re-centred \
+             (offset ({ox:.2}, {oy:.2}) m), {:.2} m held",
             centroid_offset(&a),
-            centroid_offset(&b)
+            max_distance(&a),
+            centroid_offset(&b),
+            centroid_offset(&c)
         );
         assert!(ox > 0.2 && ox.hypot(oy) <= 2.4, "seed {seed}: ({ox}, {oy})");
-        assert_eq!(b.fleet.interaction.recentre_offset_m, None);
-        off_recentred += centroid_offset(&a) / 3.0;
-        off_held += centroid_offset(&b) / 3.0;
+        for r in [&a, &c] {
+            assert_eq!(r.fleet.interaction.recentre_offset_m, None);
+        }
+        assert!(max_distance(&a) <= 3.5, "seed {seed}: {}", max_distance(&a));
+        off_packed += centroid_offset(&a) / 3.0;
+        off_recentred += centroid_offset(&b) / 3.0;
+        off_held += centroid_offset(&c) / 3.0;
     }
     // Seeds 1-3: 0.47 m re-centred against 0.85 m held.
+    assert!(off_packed <= 0.15, "{off_packed} m");
     assert!(off_recentred <= 0.7, "{off_recentred} m");
     assert!(
         off_recentred <= 0.75 * off_held,

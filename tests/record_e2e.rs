@@ -46,6 +46,8 @@ uniform = {{ x_m = [-6.0, 6.0], y_m = [-6.0, 6.0] }}
 
 [policy]
 file = "policy.json"
+# (not the default "pack": the re-centring's plot is checked here)
+after_horizon = "recentre"
 
 [target]
 mean_m = [0.0, 0.0]
@@ -152,7 +154,7 @@ fn expected_from_report(
         vec![filter_plot]
     };
     // These scenarios leave robot collisions on, so the separation layer is,
-    // and the crowd is re-centred after the horizon.
+    // and they re-centre the crowd after the horizon.
     entities.push("/plots/separation".to_owned());
     entities.push("/plots/recentre_offset".to_owned());
     let offset = report["fleet"]["interaction"]["recentre_offset_m"].clone();

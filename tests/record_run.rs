@@ -129,6 +129,7 @@ fn bad_frames_are_errors_not_panics() {
         robots: &one,
         kinematic: &[],
         recentre_offset_m: None,
+        slots: None,
     };
     assert!(rec.on_tick(&frame).is_err());
     feed(&mut rec, &sc, 2);

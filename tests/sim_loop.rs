@@ -175,8 +175,10 @@ fn robots_stop_at_the_policy_horizon() {
     hold.command(&[25.0, 40.0], &states, &mut controls);
     assert!((controls[0] - v).abs() < 1e-6 && (controls[2] - v).abs() < 1e-6);
 
-    // In a run: 30 s, the robots drive for 20 s and then stand.
-    let sc = scenario(2, 30.0);
+    // In a run: 30 s, the robots drive for 20 s and then stand (the
+    // scenario says so too: its robots collide, whose default is "pack").
+    let mut sc = scenario(2, 30.0);
+    sc.file.policy.after_horizon = Some(husky_sim::config::scenario::AfterHorizon::Stop);
     let mut setup = runner::build(&sc, 3).unwrap();
     let mut cmd = PolicyCommander::new(constant_policy(0.3, 0.0), PathBuf::from("<t>"), 1.0, 1.0)
         .stopping_at_horizon();

@@ -3,11 +3,12 @@
 
 use super::{
     DistanceStats, DistributionMatch, DriveStats, FleetInteraction, FleetReport,
-    KinematicRobotReport, PlanarPose, ReportMeta, RobotDrive, RobotReport, RunReport, TransferGap,
-    MIN_PATH_RATIO_CHORD_M, REPORT_FORMAT, REPORT_FORMAT_VERSION,
+    KinematicRobotReport, PackingReport, PlanarPose, ReportMeta, RobotDrive, RobotReport,
+    RunReport, TransferGap, MIN_PATH_RATIO_CHORD_M, REPORT_FORMAT, REPORT_FORMAT_VERSION,
 };
 use crate::sim::events::REVERSAL_DEAD_BAND_MPS;
 use crate::sim::observe::{RunEvent, RunObserver, SceneInfo, TickFrame};
+use crate::sim::pack::RELEASE_M;
 
 #[derive(Debug, Clone, Default)]
 struct Acc {
@@ -243,7 +244,14 @@ impl ReportBuilder {
                     meta.target.covariance_m2,
                     meta.seed,
                 ),
-                recentre_offset_m: meta.recentre_offset_m,
+                recentre_offset_m: meta.crowd.recentre_offset_m,
+                packing: meta
+                    .crowd
+                    .slots
+                    .as_ref()
+                    .map(|(slots, assigned, spacing_m)| {
+                        packing_report(slots, assigned, *spacing_m, &robots, meta.target.mean_m)
+                    }),
             },
         };
         RunReport {
@@ -321,5 +329,30 @@ impl RunObserver for ReportBuilder {
             RunEvent::SlideFilterEngaged { .. } | RunEvent::BoundaryFollowEnded { .. } => {}
         }
         Ok(())
+    }
+}
+
+/// How the robots ended against their `slots` (`assigned[i]`: robot i's).
+fn packing_report(
+    slots: &[[f64; 2]],
+    assigned: &[usize],
+    spacing_m: f64,
+    robots: &[RobotReport],
+    mean: [f64; 2],
+) -> PackingReport {
+    let errors: Vec<f64> = robots
+        .iter()
+        .zip(assigned)
+        .map(|(r, &j)| (r.final_pose.x_m - slots[j][0]).hypot(r.final_pose.y_m - slots[j][1]))
+        .collect();
+    PackingReport {
+        slots: slots.len(),
+        spacing_m,
+        farthest_slot_m: slots
+            .iter()
+            .map(|s| (s[0] - mean[0]).hypot(s[1] - mean[1]))
+            .fold(0.0, f64::max),
+        robots_on_slot: errors.iter().filter(|&&e| e <= RELEASE_M).count(),
+        max_slot_error_m: errors.iter().copied().fold(0.0, f64::max),
     }
 }

@@ -247,6 +247,37 @@ pub struct FleetInteraction {
     /// mean minus this.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub recentre_offset_m: Option<[f64; 2]>,
+    /// The slots of a fleet too large for its target (`policy.after_horizon
+    /// = "pack"`; `None` without them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub packing: Option<PackingReport>,
+}
+
+/// How a fleet packed into its slots ([`crate::sim::pack`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PackingReport {
+    /// Slots, one per robot.
+    pub slots: usize,
+    /// The lattice spacing (m).
+    pub spacing_m: f64,
+    /// The farthest slot from the target mean (m): where the pack ends.
+    pub farthest_slot_m: f64,
+    /// Robots that ended on their slot: within [`crate::sim::pack::RELEASE_M`]
+    /// (0.25 m) of it.
+    pub robots_on_slot: usize,
+    /// The largest final distance of a robot from its slot (m).
+    pub max_slot_error_m: f64,
+}
+
+/// What steered a crowd about the policy, handed to the report: the
+/// re-centring servo's final offset, or the slots.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CrowdMeta {
+    /// The re-centring servo's final offset (m), if it ran.
+    pub recentre_offset_m: Option<[f64; 2]>,
+    /// The slots (m), each robot's slot at the end (indices into them) and
+    /// the lattice spacing (m), if they were used.
+    pub slots: Option<(Vec<[f64; 2]>, Vec<usize>, f64)>,
 }
 
 /// Wall-clock figures (not reproducible; everything else is).
@@ -388,6 +419,12 @@ impl RunReport {
                 "  re-centred: the policy saw positions shifted by ({x:.2}, {y:.2}) m at the end\n"
             );
         }
+        if let Some(p) = i.packing {
+            s += &format!(
+                "  packed: {} slots {:.2} m apart, the farthest {:.2} m out; {} robots ended on their slot (the farthest off {:.2} m)\n",
+                p.slots, p.spacing_m, p.farthest_slot_m, p.robots_on_slot, p.max_slot_error_m
+            );
+        }
         s += &format!(
             "  max commanded speed {:.3} m/s; {} touched obstacles; {} steered round obstacles ({} boundary follows, {} schedule re-entries); {} steered by the slide filter; {} tipped over; target median {:.3} m\n  {:.0} robot-steps/s, {:.1}x real time",
             self.fleet.max_cmd_speed_mps,
@@ -430,6 +467,6 @@ pub struct ReportMeta {
     pub target: TargetReport,
     /// Wall-clock figures.
     pub timing: Timing,
-    /// The re-centring servo's final offset, if it ran.
-    pub recentre_offset_m: Option<[f64; 2]>,
+    /// What steered the crowd about the policy.
+    pub crowd: CrowdMeta,
 }

@@ -16,8 +16,11 @@
 //!   a unicycle (optional, `[safety]`).
 //! - [`separation`]: the robot–robot safety layer, a control barrier function
 //!   on every two footprints (on where robots collide, `[separation]`).
-//! - [`recentre`]: after the policy's horizon, the fleet's centroid is
-//!   servoed onto the target mean (`policy.after_horizon = "recentre"`).
+//! - [`crowd`]: how a fleet that meets is steered about the policy:
+//!   [`pack`], slots of a hexagonal lattice for a target too small for the
+//!   fleet (`policy.after_horizon = "pack"`, the default with robot
+//!   collisions), or [`recentre`], the fleet's centroid servoed onto the
+//!   target mean after the policy's horizon.
 //! - [`reentry`]: a robot the avoidance delayed re-enters the policy's
 //!   schedule at its distance when its clock reaches the horizon.
 //!
@@ -25,9 +28,11 @@
 
 pub mod avoidance;
 pub mod commander;
+pub mod crowd;
 pub mod drive;
 pub mod events;
 pub mod observe;
+pub mod pack;
 pub mod recentre;
 pub mod reentry;
 pub mod robot;

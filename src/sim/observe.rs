@@ -172,6 +172,10 @@ pub struct TickFrame<'a> {
     /// positions shifted by (`None`: no servo in this run; from tick 0 on
     /// where there is one).
     pub recentre_offset_m: Option<[f64; 2]>,
+    /// The fleet's slots (m) where it is packed into them
+    /// (`policy.after_horizon = "pack"`); given with the first frame, for
+    /// the scene.
+    pub slots: Option<&'a [[f64; 2]]>,
 }
 
 /// Something that happened to one robot.

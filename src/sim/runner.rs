@@ -25,16 +25,16 @@ pub use crate::sim::setup::{
     target_reference_median, RunSetup,
 };
 
-use crate::config::scenario::{AfterHorizon, Scenario, WheelModel};
+use crate::config::scenario::{Scenario, WheelModel};
 use crate::error::Result;
 use crate::geom::wrap_angle;
 use crate::interrupt;
-use crate::report::{ReportBuilder, ReportMeta, RunReport, TargetReport, Timing};
+use crate::report::{CrowdMeta, ReportBuilder, ReportMeta, RunReport, TargetReport, Timing};
 use crate::sim::avoidance::ObstacleAvoidance;
+use crate::sim::crowd::CrowdSteering;
 use crate::sim::drive::unicycle_step;
 use crate::sim::events::EventDetector;
 use crate::sim::observe::{RobotFrame, RunEvent, RunObserver, TickFrame, UnicycleState};
-use crate::sim::recentre::Recentring;
 use crate::sim::reentry::ScheduleReentry;
 use crate::sim::safety::SlideFilter;
 use crate::sim::separation::{Footprint, SeparationFilter, EXACT_MOTION_CLOSING_MPS};
@@ -99,7 +99,7 @@ pub fn run_loop(
             finish_err.get_or_insert(e);
         }
     }
-    let (interrupted, timing, recentre_offset_m) = result?;
+    let (interrupted, timing, crowd) = result?;
     if let Some(e) = finish_err {
         return Err(e);
     }
@@ -121,7 +121,7 @@ pub fn run_loop(
             reference_median_distance_m: target_reference_median(sc, setup.seed, 20_000),
         },
         timing,
-        recentre_offset_m,
+        crowd,
     });
     Ok(RunOutcome {
         report,
@@ -135,7 +135,7 @@ fn run_inner(
     observers: &mut [&mut dyn RunObserver],
     builder: &mut ReportBuilder,
     opts: RunOptions,
-) -> Result<(bool, Timing, Option<[f64; 2]>)> {
+) -> Result<(bool, Timing, CrowdMeta)> {
     let n = setup.initial.len();
     let sc = &setup.scenario;
     let world = &mut setup.world;
@@ -244,19 +244,11 @@ fn run_inner(
         (layer.clone(), layer)
     });
     let mut separated = vec![false; rows];
-    // One servo for the robots and one for the twins, as for the layer, and
-    // the states the policy is shown.
-    let recentre = sc.file.policy.after_horizon_in(robots_collide) == AfterHorizon::Recentre;
-    let mut recentring = commander
-        .horizon_s()
-        .filter(|_| n > 0 && recentre)
-        .map(|from_s| {
-            let footprint_m2 = Footprint::of_extent(world.planar_extent(0))
-                .packed_area_m2(sc.file.separation.margin_m);
-            let t = &sc.file.target;
-            let servo = Recentring::new(t.mean_m, t.covariance_m2, n, footprint_m2, from_s, period);
-            (servo.clone(), servo, vec![0.0f64; rows * 3])
-        });
+    // The re-centring servo or the slots, for the robots and for the twins.
+    let mut crowd = commander.horizon_s().and_then(|from_s| {
+        let limits = [drive.max_speed_mps, drive.max_yaw_rate_rps];
+        CrowdSteering::of_scenario(sc, n, rows, world.planar_extent(0), from_s, limits)
+    });
     let mut reentry = commander
         .schedule()
         .filter(|_| avoidance.is_some() && sc.file.avoidance.schedule_reentry)
@@ -274,7 +266,8 @@ fn run_inner(
                 time_s: 0.0,
                 robots: &frames,
                 kinematic: &twins,
-                recentre_offset_m: recentring.as_ref().map(|(servo, ..)| servo.offset()),
+                recentre_offset_m: crowd.as_ref().and_then(CrowdSteering::recentre_offset),
+                slots: crowd.as_ref().and_then(CrowdSteering::slots),
             },
         )
     })?;
@@ -303,13 +296,11 @@ fn run_inner(
         for (u, s) in twins.iter().zip(twin_rows.chunks_exact_mut(3)) {
             s.copy_from_slice(&[u.x, u.y, u.theta]);
         }
-        // 2. one batched call (re-centred: on shifted positions).
-        if let Some((robot_servo, twin_servo, seen)) = &mut recentring {
-            let (robot_rows, twin_rows) = states.split_at(3 * n);
-            let (robot_seen, twin_seen) = seen.split_at_mut(3 * n);
-            robot_servo.apply(&clocks[..n], robot_rows, robot_seen);
-            twin_servo.apply(&clocks[n..], twin_rows, twin_seen);
-            commander.command(&clocks, seen, &mut controls);
+        // 2. one batched call (re-centred or slotted: on shifted positions);
+        // past the horizon the slots' seek drives the robots.
+        if let Some(crowd) = &mut crowd {
+            commander.command(&clocks, crowd.shown(&clocks, &states), &mut controls);
+            crowd.steer(&clocks, &states, &mut controls);
         } else {
             commander.command(&clocks, &states, &mut controls);
         }
@@ -406,7 +397,8 @@ fn run_inner(
             time_s,
             robots: &frames,
             kinematic: &twins,
-            recentre_offset_m: recentring.as_ref().map(|(servo, ..)| servo.offset()),
+            recentre_offset_m: crowd.as_ref().and_then(CrowdSteering::recentre_offset),
+            slots: None,
         };
         notify_all(observers, builder, |o| o.on_tick(&frame))?;
         for e in &events {
@@ -433,7 +425,7 @@ fn run_inner(
             robot_steps_per_s: steps_per_s * n as f64,
             real_time_factor: sim_s / wall_s.max(1e-12),
         },
-        recentring.map(|(robot_servo, ..)| robot_servo.offset()),
+        crowd.map(|c| c.summary()).unwrap_or_default(),
     ))
 }
 

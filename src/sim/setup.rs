@@ -350,7 +350,7 @@ pub fn prepare(scenario: &Scenario, seed: Option<u64>) -> Result<(RunSetup, Poli
     let f = &scenario.file;
     let commander = match p.after_horizon_in(f.world.robot_collisions) {
         AfterHorizon::Stop => commander.stopping_at_horizon(),
-        AfterHorizon::Hold | AfterHorizon::Recentre => commander,
+        AfterHorizon::Hold | AfterHorizon::Recentre | AfterHorizon::Pack => commander,
     };
     Ok((setup, commander))
 }

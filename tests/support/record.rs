@@ -270,6 +270,7 @@ pub fn feed(obs: &mut dyn RunObserver, scene: &SceneInfo, ticks_fed: u64) -> Fed
             robots: &r0,
             kinematic: &k0,
             recentre_offset_m: Some(synthetic_offset(0)),
+            slots: None,
         },
     )
     .expect("on_start");
@@ -283,6 +284,7 @@ pub fn feed(obs: &mut dyn RunObserver, scene: &SceneInfo, ticks_fed: u64) -> Fed
             robots: &r,
             kinematic: &kin,
             recentre_offset_m: Some(synthetic_offset(k)),
+            slots: None,
         })
         .expect("on_tick");
         if k == 10 {

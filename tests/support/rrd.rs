@@ -122,6 +122,29 @@ impl Recording {
         out.sort_by_key(|(t, _)| *t);
         out
     }
+
+    /// The rows of `component` of `entity` logged as static data (no
+    /// timeline), each a JSON array of the row's instances.
+    pub fn static_rows(&self, entity: &str, component: &str) -> Vec<Value> {
+        let mut out = Vec::new();
+        for chunk in self
+            .chunks
+            .iter()
+            .filter(|c| c.entity_path().to_string() == entity && c.timelines().is_empty())
+        {
+            for (ident, column) in chunk.components().iter() {
+                if ident.as_str() == component {
+                    let list = &column.list_array;
+                    out.extend(
+                        (0..list.len())
+                            .filter(|&r| !list.is_null(r))
+                            .map(|r| json_of(list, r)),
+                    );
+                }
+            }
+        }
+        out
+    }
 }
 
 /// Element `i` of an arrow array as JSON (lists nest; numbers become f64).

@@ -18,7 +18,7 @@ pub struct PolicyConfig {
     /// input is `t · k`, and its yaw rate becomes `ω · k`.
     pub time_scale: f64,
     /// What a robot does once its policy clock has passed the policy's
-    /// horizon (default: `stop`, but `hold` where robots yield to each
+    /// horizon (default: `stop`, but `pack` where robots yield to each
     /// other: with robot collisions).
     pub after_horizon: Option<AfterHorizon>,
 }
@@ -36,15 +36,14 @@ impl Default for PolicyConfig {
 
 impl PolicyConfig {
     /// `after_horizon`, or its default for a scenario with or without robot
-    /// collisions: robots that yield in a crowd arrive after the horizon,
-    /// and the field of its end brings them in, re-centred so that the
-    /// crowd packs about the target mean (docs/fleets.md). A robot delayed by an
+    /// collisions: `pack`, robots that meet are given slots about a target
+    /// too small for them (docs/fleets.md). A robot delayed by an
     /// obstacle needs no hold: its clock waits during the detour and it
     /// rejoins the schedule after it (`[avoidance] schedule_reentry`), and
     /// holding the field spreads the cloud (docs/obstacles.md).
     pub fn after_horizon_in(&self, robot_collisions: bool) -> AfterHorizon {
         self.after_horizon.unwrap_or(if robot_collisions {
-            AfterHorizon::Recentre
+            AfterHorizon::Pack
         } else {
             AfterHorizon::Stop
         })
@@ -66,6 +65,13 @@ pub enum AfterHorizon {
     /// shifted so that the fleet's centroid comes onto the target mean
     /// ([`crate::sim::recentre`]): a crowd packs around the target, not
     /// on the side its robots came from (the default with robot
-    /// collisions since 2026-12-24; `hold` before).
+    /// collisions on 2026-12-24, before `pack`; `hold` before).
     Recentre,
+    /// Where the target is too small for the fleet, give each robot a
+    /// slot of a hexagonal lattice about the target mean from the start:
+    /// the policy drives it to the target shifted by its slot's offset, and
+    /// after the horizon it drives onto its slot and parks
+    /// ([`crate::sim::pack`]); where the target holds the fleet, as
+    /// `recentre`. The default with robot collisions since 2026-12-24.
+    Pack,
 }

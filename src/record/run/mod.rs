@@ -14,6 +14,7 @@
 //! | `world/ground` | Boxes3D | the ground plane, a thin slab below z = 0 |
 //! | `world/target/pole` | Cylinders3D | a pole at the target mean |
 //! | `world/target/success_radius` | Cylinders3D + LineStrips3D | disc and rim of the success radius |
+//! | `world/target/slots` | Points3D, only where the fleet is packed into slots (`policy.after_horizon = "pack"`) | the slots (x, y) |
 //! | `world/obstacles/<obstacle>` | Transform3D + Boxes3D / Ellipsoids3D / Cylinders3D / Mesh3D | obstacle pose and real shape (convex prisms as meshes) |
 //! | `world/<robot>/chassis` | Boxes3D / … | chassis shapes from the URDF, relative to the base |
 //! | `world/<robot>/<wheel>` | Transform3D | the joint origin relative to the base |
@@ -73,7 +74,7 @@ use crate::error::{Error, Result};
 use crate::sim::observe::{RunEvent, RunObserver, SceneInfo, TickFrame};
 use rerun::components::{Color, FillMode, Radius, TextLogLevel};
 use rerun::{
-    Angle, Boxes3D, Cylinders3D, EntityPath, EntityPathPart, LineStrips3D, Quaternion,
+    Angle, Boxes3D, Cylinders3D, EntityPath, EntityPathPart, LineStrips3D, Points3D, Quaternion,
     RotationAxisAngle, Scalars, SeriesLines, TextLog, TimeColumn, Transform3D, ViewCoordinates,
 };
 use std::time::{Duration, Instant};
@@ -96,6 +97,8 @@ const GRID_Z: f32 = 0.004;
 const GRID_RGBA: [u8; 4] = [110, 110, 100, 110];
 /// Height of the kinematic ghost (m).
 const GHOST_Z: f32 = 0.012;
+/// Height of the slots' points (m).
+const SLOT_Z: f32 = 0.008;
 
 /// Open a run recorder for `target`; `None` for [`RecordTarget::Off`].
 ///
@@ -505,6 +508,7 @@ mod tests {
             robots: &robots,
             kinematic: &[],
             recentre_offset_m: None,
+            slots: None,
         };
         let (eye, look) = field_eye(&scene(vec![rock]), &frame);
         // x from -21 (robot) to 32 (rock), y from -11 to 11: centre (5.5, 0).
@@ -527,6 +531,7 @@ mod tests {
             robots: &robots,
             kinematic: &[],
             recentre_offset_m: None,
+            slots: None,
         };
         let mut sc = scene(Vec::new());
         sc.target_xy = [f64::NAN, 0.0];

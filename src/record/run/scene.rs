@@ -65,6 +65,20 @@ impl RunRecorder {
             .map_err(e)?;
         }
 
+        if let Some(slots) = initial.slots {
+            let points: Vec<[f32; 3]> = slots
+                .iter()
+                .map(|s| [s[0] as f32, s[1] as f32, SLOT_Z])
+                .collect();
+            rec.log_static(
+                "world/target/slots",
+                &Points3D::new(points)
+                    .with_radii([0.06])
+                    .with_colors([Color::from_rgb(90, 90, 200)]),
+            )
+            .map_err(e)?;
+        }
+
         for ob in &scene.obstacles {
             let p = path(&["world", "obstacles", &ob.name]);
             rec.log_static(
