@@ -61,9 +61,8 @@ fn sixteen_huskies_pack_around_the_target_without_tipping_or_touching() {
         // ... and packed into their slots about the target (a hexagonal
         // lattice of 1.40 m, the 16 slots within 2.75 m; docs/fleets.md):
         // over seeds 1-8, 101-116, 201-216 and 301-340 the farthest robot
-        // ends within the 3 m at 79 of 80 seeds, at worst 3.3 m,
-        // with 11-16 robots on their slots (loose and jammed before the
-        // slots: 66 of 80, at worst 3.4 m).
+        // ends within the 3 m at 79 of 80 seeds, at worst 3.3 m
+        // (loose and jammed before the slots: 66 of 80, at worst 3.4 m).
         let p = i.packing.expect("fleet16's target is far too small: slots");
         assert_eq!(p.slots, 16);
         assert!(p.farthest_slot_m <= 2.8, "{p:?}");
@@ -169,9 +168,9 @@ fn sixty_four_huskies_pack_around_the_target_without_tipping() {
     println!("{}", r.summary());
     assert_eq!(r.fleet.robots_tipped_over, 0);
     assert_eq!(r.fleet.interaction.robots_touching_robots, 0);
-    // Packed into 64 slots within 5.8 m: over seeds 1-8, 101-108 and
-    // 201-216 the farthest robot ends within the 6 m at 31 of 32
-    // seeds, at worst 6.0 m, median 4.1 m, none touching (loose and
+    // Packed into 64 slots within 5.75 m: over seeds 1-8, 101-108 and
+    // 201-216 the farthest robot ends within the 6 m at 30 of 32
+    // seeds, at worst 6.3 m, medians 4.2-4.3 m, none touching (loose and
     // jammed before the slots: 25 of 32, at worst 8.0 m; docs/fleets.md).
     let p = r.fleet.interaction.packing.expect("slots");
     assert_eq!(p.slots, 64);
