@@ -6,9 +6,11 @@
 //! 1. read every robot's base pose (x, y, yaw; yaw unwrapped over time);
 //! 2. one batched [`Commander::command`] call for all robots, the physical
 //!    ones and the kinematic-mode unicycles together (for a policy: map to the
-//!    policy's coordinates, one `Policy::act_batch`, map back; with
-//!    `after_horizon = "recentre"`, past the horizon, the positions it sees
-//!    are shifted by the fleet's re-centring offset, [`crate::sim::recentre`]);
+//!    policy's coordinates, one `Policy::act_batch`, map back); where a
+//!    crowd is steered ([`crate::sim::crowd`]) the positions it sees are
+//!    shifted: by each robot's slot offset until the horizon, a slot's seek
+//!    driving it after (`after_horizon = "pack"`, [`crate::sim::pack`]), or
+//!    by the re-centring offset past the horizon (`"recentre"`);
 //! 3. saturate |v| ≤ max_speed, |ω| ≤ max_yaw_rate; with `[safety]`, the
 //!    slide filter ([`crate::sim::safety`]) then turns a robot whose
 //!    look-ahead point is in an obstacle's grown footprint along it, and the
