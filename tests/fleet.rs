@@ -61,7 +61,7 @@ fn sixteen_huskies_pack_around_the_target_without_tipping_or_touching() {
         // ... and packed into their slots about the target (a hexagonal
         // lattice of 1.40 m, the 16 slots within 2.75 m; docs/fleets.md):
         // over seeds 1-8, 101-116, 201-216 and 301-340 the farthest robot
-        // ends within the 3 m at 79 of 80 seeds, at worst 3.3 m
+        // ends within the 3 m at 79 of 80 seeds, at worst 3.1 m
         // (loose and jammed before the slots: 66 of 80, at worst 3.4 m).
         let p = i.packing.expect("fleet16's target is far too small: slots");
         assert_eq!(p.slots, 16);
@@ -170,7 +170,7 @@ fn sixty_four_huskies_pack_around_the_target_without_tipping() {
     assert_eq!(r.fleet.interaction.robots_touching_robots, 0);
     // Packed into 64 slots within 5.75 m: over seeds 1-8, 101-108 and
     // 201-216 the farthest robot ends within the 6 m at 30 of 32
-    // seeds, at worst 6.3 m, medians 4.2-4.3 m, none touching (loose and
+    // seeds, at worst 6.4 m, medians 4.2-4.3 m, none touching (loose and
     // jammed before the slots: 25 of 32, at worst 8.0 m; docs/fleets.md).
     let p = r.fleet.interaction.packing.expect("slots");
     assert_eq!(p.slots, 64);
@@ -204,8 +204,8 @@ fn a_fleet_from_one_side_packs_about_the_target() {
     // first arrivals take the target and the rest pack behind them, on the
     // side they came from. Over seeds 1-16 the final centroid was 0.47-1.36
     // m off the target (mean 0.88) holding the horizon's field, 0.11-0.81
-    // m (mean 0.42) re-centred, and at most 0.04 m with the slots, whose
-    // farthest robot ended within 3 m at 16 of 16 seeds (held: 3 of 16;
+    // m (mean 0.42) re-centred, and at most 0.08 m with the slots, whose
+    // farthest robot ended within 3 m at 15 of 16 seeds (held: 3 of 16;
     // docs/fleets.md).
     let mut packed = Scenario::load(&scenario_path("fleet16.toml")).unwrap();
     let starts = packed.file.fleet.uniform.as_mut().unwrap();

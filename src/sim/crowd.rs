@@ -119,6 +119,21 @@ impl CrowdSteering {
         }
     }
 
+    /// Each robot's and each twin's slot (m), once assigned: where each
+    /// is driven, for the separation layer's "in the way".
+    pub fn goals(&self) -> Option<[Vec<[f64; 2]>; 2]> {
+        match &self.layer {
+            Layer::Recentre(_) => None,
+            Layer::Pack([robots, twins]) => {
+                let of = |p: &Packing| -> Option<Vec<[f64; 2]>> {
+                    p.assignment()
+                        .map(|a| a.iter().map(|&j| p.slots()[j]).collect())
+                };
+                Some([of(robots)?, of(twins).unwrap_or_default()])
+            }
+        }
+    }
+
     /// The robots' slots (m), where the fleet is packed into them.
     pub fn slots(&self) -> Option<&[[f64; 2]]> {
         match &self.layer {

@@ -355,6 +355,11 @@ fn run_inner(
             let (robot_states, twin_states) = states.split_at(3 * n);
             let (robot_controls, twin_controls) = controls.split_at_mut(2 * n);
             let (robot_flags, twin_flags) = separated.split_at_mut(n);
+            // Robots with slots are in each other's way towards their own.
+            if let Some([robots, twins]) = crowd.as_ref().and_then(CrowdSteering::goals) {
+                robot_layer.set_goals(robots);
+                twin_layer.set_goals(twins);
+            }
             robot_layer.apply(robot_states, robot_controls, robot_flags);
             twin_layer.apply(twin_states, twin_controls, twin_flags);
         }

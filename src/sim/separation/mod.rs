@@ -167,6 +167,8 @@ pub struct SeparationFilter {
     /// How fast (m/s) a gap may close where no command keeps every
     /// constraint (0: not at all).
     relaxed_closing_mps: f64,
+    /// Each row's own goal, where robots have one (their slots).
+    goals: Option<Vec<[f64; 2]>>,
 }
 
 /// What one robot of the layer is in the middle of, carried from tick to
@@ -228,6 +230,7 @@ impl SeparationFilter {
             back_out_every_ticks: ticks_in(BACK_OUT_EVERY_S, period_s),
             stall_ticks: ticks_in(STALL_S, period_s),
             relaxed_closing_mps: 0.0,
+            goals: None,
         }
     }
 
@@ -241,6 +244,13 @@ impl SeparationFilter {
     pub fn with_relaxed_closing(mut self, mps: f64) -> Self {
         self.relaxed_closing_mps = mps;
         self
+    }
+
+    /// Give each row its own goal (m), its slot ([`crate::sim::pack`]): a
+    /// robot abreast of another on its way to a slot beside the other's is
+    /// not in its way (fleet64 seed 412 held such a pair 12.5 m out).
+    pub fn set_goals(&mut self, goals: Vec<[f64; 2]>) {
+        self.goals = Some(goals);
     }
 
     /// Filter the commands (`controls`, rows × (v, ω), already within the
@@ -293,8 +303,10 @@ impl SeparationFilter {
                 if (grew_i || grew_j) && self.abreast(&states[3 * i..], &states[3 * j..]) {
                     alongside[i.max(j)] = true;
                 }
-                inward_blocker[i] |= grew_i && self.in_the_way(&states[3 * i..], &states[3 * j..]);
-                inward_blocker[j] |= grew_j && self.in_the_way(&states[3 * j..], &states[3 * i..]);
+                inward_blocker[i] |=
+                    grew_i && self.in_the_way(i, &states[3 * i..], &states[3 * j..]);
+                inward_blocker[j] |=
+                    grew_j && self.in_the_way(j, &states[3 * j..], &states[3 * i..]);
             }
         }
         for (row, ((c, cons), flag)) in controls
@@ -415,11 +427,18 @@ impl SeparationFilter {
         }
     }
 
-    /// Whether a robot at `other` (x, y, …) is in the way of one at `s`:
-    /// within 60° of the direction to the target, as the crowd about the
-    /// target is for a robot arriving at it (not one alongside).
-    fn in_the_way(&self, s: &[f64], other: &[f64]) -> bool {
-        let to_target = [self.target[0] - s[0], self.target[1] - s[1]];
+    /// Whether a robot at `other` (x, y, …) is in the way of row `row` at
+    /// `s`: within 60° of the direction to its goal (the target, or its
+    /// own slot: [`Self::set_goals`]), as the crowd about the target is for
+    /// a robot arriving at it (not one alongside).
+    fn in_the_way(&self, row: usize, s: &[f64], other: &[f64]) -> bool {
+        let goal = self
+            .goals
+            .as_ref()
+            .and_then(|g| g.get(row))
+            .copied()
+            .unwrap_or(self.target);
+        let to_target = [goal[0] - s[0], goal[1] - s[1]];
         let to_other = [other[0] - s[0], other[1] - s[1]];
         let dot = to_target[0] * to_other[0] + to_target[1] * to_other[1];
         dot > 0.5 * to_target[0].hypot(to_target[1]) * to_other[0].hypot(to_other[1])
