@@ -11,6 +11,8 @@ use crate::sim::recentre::Recentring;
 use crate::sim::separation::Footprint;
 use crate::sim::setup::radius_of_extent;
 
+// One per run: the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
 enum Layer {
     Recentre([Recentring; 2]),
     Pack([Packing; 2]),
@@ -121,16 +123,10 @@ impl CrowdSteering {
 
     /// Each robot's and each twin's slot (m), once assigned: where each
     /// is driven, for the separation layer's "in the way".
-    pub fn goals(&self) -> Option<[Vec<[f64; 2]>; 2]> {
+    pub fn goals(&self) -> Option<[&[[f64; 2]]; 2]> {
         match &self.layer {
             Layer::Recentre(_) => None,
-            Layer::Pack([robots, twins]) => {
-                let of = |p: &Packing| -> Option<Vec<[f64; 2]>> {
-                    p.assignment()
-                        .map(|a| a.iter().map(|&j| p.slots()[j]).collect())
-                };
-                Some([of(robots)?, of(twins).unwrap_or_default()])
-            }
+            Layer::Pack([robots, twins]) => Some([robots.goals(), twins.goals()]),
         }
     }
 

@@ -74,8 +74,10 @@ pub struct Packing {
     /// Policy clock (run s) of the horizon.
     from_s: f64,
     limits: [f64; 2],
-    /// Each row's slot (index into `slots`), once assigned.
+    /// Each row's slot (index into `slots`), once assigned, and its
+    /// position (kept for the separation layer, read every tick).
     assigned: Option<Vec<usize>>,
+    goals: Vec<[f64; 2]>,
     /// Control ticks until the next re-assignment, and between two.
     reassign_in: usize,
     reassign_ticks: usize,
@@ -117,6 +119,7 @@ impl Packing {
             from_s,
             limits,
             assigned: None,
+            goals: Vec::new(),
             reassign_in: 0,
             reassign_ticks: ((REASSIGN_S / period_s).round() as usize).max(1),
             parked: vec![false; n],
@@ -140,18 +143,29 @@ impl Packing {
         self.assigned.as_deref()
     }
 
+    /// Each row's slot (m), empty before the first tick.
+    pub fn goals(&self) -> &[[f64; 2]] {
+        &self.goals
+    }
+
+    /// Assign the slots from where the rows are (`states`).
+    fn assign(&mut self, states: &[f64]) {
+        let assigned = least_squares_assignment(&positions(states), &self.slots);
+        self.goals = assigned.iter().map(|&j| self.slots[j]).collect();
+        self.assigned = Some(assigned);
+    }
+
     /// Write into `seen` the states (rows of x, y, θ) the policy is to see
     /// at the rows' policy `clocks`: until its horizon, each row's
     /// position less its slot's offset from the mean. The slots are
     /// assigned from the first tick's `states`.
     pub fn show(&mut self, clocks: &[f64], states: &[f64], seen: &mut [f64]) {
         seen.copy_from_slice(states);
-        let assigned = self
-            .assigned
-            .get_or_insert_with(|| least_squares_assignment(&positions(states), &self.slots));
-        for ((s, slot), t) in seen.chunks_exact_mut(3).zip(assigned.iter()).zip(clocks) {
+        if self.assigned.is_none() {
+            self.assign(states);
+        }
+        for ((s, slot), t) in seen.chunks_exact_mut(3).zip(&self.goals).zip(clocks) {
             if *t < self.from_s - 1e-9 {
-                let slot = self.slots[*slot];
                 s[0] -= slot[0] - self.mean[0];
                 s[1] -= slot[1] - self.mean[1];
             }
@@ -163,20 +177,21 @@ impl Packing {
     /// past it, re-assign the slots every [`REASSIGN_S`] from where the
     /// robots are. Call after [`Self::show`].
     pub fn steer(&mut self, clocks: &[f64], states: &[f64], controls: &mut [f64]) {
-        let past = |t: &f64| *t >= self.from_s - 1e-9;
+        let from_s = self.from_s;
+        let past = |t: &f64| *t >= from_s - 1e-9;
         if !clocks.iter().any(past) {
             return;
         }
         if clocks.iter().all(past) {
             if self.reassign_in == 0 {
-                self.assigned = Some(least_squares_assignment(&positions(states), &self.slots));
+                self.assign(states);
                 self.reassign_in = self.reassign_ticks;
             }
             self.reassign_in -= 1;
         }
-        let Some(assigned) = &self.assigned else {
+        if self.assigned.is_none() {
             return;
-        };
+        }
         for (row, ((s, u), t)) in states
             .chunks_exact(3)
             .zip(controls.chunks_exact_mut(2))
@@ -184,7 +199,7 @@ impl Packing {
             .enumerate()
         {
             if past(t) {
-                let slot = self.slots[assigned[row]];
+                let slot = self.goals[row];
                 let (parked, sense) = (&mut self.parked[row], &mut self.sense[row]);
                 u.copy_from_slice(&seek([s[0], s[1], s[2]], slot, self.limits, parked, sense));
             }

@@ -168,7 +168,7 @@ pub struct SeparationFilter {
     /// constraint (0: not at all).
     relaxed_closing_mps: f64,
     /// Each row's own goal, where robots have one (their slots).
-    goals: Option<Vec<[f64; 2]>>,
+    goals: Vec<[f64; 2]>,
 }
 
 /// What one robot of the layer is in the middle of, carried from tick to
@@ -230,7 +230,7 @@ impl SeparationFilter {
             back_out_every_ticks: ticks_in(BACK_OUT_EVERY_S, period_s),
             stall_ticks: ticks_in(STALL_S, period_s),
             relaxed_closing_mps: 0.0,
-            goals: None,
+            goals: Vec::new(),
         }
     }
 
@@ -249,8 +249,9 @@ impl SeparationFilter {
     /// Give each row its own goal (m), its slot ([`crate::sim::pack`]): a
     /// robot abreast of another on its way to a slot beside the other's is
     /// not in its way (fleet64 seed 412 held such a pair 12.5 m out).
-    pub fn set_goals(&mut self, goals: Vec<[f64; 2]>) {
-        self.goals = Some(goals);
+    pub fn set_goals(&mut self, goals: &[[f64; 2]]) {
+        self.goals.clear();
+        self.goals.extend_from_slice(goals);
     }
 
     /// Filter the commands (`controls`, rows × (v, ω), already within the
@@ -432,12 +433,7 @@ impl SeparationFilter {
     /// own slot: [`Self::set_goals`]), as the crowd about the target is for
     /// a robot arriving at it (not one alongside).
     fn in_the_way(&self, row: usize, s: &[f64], other: &[f64]) -> bool {
-        let goal = self
-            .goals
-            .as_ref()
-            .and_then(|g| g.get(row))
-            .copied()
-            .unwrap_or(self.target);
+        let goal = self.goals.get(row).copied().unwrap_or(self.target);
         let to_target = [goal[0] - s[0], goal[1] - s[1]];
         let to_other = [other[0] - s[0], other[1] - s[1]];
         let dot = to_target[0] * to_other[0] + to_target[1] * to_other[1];
