@@ -188,6 +188,41 @@ fn sixty_four_huskies_pack_around_the_target_without_tipping() {
     assert!(reversals <= 10.0, "{reversals} reversals");
 }
 
+/// fleet64.toml among obstacles.toml's obstacles, with its avoidance and
+/// slide filter and the policy trained for them: the robots go round the
+/// obstacles towards their own slots, and none is set back onto the
+/// policy's schedule (where the learned field, at a state it never saw,
+/// can leave a robot standing for good: before, over seeds 501-516, a
+/// robot ended 8-9.5 m out beside the boulder at 5; since, the farthest at
+/// 6.6 m; docs/fleets.md).
+#[test]
+fn a_packed_fleet_goes_round_obstacles_to_its_slots() {
+    let obstacles: toml::Table =
+        toml::from_str(&std::fs::read_to_string(scenario_path("obstacles.toml")).unwrap()).unwrap();
+    let fields: Vec<(&str, toml::Value)> = vec![
+        (
+            "policy.file",
+            "../assets/policies/husky_obstacles.json".into(),
+        ),
+        ("obstacles", obstacles["obstacles"].clone()),
+        ("avoidance", obstacles["avoidance"].clone()),
+        ("safety", obstacles["safety"].clone()),
+    ];
+    let scenario = with("fleet64.toml", &fields);
+    let r = run(&scenario, 1);
+    println!("{}", r.summary());
+    assert_eq!(r.fleet.robots_tipped_over, 0);
+    assert_eq!(r.fleet.interaction.robots_touching_robots, 0);
+    assert!(r.robots.iter().all(|x| !x.touched_obstacle));
+    let p = r.fleet.interaction.packing.expect("slots");
+    assert_eq!(p.slots, 64);
+    // The avoidance acted, and no robot re-entered the schedule.
+    assert!(r.robots.iter().filter(|x| x.avoided_ticks > 0).count() >= 10);
+    assert!(r.robots.iter().all(|x| x.schedule_reentries == 0));
+    assert!(max_distance(&r) <= 7.0, "{:?}", r.fleet.physics);
+    assert!(r.fleet.physics.median_m <= 4.5, "{:?}", r.fleet.physics);
+}
+
 /// The distance of a fleet's final centroid to the target mean (m).
 fn centroid_offset(r: &RunReport) -> f64 {
     let n = r.robots.len() as f64;

@@ -101,6 +101,11 @@ impl CrowdSteering {
         &self.seen
     }
 
+    /// The states [`Self::shown`] last gave the policy.
+    pub fn last_shown(&self) -> &[f64] {
+        &self.seen
+    }
+
     /// Replace the policy's `controls` where the steering drives the rows
     /// itself (the slots' seek past the horizon).
     pub fn steer(&mut self, clocks: &[f64], states: &[f64], controls: &mut [f64]) {

@@ -251,9 +251,15 @@ fn run_inner(
         let limits = [drive.max_speed_mps, drive.max_yaw_rate_rps];
         CrowdSteering::of_scenario(sc, n, rows, world.planar_extent(0), from_s, limits)
     });
+    // A packed fleet's robots need no re-entry: past its horizon the seek
+    // drives a delayed robot onto its slot, while set back onto the
+    // schedule it would be left to the learned field, which can stand still
+    // for good at a state it never saw in training (turned away from its
+    // slot beside an obstacle).
+    let packed = crowd.as_ref().is_some_and(|c| c.slots().is_some());
     let mut reentry = commander
         .schedule()
-        .filter(|_| avoidance.is_some() && sc.file.avoidance.schedule_reentry)
+        .filter(|_| avoidance.is_some() && sc.file.avoidance.schedule_reentry && !packed)
         .map(|schedule| ScheduleReentry::new(schedule.clone(), rows, period));
     let mut reentries: Vec<RunEvent> = Vec::new();
 
@@ -306,6 +312,14 @@ fn run_inner(
         } else {
             commander.command(&clocks, &states, &mut controls);
         }
+        // Robots with slots go round obstacles towards their own.
+        if let (Some(a), Some([robots, twins])) = (
+            &mut avoidance,
+            crowd.as_ref().and_then(CrowdSteering::goals),
+        ) {
+            a.set_goals(0, robots);
+            a.set_goals(n, twins);
+        }
         // 3-4. saturate (and with the slide filter, filter and saturate
         // again: its turn may ask for more than the limit), map, motors.
         // `controls` then holds the commands every row is driven with.
@@ -330,8 +344,18 @@ fn run_inner(
             if let Some(r) = &mut reentry {
                 let time_left_s = (ticks - k - 1) as f64 * period;
                 let intervened = clock_held || avoided[row];
-                let set_back =
-                    r.after_tick(row, intervened, &mut clocks[row], [s[0], s[1]], time_left_s);
+                // Where the policy sees the robot: its distance to the
+                // target is the one the schedule measures.
+                let seen = crowd
+                    .as_ref()
+                    .map_or(s, |c| &c.last_shown()[3 * row..3 * row + 3]);
+                let set_back = r.after_tick(
+                    row,
+                    intervened,
+                    &mut clocks[row],
+                    [seen[0], seen[1]],
+                    time_left_s,
+                );
                 // The twins (rows >= n) re-enter as their robots do, and
                 // without an event of their own.
                 if let (Some(back), true) = (set_back, row < n) {

@@ -100,7 +100,9 @@ pub struct Avoided {
 pub struct ObstacleAvoidance {
     band: Vec<ObstacleSpec>,
     config: AvoidanceConfig,
-    target: [f64; 2],
+    /// Per robot: where it is driving (the target, or its slot when the
+    /// fleet is packed: [`Self::set_goals`]).
+    goals: Vec<[f64; 2]>,
     max_speed: f64,
     modes: Vec<AvoidMode>,
     /// Per robot: whether the layer bent its travel at the last tick.
@@ -138,12 +140,20 @@ impl ObstacleAvoidance {
         Some(Self {
             band,
             config: config.clone(),
-            target,
+            goals: vec![target; rows],
             max_speed,
             modes: vec![AvoidMode::Free; rows],
             bending: vec![false; rows],
             last_follow: vec![None; rows],
         })
+    }
+
+    /// Where each robot is driving, one point per row: a packed fleet's
+    /// robots drive to their slots, and which side of a band is "behind"
+    /// and when a follow may end depend on that point, not the target.
+    /// `goals` are those of the rows from `first_row` on.
+    pub fn set_goals(&mut self, first_row: usize, goals: &[[f64; 2]]) {
+        self.goals[first_row..first_row + goals.len()].copy_from_slice(goals);
     }
 
     /// Robot `row`'s mode.
@@ -203,7 +213,8 @@ impl ObstacleAvoidance {
             _ => {}
         }
         let n = self.normal(x, y);
-        let to_target = [self.target[0] - x, self.target[1] - y];
+        let goal = self.goals[row];
+        let to_target = [goal[0] - x, goal[1] - y];
         let target_distance = to_target[0].hypot(to_target[1]);
         let target_dir = if target_distance > 1e-9 {
             [
@@ -222,7 +233,7 @@ impl ObstacleAvoidance {
             sense,
         } = self.modes[row]
         {
-            if self.may_leave([x, y], n, hit_distance) {
+            if self.may_leave([x, y], n, hit_distance, goal) {
                 self.modes[row] = AvoidMode::Free;
                 self.last_follow[row] = Some((sense, [x, y]));
             }
@@ -258,7 +269,7 @@ impl ObstacleAvoidance {
                     _ => None,
                 };
                 let sense = self
-                    .shorter_way_round([x, y], target_distance)
+                    .shorter_way_round([x, y], target_distance, goal)
                     .or(repeat)
                     .unwrap_or(sense);
                 self.modes[row] = AvoidMode::Following {
@@ -300,21 +311,21 @@ impl ObstacleAvoidance {
         }
     }
 
-    /// Whether a follow that began `hit_distance` from the target may end
-    /// at `p`, where the band's outward normal is `n`: nearer the target,
-    /// with the target on the free side.
-    fn may_leave(&self, p: [f64; 2], n: [f64; 2], hit_distance: f64) -> bool {
-        let to_target = [self.target[0] - p[0], self.target[1] - p[1]];
+    /// Whether a follow that began `hit_distance` from `goal` may end at
+    /// `p`, where the band's outward normal is `n`: nearer the goal, with
+    /// the goal on the free side.
+    fn may_leave(&self, p: [f64; 2], n: [f64; 2], hit_distance: f64, goal: [f64; 2]) -> bool {
+        let to_target = [goal[0] - p[0], goal[1] - p[1]];
         let distance = to_target[0].hypot(to_target[1]);
         distance < hit_distance - LEAVE_PROGRESS_M && (distance < 1e-9 || dot(to_target, n) >= 0.0)
     }
 
     /// The sense (+1 or −1, as [`AvoidMode::Following`]) in which a follow
-    /// beginning at `start`, `hit_distance` from the target, reaches a
+    /// beginning at `start`, `hit_distance` from `goal`, reaches a
     /// point where it may leave after the shorter way along the contour
     /// `follow_distance_m` outside the band; `None` where neither does
     /// within [`PROBE_REACH_M`] (or the contour closes first).
-    fn shorter_way_round(&self, start: [f64; 2], hit_distance: f64) -> Option<f64> {
+    fn shorter_way_round(&self, start: [f64; 2], hit_distance: f64, goal: [f64; 2]) -> Option<f64> {
         // The probe's steps along the contour in `sense` to the first point
         // where the follow may leave, within `most` steps.
         let way = |sense: f64, most: usize| -> Option<usize> {
@@ -336,7 +347,7 @@ impl ObstacleAvoidance {
                     p = [p[0] - off * n[0], p[1] - off * n[1]];
                 }
                 n = self.normal(p[0], p[1]);
-                if self.may_leave(p, n, hit_distance) {
+                if self.may_leave(p, n, hit_distance, goal) {
                     return Some(k);
                 }
                 // Round the whole contour without a way out.

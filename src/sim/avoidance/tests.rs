@@ -126,6 +126,24 @@ fn a_robot_sent_straight_at_a_wall_goes_round_it_without_entering_the_band() {
     );
 }
 
+/// Whether the goal lies behind the band is judged from each robot's own
+/// goal ([`ObstacleAvoidance::set_goals`], a packed fleet's slots): a
+/// robot whose goal is on its own side of a wall is not sent round it.
+#[test]
+fn a_follow_begins_only_where_the_robots_own_goal_is_behind_the_band() {
+    let wall = obstacles(&[
+        "shape = \"cuboid\"\nhalf_extents_m = [0.5, 4.0, 0.5]\nposition_m = [-5.0, 0.0, 0.5]",
+    ]);
+    let mut to_target = layer(&wall);
+    assert_eq!(drive(&mut to_target, [-12.0, 0.3, 0.0], 10.0).follows, 1);
+    let mut to_own_goal = layer(&wall);
+    // Short of the band (its near edge at x = -6.7).
+    to_own_goal.set_goals(0, &[[-9.0, 0.3]]);
+    let d = drive(&mut to_own_goal, [-12.0, 0.3, 0.0], 10.0);
+    assert_eq!(d.follows, 0, "no follow towards a goal on this side");
+    assert!(d.closest >= 0.0, "entered the band: {:.3} m", d.closest);
+}
+
 #[test]
 fn a_robot_inside_a_pocket_facing_away_from_the_target_gets_out() {
     // A U whose closed side faces the target: the robot starts inside,
@@ -209,7 +227,10 @@ fn a_follow_goes_the_shorter_way_round() {
     // east (sense −1 on the top face, whose counterclockwise tangent points
     // west).
     let hit = [-1.5, 6.9];
-    assert_eq!(a.shorter_way_round(hit, hit[0].hypot(hit[1])), Some(1.0));
+    assert_eq!(
+        a.shorter_way_round(hit, hit[0].hypot(hit[1]), [0.0, 0.0]),
+        Some(1.0)
+    );
     // Mirrored, the other way.
     let mirrored = [
         "shape = \"cuboid\"\nhalf_extents_m = [4.0, 0.4, 0.5]\nposition_m = [2.0, 5.0, 0.5]",
@@ -217,7 +238,7 @@ fn a_follow_goes_the_shorter_way_round() {
     ];
     let b = layer(&obstacles(&mirrored));
     assert_eq!(
-        b.shorter_way_round([1.5, 6.9], 1.5f64.hypot(6.9)),
+        b.shorter_way_round([1.5, 6.9], 1.5f64.hypot(6.9), [0.0, 0.0]),
         Some(-1.0)
     );
     // A closed ring round the start has no way out either way.
@@ -227,7 +248,7 @@ fn a_follow_goes_the_shorter_way_round() {
         "shape = \"cuboid\"\nhalf_extents_m = [0.4, 6.4, 0.5]\nposition_m = [-6.0, 12.0, 0.5]",
         "shape = \"cuboid\"\nhalf_extents_m = [0.4, 6.4, 0.5]\nposition_m = [6.0, 12.0, 0.5]",
     ]));
-    assert_eq!(ring.shorter_way_round([0.0, 8.5], 8.5), None);
+    assert_eq!(ring.shorter_way_round([0.0, 8.5], 8.5, [0.0, 0.0]), None);
     // Driven: round the free end and home, well inside the time the long
     // way (about 35 m along the band at 0.8 m/s) would take.
     let mut a = layer(&obstacles(&l_shape));
