@@ -19,7 +19,9 @@
 //! horizon a robot drives onto its slot and parks there, turned along the
 //! lattice's rows (so parked neighbours leave latecomers room to turn);
 //! the slots are re-assigned from where the robots are every
-//! [`REASSIGN_S`]. The
+//! [`REASSIGN_S`]. A robot that comes no nearer its slot for [`STALL_S`]
+//! is jammed (its neighbours hold both its turn and its drive): it backs
+//! out of the pack, straight, away from the mean, and seeks again. The
 //! separation layer still filters every command. Where the target holds
 //! the fleet (and for one robot, or more than [`MAX_SLOTTED_FLEET`]),
 //! `pack` re-centres as `recentre` does.
@@ -63,6 +65,16 @@ const TURN_GAIN_PER_S: f64 = 2.0;
 /// A robot keeps its sense (forwards or backwards) until the slot lies
 /// this far (rad) beyond its side: no chatter with the slot abeam.
 const SENSE_HYSTERESIS_RAD: f64 = 0.3;
+/// A robot past its horizon, off its slot, that has not moved (by
+/// `STALL_MOVE_M`, 5 cm) in this long (s) is jammed (neighbours hold its
+/// turn and its drive) and backs out of the pack.
+pub const STALL_S: f64 = 4.0;
+const STALL_MOVE_M: f64 = 0.05;
+/// The back-out: this long (s), straight along its heading whichever way
+/// leads away from the target mean (no turn: its neighbours hold that),
+/// at this fraction of the speed limit.
+const RETREAT_S: f64 = 2.0;
+const RETREAT_SPEED: f64 = 0.3;
 
 /// The slots of a fleet, for one group of rows (the robots, or their
 /// kinematic twins).
@@ -84,6 +96,13 @@ pub struct Packing {
     /// Per row: parked on its slot; +1 driving forwards to it, −1 backwards.
     parked: Vec<bool>,
     sense: Vec<f64>,
+    /// Per row: where it last moved, ticks since then, and ticks of
+    /// back-out left.
+    moved_at: Vec<[f64; 2]>,
+    since_moved: Vec<usize>,
+    retreat_left: Vec<usize>,
+    stall_ticks: usize,
+    retreat_ticks: usize,
 }
 
 impl Packing {
@@ -124,6 +143,11 @@ impl Packing {
             reassign_ticks: ((REASSIGN_S / period_s).round() as usize).max(1),
             parked: vec![false; n],
             sense: vec![1.0; n],
+            moved_at: vec![[f64::INFINITY; 2]; n],
+            since_moved: vec![0; n],
+            retreat_left: vec![0; n],
+            stall_ticks: ((STALL_S / period_s).round() as usize).max(1),
+            retreat_ticks: ((RETREAT_S / period_s).round() as usize).max(1),
         })
     }
 
@@ -200,10 +224,35 @@ impl Packing {
         {
             if past(t) {
                 let slot = self.goals[row];
+                let at = self.moved_at[row];
+                if self.parked[row] || (s[0] - at[0]).hypot(s[1] - at[1]) > STALL_MOVE_M {
+                    self.moved_at[row] = [s[0], s[1]];
+                    self.since_moved[row] = 0;
+                } else if self.retreat_left[row] == 0 {
+                    self.since_moved[row] += 1;
+                    if self.since_moved[row] >= self.stall_ticks {
+                        self.since_moved[row] = 0;
+                        self.retreat_left[row] = self.retreat_ticks;
+                    }
+                }
+                if self.retreat_left[row] > 0 {
+                    self.retreat_left[row] -= 1;
+                    u.copy_from_slice(&self.back_out([s[0], s[1], s[2]]));
+                    continue;
+                }
                 let (parked, sense) = (&mut self.parked[row], &mut self.sense[row]);
                 u.copy_from_slice(&seek([s[0], s[1], s[2]], slot, self.limits, parked, sense));
             }
         }
+    }
+
+    /// The back-out of a jammed robot at `s` (x, y, θ): straight along its
+    /// heading, forwards or backwards, whichever leads away from the mean.
+    fn back_out(&self, s: [f64; 3]) -> [f64; 2] {
+        let out = [s[0] - self.mean[0], s[1] - self.mean[1]];
+        let along = out[0] * s[2].cos() + out[1] * s[2].sin();
+        let speed = RETREAT_SPEED * self.limits[0];
+        [if along >= 0.0 { speed } else { -speed }, 0.0]
     }
 }
 

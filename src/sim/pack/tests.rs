@@ -212,3 +212,44 @@ fn the_seek_drives_onto_the_slot_and_parks() {
     assert!(along_rows <= ALIGNED_RAD, "heading {:.3} rad", s[2]);
     assert_eq!(seek(s, slot, limits, &mut parked, &mut sense), [0.0, 0.0]);
 }
+
+#[test]
+fn a_jammed_robot_backs_out_of_the_pack_then_seeks_again() {
+    let (period, limits) = (0.05, [1.0, 2.0]);
+    let mut p = Packing::new([0.0, 0.0], ISO, 2, 0.6035, 0.1, None, 40.0, period, limits).unwrap();
+    // Each robot a metre off its slot, turned across the way to it, and
+    // held there (its neighbours block every command it gets).
+    let mut seen = [0.0; 6];
+    p.show(&[0.0, 0.0], &[5.0, 0.0, 0.0, -5.0, 0.0, 0.0], &mut seen);
+    let slots: Vec<[f64; 2]> = p.goals().to_vec();
+    let states: Vec<f64> = slots
+        .iter()
+        .flat_map(|s| {
+            let out = [s[0] / s[0].hypot(s[1]), s[1] / s[0].hypot(s[1])];
+            [
+                s[0] + out[0],
+                s[1] + out[1],
+                out[1].atan2(out[0]) + FRAC_PI_2,
+            ]
+        })
+        .collect();
+    let (stall, retreat) = ((STALL_S / period) as usize, (RETREAT_S / period) as usize);
+    let mut controls = [0.0; 4];
+    for tick in 0..stall + retreat + 5 {
+        p.steer(&[40.0, 40.0], &states, &mut controls);
+        for r in 0..2 {
+            let (s, u) = (&states[3 * r..3 * r + 3], &controls[2 * r..2 * r + 2]);
+            let backing_out = tick >= stall && tick < stall + retreat;
+            if backing_out {
+                // Straight (no turn), away from the target mean.
+                let away = u[0] * (s[0] * s[2].cos() + s[1] * s[2].sin());
+                assert_eq!(u[1], 0.0, "tick {tick}");
+                assert!((u[0].abs() - RETREAT_SPEED * limits[0]).abs() < 1e-12);
+                assert!(away >= 0.0, "tick {tick}: {u:?} at {s:?}");
+            } else {
+                // The seek: it turns towards its slot.
+                assert!(u[1].abs() > 0.5, "tick {tick}: {u:?}");
+            }
+        }
+    }
+}
