@@ -140,6 +140,19 @@ fn the_recording_shows_the_slots_of_the_report() {
     assert!((closest - p.spacing_m).abs() < 1e-5, "{closest} {p:?}");
 }
 
+/// A sweep's run list carries the report's packing, so a fleet sweep can be
+/// judged on its slots too.
+#[test]
+fn a_sweeps_run_list_carries_the_packing_of_the_report() {
+    let scenario = with("fleet16.toml", &[("duration_s", 2.0.into())]);
+    let swept = husky_sim::sweep::final_distances(&scenario, 1).unwrap();
+    let report = run(&scenario, 1);
+    let packing = report.fleet.interaction.packing.expect("slots");
+    assert_eq!(swept.packing, Some(packing));
+    assert_eq!(packing.slots, 16);
+    assert_eq!(swept.recentre_offset_m, None);
+}
+
 #[test]
 fn without_the_separation_layer_the_same_robots_collide() {
     // The policy alone (held past the horizon, no slots), and with the

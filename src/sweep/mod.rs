@@ -11,8 +11,8 @@
 mod merge;
 mod table;
 
-use crate::report::RobotDrive;
 pub use crate::report::{DistanceStats, DriveStats};
+use crate::report::{PackingReport, RobotDrive};
 pub use merge::merge;
 pub use table::{describe, table, table_csv, table_text, VariantRow};
 
@@ -198,6 +198,13 @@ pub struct SweepRun {
     /// the joints).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wheel_model: Option<WheelModel>,
+    /// What steered the crowd about the policy (the report's
+    /// `fleet.interaction`): the re-centring servo's final offset (m) ...
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recentre_offset_m: Option<[f64; 2]>,
+    /// ... or how the fleet packed into its slots.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub packing: Option<PackingReport>,
 }
 
 /// One robot's end and its encounters with the other robots.
@@ -426,6 +433,8 @@ pub fn run_sweep(
                             target: Some(f.target),
                             success_radius_m: f.success_radius_m,
                             wheel_model: Some(f.wheel_model),
+                            recentre_offset_m: f.recentre_offset_m,
+                            packing: f.packing,
                         }),
                     // A run cut short by Ctrl-C is not a result.
                     Err(Error::Interrupted) => break,
@@ -503,6 +512,10 @@ pub struct FinalDistances {
     pub success_radius_m: f64,
     /// The wheel model the run resolved (`robot.wheel_model`).
     pub wheel_model: WheelModel,
+    /// The re-centring servo's final offset (m), if it ran.
+    pub recentre_offset_m: Option<[f64; 2]>,
+    /// How the fleet packed into its slots, if it had them.
+    pub packing: Option<PackingReport>,
 }
 
 /// Run `scenario` at `seed` without recording.
@@ -539,5 +552,7 @@ pub fn final_distances(scenario: &Scenario, seed: u64) -> Result<FinalDistances>
         },
         success_radius_m: r.target.success_radius_m,
         wheel_model: r.wheel_model,
+        recentre_offset_m: r.fleet.interaction.recentre_offset_m,
+        packing: r.fleet.interaction.packing,
     })
 }
