@@ -4,7 +4,8 @@
 use super::{
     DistanceStats, DistributionMatch, DriveStats, FleetInteraction, FleetReport,
     KinematicRobotReport, PackingReport, PlanarPose, ReportMeta, RobotDrive, RobotReport,
-    RunReport, TransferGap, MIN_PATH_RATIO_CHORD_M, REPORT_FORMAT, REPORT_FORMAT_VERSION,
+    RunReport, SlotsMeta, TransferGap, MIN_PATH_RATIO_CHORD_M, REPORT_FORMAT,
+    REPORT_FORMAT_VERSION,
 };
 use crate::sim::events::REVERSAL_DEAD_BAND_MPS;
 use crate::sim::observe::{RunEvent, RunObserver, SceneInfo, TickFrame};
@@ -249,9 +250,7 @@ impl ReportBuilder {
                     .crowd
                     .slots
                     .as_ref()
-                    .map(|(slots, assigned, spacing_m)| {
-                        packing_report(slots, assigned, *spacing_m, &robots, meta.target.mean_m)
-                    }),
+                    .map(|s| packing_report(s, &robots, meta.target.mean_m)),
             },
         };
         RunReport {
@@ -332,22 +331,17 @@ impl RunObserver for ReportBuilder {
     }
 }
 
-/// How the robots ended against their `slots` (`assigned[i]`: robot i's).
-fn packing_report(
-    slots: &[[f64; 2]],
-    assigned: &[usize],
-    spacing_m: f64,
-    robots: &[RobotReport],
-    mean: [f64; 2],
-) -> PackingReport {
+/// How the robots ended against their slots.
+fn packing_report(meta: &SlotsMeta, robots: &[RobotReport], mean: [f64; 2]) -> PackingReport {
+    let slots = &meta.slots;
     let errors: Vec<f64> = robots
         .iter()
-        .zip(assigned)
+        .zip(&meta.assigned)
         .map(|(r, &j)| (r.final_pose.x_m - slots[j][0]).hypot(r.final_pose.y_m - slots[j][1]))
         .collect();
     PackingReport {
         slots: slots.len(),
-        spacing_m,
+        spacing_m: meta.spacing_m,
         farthest_slot_m: slots
             .iter()
             .map(|s| (s[0] - mean[0]).hypot(s[1] - mean[1]))

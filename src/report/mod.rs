@@ -275,9 +275,19 @@ pub struct PackingReport {
 pub struct CrowdMeta {
     /// The re-centring servo's final offset (m), if it ran.
     pub recentre_offset_m: Option<[f64; 2]>,
-    /// The slots (m), each robot's slot at the end (indices into them) and
-    /// the lattice spacing (m), if they were used.
-    pub slots: Option<(Vec<[f64; 2]>, Vec<usize>, f64)>,
+    /// The slots, if they were used.
+    pub slots: Option<SlotsMeta>,
+}
+
+/// A fleet's slots at the end of a run, for [`PackingReport`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SlotsMeta {
+    /// The slots (m).
+    pub slots: Vec<[f64; 2]>,
+    /// Each robot's slot at the end (indices into `slots`).
+    pub assigned: Vec<usize>,
+    /// The lattice spacing (m).
+    pub spacing_m: f64,
 }
 
 /// Wall-clock figures (not reproducible; everything else is).

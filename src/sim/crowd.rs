@@ -5,7 +5,7 @@
 
 use crate::config::scenario::{AfterHorizon, Scenario};
 use crate::geom::obstacles::ObstacleField;
-use crate::report::CrowdMeta;
+use crate::report::{CrowdMeta, SlotsMeta};
 use crate::sim::pack::Packing;
 use crate::sim::recentre::Recentring;
 use crate::sim::separation::Footprint;
@@ -152,14 +152,14 @@ impl CrowdSteering {
             },
             Layer::Pack([robots, _]) => CrowdMeta {
                 recentre_offset_m: None,
-                slots: Some((
-                    robots.slots().to_vec(),
-                    robots
+                slots: Some(SlotsMeta {
+                    slots: robots.slots().to_vec(),
+                    assigned: robots
                         .assignment()
                         .map(<[usize]>::to_vec)
                         .unwrap_or_default(),
-                    robots.spacing_m(),
-                )),
+                    spacing_m: robots.spacing_m(),
+                }),
             },
         }
     }
