@@ -9,7 +9,6 @@ use crate::report::{CrowdMeta, SlotsMeta};
 use crate::sim::pack::Packing;
 use crate::sim::recentre::Recentring;
 use crate::sim::separation::Footprint;
-use crate::sim::setup::radius_of_extent;
 
 // One per run: the variants' sizes do not matter.
 #[allow(clippy::large_enum_variant)]
@@ -50,7 +49,7 @@ impl CrowdSteering {
         let period = sc.control_dt();
         let margin = f.separation.margin_m;
         let packing = (after == AfterHorizon::Pack).then(|| {
-            let reach = radius_of_extent(extent);
+            let reach = Footprint::of_extent(extent).reach();
             let specs: Vec<_> = f.obstacles.iter().map(|o| o.footprint()).collect();
             let grown = ObstacleField::grown(&specs, reach + margin);
             let (mean, cov) = (t.mean_m, t.covariance_m2);

@@ -40,7 +40,6 @@ use crate::sim::observe::{RobotFrame, RunEvent, RunObserver, TickFrame, Unicycle
 use crate::sim::reentry::ScheduleReentry;
 use crate::sim::safety::SlideFilter;
 use crate::sim::separation::{Footprint, SeparationFilter, EXACT_MOTION_CLOSING_MPS};
-use crate::sim::setup::radius_of_extent;
 use crate::sim::world::SimWorld;
 use std::path::Path;
 use std::time::Instant;
@@ -213,7 +212,7 @@ fn run_inner(
             ObstacleAvoidance::new(
                 &sc.file.avoidance,
                 &sc.file.obstacles,
-                radius_of_extent(world.planar_extent(0)),
+                Footprint::of_extent(world.planar_extent(0)).reach(),
                 target,
                 drive.max_speed_mps,
                 rows,

@@ -12,6 +12,7 @@ use crate::sim::commander::{Commander, PolicyCommander};
 use crate::sim::drive::DiffDrive;
 use crate::sim::observe::SceneInfo;
 use crate::sim::robot::{RobotModel, RobotParams};
+use crate::sim::separation::Footprint;
 use crate::sim::world::SimWorld;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -255,13 +256,7 @@ pub fn robot_params(scenario: &Scenario) -> RobotParams {
 pub fn footprint_radius(scenario: &Scenario) -> Result<f64> {
     let mut world = empty_world(scenario)?;
     world.spawn_robot(0.0, 0.0, 0.0)?;
-    Ok(radius_of_extent(world.planar_extent(0)))
-}
-
-/// The farthest corner of a planar extent `[x0, x1, y0, y1]` (the base
-/// frame, [`SimWorld::planar_extent`]) from the base origin.
-pub fn radius_of_extent([x0, x1, y0, y1]: [f64; 4]) -> f64 {
-    x0.abs().max(x1.abs()).hypot(y0.abs().max(y1.abs()))
+    Ok(Footprint::of_extent(world.planar_extent(0)).reach())
 }
 
 /// The scenario's world with its robot model loaded, without obstacles or robots.

@@ -32,8 +32,9 @@ impl Footprint {
         [[a[0], a[1]], [b[0], a[1]], [b[0], b[1]], [a[0], b[1]]]
     }
 
-    /// The largest distance of a corner from the base origin, m.
-    pub(super) fn reach(&self) -> f64 {
+    /// The largest distance of a corner from the base origin, m: the
+    /// radius of the disc the robot sweeps turning on the spot.
+    pub fn reach(&self) -> f64 {
         self.corners()
             .iter()
             .map(|c| c[0].hypot(c[1]))
