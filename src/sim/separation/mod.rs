@@ -277,7 +277,8 @@ impl SeparationFilter {
             .map(|r| r.stalled >= self.stall_ticks)
             .collect();
         let mut neighbours_stuck = vec![true; rows];
-        // Whether a robot earlier in the fleet drives alongside this one.
+        // Whether a robot earlier in the fleet drives alongside this one
+        // (waiting for a parked one to draw ahead would be for ever).
         let mut alongside = vec![false; rows];
         for (k, &i) in order.iter().enumerate() {
             for &j in &order[k + 1..] {
@@ -301,7 +302,10 @@ impl SeparationFilter {
                 }
                 neighbours_stuck[i] &= !grew_i || stuck_before[j];
                 neighbours_stuck[j] &= !grew_j || stuck_before[i];
-                if (grew_i || grew_j) && self.abreast(&states[3 * i..], &states[3 * j..]) {
+                if (grew_i || grew_j)
+                    && controls[2 * i.min(j)].abs() > BLOCKED_MIN_COMMAND * self.limits[0]
+                    && self.abreast(&states[3 * i..], &states[3 * j..])
+                {
                     alongside[i.max(j)] = true;
                 }
                 inward_blocker[i] |=

@@ -173,6 +173,30 @@ fn robots_alongside_that_both_want_to_turn_get_staggered() {
     assert!(nearest > 0.1 - 0.02, "nearest {nearest}");
 }
 
+#[test]
+fn a_robot_alongside_a_parked_one_drives_on() {
+    // As above, but robot 0 is parked (commanded (0, 0)): robot 1 does not
+    // wait for it to draw ahead (it never would: fleet16 seed 339 stood so
+    // for 40 s); it drives on past it, its turn held until it is clear.
+    let target = [30.0, -15.0];
+    let mut f = filter_towards(target);
+    let mut s = vec![0.0, 0.0, 0.0, 0.0, -0.8, 0.0];
+    let mut waited = 0;
+    for _ in 0..40 {
+        let mut controls = vec![0.0; 4];
+        controls[2] = 1.0;
+        controls[3] = (2.0 * heading_error(&s, 1, target)).clamp(-2.0, 2.0);
+        let mut changed = [false; 2];
+        f.apply(&s, &mut controls, &mut changed);
+        waited += usize::from(controls[2].abs() < 0.05);
+        assert!(footprint_gap(&f, &s[..3], &s[3..]) > 0.1 - 0.02, "{s:?}");
+        step_unicycles(&mut s, &controls);
+    }
+    assert_eq!(waited, 0, "robot 1 waited for a parked robot: {s:?}");
+    assert!(s[3] > 1.5, "robot 1 did not pass robot 0: {s:?}");
+    assert_eq!(&s[..3], &[0.0, 0.0, 0.0], "robot 0 stayed parked");
+}
+
 /// Two robots on the x axis, `gap` m between their noses, facing each
 /// other, commanded `(v, ω)` each.
 fn nose_to_nose(gap: f64, v: f64, w: f64) -> ([f64; 4], [bool; 2]) {
