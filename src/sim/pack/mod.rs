@@ -19,7 +19,7 @@
 //! horizon a robot drives onto its slot and parks there, turned along the
 //! lattice's rows (so parked neighbours leave latecomers room to turn);
 //! the slots are re-assigned from where the robots are every
-//! [`REASSIGN_S`]. A robot that comes no nearer its slot for [`STALL_S`]
+//! [`REASSIGN_S`]. A robot off its slot that has not moved for [`STALL_S`]
 //! is jammed (its neighbours hold both its turn and its drive): it backs
 //! out of the pack, straight, away from the mean, and seeks again. The
 //! separation layer still filters every command. Where the target holds
@@ -34,6 +34,7 @@ pub use lattice::{hexagonal_slots, least_squares_assignment, robots_per_cell_at_
 
 use crate::geom::obstacles::ObstacleField;
 use crate::geom::wrap_angle;
+use crate::sim::separation::{outward_sense, ticks_in};
 use std::f64::consts::{FRAC_PI_2, PI};
 
 /// Room (m) added to the lattice spacing beyond footprint and margin, for
@@ -140,14 +141,14 @@ impl Packing {
             assigned: None,
             goals: Vec::new(),
             reassign_in: 0,
-            reassign_ticks: ((REASSIGN_S / period_s).round() as usize).max(1),
+            reassign_ticks: ticks_in(REASSIGN_S, period_s) as usize,
             parked: vec![false; n],
             sense: vec![1.0; n],
             moved_at: vec![[f64::INFINITY; 2]; n],
             since_moved: vec![0; n],
             retreat_left: vec![0; n],
-            stall_ticks: ((STALL_S / period_s).round() as usize).max(1),
-            retreat_ticks: ((RETREAT_S / period_s).round() as usize).max(1),
+            stall_ticks: ticks_in(STALL_S, period_s) as usize,
+            retreat_ticks: ticks_in(RETREAT_S, period_s) as usize,
         })
     }
 
@@ -249,10 +250,10 @@ impl Packing {
     /// The back-out of a jammed robot at `s` (x, y, θ): straight along its
     /// heading, forwards or backwards, whichever leads away from the mean.
     fn back_out(&self, s: [f64; 3]) -> [f64; 2] {
-        let out = [s[0] - self.mean[0], s[1] - self.mean[1]];
-        let along = out[0] * s[2].cos() + out[1] * s[2].sin();
-        let speed = RETREAT_SPEED * self.limits[0];
-        [if along >= 0.0 { speed } else { -speed }, 0.0]
+        [
+            outward_sense(&s, self.mean) * RETREAT_SPEED * self.limits[0],
+            0.0,
+        ]
     }
 }
 

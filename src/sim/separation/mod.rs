@@ -490,7 +490,7 @@ impl SeparationFilter {
 }
 
 /// The whole control ticks in `seconds` (at least one) at `period_s`.
-fn ticks_in(seconds: f64, period_s: f64) -> u32 {
+pub(crate) fn ticks_in(seconds: f64, period_s: f64) -> u32 {
     (seconds / period_s).round().max(1.0) as u32
 }
 
@@ -505,7 +505,7 @@ fn driving_sense(u0: [f64; 2]) -> f64 {
 
 /// +1 where driving forwards takes a robot at `s` (x, y, θ) away from
 /// `target`, −1 where reversing does.
-fn outward_sense(s: &[f64], target: [f64; 2]) -> f64 {
+pub(crate) fn outward_sense(s: &[f64], target: [f64; 2]) -> f64 {
     let outward = [s[0] - target[0], s[1] - target[1]];
     if outward[0] * s[2].cos() + outward[1] * s[2].sin() >= 0.0 {
         1.0
