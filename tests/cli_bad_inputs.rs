@@ -420,6 +420,11 @@ fn bad_training_configs_name_the_field() {
             &["t.toml", "cost.angle_weight", "domain.angle_dims"],
         ),
         (
+            "[policy]\n",
+            "[policy]\ntarget_frame = true\n",
+            &["t.toml", "policy.target_frame", "planar pose"],
+        ),
+        (
             "kind = \"kl\"",
             "kind = \"moments\"\nangle_weight = 1.0",
             &["t.toml", "cost.angle_weight", "kl"],

@@ -439,3 +439,64 @@ fn a_passing_step_enters_the_obstacle_and_pays_for_every_step_inside() {
         "passing costs more than sliding"
     );
 }
+
+/// The target-frame inputs: the target straight ahead is (p > 0, q = 0),
+/// on the right (0, q < 0), the box radius is max(|x̂|, |ŷ|), and a start
+/// turned by a quarter turn about the centre (position and heading
+/// together) gets the same inputs, so any network commands the same
+/// controls there and drives the turned path.
+#[test]
+fn target_frame_inputs_turn_with_the_robot_about_the_target() {
+    use husky_sim::bench::physics::unicycle_meta;
+    use husky_sim::control::policy::{
+        box_radius, network_inputs, target_in_robot_frame, MlpWeights, Policy, PolicyFile,
+    };
+    let mut meta = unicycle_meta(20.0, 20.0, 44.0);
+    meta.target_frame = true;
+    meta.target_mean = vec![1.0, -2.0, 0.0];
+    // At (1, -12) facing +y the target is 10 m ahead; facing -x it is 10 m
+    // to the right (q < 0).
+    let ahead = target_in_robot_frame(&[1.0, -12.0, std::f64::consts::FRAC_PI_2], &meta);
+    assert!(
+        (ahead[0] - 0.5).abs() < 1e-12 && ahead[1].abs() < 1e-12,
+        "{ahead:?}"
+    );
+    let right = target_in_robot_frame(&[1.0, -12.0, std::f64::consts::PI], &meta);
+    assert!(
+        right[0].abs() < 1e-12 && (right[1] + 0.5).abs() < 1e-12,
+        "{right:?}"
+    );
+    assert!((box_radius(&[1.0, -12.0, 0.3], &meta) - 0.6).abs() < 1e-12);
+    let mut inputs = [0f32; 3];
+    network_inputs(&[1.0, -12.0, std::f64::consts::PI], &meta, &mut inputs);
+    for (got, want) in inputs.iter().zip([0.0, -0.5, 0.6]) {
+        assert!((got - want).abs() < 1e-6, "{inputs:?}");
+    }
+    // A random network of the input width 3 + time, the target at the centre.
+    meta.target_mean = vec![0.0; 3];
+    let device = Device::flex();
+    let net = Mlp::init(&[4, 16, 2], &mut ChaCha8Rng::seed_from_u64(5), &device).to_weights();
+    let policy = Policy::from_file(
+        PolicyFile::new(meta.clone(), MlpWeights::clone(&net)),
+        Path::new("<test>"),
+    )
+    .unwrap();
+    let (x, y, th) = (7.0, 3.0, 0.4);
+    let mut u = [0.0; 2];
+    policy.act_batch(&[x, y, th], 10.0, &mut u);
+    for quarter in [1.0f64, 2.0, -1.0] {
+        let turn = quarter * std::f64::consts::FRAC_PI_2;
+        let (s, c) = turn.sin_cos();
+        let turned = [c * x - s * y, s * x + c * y, th + turn];
+        let mut v = [0.0; 2];
+        policy.act_batch(&turned, 10.0, &mut v);
+        assert!(
+            (u[0] - v[0]).abs() < 1e-5 && (u[1] - v[1]).abs() < 1e-5,
+            "turned by {turn}: {v:?} against {u:?}"
+        );
+    }
+    // A policy file that claims target-frame inputs for another state is refused.
+    let mut bad = meta;
+    bad.angle_dims = vec![];
+    assert!(Policy::from_file(PolicyFile::new(bad, net), Path::new("<test>")).is_err());
+}

@@ -240,6 +240,14 @@ fn fused_epoch_matches_burn_with_the_running_cost_on_the_controls() {
     eprintln!("husky, all of it and cos/sin headings: cost {c:.1e}, gradient {g:.1e}");
     let (c, g) = compare(&config, &mut FusedEngine::portable(), 3);
     eprintln!("the same, portable: cost {c:.1e}, gradient {g:.1e}");
+    // And with the target in the robot's frame as the only state input,
+    // the target off the origin so that its mean enters the inputs.
+    config.policy.target_frame = true;
+    config.target.mean = vec![1.5, -2.0, 0.0];
+    let (c, g) = compare(&config, &mut FusedEngine::new(), 2);
+    eprintln!("husky with target-frame inputs: cost {c:.1e}, gradient {g:.1e}");
+    let (c, g) = compare(&config, &mut FusedEngine::portable(), 3);
+    eprintln!("the same, portable: cost {c:.1e}, gradient {g:.1e}");
     let mut notebook = bench_config(120);
     notebook.cost.reverse_weight = 0.3;
     notebook.cost.effort_weight = 0.1;

@@ -115,6 +115,7 @@ pub fn unicycle_meta(half_extent_m: f64, input_scale_m: f64, horizon_s: f64) -> 
         crate_version: env!("CARGO_PKG_VERSION").into(),
         trained_on: None,
         cos_sin_angles: false,
+        target_frame: false,
     }
 }
 

@@ -83,6 +83,12 @@ pub struct PolicyMeta {
     /// the time input (see [`network_inputs`]). Default false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub cos_sin_angles: bool,
+    /// Whether the network's state input is the target mean in the robot's
+    /// frame, (p, q) = R(−θ)(μ − (x, y)) / [`target_frame_scale`] (state
+    /// (x, y, θ); see [`target_in_robot_frame`]), and the [`box_radius`],
+    /// instead of the state itself. Default false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub target_frame: bool,
 }
 
 /// Width of the network's input for `meta`: the state features, then time.
@@ -92,6 +98,9 @@ pub fn input_width(meta: &PolicyMeta) -> usize {
 
 /// Number of state features (time excluded).
 pub fn state_features(meta: &PolicyMeta) -> usize {
+    if meta.target_frame {
+        return 3;
+    }
     meta.state_dim
         + if meta.cos_sin_angles {
             meta.angle_dims.len()
@@ -100,9 +109,44 @@ pub fn state_features(meta: &PolicyMeta) -> usize {
         }
 }
 
+/// The length (state units) that divides the target-frame inputs: the mean
+/// of the x and y input scales, one length for both since the frame turns
+/// with the robot.
+pub fn target_frame_scale(meta: &PolicyMeta) -> f64 {
+    0.5 * (meta.state_scale[0] + meta.state_scale[1])
+}
+
+/// The target mean in the frame of a robot at pose (x, y, θ), over
+/// [`target_frame_scale`]: (p, q) = R(−θ)(μ − (x, y)) / S, p ahead, q to
+/// the left.
+pub fn target_in_robot_frame(x: &[f64], meta: &PolicyMeta) -> [f64; 2] {
+    let s = target_frame_scale(meta);
+    let (dx, dy) = (meta.target_mean[0] - x[0], meta.target_mean[1] - x[1]);
+    let (sn, cs) = x[2].sin_cos();
+    [(dx * cs + dy * sn) / s, (dy * cs - dx * sn) / s]
+}
+
+/// How far out in the domain box a position is, max(|x̂|, |ŷ|) of the
+/// scaled (x, y): 0 at the box's centre, 1 on its sides. The third
+/// target-frame input: it tells the box's corners from its sides, which
+/// the target alone cannot (a start 28 m out can only be in a corner of a
+/// 40 m square), and it is the same under quarter turns about the centre.
+pub fn box_radius(x: &[f64], meta: &PolicyMeta) -> f64 {
+    let a = ((x[0] - meta.state_offset[0]) / meta.state_scale[0]).abs();
+    let b = ((x[1] - meta.state_offset[1]) / meta.state_scale[1]).abs();
+    a.max(b)
+}
+
 /// The network's state features of one state `x` into `out` (length
 /// [`state_features`]).
 pub fn network_inputs(x: &[f64], meta: &PolicyMeta, out: &mut [f32]) {
+    if meta.target_frame {
+        let [p, q] = target_in_robot_frame(x, meta);
+        out[0] = p as f32;
+        out[1] = q as f32;
+        out[2] = box_radius(x, meta) as f32;
+        return;
+    }
     let d = meta.state_dim;
     for i in 0..d {
         let angle = meta.angle_dims.iter().position(|&a| a == i);
@@ -296,6 +340,11 @@ impl Policy {
         if m.angle_dims.iter().chain(&m.cost_dims).any(|&i| i >= d) {
             return Err(bad(
                 "`meta.angle_dims`/`meta.cost_dims` index past state_dim".into(),
+            ));
+        }
+        if m.target_frame && (d != 3 || m.angle_dims != [2] || m.target_mean.len() < 2) {
+            return Err(bad(
+                "`meta.target_frame` needs a planar pose: state_dim 3 with angle_dims [2]".into(),
             ));
         }
         let net = &file.network;

@@ -54,6 +54,7 @@ pub fn policy_meta(config: &TrainConfig, system: &dyn ControlAffine) -> Result<P
         crate_version: env!("CARGO_PKG_VERSION").into(),
         trained_on: None,
         cos_sin_angles: config.policy.cos_sin_angles,
+        target_frame: config.policy.target_frame,
     })
 }
 

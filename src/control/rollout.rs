@@ -158,7 +158,9 @@ impl Rollout<'_> {
     pub fn controls(&self, net: &Mlp, x: Tensor<2>, t_s: f64, device: &Device) -> Tensor<2> {
         let m = &self.meta;
         let [n, _] = x.dims();
-        let xn = if m.cos_sin_angles {
+        let xn = if m.target_frame {
+            Self::target_frame_features(m, x)
+        } else if m.cos_sin_angles {
             self.cos_sin_features(x)
         } else {
             let x = self.wrap_angles(x);
@@ -195,6 +197,39 @@ impl Rollout<'_> {
                 .map(|&i| x.clone().narrow(1, i, 1).sin()),
         );
         Tensor::cat(cols, 1)
+    }
+
+    /// [`super::policy::target_in_robot_frame`] and
+    /// [`super::policy::box_radius`] on tensors: `[M, 3]`.
+    fn target_frame_features(m: &super::policy::PolicyMeta, x: Tensor<2>) -> Tensor<2> {
+        let s = super::policy::target_frame_scale(m) as f32;
+        let dx = x
+            .clone()
+            .narrow(1, 0, 1)
+            .neg()
+            .add_scalar(m.target_mean[0] as f32);
+        let dy = x
+            .clone()
+            .narrow(1, 1, 1)
+            .neg()
+            .add_scalar(m.target_mean[1] as f32);
+        let theta = x.clone().narrow(1, 2, 1);
+        let (cs, sn) = (theta.clone().cos(), theta.sin());
+        let p = dx.clone() * cs.clone() + dy.clone() * sn.clone();
+        let q = dy * cs - dx * sn;
+        let pq = Tensor::cat(vec![p, q], 1).div_scalar(s);
+        let scaled_abs = |i: usize| {
+            let (off, scale) = (m.state_offset[i] as f32, m.state_scale[i] as f32);
+            x.clone()
+                .narrow(1, i, 1)
+                .sub_scalar(off)
+                .div_scalar(scale)
+                .abs()
+        };
+        let (a, b) = (scaled_abs(0), scaled_abs(1));
+        // max(a, b), differentiable as burn's abs is.
+        let radius = (a.clone() + b.clone() + (a - b).abs()).mul_scalar(0.5);
+        Tensor::cat(vec![pq, radius], 1)
     }
 
     fn wrap_angles(&self, x: Tensor<2>) -> Tensor<2> {

@@ -352,6 +352,7 @@ impl TrainConfig {
                 control_bounds: Some(vec![v_max, w_max]),
                 input_scaling: InputScaling::Domain,
                 cos_sin_angles: true,
+                target_frame: false,
                 init_from: None,
             },
             optim: OptimConfig {

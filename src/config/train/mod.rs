@@ -194,6 +194,17 @@ pub struct PolicyConfig {
     /// cos θ and sin θ). Default false.
     #[serde(default, skip_serializing_if = "is_false")]
     pub cos_sin_angles: bool,
+    /// Feed the network only the target mean in the robot's own frame,
+    /// (p, q) = R(−θ)(μ − (x, y)) over the domain's scale, and the time, for
+    /// a planar pose (x, y, θ). The policy is then the same in every
+    /// direction about the target (a start turned about μ drives the turned
+    /// path), so the final cloud cannot be off-centre or lopsided: with world
+    /// inputs that was one training's outcome among others (final means up
+    /// to 0.14 m out, clouds heavier on one side). Needs an isotropic target
+    /// in (x, y) and no obstacles (the network cannot see them). Default
+    /// false.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub target_frame: bool,
     /// Start from the weights of this policy file (relative to the config's
     /// directory; resolved on load) instead of a random initialisation, e.g.
     /// to teach an obstacle-free policy to go round obstacles. Its layer

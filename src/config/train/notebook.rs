@@ -67,6 +67,7 @@ impl TrainConfig {
                 control_bounds: None,
                 input_scaling: InputScaling::Domain,
                 cos_sin_angles: false,
+                target_frame: false,
                 init_from: None,
             },
             optim: OptimConfig {

@@ -239,6 +239,25 @@ impl TrainConfig {
                 v.positive(&format!("policy.control_bounds[{i}]"), *x)?;
             }
         }
+        if self.policy.target_frame {
+            let why = if self.state_dim() != 3 || self.domain.angle_dims != [2] {
+                Some("a planar pose (x, y, θ): 3 state coordinates, domain.angle_dims = [2]")
+            } else if self.policy.input_scaling != InputScaling::Domain {
+                Some("policy.input_scaling = \"domain\" (the inputs are scaled by the domain)")
+            } else if self.target.std[0] != self.target.std[1] {
+                Some("an isotropic target in (x, y), target.std[0] = target.std[1]: the policy is the same in every direction about the target")
+            } else if !self.obstacles.is_empty() || self.obstacles_from.is_some() {
+                Some("no [[obstacles]]: the network sees only the target, not the obstacles")
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                return Err(v.fail(
+                    "policy.target_frame",
+                    format!("false unless the task has {why}"),
+                ));
+            }
+        }
         v.in_range("optim.epochs", self.optim.epochs, 1, MAX_EPOCHS)?;
         v.positive("optim.learning_rate", self.optim.learning_rate)?;
         if let Some(end) = self.optim.final_learning_rate {

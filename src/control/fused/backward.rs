@@ -4,6 +4,7 @@
 // The kernels index several arrays with one counter.
 #![allow(clippy::needless_range_loop)]
 
+use super::forward::{abs, scaled_xy};
 use super::simd::{Simd, LANES};
 use super::*;
 use crate::control::rollout::PATH_SMOOTHING;
@@ -143,9 +144,13 @@ pub(super) fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>
             }
         }
         if k > 0 {
+            let x = &c.xs[k * d * cw..(k + 1) * d * cw];
+            if let Some(f) = &s.target_frame {
+                target_frame_backward::<S>(x, &c.gb, &c.adjx, &mut c.adj, f, cw);
+                continue;
+            }
             // Through the input normalisation (the wrap has derivative 1),
             // or through (cos θ, sin θ).
-            let x = &c.xs[k * d * cw..(k + 1) * d * cw];
             for i in 0..d {
                 if let Some(sin_row) = s.sin_row[i] {
                     for v in 0..cw / LANES {
@@ -173,6 +178,49 @@ pub(super) fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>
                         S::store(c.adj.as_mut_ptr().add(o), a);
                     }
                 }
+            }
+        }
+    }
+}
+
+/// The adjoint of the state through the target-frame inputs: `adj` =
+/// `adjx` + the input rows' adjoint `gb` through (p, q) = k R(−θ)(μ −
+/// (x, y)) (∂/∂x = −k (cos θ, −sin θ), ∂/∂y = −k (sin θ, cos θ),
+/// ∂/∂θ = k (q, −p), p and q unscaled) and the box radius.
+fn target_frame_backward<S: Simd>(
+    x: &[f32],
+    gb: &[f32],
+    adjx: &[f32],
+    adj: &mut [f32],
+    f: &TargetFrame,
+    cw: usize,
+) {
+    let k = S::splat(f.inv_scale);
+    for v in 0..cw / LANES {
+        let o = v * LANES;
+        // SAFETY: state rows 0..3 within d × cw, input rows 0..3 within
+        // (n_in + 1) × cw.
+        unsafe {
+            let [p, q, sn, cs] = super::forward::target_frame_at::<S>(x, f, cw, o);
+            let gp = S::mul(S::load(gb.as_ptr().add(o)), k);
+            let gq = S::mul(S::load(gb.as_ptr().add(cw + o)), k);
+            let gx = S::sub(S::mul(gq, sn), S::mul(gp, cs));
+            let gy = S::sub(S::splat(0.0), S::add(S::mul(gp, sn), S::mul(gq, cs)));
+            let gt = S::sub(S::mul(gp, q), S::mul(gq, p));
+            // The box radius max(|x̂|, |ŷ|): the larger carries g · sign / scale.
+            let [a, b] = scaled_xy::<S>(x, f.boxed, cw, o);
+            let g = S::load(gb.as_ptr().add(2 * cw + o));
+            let zero = S::splat(0.0);
+            let neg = S::sub(zero, g);
+            let x_wins = S::lt(abs::<S>(b), abs::<S>(a));
+            let sa = S::blend(S::lt(a, zero), neg, g);
+            let sb = S::blend(S::lt(b, zero), neg, g);
+            let gx = S::add(gx, S::blend(x_wins, S::mul(sa, S::splat(f.boxed[2])), zero));
+            let gy = S::add(gy, S::blend(x_wins, zero, S::mul(sb, S::splat(f.boxed[3]))));
+            for (row, g) in [(0, gx), (1, gy), (2, gt)] {
+                let at = row * cw + o;
+                let a = S::add(S::load(adjx.as_ptr().add(at)), g);
+                S::store(adj.as_mut_ptr().add(at), a);
             }
         }
     }

@@ -11,6 +11,10 @@ use super::*;
 /// input is folded into layer 0's bias.
 #[inline(always)]
 pub(super) fn build_input<S: Simd>(xs: &[f32], xin: &mut [f32], s: &Setup, cw: usize) {
+    if let Some(f) = &s.target_frame {
+        target_frame_input::<S>(xs, xin, f, cw);
+        return;
+    }
     let pi = S::splat(std::f64::consts::PI as f32);
     let tau = S::splat(std::f64::consts::TAU as f32);
     for i in 0..s.d {
@@ -45,6 +49,80 @@ pub(super) fn build_input<S: Simd>(xs: &[f32], xin: &mut [f32], s: &Setup, cw: u
             }
         }
     }
+}
+
+/// The target-frame inputs (p, q) = R(−θ)(μ − (x, y)) / S and the box
+/// radius into input rows 0, 1 and 2.
+#[inline(always)]
+fn target_frame_input<S: Simd>(xs: &[f32], xin: &mut [f32], f: &TargetFrame, cw: usize) {
+    for v in 0..cw / LANES {
+        let o = v * LANES;
+        // SAFETY: state rows 0..3 lie within d × cw, input rows 0..3
+        // within (n_in + 1) × cw.
+        unsafe {
+            let [p, q, _, _] = target_frame_at::<S>(xs, f, cw, o);
+            let k = S::splat(f.inv_scale);
+            S::store(xin.as_mut_ptr().add(o), S::mul(p, k));
+            S::store(xin.as_mut_ptr().add(cw + o), S::mul(q, k));
+            let [a, b] = scaled_xy::<S>(xs, f.boxed, cw, o);
+            S::store(
+                xin.as_mut_ptr().add(2 * cw + o),
+                S::max(abs::<S>(a), abs::<S>(b)),
+            );
+        }
+    }
+}
+
+/// The unscaled (p, q) of the lanes at `o` of the states `xs`, then the
+/// (sin θ, cos θ) they were made with.
+///
+/// # Safety
+/// `xs` must hold state rows 0..3 of width `cw`, and `o + LANES <= cw`.
+#[inline(always)]
+pub(super) unsafe fn target_frame_at<S: Simd>(
+    xs: &[f32],
+    f: &TargetFrame,
+    cw: usize,
+    o: usize,
+) -> [S::V; 4] {
+    let dx = S::sub(S::splat(f.target[0]), S::load(xs.as_ptr().add(o)));
+    let dy = S::sub(S::splat(f.target[1]), S::load(xs.as_ptr().add(cw + o)));
+    let (sn, cs) = super::simd::sincos::<S>(S::load(xs.as_ptr().add(2 * cw + o)));
+    [
+        S::add(S::mul(dx, cs), S::mul(dy, sn)),
+        S::sub(S::mul(dy, cs), S::mul(dx, sn)),
+        sn,
+        cs,
+    ]
+}
+
+/// |a| per lane.
+#[inline(always)]
+pub(super) fn abs<S: Simd>(a: S::V) -> S::V {
+    S::max(a, S::sub(S::splat(0.0), a))
+}
+
+/// The scaled (x̂, ŷ) of the lanes at `o` of the states `xs` (`bx`: the
+/// offsets and 1 / scales of x and y).
+///
+/// # Safety
+/// `xs` must hold state rows 0..2 of width `cw`, and `o + LANES <= cw`.
+#[inline(always)]
+pub(super) unsafe fn scaled_xy<S: Simd>(
+    xs: &[f32],
+    bx: [f32; 4],
+    cw: usize,
+    o: usize,
+) -> [S::V; 2] {
+    let a = S::mul(
+        S::sub(S::load(xs.as_ptr().add(o)), S::splat(bx[0])),
+        S::splat(bx[2]),
+    );
+    let b = S::mul(
+        S::sub(S::load(xs.as_ptr().add(cw + o)), S::splat(bx[1])),
+        S::splat(bx[3]),
+    );
+    [a, b]
 }
 
 /// The network's hidden layers and output for the input in `c.xin`, at

@@ -324,6 +324,16 @@ enum Dynamics<'a> {
     Generic(&'a dyn ControlAffine),
 }
 
+/// The target-frame inputs (p, q) = R(−θ)(μ − (x, y)) / S and the box
+/// radius max(|x̂|, |ŷ|) (input rows 0, 1 and 2, from state rows 0, 1 (x,
+/// y) and 2 (θ)): μ, 1 / S and the scaling of x and y.
+struct TargetFrame {
+    target: [f32; 2],
+    inv_scale: f32,
+    /// The box radius (input row 2): the offsets and 1 / scales of x and y.
+    boxed: [f32; 4],
+}
+
 /// Everything an epoch needs besides the buffers, in f32.
 struct Setup<'a> {
     d: usize,
@@ -342,6 +352,9 @@ struct Setup<'a> {
     sin_row: Vec<Option<usize>>,
     /// The network's state feature rows (the time row comes after them).
     n_in: usize,
+    /// The target-frame inputs (`PolicyMeta::target_frame`), instead of
+    /// the state's.
+    target_frame: Option<TargetFrame>,
     bounds: Option<Vec<f32>>,
     dynamics: Dynamics<'a>,
     layers: Vec<LayerRef<'a>>,
@@ -472,6 +485,16 @@ impl<'a> Setup<'a> {
                 sin_row[i] = Some(d + j);
             }
         }
+        let target_frame = meta.target_frame.then(|| TargetFrame {
+            target: [meta.target_mean[0] as f32, meta.target_mean[1] as f32],
+            inv_scale: (1.0 / super::policy::target_frame_scale(meta)) as f32,
+            boxed: [
+                meta.state_offset[0] as f32,
+                meta.state_offset[1] as f32,
+                (1.0 / meta.state_scale[0]) as f32,
+                (1.0 / meta.state_scale[1]) as f32,
+            ],
+        });
         let mut hoff = vec![0; layers.len()];
         let mut hsz = 0;
         for l in 1..layers.len() - 1 {
@@ -497,6 +520,7 @@ impl<'a> Setup<'a> {
             angle,
             sin_row,
             n_in,
+            target_frame,
             bounds: meta
                 .control_bounds
                 .as_ref()
