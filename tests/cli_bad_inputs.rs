@@ -420,6 +420,11 @@ fn bad_training_configs_name_the_field() {
             &["t.toml", "cost.angle_weight", "domain.angle_dims"],
         ),
         (
+            "[cost]\n",
+            "[cost]\nself_weight = 0.0\n",
+            &["t.toml", "cost.self_weight", "> 0"],
+        ),
+        (
             "[policy]\n",
             "[policy]\ntarget_frame = true\n",
             &["t.toml", "policy.target_frame", "planar pose"],

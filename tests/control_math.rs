@@ -30,12 +30,12 @@ fn gaussian(m: usize, d: usize, shift: f64, seed: u64) -> Samples {
 fn kernel_kl_is_zero_for_identical_sets_and_grows_with_separation() {
     let device = Device::flex();
     let a = samples_tensor(&gaussian(400, 2, 0.0, 1), &device);
-    let same = scalar(&kernel_kl(a.clone(), a.clone(), 0.3));
+    let same = scalar(&kernel_kl(a.clone(), a.clone(), 0.3, 1.0));
     assert!(same.abs() < 1e-5, "KL(Q|Q) = {same}");
     let mut last = -1.0;
     for shift in [0.0, 0.5, 1.0, 2.0, 4.0] {
         let b = samples_tensor(&gaussian(400, 2, shift, 2), &device);
-        let kl = scalar(&kernel_kl(a.clone(), b, 0.3));
+        let kl = scalar(&kernel_kl(a.clone(), b, 0.3, 1.0));
         assert!(
             kl > last,
             "KL must grow with separation: {kl} after {last} at shift {shift}"
@@ -46,6 +46,30 @@ fn kernel_kl_is_zero_for_identical_sets_and_grows_with_separation() {
     // well below the spread the kernel estimate overshoots it (26 here) but
     // stays finite and of that order.
     assert!(last > 4.0 && last < 50.0, "KL at shift 4 = {last}");
+}
+
+/// `self_weight` w scales each sample's own term: for samples far apart
+/// (no neighbour within the kernel) compared with themselves the self sum
+/// is w and the cross sum 1, so the estimate is ln w; for a dense set it
+/// moves by less, since the neighbours' terms do not change.
+#[test]
+fn kernel_kl_self_weight_scales_each_samples_own_term() {
+    let device = Device::flex();
+    let lattice = Samples {
+        dim: 2,
+        data: (0..50).flat_map(|i| [i as f64 * 10.0, 0.0]).collect(),
+    };
+    let far = samples_tensor(&lattice, &device);
+    for w in [1.0, 0.5, 0.25] {
+        let kl = scalar(&kernel_kl(far.clone(), far.clone(), 0.3, w));
+        assert!((kl - w.ln()).abs() < 1e-5, "w = {w}: {kl}");
+    }
+    let dense = samples_tensor(&gaussian(400, 2, 0.0, 1), &device);
+    let kl = scalar(&kernel_kl(dense.clone(), dense, 0.3, 0.25));
+    assert!(
+        kl < 0.0 && kl > 0.25f64.ln() / 2.0,
+        "dense set at w = 0.25: {kl}"
+    );
 }
 
 #[test]

@@ -296,6 +296,30 @@ fn fused_epoch_matches_burn_with_the_heading_in_the_divergence() {
     );
 }
 
+/// Each sample's own kernel term weighed below 1 (`cost.self_weight`): the
+/// same cost and gradient on both engines, and the weight changes the cost.
+#[test]
+fn fused_epoch_matches_burn_with_a_self_weight() {
+    let mut config = with_drive_terms(husky_small(100));
+    config.cost.angle_weight = 1.0;
+    config.cost.log_divergence = true;
+    let plain = config.clone();
+    config.cost.self_weight = 0.25;
+    let (c, g) = compare(&config, &mut FusedEngine::new(), 4);
+    eprintln!("husky with self weight 0.25: cost {c:.1e}, gradient {g:.1e}");
+    let net = initial_weights(&config, 4);
+    let with = FusedEngine::new()
+        .epoch(&Problem::new(&config).unwrap(), &net, false)
+        .cost;
+    let without = FusedEngine::new()
+        .epoch(&Problem::new(&plain).unwrap(), &net, false)
+        .cost;
+    assert!(
+        (with - without).abs() > 1e-3,
+        "the self weight changes the cost: {with} vs {without}"
+    );
+}
+
 #[test]
 fn fused_epoch_matches_burn_at_a_trained_network() {
     // Saturated controls, clamped and wrapped states, a cloud near its

@@ -24,11 +24,20 @@ fn log_sum_exp_rows(a: Tensor<2>) -> Tensor<2> {
 }
 
 /// The kernel KL estimate KL(Q | R) for `q: [Mq, d]`, `r: [Mr, d]`; a 1-element tensor.
-pub fn kernel_kl(q: Tensor<2>, r: Tensor<2>, bandwidth: f64) -> Tensor<1> {
+///
+/// `self_weight` weighs each sample's own term K(0) = 1 in the self sum (1:
+/// the estimate as written above; see `cost.self_weight`).
+pub fn kernel_kl(q: Tensor<2>, r: Tensor<2>, bandwidth: f64, self_weight: f64) -> Tensor<1> {
     let [mq, _] = q.dims();
     let [mr, _] = r.dims();
     let scale = -0.5 / (bandwidth * bandwidth);
-    let self_term = log_sum_exp_rows(squared_distances(q.clone(), q.clone()).mul_scalar(scale));
+    let mut self_kernel = squared_distances(q.clone(), q.clone()).mul_scalar(scale);
+    if self_weight != 1.0 {
+        // The diagonal is ln K(0) = 0: add ln w there.
+        let eye = Tensor::<2>::eye(mq, &q.device());
+        self_kernel = self_kernel + eye.mul_scalar(self_weight.ln());
+    }
+    let self_term = log_sum_exp_rows(self_kernel);
     let cross_term = log_sum_exp_rows(squared_distances(q, r).mul_scalar(scale));
     let size_correction = (mr as f64 / mq as f64).ln();
     (self_term - cross_term).mean().add_scalar(size_correction)

@@ -130,7 +130,7 @@ impl TestDraw {
             .cost
             .eval_bandwidth
             .unwrap_or_else(|| bandwidth_for(config, &self.target));
-        scalar(&divergence(config, a, b, h))
+        scalar(&divergence(config, a, b, h, 1.0))
     }
 
     /// The estimator's floor: the divergence between the two p_target draws.

@@ -96,10 +96,18 @@ pub fn divergence_features(config: &TrainConfig, x: Tensor<2>, bandwidth: f64) -
     Tensor::cat(parts, 1)
 }
 
-/// The divergence the config asks for, with kernel bandwidth `bandwidth`.
-pub fn divergence(config: &TrainConfig, q: Tensor<2>, r: Tensor<2>, bandwidth: f64) -> Tensor<1> {
+/// The divergence the config asks for, with kernel bandwidth `bandwidth`
+/// and the kernel KL's `self_weight` (`cost.self_weight` in training, 1 in
+/// evaluation).
+pub fn divergence(
+    config: &TrainConfig,
+    q: Tensor<2>,
+    r: Tensor<2>,
+    bandwidth: f64,
+    self_weight: f64,
+) -> Tensor<1> {
     match config.cost.kind {
-        CostKind::Kl => kernel_kl(q, r, bandwidth),
+        CostKind::Kl => kernel_kl(q, r, bandwidth, self_weight),
         CostKind::Moments => moment_distance(q, r),
     }
 }
@@ -231,6 +239,7 @@ impl<'a> Problem<'a> {
                     divergence_features(self.config, x.clone(), h),
                     f.clone(),
                     h,
+                    self.config.cost.self_weight,
                 )
             })
             .collect();

@@ -124,6 +124,15 @@ pub struct CostConfig {
     /// (default) leaves the angles out.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub angle_weight: f64,
+    /// Weight of each sample's own kernel term K(0) = 1 in the kernel KL's
+    /// self sum, in training only (in (0, 1]; default 1, the paper's
+    /// estimate; `eval` and the validation always use 1). At a few hundred
+    /// samples a sample in the target's tail has almost no neighbour within
+    /// δ, so its own term props up its density estimate and the estimate
+    /// is lowest for a cloud with its tail cut (docs/training.md); a weight
+    /// below 1 moves it towards the leave-one-out estimate.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub self_weight: f64,
     /// Bandwidth δ (state units) of the kernel KL that `eval` reports
     /// (default: the training kernel at the target). Fixing it keeps reported
     /// figures comparable when the training kernel changes.
@@ -147,4 +156,12 @@ pub enum ObstacleContact {
 
 fn default_bandwidth() -> f64 {
     0.1
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn is_one(x: &f64) -> bool {
+    *x == 1.0
 }

@@ -345,6 +345,7 @@ impl TrainConfig {
                 drive_ramp_epochs: 0,
                 drive_floor: RECIPE.drive_floor,
                 eval_bandwidth: None,
+                self_weight: 1.0,
                 angle_weight: RECIPE.angle_weight,
             },
             policy: PolicyConfig {

@@ -60,6 +60,7 @@ impl TrainConfig {
                 drive_ramp_epochs: 0,
                 drive_floor: None,
                 eval_bandwidth: None,
+                self_weight: 1.0,
                 angle_weight: 0.0,
             },
             policy: PolicyConfig {

@@ -197,6 +197,12 @@ impl TrainConfig {
             v.positive("cost.eval_bandwidth", h)?;
         }
         v.non_negative("cost.angle_weight", c.angle_weight)?;
+        v.positive_at_most(
+            "cost.self_weight",
+            c.self_weight,
+            1.0,
+            "each sample's own weight in the kernel KL's self sum",
+        )?;
         if c.angle_weight > 0.0 {
             if c.kind != CostKind::Kl {
                 return Err(v.fail("cost.angle_weight", "0 unless cost.kind = \"kl\""));

@@ -31,6 +31,8 @@ pub(super) struct Kl {
     pub(super) blocks: Vec<(usize, usize)>,
     /// The cost takes ln(1 + KL) per instance (`cost.log_divergence`).
     pub(super) log_divergence: bool,
+    /// Each sample's own term in the self sum (`cost.self_weight`).
+    pub(super) self_weight: f32,
 }
 
 /// The cross term of one row: `−ln Σ_j K(q_i − r_j)` and the softmax-weighted
@@ -107,6 +109,7 @@ impl Kl {
             size_correction: (mr as f64 / m as f64).ln(),
             blocks,
             log_divergence: problem.config.cost.log_divergence,
+            self_weight: problem.config.cost.self_weight as f32,
         }
     }
 
@@ -137,8 +140,8 @@ impl Kl {
         for k in 0..n {
             let mut sum = 0.0;
             for i in 0..m {
-                // The diagonal term exp(0) = 1, then the off-diagonal sums.
-                let mut z = 1.0f32;
+                // The diagonal term w exp(0), then the off-diagonal sums.
+                let mut z = self.self_weight;
                 for b in 0..nb {
                     z += zparts[k * nb + b][i];
                 }
