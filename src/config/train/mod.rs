@@ -195,14 +195,15 @@ pub struct PolicyConfig {
     #[serde(default, skip_serializing_if = "is_false")]
     pub cos_sin_angles: bool,
     /// Feed the network only the target mean in the robot's own frame,
-    /// (p, q) = R(−θ)(μ − (x, y)) over the domain's scale, and the time, for
-    /// a planar pose (x, y, θ). The policy is then the same in every
-    /// direction about the target (a start turned about μ drives the turned
-    /// path), so the final cloud cannot be off-centre or lopsided: with world
-    /// inputs that was one training's outcome among others (final means up
-    /// to 0.14 m out, clouds heavier on one side). Needs an isotropic target
-    /// in (x, y) and no obstacles (the network cannot see them). Default
-    /// false.
+    /// (p, q) = R(−θ)(μ − (x, y)) over the domain's scale, the box radius
+    /// max(|x̂|, |ŷ|) and the time, for a planar pose (x, y, θ). The policy
+    /// is then the same under quarter turns about the domain's centre (a
+    /// start turned with its heading drives the turned path), so with the
+    /// target there the final cloud cannot be off-centre or lopsided: with
+    /// world inputs that was one training's outcome among others (final
+    /// means up to 0.14 m out, clouds heavier on one side;
+    /// docs/training.md). Needs an isotropic target in (x, y) and no
+    /// obstacles (the network cannot see them). Default false.
     #[serde(default, skip_serializing_if = "is_false")]
     pub target_frame: bool,
     /// Start from the weights of this policy file (relative to the config's
