@@ -251,7 +251,7 @@ impl TrainConfig {
             } else if self.policy.input_scaling != InputScaling::Domain {
                 Some("policy.input_scaling = \"domain\" (the inputs are scaled by the domain)")
             } else if self.target.std[0] != self.target.std[1] {
-                Some("an isotropic target in (x, y), target.std[0] = target.std[1]: the policy is the same in every direction about the target")
+                Some("an isotropic target in (x, y), target.std[0] = target.std[1]: the policy turns with the robot, so it cannot shape the cloud differently in x and y")
             } else if !self.obstacles.is_empty() || self.obstacles_from.is_some() {
                 Some("no [[obstacles]]: the network sees only the target, not the obstacles")
             } else {
