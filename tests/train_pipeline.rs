@@ -47,6 +47,37 @@ fn short_training_cuts_the_cost_by_a_third_and_is_repeatable() {
     );
 }
 
+/// At a learning rate of 0.2 the first Adam steps saturate the short
+/// config's network: the cost jumps from 6.3 to 26 and stays there. With
+/// `optim.spike_rollback` training goes back to the network before the
+/// jump and on at half the rate, and trains as a normal run does.
+#[test]
+fn a_cost_spike_is_rolled_back_and_training_recovers() {
+    let mut config = short();
+    config.optim.learning_rate = 0.2;
+    let stuck = train(&config, &mut Quiet).unwrap();
+    let first = stuck.log.first().unwrap().cost;
+    let stuck_last = stuck.log.last().unwrap().cost;
+    assert!(
+        stuck_last > 2.0 * first,
+        "the premise: {first} -> {stuck_last}"
+    );
+    assert!(stuck.rollbacks.is_empty());
+    config.optim.spike_rollback = 0.25;
+    let recovered = train(&config, &mut Quiet).unwrap();
+    let last = recovered.log.last().unwrap().cost;
+    assert!(
+        !recovered.rollbacks.is_empty() && recovered.rollbacks[0] <= 5,
+        "rollbacks after epochs {:?}",
+        recovered.rollbacks
+    );
+    assert!(last < 0.67 * first, "{first} -> {last}");
+    assert_eq!(
+        recovered.policy.meta.metrics["rollbacks"],
+        serde_json::json!(recovered.rollbacks)
+    );
+}
+
 #[test]
 fn averaged_weights_are_saved_when_asked_for() {
     let mut config = short();
@@ -223,6 +254,12 @@ fn bad_configs_fail_with_a_clear_message() {
             "learning_rate = 0.01",
             "learning_rate = 0.01\nema_decay = 1.0",
             "optim.ema_decay",
+        ),
+        (
+            "negative_spike_rollback",
+            "learning_rate = 0.01",
+            "learning_rate = 0.01\nspike_rollback = -0.25",
+            "optim.spike_rollback",
         ),
         (
             "beta2_of_one",

@@ -266,6 +266,18 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             outcome.stop.describe(config.optim.epochs)
         );
     }
+    if !outcome.rollbacks.is_empty() {
+        eprintln!(
+            "note: the cost spiked; training went back to an earlier network (and halved the \
+             learning rate) after epoch{} {:?} (optim.spike_rollback)",
+            if outcome.rollbacks.len() == 1 {
+                ""
+            } else {
+                "s"
+            },
+            outcome.rollbacks
+        );
+    }
     if rejected {
         return Err(Error::Runtime(format!(
             "training did not reach p_target: on {} fresh test states the divergence is {:.3}, \

@@ -11,6 +11,7 @@ mod plateau;
 pub mod policy;
 pub mod problem;
 pub mod provenance;
+mod rollback;
 pub mod rollout;
 pub mod system;
 pub mod train;

@@ -16,6 +16,7 @@ pub use super::plateau::StopReason;
 use super::policy::{MlpWeights, PolicyFile};
 use super::problem::Problem;
 use super::provenance::Provenance;
+use super::rollback::SpikeWatch;
 use super::validation::Validation;
 use crate::config::train::{Engine, TrainConfig, VALIDATION_SAMPLES};
 use crate::error::{Error, Result};
@@ -82,6 +83,9 @@ pub struct TrainOutcome {
     pub log: Vec<EpochLog>,
     /// Why training ended.
     pub stop: StopReason,
+    /// Epochs after which training went back to an earlier network
+    /// (`optim.spike_rollback`).
+    pub rollbacks: Vec<usize>,
     /// The evaluation on fresh test states that went into the metadata.
     pub eval: EvalReport,
     /// The reverse starting cloud (final forward samples) and the target samples.
@@ -181,6 +185,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         zero
     });
     let mut validation = Validation::new(config);
+    let mut spikes = SpikeWatch::new(config.optim.spike_rollback);
     let mut last_divergence = None;
     for epoch in 1..=config.optim.epochs {
         if every > 0 && epoch > 1 && (epoch - 1) % every == 0 {
@@ -211,7 +216,15 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         if best.as_ref().is_none_or(|(c, _, _)| cost_value < *c) {
             best = Some((cost_value, epoch, net.clone()));
         }
-        net = optim.step(config.optim.learning_rate_at(epoch), net, step.grads);
+        if let Some(back) = spikes.observe(epoch, cost_value, &net) {
+            // This epoch's gradient belongs to the spiked network: drop it,
+            // and Adam's moments, which point into the spike.
+            net = back;
+            optim = adam.init();
+        } else {
+            let lr = config.optim.learning_rate_at(epoch) * spikes.learning_rate_factor();
+            net = optim.step(lr, net, step.grads);
+        }
         if let Some(avg) = average.as_mut() {
             blend_weights(avg, &net.to_weights(), ema_decay);
         }
@@ -286,12 +299,14 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         "validation": validated,
         "epochs": epochs_run,
         "stopped": stop.describe(config.optim.epochs),
+        "rollbacks": spikes.rollbacks,
         "eval": eval.summary,
     });
     Ok(TrainOutcome {
         policy: file,
         log,
         stop,
+        rollbacks: spikes.rollbacks,
         eval,
         forward_final: problem.forward_final,
         target: problem.target,

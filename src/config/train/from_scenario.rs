@@ -370,6 +370,7 @@ impl TrainConfig {
                 // The cosine decay ends the run; a plateau stop would cut it
                 // short at one of its noisy early peaks.
                 plateau_epochs: 0,
+                spike_rollback: 0.0,
             },
             output: OutputConfig {
                 policy: Some(scenario.policy_path.clone()),

@@ -83,6 +83,7 @@ impl TrainConfig {
                 ema_decay: 0.0,
                 validate_every: 0,
                 plateau_epochs: default_plateau_epochs(),
+                spike_rollback: 0.0,
             },
             output: OutputConfig::default(),
         }

@@ -271,6 +271,7 @@ impl TrainConfig {
         }
         v.non_negative("optim.weight_decay", self.optim.weight_decay)?;
         v.non_negative("optim.grad_clip_norm", self.optim.grad_clip_norm)?;
+        v.non_negative("optim.spike_rollback", self.optim.spike_rollback)?;
         for (field, value) in [
             ("optim.ema_decay", self.optim.ema_decay),
             ("optim.adam_beta1", self.optim.adam_beta1),
