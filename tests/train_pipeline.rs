@@ -78,6 +78,47 @@ fn a_cost_spike_is_rolled_back_and_training_recovers() {
     );
 }
 
+/// Three runs from their own initial networks and draws; the first is the
+/// run without restarts, and the one kept is the best on the validation
+/// draw, whose divergences the metadata lists.
+#[test]
+fn restarts_keep_the_run_that_does_best_on_the_validation_draw() {
+    let mut config = short();
+    config.optim.validate_every = 10;
+    let single = train(&config, &mut Quiet).unwrap();
+    config.optim.restarts = 3;
+    let multi = train(&config, &mut Quiet).unwrap();
+    let runs = &multi.policy.meta.metrics["restarts"];
+    let scores: Vec<f64> = serde_json::from_value(runs["validation_divergences"].clone()).unwrap();
+    assert_eq!(scores.len(), 3);
+    let validated = |o: &husky_sim::control::train::TrainOutcome| {
+        o.policy.meta.metrics["validation"]["divergence"]
+            .as_f64()
+            .unwrap()
+    };
+    assert_eq!(
+        scores[0],
+        validated(&single),
+        "run 0 is the run without restarts"
+    );
+    assert!(
+        scores[1] != scores[0] && scores[2] != scores[1],
+        "{scores:?}"
+    );
+    let best = (0..3)
+        .min_by(|&a, &b| scores[a].total_cmp(&scores[b]))
+        .unwrap();
+    assert_eq!(multi.restart, best);
+    assert_eq!(runs["chosen"], best);
+    assert_eq!(validated(&multi), scores[best]);
+    if best == 0 {
+        assert_eq!(multi.policy.network, single.policy.network);
+    } else {
+        assert!(scores[best] < scores[0]);
+    }
+    assert!(single.policy.meta.metrics.get("restarts").is_none());
+}
+
 #[test]
 fn averaged_weights_are_saved_when_asked_for() {
     let mut config = short();
@@ -260,6 +301,18 @@ fn bad_configs_fail_with_a_clear_message() {
             "learning_rate = 0.01",
             "learning_rate = 0.01\nspike_rollback = -0.25",
             "optim.spike_rollback",
+        ),
+        (
+            "restarts_without_validation",
+            "learning_rate = 0.01",
+            "learning_rate = 0.01\nrestarts = 3",
+            "optim.validate_every > 0",
+        ),
+        (
+            "zero_restarts",
+            "learning_rate = 0.01",
+            "learning_rate = 0.01\nrestarts = 0",
+            "optim.restarts",
         ),
         (
             "beta2_of_one",

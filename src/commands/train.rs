@@ -21,6 +21,9 @@ struct Progress {
     recorder: Option<TrainRecorder>,
     clouds_every: usize,
     epochs: usize,
+    /// Epochs of the earlier runs of `optim.restarts`: the recording's
+    /// timeline runs on through the restarts.
+    offset: usize,
 }
 
 impl TrainObserver for Progress {
@@ -30,7 +33,16 @@ impl TrainObserver for Progress {
             bar.inc(1);
         }
         if let Some(r) = &mut self.recorder {
-            r.log_epoch(log.epoch, log.cost, &log.per_instance)?;
+            r.log_epoch(self.offset + log.epoch, log.cost, &log.per_instance)?;
+        }
+        Ok(())
+    }
+
+    fn on_restart(&mut self, restart: usize, of: usize) -> Result<()> {
+        self.offset = restart * self.epochs;
+        if let Some(bar) = &self.bar {
+            bar.set_position(self.offset as u64);
+            bar.set_prefix(format!(" (run {} of {of})", restart + 1));
         }
         Ok(())
     }
@@ -52,7 +64,7 @@ impl TrainObserver for Progress {
         dim: usize,
     ) -> Result<()> {
         match &mut self.recorder {
-            Some(r) => r.log_clouds(epoch, index, t_s, forward, reverse, dim),
+            Some(r) => r.log_clouds(self.offset + epoch, index, t_s, forward, reverse, dim),
             None => Ok(()),
         }
     }
@@ -198,10 +210,10 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
     }
     crate::interrupt::install();
     let bar = std::io::stderr().is_terminal().then(|| {
-        let bar = ProgressBar::new(config.optim.epochs as u64);
+        let bar = ProgressBar::new((config.optim.epochs * config.optim.restarts.max(1)) as u64);
         bar.set_style(
             ProgressStyle::with_template(
-                "training {bar:40} {pos}/{len} epochs {msg} [{elapsed}<{eta}]",
+                "training{prefix} {bar:40} {pos}/{len} epochs {msg} [{elapsed}<{eta}]",
             )
             .expect("valid template"),
         );
@@ -216,6 +228,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         recorder,
         clouds_every: args.rrd_every,
         epochs: config.optim.epochs,
+        offset: 0,
     };
     let outcome = train(&config, &mut progress);
     if let Some(bar) = &progress.bar {
@@ -278,6 +291,15 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             outcome.rollbacks
         );
     }
+    if let Some(runs) = outcome.policy.meta.metrics.get("restarts") {
+        eprintln!(
+            "note: kept run {} of {} (optim.restarts), the best on the validation draw: \
+             divergences {}",
+            outcome.restart + 1,
+            runs["runs"],
+            runs["validation_divergences"]
+        );
+    }
     if rejected {
         return Err(Error::Runtime(format!(
             "training did not reach p_target: on {} fresh test states the divergence is {:.3}, \
@@ -299,8 +321,12 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         )));
     }
     println!(
-        "trained {} for {} epochs in {:.1} s: final cost {:.4}; on {} fresh test states: divergence {:.3} (target floor {:.3}; {} of the way from p_initial), mean xy distance {:.3}, final mean {:?}; policy -> {}, log and plots -> {}",
+        "trained {} for {}{} epochs in {:.1} s: final cost {:.4}; on {} fresh test states: divergence {:.3} (target floor {:.3}; {} of the way from p_initial), mean xy distance {:.3}, final mean {:?}; policy -> {}, log and plots -> {}",
         config.name,
+        match config.optim.restarts {
+            0 | 1 => String::new(),
+            runs => format!("{runs} runs, the one kept "),
+        },
         outcome.log.len(),
         outcome.log.last().map_or(0.0, |l| l.seconds),
         outcome.log.last().map_or(f64::NAN, |l| l.cost),

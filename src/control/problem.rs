@@ -158,6 +158,12 @@ pub struct Problem<'a> {
 impl<'a> Problem<'a> {
     /// Step 1 of Algorithm 1 (forward process), from the config's seed.
     pub fn new(config: &'a TrainConfig) -> Result<Self> {
+        Self::with_seed(config, config.seed)
+    }
+
+    /// [`Problem::new`] with the forward process drawn from `seed` (a
+    /// restart of `optim.restarts`).
+    pub fn with_seed(config: &'a TrainConfig, seed: u64) -> Result<Self> {
         let system = system::by_name(&config.system)
             .ok_or_else(|| Error::Runtime(format!("unknown system {:?}", config.system)))?;
         let meta = policy_meta(config, system.as_ref())?;
@@ -175,7 +181,7 @@ impl<'a> Problem<'a> {
             forward_final: Samples::default(),
             drive_scale: [1.0; 4],
         };
-        problem.draw_forward(&mut ChaCha8Rng::seed_from_u64(config.seed));
+        problem.draw_forward(&mut ChaCha8Rng::seed_from_u64(seed));
         Ok(problem)
     }
 

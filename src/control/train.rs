@@ -47,6 +47,11 @@ pub trait TrainObserver {
     fn on_epoch(&mut self, _log: &EpochLog) -> Result<()> {
         Ok(())
     }
+    /// Before restart `restart` (from 1) of `of` runs (`optim.restarts`):
+    /// the epochs that follow count from 1 again.
+    fn on_restart(&mut self, _restart: usize, _of: usize) -> Result<()> {
+        Ok(())
+    }
     /// Whether this epoch's network is wanted as a policy (see `on_policy`).
     fn wants_policy(&self, _epoch: usize) -> bool {
         false
@@ -86,6 +91,8 @@ pub struct TrainOutcome {
     /// Epochs after which training went back to an earlier network
     /// (`optim.spike_rollback`).
     pub rollbacks: Vec<usize>,
+    /// The run kept of `optim.restarts` (0 without restarts).
+    pub restart: usize,
     /// The evaluation on fresh test states that went into the metadata.
     pub eval: EvalReport,
     /// The reverse starting cloud (final forward samples) and the target samples.
@@ -125,13 +132,95 @@ pub fn check_engine(config: &TrainConfig, path: &std::path::Path) -> Result<()> 
 
 /// Train a policy (Algorithm 1) and evaluate it on fresh test states. The
 /// policy returned is the network of the epoch with the lowest cost (or the
-/// average of the weights). Training ends after `optim.epochs`, or earlier
-/// on a cost plateau (`optim.plateau_epochs`).
+/// average of the weights, or the best on the validation draw). Training
+/// ends after `optim.epochs`, or earlier on a cost plateau
+/// (`optim.plateau_epochs`). With `optim.restarts` it runs that many times
+/// from different initial networks and forward draws and keeps the run
+/// whose network does best on the validation draw.
 pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<TrainOutcome> {
     let started = Instant::now();
+    let runs = config.optim.restarts.max(1);
+    let mut chosen: Option<(usize, Candidate<'_>)> = None;
+    let mut scores = Vec::with_capacity(runs);
+    for restart in 0..runs {
+        if restart > 0 {
+            observer.on_restart(restart, runs)?;
+        }
+        let run = train_candidate(config, restart, started, observer)?;
+        scores.push(run.score);
+        // A NaN never wins; of equal scores the first run is kept.
+        let better = |best: &Candidate<'_>| {
+            run.score < best.score || (best.score.is_nan() && !run.score.is_nan())
+        };
+        if chosen.as_ref().is_none_or(|(_, best)| better(best)) {
+            chosen = Some((restart, run));
+        }
+    }
+    let (restart, run) = chosen.expect("at least one run");
+    let mut file = PolicyFile::new(run.problem.meta.clone(), run.network);
+    file.meta.trained_on = Some(run.provenance);
+    let policy = super::policy::Policy::from_file(file.clone(), Path::new("<trained>"))?;
+    let eval = evaluate(
+        &policy,
+        config,
+        FINAL_EVAL_SAMPLES,
+        config.seed.wrapping_add(1),
+    )?;
+    let mut metrics = run.metrics;
+    if runs > 1 {
+        metrics["restarts"] = serde_json::json!({
+            "runs": runs,
+            "chosen": restart,
+            "validation_divergences": scores,
+        });
+    }
+    metrics["eval"] = serde_json::to_value(&eval.summary)
+        .map_err(|e| Error::Runtime(format!("the evaluation as JSON: {e}")))?;
+    file.meta.metrics = metrics;
+    Ok(TrainOutcome {
+        policy: file,
+        log: run.log,
+        stop: run.stop,
+        rollbacks: run.rollbacks,
+        restart,
+        eval,
+        forward_final: run.problem.forward_final,
+        target: run.problem.target,
+    })
+}
+
+/// The seed of restart `k` of `optim.restarts`: the config's own for the
+/// first (so one run is the run without restarts), then well apart.
+fn restart_seed(seed: u64, k: usize) -> u64 {
+    seed ^ (k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+}
+
+/// One run of [`train`]: the network it would save and how it got there.
+struct Candidate<'a> {
+    problem: Problem<'a>,
+    network: MlpWeights,
+    provenance: Provenance,
+    log: Vec<EpochLog>,
+    stop: StopReason,
+    rollbacks: Vec<usize>,
+    /// The policy metadata's `metrics` but the evaluation.
+    metrics: serde_json::Value,
+    /// What the runs are compared on: the best validation divergence
+    /// (with `optim.validate_every`), else the lowest epoch cost.
+    score: f64,
+}
+
+/// Run `restart` of [`train`] (0 without restarts).
+fn train_candidate<'a>(
+    config: &'a TrainConfig,
+    restart: usize,
+    started: Instant,
+    observer: &mut dyn TrainObserver,
+) -> Result<Candidate<'a>> {
     let device = Device::flex().autodiff();
-    let mut problem = Problem::new(config)?;
-    let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed_0001);
+    let run_seed = restart_seed(config.seed, restart);
+    let mut problem = Problem::with_seed(config, run_seed)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(run_seed ^ 0x5eed_0001);
     let mut widths = vec![super::policy::input_width(&problem.meta)];
     widths.extend(&config.policy.hidden);
     widths.push(problem.meta.control_dim);
@@ -168,7 +257,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
     let mut optim = adam.init();
     check_engine(config, Path::new(&config.name))?;
     let mut engine = EpochEngine::new(config, &problem, &device);
-    let mut redraw_rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed_0002);
+    let mut redraw_rng = ChaCha8Rng::seed_from_u64(run_seed ^ 0x5eed_0002);
     let every = config.forward.resample_every;
     // Not pre-sized by the epoch budget: a plateau may stop training long
     // before it, and the budget is the user's number.
@@ -270,6 +359,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
     let mut saved_network = if ema_decay > 0.0 { "ema" } else { "best_epoch" };
     let mut network = average.unwrap_or_else(|| best_net.to_weights());
     let mut validated = serde_json::Value::Null;
+    let mut validation_score = None;
     if let Some(mut v) = validation {
         if v.last_epoch != epochs_run {
             v.consider(epochs_run, network.clone(), &problem.meta)?;
@@ -280,18 +370,11 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
             "samples": VALIDATION_SAMPLES,
         });
         saved_network = "best_validation";
+        validation_score = Some(v.best_divergence);
         network = v.best.expect("at least one validation");
     }
-    let mut file = PolicyFile::new(problem.meta.clone(), network);
-    file.meta.trained_on = Some(Provenance::here(engine.kind(), config.forward.samples));
-    let policy = super::policy::Policy::from_file(file.clone(), Path::new("<trained>"))?;
-    let eval = evaluate(
-        &policy,
-        config,
-        FINAL_EVAL_SAMPLES,
-        config.seed.wrapping_add(1),
-    )?;
-    file.meta.metrics = serde_json::json!({
+    let score = validation_score.unwrap_or(best_cost);
+    let mut metrics = serde_json::json!({
         "final_cost": log.last().map(|l| l.cost),
         "best_cost": best_cost,
         "best_epoch": best_epoch,
@@ -299,17 +382,19 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         "validation": validated,
         "epochs": epochs_run,
         "stopped": stop.describe(config.optim.epochs),
-        "rollbacks": spikes.rollbacks,
-        "eval": eval.summary,
     });
-    Ok(TrainOutcome {
-        policy: file,
+    if config.optim.spike_rollback > 0.0 {
+        metrics["rollbacks"] = serde_json::json!(spikes.rollbacks);
+    }
+    Ok(Candidate {
+        provenance: Provenance::here(engine.kind(), config.forward.samples),
+        problem,
+        network,
         log,
         stop,
         rollbacks: spikes.rollbacks,
-        eval,
-        forward_final: problem.forward_final,
-        target: problem.target,
+        metrics,
+        score,
     })
 }
 

@@ -371,6 +371,7 @@ impl TrainConfig {
                 // short at one of its noisy early peaks.
                 plateau_epochs: 0,
                 spike_rollback: 0.0,
+                restarts: default_restarts(),
             },
             output: OutputConfig {
                 policy: Some(scenario.policy_path.clone()),

@@ -11,8 +11,10 @@ mod validate;
 
 pub use cost::{CostConfig, CostKind, ObstacleContact};
 pub use from_scenario::{Recipe, DOMAIN_MARGIN_M, HORIZON_SHARE_OF_RUN, RECIPE};
-use optim::{default_beta1, default_beta2, default_plateau_epochs, is_zero_usize};
-pub use optim::{Engine, OptimConfig, PLATEAU_IMPROVEMENT, VALIDATION_SAMPLES};
+use optim::{
+    default_beta1, default_beta2, default_plateau_epochs, default_restarts, is_zero_usize,
+};
+pub use optim::{Engine, OptimConfig, MAX_RESTARTS, PLATEAU_IMPROVEMENT, VALIDATION_SAMPLES};
 
 use super::scenario::{validate_obstacle, ScenarioFile};
 use super::Validator;

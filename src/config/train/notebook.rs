@@ -84,6 +84,7 @@ impl TrainConfig {
                 validate_every: 0,
                 plateau_epochs: default_plateau_epochs(),
                 spike_rollback: 0.0,
+                restarts: default_restarts(),
             },
             output: OutputConfig::default(),
         }

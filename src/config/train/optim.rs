@@ -77,6 +77,28 @@ pub struct OptimConfig {
     /// gradient is too weak to lead back out.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub spike_rollback: f64,
+    /// Train this many times (default 1), each run from its own initial
+    /// network and forward draws (derived from `seed`; the first run is the
+    /// run without restarts), and keep the run whose network does best on
+    /// the validation draw (`validate_every` must be > 0). Which basin BPTT
+    /// settles in depends on the initial network: at the same recipe one
+    /// seed in four ends at twice the divergence of the others.
+    #[serde(
+        default = "default_restarts",
+        skip_serializing_if = "is_default_restarts"
+    )]
+    pub restarts: usize,
+}
+
+/// The most runs `optim.restarts` may ask for.
+pub const MAX_RESTARTS: usize = 16;
+
+pub(super) fn default_restarts() -> usize {
+    1
+}
+
+fn is_default_restarts(n: &usize) -> bool {
+    *n == default_restarts()
 }
 
 /// Test states of the validation draw of [`OptimConfig::validate_every`].

@@ -272,6 +272,13 @@ impl TrainConfig {
         v.non_negative("optim.weight_decay", self.optim.weight_decay)?;
         v.non_negative("optim.grad_clip_norm", self.optim.grad_clip_norm)?;
         v.non_negative("optim.spike_rollback", self.optim.spike_rollback)?;
+        v.in_range("optim.restarts", self.optim.restarts, 1, MAX_RESTARTS)?;
+        if self.optim.restarts > 1 && self.optim.validate_every == 0 {
+            return Err(v.fail(
+                "optim.restarts",
+                "1 unless optim.validate_every > 0: the runs are compared on the validation draw",
+            ));
+        }
         for (field, value) in [
             ("optim.ema_decay", self.optim.ema_decay),
             ("optim.adam_beta1", self.optim.adam_beta1),
