@@ -350,9 +350,12 @@ fn bad_policies_are_refused_before_anything_runs() {
             .as_str()
             .unwrap()
             .replace("system = \"unicycle\"", "system = \"brockett\"")
-            // (Else the config is refused first: the reversing cost is the
-            // unicycle's.)
-            .replace("reverse_weight = 0.3\n", "");
+            .lines()
+            // (Else the config is refused first: the reversing cost and the
+            // target-frame inputs are the unicycle's.)
+            .filter(|l| !l.starts_with("reverse_weight") && !l.starts_with("target_frame"))
+            .collect::<Vec<_>>()
+            .join("\n");
         v["meta"]["train_config_toml"] = serde_json::json!(toml);
     });
     c.refused(&["eval", "p.json"], &["p.json", "does not match"]);

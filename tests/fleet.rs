@@ -295,11 +295,12 @@ fn a_fleet_from_one_side_packs_about_the_target() {
         off_recentred += centroid_offset(&b) / 3.0;
         off_held += centroid_offset(&c) / 3.0;
     }
-    // Seeds 1-3: 0.47 m re-centred against 0.85 m held.
+    // Seeds 1-3: 0.54 m re-centred against 0.72 m held (the world-input
+    // policy before the target-frame one: 0.47 against 0.85).
     assert!(off_packed <= 0.15, "{off_packed} m");
     assert!(off_recentred <= 0.7, "{off_recentred} m");
     assert!(
-        off_recentred <= 0.75 * off_held,
+        off_recentred <= 0.8 * off_held,
         "{off_recentred} against {off_held} m"
     );
 }

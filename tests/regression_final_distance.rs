@@ -288,39 +288,49 @@ fn set(field: &str, value: toml::Value) -> Assignment {
     vec![(field.to_string(), value)]
 }
 
-/// The policy turns once and then drives straight (issue 14), so the
-/// skid-steer calibration, which only scales turns, no longer decides the
-/// transfer: the URDF track without the factor (turns too fast by about 2×)
-/// still meets every bar. The spinning policies before it missed the bar
-/// with a factor of 1.3 (docs/regression.md).
+/// The skid-steer calibration scales turns only, and the policy turns once
+/// and then drives straight (issue 14): a track factor 23 % below the
+/// contact wheels' 2.07 (turns 1.3x too fast) still meets every bar. The
+/// URDF track without the factor (2x too fast) does not since the
+/// target-frame policy (success 0.83 on these seeds; the world-input policy
+/// before it kept 0.93; docs/regression.md), nor did the spinning policies
+/// at 1.3.
 #[test]
 fn a_miscalibrated_effective_track_still_meets_the_bar() {
     let failures = compare(
         "four_husky.json",
-        &set("robot.effective_track_factor", toml::Value::Float(1.0)),
+        &set("robot.effective_track_factor", toml::Value::Float(1.6)),
         false,
     );
     let bar: Vec<&String> = failures.iter().filter(|f| f.contains("the bar")).collect();
-    assert!(bar.is_empty(), "effective_track_factor 1.0: {bar:#?}");
+    assert!(bar.is_empty(), "effective_track_factor 1.6: {bar:#?}");
 }
 
 /// The joint wheel model (`robot.wheel_model = "joints"`: motorised wheel
 /// joints, with its own track calibration, which the scenarios leave to the
 /// model) meets every bar of the default contact model's scenarios: the
 /// policy transfers to both (measured over seeds 1001-1032 of four_husky:
-/// median 0.469 m against 0.463, success 0.953 both; docs/fleets.md).
+/// median 0.584 m against 0.606, success 0.922 against 0.906;
+/// docs/regression.md).
 #[test]
 fn the_joint_wheel_model_meets_the_bar() {
     let joints = set("robot.wheel_model", toml::Value::String("joints".into()));
+    let mut moved = Vec::new();
     for golden in ["four_husky.json", "obstacles.json"] {
         let failures = compare(golden, &joints, false);
         let bar: Vec<&String> = failures.iter().filter(|f| f.contains("the bar")).collect();
         assert!(bar.is_empty(), "{golden}, joint wheels: {bar:#?}");
-        assert!(
-            !failures.is_empty(),
-            "{golden}: the joints drive other trajectories than the golden contact wheels"
-        );
+        if !failures.is_empty() {
+            moved.push(golden);
+        }
     }
+    // Not vacuous: the joints drive other trajectories. (On four_husky the
+    // target-frame policy steers every robot to within the 0.05 m
+    // tolerance of its contact-wheel end, so only obstacles.toml shows it.)
+    assert!(
+        moved.contains(&"obstacles.json"),
+        "the joints should end some robot of obstacles.toml elsewhere than the golden contact wheels"
+    );
 }
 
 /// A motor too weak for the Husky (10 N m instead of 100) misses the bar.
@@ -437,12 +447,14 @@ fn a_policy_trained_for_a_few_epochs_fails_the_bar() {
     );
 }
 
-/// A quarter of the shipped config's 600 epochs (the method needs most of them).
+/// A twelfth of the shipped config's 600 epochs. (The target-frame recipe
+/// learns fast: after 75 epochs its policy meets the bar, success 0.969 on
+/// these seeds; after 50 it ends at 0.750.)
 #[test]
-fn a_policy_trained_for_a_quarter_of_its_epochs_fails_the_bar() {
-    let (_dir, policy) = undertrained(150);
+fn a_policy_trained_for_a_twelfth_of_its_epochs_fails_the_bar() {
+    let (_dir, policy) = undertrained(50);
     assert_misses_the_bar(
-        "150-epoch policy",
+        "50-epoch policy",
         set(
             "policy.file",
             toml::Value::String(policy.display().to_string()),

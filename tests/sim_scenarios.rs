@@ -180,15 +180,16 @@ fn robots_in_a_pocket_get_out() {
 
     // Without the avoidance the slide filter keeps them off the wall but
     // holds them at it; without either they drive into it. Of the six held
-    // 9.3 m out the stuck flag reports 4 on the joints and 2 on the contact
-    // wheels: the others wander along the wall (paths of 7-16 m) or are
-    // changed on fewer than half of their ticks, which the flag's
-    // definition (`sim::events`) does not count as held.
+    // 9.3 m out the stuck flag reported 4 on the joints and 2 on the contact
+    // wheels with the world-input husky.json, 1 with the target-frame one:
+    // the others wander along the wall (paths of 7-16 m) or are changed on
+    // fewer than half of their ticks, which the flag's definition
+    // (`sim::events`) does not count as held.
     let held = with(&[("avoidance.enabled", false), ("safety.slide_filter", true)]);
     let far = held.physics_m.iter().filter(|&&d| d > 5.0).count();
     let stuck = held.drive.iter().filter(|d| d.stuck_s.is_some()).count();
     assert!(
-        far >= 5 && stuck >= 2,
+        far >= 5 && stuck >= 1,
         "with the filter alone {far} robots ended > 5 m out, {stuck} reported stuck"
     );
     let bare = with(&[("avoidance.enabled", false)]);

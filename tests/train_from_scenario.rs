@@ -89,8 +89,22 @@ fn four_husky_derives_the_shipped_husky_recipe() {
         config.optim.final_learning_rate,
         shipped.optim.final_learning_rate
     );
-    // The rest is the recipe, which is the shipped file's.
-    assert_eq!(config.cost, shipped.cost);
+    // The rest is the recipe, which is the shipped file's but for the
+    // target-frame recipe's settings, which the derivation does not take
+    // yet (the inputs, the reversing weight 1.0 they need, the rollback and
+    // the restarts; docs/train_from_scenario.md).
+    assert!(!config.policy.target_frame && shipped.policy.target_frame);
+    assert_eq!(
+        (config.cost.reverse_weight, shipped.cost.reverse_weight),
+        (0.3, 1.0)
+    );
+    assert_eq!(
+        (config.optim.spike_rollback, config.optim.restarts),
+        (0.0, 1)
+    );
+    let mut world_input = shipped.cost.clone();
+    world_input.reverse_weight = config.cost.reverse_weight;
+    assert_eq!(config.cost, world_input);
     assert_eq!(config.policy.hidden, shipped.policy.hidden);
     assert_eq!(config.forward.samples, RECIPE.samples);
     assert_eq!(

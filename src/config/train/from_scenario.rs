@@ -7,8 +7,9 @@
 //! by the robot's footprint; with the avoidance on, the default, the policy
 //! is trained on the free task and the avoidance steers it round them at
 //! run time). Everything else is
-//! the recipe of `scenarios/train_husky.toml`, the one documented default
-//! ([`RECIPE`]), with its effort, turn and path weights priced for the
+//! the world-input recipe of `scenarios/train_husky.toml` (as it was before
+//! it took the target-frame inputs, the rollback and the restarts), the one
+//! documented default ([`RECIPE`]), with its effort, turn and path weights priced for the
 //! task's drive-time scale (see [`REFERENCE_DOMAIN_HALF_WIDTH_M`]); for
 //! `four_husky.toml` the derivation gives that file's schedule back to
 //! within a few per cent and its cost exactly.
@@ -30,7 +31,8 @@ use super::*;
 use crate::config::scenario::Scenario;
 use crate::error::Error;
 
-/// The recipe's fixed settings (those of `scenarios/train_husky.toml`).
+/// The recipe's fixed settings (those of `scenarios/train_husky.toml` but its
+/// target-frame settings).
 pub struct Recipe {
     /// Forward samples M.
     pub samples: usize,
