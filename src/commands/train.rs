@@ -325,10 +325,10 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         config.name,
         match config.optim.restarts {
             0 | 1 => String::new(),
-            runs => format!("{runs} runs, the one kept "),
+            runs => format!("{runs} runs of "),
         },
         outcome.log.len(),
-        outcome.log.last().map_or(0.0, |l| l.seconds),
+        outcome.seconds,
         outcome.log.last().map_or(f64::NAN, |l| l.cost),
         s.samples,
         s.final_divergence,

@@ -93,6 +93,8 @@ pub struct TrainOutcome {
     pub rollbacks: Vec<usize>,
     /// The run kept of `optim.restarts` (0 without restarts).
     pub restart: usize,
+    /// Wall time of every run (s), without the final evaluation.
+    pub seconds: f64,
     /// The evaluation on fresh test states that went into the metadata.
     pub eval: EvalReport,
     /// The reverse starting cloud (final forward samples) and the target samples.
@@ -156,6 +158,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
             chosen = Some((restart, run));
         }
     }
+    let seconds = started.elapsed().as_secs_f64();
     let (restart, run) = chosen.expect("at least one run");
     let mut file = PolicyFile::new(run.problem.meta.clone(), run.network);
     file.meta.trained_on = Some(run.provenance);
@@ -183,6 +186,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         stop: run.stop,
         rollbacks: run.rollbacks,
         restart,
+        seconds,
         eval,
         forward_final: run.problem.forward_final,
         target: run.problem.target,
