@@ -89,23 +89,15 @@ fn four_husky_derives_the_shipped_husky_recipe() {
         config.optim.final_learning_rate,
         shipped.optim.final_learning_rate
     );
-    // The rest is the recipe, which is the shipped file's but for the
-    // target-frame recipe's settings, which the derivation does not take
-    // yet (the inputs, the reversing weight 1.0 they need, the rollback and
-    // the restarts; docs/train_from_scenario.md).
-    assert!(!config.policy.target_frame && shipped.policy.target_frame);
-    assert_eq!(
-        (config.cost.reverse_weight, shipped.cost.reverse_weight),
-        (0.3, 1.0)
-    );
+    // The rest is the recipe, which is the shipped file's: without obstacles
+    // and with an isotropic target, the target-frame inputs, the rollback
+    // and the restarts too.
+    assert_eq!(config.cost, shipped.cost);
+    assert_eq!(config.policy, shipped.policy);
     assert_eq!(
         (config.optim.spike_rollback, config.optim.restarts),
-        (0.0, 1)
+        (shipped.optim.spike_rollback, shipped.optim.restarts)
     );
-    let mut world_input = shipped.cost.clone();
-    world_input.reverse_weight = config.cost.reverse_weight;
-    assert_eq!(config.cost, world_input);
-    assert_eq!(config.policy.hidden, shipped.policy.hidden);
     assert_eq!(config.forward.samples, RECIPE.samples);
     assert_eq!(
         config.forward.resample_every,
@@ -174,7 +166,9 @@ fn the_schedule_follows_the_start_region_the_target_and_the_limits() {
     ] {
         assert!((got - price * recipe).abs() < 1e-12, "{got} vs {recipe}");
     }
-    assert_eq!(c.cost.reverse_weight, RECIPE.reverse_weight);
+    // Unpriced; the target-frame recipe's (no obstacles, isotropic target).
+    assert!(c.policy.target_frame);
+    assert_eq!(c.cost.reverse_weight, RECIPE.target_frame_reverse_weight);
 }
 
 #[test]
@@ -197,6 +191,16 @@ fn listed_poses_and_obstacles_give_the_domain_and_the_grown_footprints() {
         assert_eq!(&grown, spec);
     }
     assert!(c.cost.obstacle_weight > 0.0 && c.forward.resample_every == 1);
+    // With obstacles the world-input recipe (the target frame knows none).
+    assert!(!c.policy.target_frame);
+    assert_eq!(
+        (
+            c.cost.reverse_weight,
+            c.optim.spike_rollback,
+            c.optim.restarts
+        ),
+        (RECIPE.reverse_weight, 0.0, 1)
+    );
 
     let dir = tempfile::tempdir().unwrap();
     let path = edited_four_husky(

@@ -7,8 +7,8 @@
 //! by the robot's footprint; with the avoidance on, the default, the policy
 //! is trained on the free task and the avoidance steers it round them at
 //! run time). Everything else is
-//! the world-input recipe of `scenarios/train_husky.toml` (as it was before
-//! it took the target-frame inputs, the rollback and the restarts), the one
+//! the recipe of `scenarios/train_husky.toml` (with obstacles, its
+//! world-input form: no target-frame inputs, rollback or restarts), the one
 //! documented default ([`RECIPE`]), with its effort, turn and path weights priced for the
 //! task's drive-time scale (see [`REFERENCE_DOMAIN_HALF_WIDTH_M`]); for
 //! `four_husky.toml` the derivation gives that file's schedule back to
@@ -31,8 +31,7 @@ use super::*;
 use crate::config::scenario::Scenario;
 use crate::error::Error;
 
-/// The recipe's fixed settings (those of `scenarios/train_husky.toml` but its
-/// target-frame settings).
+/// The recipe's fixed settings (those of `scenarios/train_husky.toml`).
 pub struct Recipe {
     /// Forward samples M.
     pub samples: usize,
@@ -90,6 +89,15 @@ pub struct Recipe {
     pub obstacle_clearance_m: f64,
     /// See `obstacle_weight`.
     pub obstacle_margin_m: f64,
+    /// Where the task allows them (no obstacles, an isotropic target): the
+    /// target-frame inputs (`policy.target_frame`), the reversing weight
+    /// they need, the rollback on cost spikes and the restarts of
+    /// `train_husky.toml`. With obstacles the world-input recipe.
+    pub target_frame_reverse_weight: f64,
+    /// See `target_frame_reverse_weight` (`optim.spike_rollback`).
+    pub spike_rollback: f64,
+    /// See `target_frame_reverse_weight` (`optim.restarts`).
+    pub restarts: usize,
 }
 
 /// The default recipe.
@@ -119,6 +127,9 @@ pub const RECIPE: Recipe = Recipe {
     obstacle_weight: 100.0,
     obstacle_clearance_m: 0.6,
     obstacle_margin_m: 0.3,
+    target_frame_reverse_weight: 1.0,
+    spike_rollback: 1.0,
+    restarts: 3,
 };
 
 /// The task whose drive-time scale S / v_max the recipe's effort, turn and
@@ -269,6 +280,9 @@ impl TrainConfig {
             obstacles.clear();
         }
         let with_obstacles = !obstacles.is_empty();
+        // The target-frame inputs need a target the same in every direction
+        // about its mean, and know nothing of obstacles.
+        let target_frame = !with_obstacles && std[0] == std[1];
         // The drive terms are integrals over time of the normalised
         // controls, while the KL's pull on a sample per unit of normalised
         // control falls as v_max / S: at four_husky's prices a larger or
@@ -340,7 +354,11 @@ impl TrainConfig {
                 },
                 obstacle_contact: ObstacleContact::Slide,
                 log_divergence: true,
-                reverse_weight: RECIPE.reverse_weight,
+                reverse_weight: if target_frame {
+                    RECIPE.target_frame_reverse_weight
+                } else {
+                    RECIPE.reverse_weight
+                },
                 effort_weight: drive_price * RECIPE.effort_weight,
                 turn_weight: drive_price * RECIPE.turn_weight,
                 path_weight: drive_price * RECIPE.path_weight,
@@ -355,7 +373,7 @@ impl TrainConfig {
                 control_bounds: Some(vec![v_max, w_max]),
                 input_scaling: InputScaling::Domain,
                 cos_sin_angles: true,
-                target_frame: false,
+                target_frame,
                 init_from: None,
             },
             optim: OptimConfig {
@@ -372,8 +390,16 @@ impl TrainConfig {
                 // The cosine decay ends the run; a plateau stop would cut it
                 // short at one of its noisy early peaks.
                 plateau_epochs: 0,
-                spike_rollback: 0.0,
-                restarts: default_restarts(),
+                spike_rollback: if target_frame {
+                    RECIPE.spike_rollback
+                } else {
+                    0.0
+                },
+                restarts: if target_frame {
+                    RECIPE.restarts
+                } else {
+                    default_restarts()
+                },
             },
             output: OutputConfig {
                 policy: Some(scenario.policy_path.clone()),
