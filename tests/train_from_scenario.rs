@@ -168,7 +168,7 @@ fn the_schedule_follows_the_start_region_the_target_and_the_limits() {
     }
     // Unpriced; the target-frame recipe's (no obstacles, isotropic target).
     assert!(c.policy.target_frame);
-    assert_eq!(c.cost.reverse_weight, RECIPE.target_frame_reverse_weight);
+    assert_eq!(c.cost.reverse_weight, RECIPE.target_frame.reverse_weight);
 }
 
 #[test]

@@ -291,13 +291,13 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             outcome.rollbacks
         );
     }
-    if let Some(runs) = outcome.policy.meta.metrics.get("restarts") {
+    if outcome.restart_scores.len() > 1 {
         eprintln!(
             "note: kept run {} of {} (optim.restarts), the best on the validation draw: \
-             divergences {}",
+             divergences {:?}",
             outcome.restart + 1,
-            runs["runs"],
-            runs["validation_divergences"]
+            outcome.restart_scores.len(),
+            outcome.restart_scores
         );
     }
     if rejected {

@@ -9,7 +9,7 @@
 
 use super::diffusion::Samples;
 use super::epoch::EpochEngine;
-use super::eval::{evaluate, EvalReport};
+use super::eval::{evaluate, EvalReport, TestDraw};
 use super::network::Mlp;
 use super::plateau::PlateauWatch;
 pub use super::plateau::StopReason;
@@ -17,7 +17,7 @@ use super::policy::{MlpWeights, PolicyFile};
 use super::problem::Problem;
 use super::provenance::Provenance;
 use super::rollback::SpikeWatch;
-use super::validation::Validation;
+use super::validation::{validation_draw, Validation};
 use crate::config::train::{Engine, TrainConfig, VALIDATION_SAMPLES};
 use crate::error::{Error, Result};
 use burn::optim::{decay::WeightDecayConfig, AdamConfig};
@@ -93,6 +93,9 @@ pub struct TrainOutcome {
     pub rollbacks: Vec<usize>,
     /// The run kept of `optim.restarts` (0 without restarts).
     pub restart: usize,
+    /// Every run's score, in order: its best validation divergence (with
+    /// `optim.validate_every`), else its lowest epoch cost.
+    pub restart_scores: Vec<f64>,
     /// Wall time of every run (s), without the final evaluation.
     pub seconds: f64,
     /// The evaluation on fresh test states that went into the metadata.
@@ -144,11 +147,12 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
     let runs = config.optim.restarts.max(1);
     let mut chosen: Option<(usize, Candidate<'_>)> = None;
     let mut scores = Vec::with_capacity(runs);
+    let draw = validation_draw(config);
     for restart in 0..runs {
         if restart > 0 {
             observer.on_restart(restart, runs)?;
         }
-        let run = train_candidate(config, restart, started, observer)?;
+        let run = train_candidate(config, restart, draw.as_ref(), started, observer)?;
         scores.push(run.score);
         // A NaN never wins; of equal scores the first run is kept.
         let better = |best: &Candidate<'_>| {
@@ -174,7 +178,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         metrics["restarts"] = serde_json::json!({
             "runs": runs,
             "chosen": restart,
-            "validation_divergences": scores,
+            "validation_divergences": &scores,
         });
     }
     metrics["eval"] = serde_json::to_value(&eval.summary)
@@ -186,6 +190,7 @@ pub fn train(config: &TrainConfig, observer: &mut dyn TrainObserver) -> Result<T
         stop: run.stop,
         rollbacks: run.rollbacks,
         restart,
+        restart_scores: scores,
         seconds,
         eval,
         forward_final: run.problem.forward_final,
@@ -218,6 +223,7 @@ struct Candidate<'a> {
 fn train_candidate<'a>(
     config: &'a TrainConfig,
     restart: usize,
+    validation_draw: Option<&'a TestDraw>,
     started: Instant,
     observer: &mut dyn TrainObserver,
 ) -> Result<Candidate<'a>> {
@@ -277,7 +283,7 @@ fn train_candidate<'a>(
         scale_weights(&mut zero, 0.0);
         zero
     });
-    let mut validation = Validation::new(config);
+    let mut validation = validation_draw.map(|draw| Validation::new(config, draw));
     let mut spikes = SpikeWatch::new(config.optim.spike_rollback);
     let mut last_divergence = None;
     for epoch in 1..=config.optim.epochs {

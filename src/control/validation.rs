@@ -12,7 +12,7 @@ use std::path::Path;
 /// a fixed draw of test states, and the best network seen on it.
 pub(super) struct Validation<'a> {
     config: &'a TrainConfig,
-    draw: TestDraw,
+    draw: &'a TestDraw,
     /// The best network so far, its epoch and validation divergence.
     pub best: Option<MlpWeights>,
     pub best_epoch: usize,
@@ -21,27 +21,32 @@ pub(super) struct Validation<'a> {
     pub last_epoch: usize,
 }
 
+/// The validation draw of `config`, or `None` without `optim.validate_every`:
+/// drawn once, so that every run of `optim.restarts` is judged on the same
+/// states.
+pub(super) fn validation_draw(config: &TrainConfig) -> Option<TestDraw> {
+    // Apart from the final eval's draw (seed + 1) and eval's defaults.
+    (config.optim.validate_every > 0)
+        .then(|| TestDraw::new(config, VALIDATION_SAMPLES, config.seed ^ 0x5eed_0003))
+}
+
 impl<'a> Validation<'a> {
-    pub fn new(config: &'a TrainConfig) -> Option<Self> {
-        (config.optim.validate_every > 0).then(|| {
-            // Apart from the final eval's draw (seed + 1) and eval's defaults.
-            let draw = TestDraw::new(config, VALIDATION_SAMPLES, config.seed ^ 0x5eed_0003);
-            Self {
-                config,
-                draw,
-                best: None,
-                best_epoch: 0,
-                best_divergence: f64::INFINITY,
-                last_epoch: 0,
-            }
-        })
+    pub fn new(config: &'a TrainConfig, draw: &'a TestDraw) -> Self {
+        Self {
+            config,
+            draw,
+            best: None,
+            best_epoch: 0,
+            best_divergence: f64::INFINITY,
+            last_epoch: 0,
+        }
     }
 
     /// Roll `network` out on the validation draw; keep it if it is the best.
     pub fn consider(&mut self, epoch: usize, network: MlpWeights, meta: &PolicyMeta) -> Result<()> {
         let file = PolicyFile::new(meta.clone(), network.clone());
         let policy = Policy::from_file(file, Path::new("<validation>"))?;
-        let d = final_divergence(&policy, self.config, &self.draw)?;
+        let d = final_divergence(&policy, self.config, self.draw)?;
         self.last_epoch = epoch;
         // A NaN never wins; the first finite one does.
         if d < self.best_divergence || self.best.is_none() {
@@ -73,7 +78,8 @@ mod tests {
         let untrained = train(&config, &mut Quiet).unwrap().policy;
         let meta = &trained.meta;
         config.optim.validate_every = 1;
-        let mut v = Validation::new(&config).unwrap();
+        let draw = validation_draw(&config).unwrap();
+        let mut v = Validation::new(&config, &draw);
         v.consider(1, untrained.network.clone(), meta).unwrap();
         let first = v.best_divergence;
         v.consider(2, trained.network.clone(), meta).unwrap();

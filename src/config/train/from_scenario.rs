@@ -89,15 +89,33 @@ pub struct Recipe {
     pub obstacle_clearance_m: f64,
     /// See `obstacle_weight`.
     pub obstacle_margin_m: f64,
-    /// Where the task allows them (no obstacles, an isotropic target): the
-    /// target-frame inputs (`policy.target_frame`), the reversing weight
-    /// they need, the rollback on cost spikes and the restarts of
-    /// `train_husky.toml`. With obstacles the world-input recipe.
-    pub target_frame_reverse_weight: f64,
-    /// See `target_frame_reverse_weight` (`optim.spike_rollback`).
+    /// Where the task allows them: `train_husky.toml`'s target-frame settings.
+    pub target_frame: TargetFrameRecipe,
+}
+
+/// What the recipe changes where the task allows the target-frame inputs
+/// ([`TrainConfig::target_frame_unfit`] is `None`: no obstacles, an isotropic
+/// target): `policy.target_frame`, the reversing weight those inputs need,
+/// the rollback on cost spikes and the restarts. Elsewhere the world-input
+/// recipe stands.
+#[derive(Debug, Clone, Copy)]
+pub struct TargetFrameRecipe {
+    /// `cost.reverse_weight` (the world-input recipe's is `Recipe::reverse_weight`).
+    pub reverse_weight: f64,
+    /// `optim.spike_rollback`.
     pub spike_rollback: f64,
-    /// See `target_frame_reverse_weight` (`optim.restarts`).
+    /// `optim.restarts`.
     pub restarts: usize,
+}
+
+impl TargetFrameRecipe {
+    /// Turns a world-input config into the target-frame one.
+    fn apply(&self, config: &mut TrainConfig) {
+        config.policy.target_frame = true;
+        config.cost.reverse_weight = self.reverse_weight;
+        config.optim.spike_rollback = self.spike_rollback;
+        config.optim.restarts = self.restarts;
+    }
 }
 
 /// The default recipe.
@@ -127,9 +145,11 @@ pub const RECIPE: Recipe = Recipe {
     obstacle_weight: 100.0,
     obstacle_clearance_m: 0.6,
     obstacle_margin_m: 0.3,
-    target_frame_reverse_weight: 1.0,
-    spike_rollback: 1.0,
-    restarts: 3,
+    target_frame: TargetFrameRecipe {
+        reverse_weight: 1.0,
+        spike_rollback: 1.0,
+        restarts: 3,
+    },
 };
 
 /// The task whose drive-time scale S / v_max the recipe's effort, turn and
@@ -280,9 +300,6 @@ impl TrainConfig {
             obstacles.clear();
         }
         let with_obstacles = !obstacles.is_empty();
-        // The target-frame inputs need a target the same in every direction
-        // about its mean, and know nothing of obstacles.
-        let target_frame = !with_obstacles && std[0] == std[1];
         // The drive terms are integrals over time of the normalised
         // controls, while the KL's pull on a sample per unit of normalised
         // control falls as v_max / S: at four_husky's prices a larger or
@@ -304,7 +321,7 @@ impl TrainConfig {
                 }
             })
             .collect();
-        let config = TrainConfig {
+        let mut config = TrainConfig {
             name: name.clone(),
             seed: f.seed,
             system: "unicycle".into(),
@@ -354,11 +371,7 @@ impl TrainConfig {
                 },
                 obstacle_contact: ObstacleContact::Slide,
                 log_divergence: true,
-                reverse_weight: if target_frame {
-                    RECIPE.target_frame_reverse_weight
-                } else {
-                    RECIPE.reverse_weight
-                },
+                reverse_weight: RECIPE.reverse_weight,
                 effort_weight: drive_price * RECIPE.effort_weight,
                 turn_weight: drive_price * RECIPE.turn_weight,
                 path_weight: drive_price * RECIPE.path_weight,
@@ -373,7 +386,7 @@ impl TrainConfig {
                 control_bounds: Some(vec![v_max, w_max]),
                 input_scaling: InputScaling::Domain,
                 cos_sin_angles: true,
-                target_frame,
+                target_frame: false,
                 init_from: None,
             },
             optim: OptimConfig {
@@ -390,22 +403,17 @@ impl TrainConfig {
                 // The cosine decay ends the run; a plateau stop would cut it
                 // short at one of its noisy early peaks.
                 plateau_epochs: 0,
-                spike_rollback: if target_frame {
-                    RECIPE.spike_rollback
-                } else {
-                    0.0
-                },
-                restarts: if target_frame {
-                    RECIPE.restarts
-                } else {
-                    default_restarts()
-                },
+                spike_rollback: 0.0,
+                restarts: default_restarts(),
             },
             output: OutputConfig {
                 policy: Some(scenario.policy_path.clone()),
                 dir: Some(PathBuf::from("out").join(format!("train_{name}"))),
             },
         };
+        if config.target_frame_unfit().is_none() {
+            RECIPE.target_frame.apply(&mut config);
+        }
         // The derivation must give a valid config; if not, that is a bug
         // here, reported against the scenario it came from.
         config.validate(path).map_err(|e| {

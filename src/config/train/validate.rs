@@ -246,18 +246,7 @@ impl TrainConfig {
             }
         }
         if self.policy.target_frame {
-            let why = if self.state_dim() != 3 || self.domain.angle_dims != [2] {
-                Some("a planar pose (x, y, θ): 3 state coordinates, domain.angle_dims = [2]")
-            } else if self.policy.input_scaling != InputScaling::Domain {
-                Some("policy.input_scaling = \"domain\" (the inputs are scaled by the domain)")
-            } else if self.target.std[0] != self.target.std[1] {
-                Some("an isotropic target in (x, y), target.std[0] = target.std[1]: the policy turns with the robot, so it cannot shape the cloud differently in x and y")
-            } else if !self.obstacles.is_empty() || self.obstacles_from.is_some() {
-                Some("no [[obstacles]]: the network sees only the target, not the obstacles")
-            } else {
-                None
-            };
-            if let Some(why) = why {
+            if let Some(why) = self.target_frame_unfit() {
                 return Err(v.fail(
                     "policy.target_frame",
                     format!("false unless the task has {why}"),
@@ -289,6 +278,23 @@ impl TrainConfig {
             }
         }
         Ok(())
+    }
+
+    /// Why this task cannot take the target-frame inputs
+    /// (`policy.target_frame`), or `None` where it can: the one statement of
+    /// the rule, which `validate` enforces and `--scenario` consults.
+    pub fn target_frame_unfit(&self) -> Option<&'static str> {
+        if self.state_dim() != 3 || self.domain.angle_dims != [2] {
+            Some("a planar pose (x, y, θ): 3 state coordinates, domain.angle_dims = [2]")
+        } else if self.policy.input_scaling != InputScaling::Domain {
+            Some("policy.input_scaling = \"domain\" (the inputs are scaled by the domain)")
+        } else if self.target.std[0] != self.target.std[1] {
+            Some("an isotropic target in (x, y), target.std[0] = target.std[1]: the policy turns with the robot, so it cannot shape the cloud differently in x and y")
+        } else if !self.obstacles.is_empty() || self.obstacles_from.is_some() {
+            Some("no [[obstacles]]: the network sees only the target, not the obstacles")
+        } else {
+            None
+        }
     }
 }
 
