@@ -19,6 +19,16 @@ pub enum Error {
         /// What the OS said.
         source: std::io::Error,
     },
+    /// An output could not be written (a full disk, a vanished directory): a
+    /// run-time failure, not bad input. `path` is the output's final name;
+    /// an earlier file there is left as it was.
+    #[error("writing {path}: {source} (an earlier file there is kept)")]
+    Write {
+        /// The output's final name.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
     /// A file could not be parsed (TOML / JSON syntax, unknown field, wrong type).
     #[error("{path}: {message}")]
     Parse {
@@ -95,6 +105,14 @@ impl Error {
             flag: flag.into(),
             value: value.to_string(),
             expected: expected.into(),
+        }
+    }
+
+    /// Shorthand for [`Error::Write`].
+    pub fn write(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Write {
+            path: path.into(),
+            source,
         }
     }
 

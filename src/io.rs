@@ -18,19 +18,36 @@ pub fn temp_path(path: &Path) -> PathBuf {
 /// choose the format from the extension (e.g. plotters' PNG encoder), which
 /// [`temp_path`]'s `.partial-<pid>` suffix would defeat.
 pub fn temp_path_keep_ext(path: &Path) -> PathBuf {
+    renamed_stem(path, ".", &format!(".partial-{}", std::process::id()))
+}
+
+/// The name an incomplete output goes under (a run stopped by Ctrl-C, a
+/// sweep that stopped early): `<stem>.incomplete.<ext>` beside `path`, so
+/// that it never replaces a complete output of an earlier command.
+pub fn incomplete_name(path: &Path) -> PathBuf {
+    renamed_stem(path, "", ".incomplete")
+}
+
+/// `path` with its file stem framed by `prefix` and `suffix`, its extension kept.
+fn renamed_stem(path: &Path, prefix: &str, suffix: &str) -> PathBuf {
     let stem = path
         .file_stem()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let name = match path.extension() {
-        Some(ext) => format!(
-            ".{stem}.partial-{}.{}",
-            std::process::id(),
-            ext.to_string_lossy()
-        ),
-        None => format!(".{stem}.partial-{}", std::process::id()),
+        Some(ext) => format!("{prefix}{stem}{suffix}.{}", ext.to_string_lossy()),
+        None => format!("{prefix}{stem}{suffix}"),
     };
     path.with_file_name(name)
+}
+
+/// `path`, or its [`incomplete_name`] once Ctrl-C has stopped the command.
+pub fn name_for_outcome(path: &Path) -> PathBuf {
+    if crate::interrupt::requested() {
+        incomplete_name(path)
+    } else {
+        path.to_path_buf()
+    }
 }
 
 /// Create the parent directory of `path` if it does not exist.
@@ -43,9 +60,38 @@ pub fn ensure_parent(path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Move a completed temporary file to its final name.
+/// Why an existing `path` must not be replaced by an output: it is a
+/// device, a pipe or a socket (`/dev/null` given as a recording, say), which
+/// the rename of [`commit_temp`] would replace by a plain file. `None` for a
+/// regular file, a symbolic link or no file at all.
+pub fn special_file(path: &Path) -> Option<&'static str> {
+    let kind = std::fs::symlink_metadata(path).ok()?.file_type();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if kind.is_char_device() || kind.is_block_device() {
+            return Some("a device");
+        } else if kind.is_fifo() {
+            return Some("a named pipe");
+        } else if kind.is_socket() {
+            return Some("a socket");
+        }
+    }
+    (!kind.is_file() && !kind.is_symlink() && !kind.is_dir()).then_some("a special file")
+}
+
+/// Move a completed temporary file to its final name. A special file at the
+/// final name (see [`special_file`]) is left alone, and so is the temporary
+/// file, whose name the error gives.
 pub fn commit_temp(temp: &Path, path: &Path) -> Result<()> {
-    std::fs::rename(temp, path).map_err(|e| Error::io(path, e))
+    if let Some(what) = special_file(path) {
+        return Err(Error::Runtime(format!(
+            "{} is {what}, not a file: it was left alone, and the output is in {}",
+            path.display(),
+            temp.display()
+        )));
+    }
+    std::fs::rename(temp, path).map_err(|e| Error::write(path, e))
 }
 
 /// Write `bytes` to `path` atomically (temp file + rename).
@@ -53,7 +99,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     ensure_parent(path)?;
     let temp = temp_path(path);
     let written = std::fs::write(&temp, bytes)
-        .map_err(|e| Error::io(&temp, e))
+        .map_err(|e| Error::write(path, e))
         .and_then(|()| commit_temp(&temp, path));
     if written.is_err() {
         let _ = std::fs::remove_file(&temp);
@@ -114,6 +160,12 @@ pub fn check_output_file(path: &Path, origin: Origin) -> Result<()> {
     }
     if path.is_dir() {
         return Err(origin.refuse(path, "a file name (this is an existing directory)".into()));
+    }
+    if let Some(what) = special_file(path) {
+        return Err(origin.refuse(
+            path,
+            format!("a file name (this is {what}, which the output would replace)"),
+        ));
     }
     check_writable_ancestor(path.parent().unwrap_or(Path::new(".")), origin)
 }

@@ -20,7 +20,7 @@ fn main() {
         eprintln!("husky-sim: error: {err}");
         let code = match err {
             Error::Interrupted => 130,
-            Error::Runtime(_) => 1,
+            Error::Runtime(_) | Error::Write { .. } => 1,
             _ => 2,
         };
         std::process::exit(code);

@@ -209,6 +209,10 @@ fn bad_flags_exit_2_and_name_the_flag() {
     c.refused(&["train", "t.toml", "--rrd-every", "5"], &["--rrd"]);
     c.refused(&["bench", "train", "--reps", "0"], &["--reps"]);
     c.refused(
+        &["bench", "train", "--reps", "100000000000"],
+        &["--reps", "1 to 100"],
+    );
+    c.refused(
         &[RUN[0], RUN[1], "--rrd", "s.toml/x.rrd"],
         &["--rrd", "s.toml is a file"],
     );
@@ -223,6 +227,8 @@ fn bad_flags_exit_2_and_name_the_flag() {
 fn bad_scenarios_name_the_field() {
     for (from, to, needles) in [
         ("mean_m = [0.0, 0.0]", "mean_m = [0.0, 0.0, 0.0]", &["s.toml", "target.mean_m"][..]),
+        ("[[0.2, 0.0], [0.0, 0.2]]", "[[1e300, 0.0], [0.0, 1e300]]", &["s.toml", "target.covariance_m2", "1e5"]),
+        ("success_radius_m = 1.0", "success_radius_m = 1e30", &["s.toml", "target.success_radius_m"]),
         (
             "x_m = [-5.0, 5.0]",
             "x_m = [-5.0, 0.0, 5.0]",
@@ -334,6 +340,10 @@ fn bad_policies_are_refused_before_anything_runs() {
     let c = Case::new();
     c.edit_policy(|v| v["meta"]["target_std"] = serde_json::json!([-1.0, 1.0, 1.0]));
     c.refused(&RUN, &["p.json", "target_std"]);
+    // Positive, but zero in the network's f32 (inputs would be infinite).
+    let c = Case::new();
+    c.edit_policy(|v| v["meta"]["state_scale"] = serde_json::json!([1e-40, 20.0, 3.0]));
+    c.refused(&["eval", "p.json"], &["p.json", "meta.state_scale", "1e-9"]);
     let c = Case::new();
     c.edit_policy(|v| v["meta"]["system"] = serde_json::json!("bicycle"));
     c.refused(&["eval", "p.json"], &["p.json", "meta.system"]);
@@ -531,7 +541,20 @@ fn bad_sweep_variants_are_refused_before_any_run() {
     let with = |set: &'static str| [&sweep[..], &[set]].concat();
     c.refused(
         &with("policy.file=\"nope.json\""),
-        &["s.toml", "policy.file", "nope.json"],
+        &[
+            "s.toml",
+            "policy.file",
+            "nope.json",
+            "with --set policy.file",
+        ],
+    );
+    c.refused(
+        &with("fleet.count=1,0"),
+        &["s.toml", "fleet.count", "with --set fleet.count=0"],
+    );
+    c.refused(
+        &with("policy.file=\".\""),
+        &["policy.file", "is a directory"],
     );
     c.refused(
         &with("robot.max_speed_mps=2.0,0.1"),

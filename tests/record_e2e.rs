@@ -330,6 +330,12 @@ fn sigint_mid_run_leaves_a_recording_that_opens() {
     // Long enough that it cannot finish before the signal (600 s simulated).
     let scen = write_scenario(dir.path(), 4, 600.0, "");
     let out_dir = dir.path().join("out");
+    // An earlier, complete run's outputs: the stopped one must not replace
+    // them.
+    std::fs::create_dir_all(&out_dir).unwrap();
+    for f in ["rec_e2e.rrd", "report.json"] {
+        std::fs::write(out_dir.join(f), "earlier").unwrap();
+    }
     let mut child = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
         .args(["run", scen.to_str().unwrap(), "--quiet"])
         .stdout(Stdio::piped())
@@ -363,12 +369,18 @@ fn sigint_mid_run_leaves_a_recording_that_opens() {
         Some(130),
         "exit code after SIGINT: {stderr}"
     );
-    let rrd = out_dir.join("rec_e2e.rrd");
+    for f in ["rec_e2e.rrd", "report.json"] {
+        let kept = std::fs::read_to_string(out_dir.join(f)).unwrap();
+        assert_eq!(kept, "earlier", "{f} was replaced");
+    }
+    let rrd = out_dir.join("rec_e2e.incomplete.rrd");
     assert!(rrd.exists(), "interrupted run still renames its recording");
     assert!(!temp.exists());
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap())
-            .unwrap();
+    assert!(stderr.contains(".incomplete"), "{stderr}");
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out_dir.join("report.incomplete.json")).unwrap(),
+    )
+    .unwrap();
     assert_eq!(report["completed"], false);
     let simulated = report["simulated_s"].as_f64().unwrap();
     assert!(simulated > 0.0 && simulated < 600.0, "{simulated}");

@@ -224,6 +224,12 @@ fn an_interrupted_sweep_keeps_the_runs_it_finished() {
     let dir = tempfile::tempdir().unwrap();
     let scen = short_scenario(dir.path(), 20.0);
     let out = dir.path().join("out");
+    // An earlier, complete sweep's outputs: the stopped one must not
+    // replace them.
+    std::fs::create_dir_all(&out).unwrap();
+    for f in ["runs.json", "sweep.csv", "sweep.json"] {
+        std::fs::write(out.join(f), "earlier").unwrap();
+    }
     let mut child = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
         .args([
             "sweep",
@@ -262,7 +268,10 @@ fn an_interrupted_sweep_keeps_the_runs_it_finished() {
         Some(130),
         "exit code after SIGINT: {stderr}"
     );
-    let runs: Value = serde_json::from_str(&read(&out.join("runs.json"))).unwrap();
+    for f in ["runs.json", "sweep.csv", "sweep.json"] {
+        assert_eq!(read(&out.join(f)), "earlier", "{f} was replaced");
+    }
+    let runs: Value = serde_json::from_str(&read(&out.join("runs.incomplete.json"))).unwrap();
     assert_eq!(runs["complete"], false, "marked incomplete");
     assert_eq!(runs["total_runs"], 400);
     let finished = runs["runs"].as_array().unwrap();
@@ -278,13 +287,14 @@ fn an_interrupted_sweep_keeps_the_runs_it_finished() {
             "only whole runs are kept"
         );
     }
-    let rows: Value = serde_json::from_str(&read(&out.join("sweep.json"))).unwrap();
+    let rows: Value = serde_json::from_str(&read(&out.join("sweep.incomplete.json"))).unwrap();
     assert_eq!(
         rows[0]["runs"].as_u64(),
         Some(finished.len() as u64),
         "the table covers the finished runs"
     );
-    assert!(out.join("sweep.csv").is_file());
+    assert!(out.join("sweep.incomplete.csv").is_file());
+    assert!(out.join("sweep.incomplete.png").is_file());
     let leftovers: Vec<_> = std::fs::read_dir(&out)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())

@@ -4,8 +4,14 @@ use crate::cli::{BenchArgs, BenchTarget};
 
 /// Execute `husky-sim bench`.
 pub fn execute(args: &BenchArgs) -> crate::Result<()> {
-    if args.reps == 0 {
-        return Err(crate::Error::arg("--reps", 0, "at least 1 repetition"));
+    // Each repetition takes seconds: a hundred is already a long benchmark.
+    const MAX_REPS: usize = 100;
+    if !(1..=MAX_REPS).contains(&args.reps) {
+        return Err(crate::Error::arg(
+            "--reps",
+            args.reps,
+            format!("1 to {MAX_REPS} repetitions"),
+        ));
     }
     match args.what {
         BenchTarget::Train => crate::bench::train::bench_train_epoch(args.reps).map(|_| ()),

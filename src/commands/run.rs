@@ -121,7 +121,10 @@ pub fn execute(args: &RunArgs) -> Result<()> {
     let outcome = runner::run_loop(&mut setup, &mut commander, &mut observers, opts)?;
     let json = serde_json::to_string_pretty(&outcome.report)
         .map_err(|e| Error::Runtime(format!("cannot serialise the report: {e}")))?;
-    crate::io::write_atomic(&scenario.report_path, json.as_bytes())?;
+    // A run stopped by Ctrl-C writes its outputs under their incomplete
+    // names (the recorder did so in `on_finish`).
+    let report_path = crate::io::name_for_outcome(&scenario.report_path);
+    crate::io::write_atomic(&report_path, json.as_bytes())?;
     if args.quiet {
         let p = &outcome.report.fleet.physics;
         println!(
@@ -131,14 +134,24 @@ pub fn execute(args: &RunArgs) -> Result<()> {
             p.median_m,
             p.max_m,
             100.0 * p.success_fraction,
-            scenario.report_path.display()
+            report_path.display()
         );
     } else {
         println!("{}", outcome.report.summary());
-        println!("  report: {}", scenario.report_path.display());
+        println!("  report: {}", report_path.display());
         if let RecordTarget::File(rrd) = &target {
-            println!("  recording: {}", rrd.display());
+            println!(
+                "  recording: {}",
+                crate::io::name_for_outcome(rrd).display()
+            );
         }
+    }
+    if outcome.interrupted {
+        eprintln!(
+            "husky-sim: stopped at {:.1} s of {:.1} s; the outputs so far are under their \
+             .incomplete names",
+            outcome.report.simulated_s, scenario.file.duration_s
+        );
     }
     if outcome.interrupted {
         return Err(Error::Interrupted);

@@ -148,7 +148,7 @@ pub fn execute(args: &SweepArgs) -> Result<()> {
     } else {
         // Shards share one --out: each writes only its own run list; the
         // tables come from `--merge`, so no shard overwrites another's.
-        let path = out.join(&runs_name);
+        let path = output_name(&out, &runs_name, &runs);
         write_runs(&path, &runs)?;
         println!(
             "shard {}/{}: run list -> {} (tables: husky-sim sweep --merge {}/runs-*-of-{}.json)",
@@ -226,6 +226,18 @@ fn check_outputs(out: &Path, names: &[&str], inputs: &[(&Path, String)]) -> Resu
     crate::io::check_distinct(inputs, &outputs)
 }
 
+/// Where output `file` of a sweep into `out` goes: under its incomplete
+/// name (`runs.incomplete.json`, …) when the sweep stopped early, so that
+/// it never replaces a complete sweep's.
+fn output_name(out: &Path, file: &str, runs: &SweepRuns) -> PathBuf {
+    let path = out.join(file);
+    if runs.complete {
+        path
+    } else {
+        crate::io::incomplete_name(&path)
+    }
+}
+
 /// Write a run list (atomically).
 fn write_runs(path: &Path, runs: &SweepRuns) -> Result<()> {
     let json = serde_json::to_string_pretty(runs).expect("plain data");
@@ -235,17 +247,18 @@ fn write_runs(path: &Path, runs: &SweepRuns) -> Result<()> {
 /// Write the run list, `sweep.csv`, `sweep.json` and `sweep.png` into `out`
 /// and print the table.
 fn write_outputs(out: &Path, runs_name: &str, runs: &SweepRuns) -> Result<()> {
-    write_runs(&out.join(runs_name), runs)?;
+    let name = |file: &str| output_name(out, file, runs);
+    write_runs(&name(runs_name), runs)?;
     let rows = table(runs);
-    crate::io::write_atomic(&out.join(TABLES[0]), table_csv(&rows).as_bytes())?;
+    crate::io::write_atomic(&name(TABLES[0]), table_csv(&rows).as_bytes())?;
     let json = serde_json::to_string_pretty(&rows).expect("plain data");
-    crate::io::write_atomic(&out.join(TABLES[1]), json.as_bytes())?;
+    crate::io::write_atomic(&name(TABLES[1]), json.as_bytes())?;
     if !rows.is_empty() {
-        plot(&out.join(TABLES[2]), runs, &rows)?;
+        plot(&name(TABLES[2]), runs, &rows)?;
     }
     if !runs.complete {
         println!(
-            "INCOMPLETE: {} of {} runs",
+            "INCOMPLETE: {} of {} runs (written as runs.incomplete.json, sweep.incomplete.csv, ...)",
             runs.runs.len(),
             runs.total_runs
         );

@@ -242,9 +242,11 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
     let outcome = outcome?;
     let json = serde_json::to_string_pretty(&outcome.policy)
         .map_err(|e| Error::Runtime(format!("cannot serialise the policy: {e}")))?;
-    // A policy that did not learn is kept for inspection, not shipped.
+    // A policy that did not learn is kept for inspection, not shipped; so is
+    // one the divergence cannot judge (NaN, or p_initial scoring no worse
+    // than the floor: a degenerate kernel or target).
     let learned = outcome.eval.summary.learned_fraction();
-    let rejected = learned.is_some_and(|f| f < MIN_LEARNED_FRACTION);
+    let rejected = learned.is_none_or(|f| f < MIN_LEARNED_FRACTION);
     let written_to = if rejected {
         out_dir.join(REJECTED_POLICY)
     } else {
@@ -299,6 +301,22 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             outcome.restart_scores.len(),
             outcome.restart_scores
         );
+    }
+    if rejected && learned.is_none() {
+        return Err(Error::Runtime(format!(
+            "the divergence cannot judge this policy: on {} fresh test states it is {:.3}, \
+             against p_initial's {:.3} and the floor {:.3} (p_initial must score above 1.5x \
+             the floor, all finite): the evaluation kernel (cost.eval_bandwidth, or the \
+             training kernel at the target) or target.std is degenerate. {} was not written; \
+             the policy is in {} and the log and plots in {}",
+            s.samples,
+            s.final_divergence,
+            s.initial_divergence,
+            s.target_floor_divergence,
+            policy_path.display(),
+            written_to.display(),
+            out_dir.display()
+        )));
     }
     if rejected {
         return Err(Error::Runtime(format!(

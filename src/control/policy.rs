@@ -26,6 +26,11 @@ pub const POLICY_FORMAT_VERSION: u32 = 1;
 /// held to it up front, so training never writes a policy it cannot read.
 pub const MAX_ABS_STATE: f64 = 1e12;
 
+/// The smallest input scale, target std and time scale a policy file holds
+/// (state units, s): the network runs in f32, where a smaller divisor would
+/// make its inputs infinite. A training config is held to it up front.
+pub const MIN_SCALE: f64 = 1e-9;
+
 /// Everything a user of the weights must know.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -292,11 +297,20 @@ impl Policy {
                 )));
             }
         }
-        if m.state_scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-            return Err(bad("`meta.state_scale` must be finite and > 0".into()));
-        }
-        if m.target_std.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-            return Err(bad("`meta.target_std` must be finite and > 0".into()));
+        // The network runs in f32: a scale below MIN_SCALE would make its
+        // inputs infinite there.
+        for (name, values) in [
+            ("state_scale", &m.state_scale),
+            ("target_std", &m.target_std),
+        ] {
+            if values
+                .iter()
+                .any(|s| !(s.is_finite() && (MIN_SCALE..=MAX_ABS_STATE).contains(s)))
+            {
+                return Err(bad(format!(
+                    "`meta.{name}` must be in [{MIN_SCALE:e}, {MAX_ABS_STATE:e}]"
+                )));
+            }
         }
         for (name, values) in [
             ("domain_low", &m.domain_low),
@@ -326,8 +340,10 @@ impl Policy {
         if !(m.horizon_s.is_finite() && m.horizon_s > 0.0) {
             return Err(bad("`meta.horizon_s` must be finite and > 0".into()));
         }
-        if !(m.time_scale_s.is_finite() && m.time_scale_s > 0.0) {
-            return Err(bad("`meta.time_scale_s` must be finite and > 0".into()));
+        if !(m.time_scale_s.is_finite() && (MIN_SCALE..=MAX_ABS_STATE).contains(&m.time_scale_s)) {
+            return Err(bad(format!(
+                "`meta.time_scale_s` must be in [{MIN_SCALE:e}, {MAX_ABS_STATE:e}]"
+            )));
         }
         if let Some(b) = &m.control_bounds {
             if b.len() != m.control_dim || b.iter().any(|v| !(v.is_finite() && *v > 0.0)) {

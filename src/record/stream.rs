@@ -85,6 +85,7 @@ impl Sink {
                 };
                 // A malformed URL is bad input (exit 2); a viewer that is
                 // not there is a run-time failure.
+                check_viewer_listening(&url, &label)?;
                 let rec = builder.connect_grpc_opts(url.clone()).map_err(|e| {
                     crate::Error::arg(
                         "--connect",
@@ -118,22 +119,122 @@ impl Sink {
         let Sink { rec, file, label } = self;
         match file {
             Some((temp, path)) => {
-                rec.flush_blocking().map_err(|e| rec_err(&label, e))?;
+                let flushed = rec.flush_blocking().map_err(|e| {
+                    rec_err(
+                        &label,
+                        format!("{e} (is the disk full?); an earlier file there is kept"),
+                    )
+                });
                 // Writes the footer and closes the file (FileSink defers its
                 // finalisation to shutdown).
                 rec.finalize_deferred_sinks();
                 drop(rec);
-                if !temp.exists() {
-                    return Err(rec_err(&label, "the temporary recording file vanished"));
+                // The file writer only logs a failure at its end (a full
+                // disk, say), so the file itself must show it is complete.
+                match flushed.and_then(|()| check_complete(&temp, &label)) {
+                    // Stopped by Ctrl-C, the recording is complete as far
+                    // as the run went, but must not replace a whole one.
+                    Ok(()) => io::commit_temp(&temp, &io::name_for_outcome(&path)),
+                    Err(e) => {
+                        let _ = std::fs::remove_file(&temp);
+                        Err(e)
+                    }
                 }
-                io::commit_temp(&temp, &path)
             }
             None => {
-                // A viewer that went away must not hang the run.
-                let res = rec.flush_with_timeout(std::time::Duration::from_secs(10));
-                drop(rec);
-                res.map_err(|e| rec_err(&label, e))
+                // A viewer that went away must not hang the run: after a
+                // failed flush the stream is not dropped, as its drop would
+                // wait for the sender thread, itself stuck on the viewer
+                // (the process ends soon after; the OS reclaims it).
+                match rec.flush_with_timeout(std::time::Duration::from_secs(10)) {
+                    Ok(()) => Ok(()),
+                    Err(e) => {
+                        std::mem::forget(rec);
+                        Err(rec_err(
+                            &label,
+                            format!("{e} (is the viewer still running?)"),
+                        ))
+                    }
+                }
             }
+        }
+    }
+}
+
+/// Whether the recording at `temp` was written to its end: an `.rrd` ends
+/// with the stream footer that the file writer writes last.
+fn check_complete(temp: &Path, label: &str) -> Result<()> {
+    use rerun::external::re_log_encoding::{Decodable, StreamFooter};
+    use std::io::{Read, Seek, SeekFrom};
+    let size = StreamFooter::ENCODED_SIZE_BYTES;
+    let tail = std::fs::File::open(temp).and_then(|mut f| {
+        let len = f.metadata()?.len();
+        let mut tail = vec![0u8; size.min(len as usize)];
+        f.seek(SeekFrom::Start(len.saturating_sub(size as u64)))?;
+        f.read_exact(&mut tail)?;
+        Ok(tail)
+    });
+    match tail {
+        Ok(tail) if StreamFooter::from_rrd_bytes(&tail).is_ok() => Ok(()),
+        Ok(_) => Err(rec_err(
+            label,
+            "the recording was not written to its end (is the disk full?); an earlier \
+             file there is kept",
+        )),
+        Err(e) => Err(rec_err(label, format!("the temporary recording file: {e}"))),
+    }
+}
+
+/// Refuse at once a viewer URL (`rerun+http://HOST:PORT/proxy`) where
+/// nothing listens, rather than run the whole simulation into a stream that
+/// waits for it. A URL this cannot read is left to the SDK to judge.
+fn check_viewer_listening(url: &str, label: &str) -> Result<()> {
+    use std::net::{TcpStream, ToSocketAddrs};
+    let rest = url.split_once("://").map_or(url, |(_, r)| r);
+    let authority = rest.split('/').next().unwrap_or(rest);
+    let Ok(addrs) = authority.to_socket_addrs() else {
+        return Ok(());
+    };
+    let timeout = std::time::Duration::from_secs(2);
+    if addrs
+        .into_iter()
+        .any(|a| TcpStream::connect_timeout(&a, timeout).is_ok())
+    {
+        Ok(())
+    } else {
+        Err(rec_err(
+            label,
+            format!(
+                "no viewer is listening at {authority} (start one with `rerun`, or use \
+                 --spawn or --rrd FILE)"
+            ),
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A finished recording ends with its footer; one cut short (as a full
+    /// disk leaves it) does not, and is refused.
+    #[test]
+    fn a_recording_cut_short_is_not_complete() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("r.rrd");
+        let sink = Sink::open("test", "r", &RecordTarget::File(path.clone()))
+            .unwrap()
+            .unwrap();
+        sink.rec
+            .log("p", &rerun::Points3D::new([(0.0, 0.0, 0.0)]))
+            .unwrap();
+        sink.finish().unwrap();
+        check_complete(&path, "r.rrd").unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        for cut in [1, 16, bytes.len() / 2] {
+            std::fs::write(&path, &bytes[..bytes.len() - cut]).unwrap();
+            let err = check_complete(&path, "r.rrd").unwrap_err().to_string();
+            assert!(err.contains("not written to its end"), "cut {cut}: {err}");
         }
     }
 }

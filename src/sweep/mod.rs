@@ -158,8 +158,25 @@ pub fn scenario_with(path: &Path, assignment: &Assignment) -> Result<Scenario> {
     for (field, value) in assignment {
         set_field(&mut doc, field, value.clone(), path)?;
     }
-    let file: ScenarioFile = crate::config::from_table(doc, path)?;
-    Scenario::from_file(file, path)
+    crate::config::from_table(doc, path)
+        .and_then(|file: ScenarioFile| Scenario::from_file(file, path))
+        .map_err(|e| with_assignment(e, assignment))
+}
+
+/// Say which `--set` made a scenario bad (the file alone may be fine).
+fn with_assignment(e: Error, assignment: &Assignment) -> Error {
+    match e {
+        Error::Invalid {
+            path,
+            field,
+            expected,
+        } if !assignment.is_empty() => Error::Invalid {
+            path,
+            field,
+            expected: format!("{expected} (with --set {})", describe(assignment)),
+        },
+        e => e,
+    }
 }
 
 /// The outcome of one run of a sweep.
@@ -397,7 +414,8 @@ pub fn run_sweep(
     let mine: Vec<usize> = (0..total)
         .filter(|i| i % shard.count == shard.index)
         .collect();
-    check_runs(&scenarios, seeds, &mine)?;
+    check_runs(&scenarios, seeds, &mine)
+        .map_err(|(variant, e)| with_assignment(e, &variants[variant]))?;
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let finished: Mutex<Vec<SweepRun>> = Mutex::new(Vec::new());
@@ -476,18 +494,19 @@ pub fn run_sweep(
 /// first seed, by building the world as the run will), and the start poses
 /// of every seed. A bad variant is then bad input, refused with the message
 /// `run` gives, before the first run, instead of a failed run midway.
-fn check_runs(scenarios: &[Scenario], seeds: &[u64], mine: &[usize]) -> Result<()> {
+fn check_runs(scenarios: &[Scenario], seeds: &[u64], mine: &[usize]) -> Result<(), (usize, Error)> {
     let mut prepared = vec![false; scenarios.len()];
     for &index in mine {
-        if crate::interrupt::requested() {
-            return Err(Error::Interrupted);
-        }
         let (variant, seed) = (index / seeds.len(), seeds[index % seeds.len()]);
-        if std::mem::replace(&mut prepared[variant], true) {
-            initial_poses(&scenarios[variant], seed)?;
-        } else {
-            prepare(&scenarios[variant], Some(seed))?;
+        if crate::interrupt::requested() {
+            return Err((variant, Error::Interrupted));
         }
+        let checked = if std::mem::replace(&mut prepared[variant], true) {
+            initial_poses(&scenarios[variant], seed).map(|_| ())
+        } else {
+            prepare(&scenarios[variant], Some(seed)).map(|_| ())
+        };
+        checked.map_err(|e| (variant, e))?;
     }
     Ok(())
 }

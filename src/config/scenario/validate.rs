@@ -324,7 +324,26 @@ impl ScenarioFile {
                 "a symmetric positive-definite 2x2 matrix [[sxx, sxy], [sxy, syy]]",
             ));
         }
+        // A spread wider than the world is no target (the report's reference
+        // distances came out at 1e150 m).
+        for (k, var) in [c[0][0], c[1][1]].into_iter().enumerate() {
+            if var.sqrt() > MAX_WORLD_M {
+                return Err(v.fail(
+                    "target.covariance_m2",
+                    format!(
+                        "variances with a root of at most {MAX_WORLD_M:e} m ({WORLD_WHY}), \
+                         found {var:e} on the diagonal's entry {k}"
+                    ),
+                ));
+            }
+        }
         v.positive("target.success_radius_m", t.success_radius_m)?;
+        v.bounded(
+            "target.success_radius_m",
+            t.success_radius_m,
+            MAX_WORLD_M,
+            WORLD_WHY,
+        )?;
 
         // [[obstacles]]
         for (i, o) in self.obstacles.iter().enumerate() {

@@ -296,8 +296,13 @@ impl TrainConfig {
             return Err(v.fail(
                 "obstacles_from.scenario",
                 format!(
-                    "an existing scenario file, `{}` was not found",
-                    scenario_path.display()
+                    "an existing scenario file, `{}` {}",
+                    scenario_path.display(),
+                    if scenario_path.is_dir() {
+                        "is a directory"
+                    } else {
+                        "was not found"
+                    }
                 ),
             ));
         }

@@ -3,7 +3,7 @@
 //! (`control::train::check_engine`).
 
 use super::*;
-use crate::control::policy::MAX_ABS_STATE;
+use crate::control::policy::{MAX_ABS_STATE, MIN_SCALE};
 
 impl TrainConfig {
     /// Range and consistency checks; each failure names its field.
@@ -38,10 +38,15 @@ impl TrainConfig {
             }
         }
         for i in 0..d {
-            if self.domain.low[i] >= self.domain.high[i] {
+            if self.domain.high[i] - self.domain.low[i] < 2.0 * MIN_SCALE {
                 return Err(v.fail(
                     &format!("domain.high[{i}]"),
-                    format!("a value > domain.low[{i}] = {}", self.domain.low[i]),
+                    format!(
+                        "a value above domain.low[{i}] = {} by at least {:e} (the \
+                         smallest span a policy's input scaling holds)",
+                        self.domain.low[i],
+                        2.0 * MIN_SCALE
+                    ),
                 ));
             }
         }
@@ -61,7 +66,17 @@ impl TrainConfig {
         v.len("target.std", self.target.std.len(), d)?;
         v.all_finite("target.mean", &self.target.mean)?;
         for (i, s) in self.target.std.iter().enumerate() {
-            v.positive(&format!("target.std[{i}]"), *s)?;
+            let field = format!("target.std[{i}]");
+            v.positive(&field, *s)?;
+            if !(MIN_SCALE..=MAX_ABS_STATE).contains(s) {
+                return Err(v.fail(
+                    &field,
+                    format!(
+                        "a number in [{MIN_SCALE:e}, {MAX_ABS_STATE:e}] (what a policy file \
+                         holds), found {s}"
+                    ),
+                ));
+            }
         }
         for i in 0..d {
             let m = self.target.mean[i];
