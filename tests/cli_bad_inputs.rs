@@ -197,6 +197,10 @@ fn bad_flags_exit_2_and_name_the_flag() {
         &["--seeds"],
     );
     c.refused(&["eval", "p.json", "--samples", "0"], &["--samples"]);
+    c.refused(
+        &["eval", "p.json", "--seed", "18446744073709551615", "--draws", "2"],
+        &["--seed", "64 bits"],
+    );
     c.refused(&["train", "t.toml", "--epochs", "-1"], &["--epochs"]);
     c.refused(
         &["train", "t.toml", "--epochs", "1000000000000"],

@@ -78,6 +78,16 @@ pub fn execute(args: &EvalArgs) -> Result<()> {
             format!("1 to {MAX_DRAWS} draws of test states"),
         ));
     }
+    if args.seed.checked_add(args.draws as u64 - 1).is_none() {
+        return Err(Error::arg(
+            "--seed",
+            args.seed,
+            format!(
+                "a seed whose {} draws (seeds seed, seed + 1, ...) fit in 64 bits",
+                args.draws
+            ),
+        ));
+    }
     let report = evaluate(&policy, &config, args.samples, args.seed)?;
     let mut draws = Draws {
         seeds: vec![args.seed],
@@ -87,7 +97,7 @@ pub fn execute(args: &EvalArgs) -> Result<()> {
         mean_xy_distance_spread: None,
     };
     for k in 1..args.draws as u64 {
-        let seed = args.seed.wrapping_add(k);
+        let seed = args.seed + k;
         let other = evaluate(&policy, &config, args.samples, seed)?.summary;
         draws.seeds.push(seed);
         draws.final_divergence.push(other.final_divergence);
