@@ -14,6 +14,26 @@
 //! both meet only at the policy file ([`control::policy`]).
 #![warn(missing_docs)]
 
+/// `println!` that never panics: a closed stdout (`husky-sim run S | head -1`)
+/// must not stop a command before it writes its outputs, so the line is
+/// dropped instead.
+#[macro_export]
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
+/// `print!` that never panics (see [`outln!`]).
+#[macro_export]
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 pub mod bench;
 pub mod cli;
 pub mod commands;

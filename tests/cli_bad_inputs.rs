@@ -198,7 +198,14 @@ fn bad_flags_exit_2_and_name_the_flag() {
     );
     c.refused(&["eval", "p.json", "--samples", "0"], &["--samples"]);
     c.refused(
-        &["eval", "p.json", "--seed", "18446744073709551615", "--draws", "2"],
+        &[
+            "eval",
+            "p.json",
+            "--seed",
+            "18446744073709551615",
+            "--draws",
+            "2",
+        ],
         &["--seed", "64 bits"],
     );
     c.refused(&["train", "t.toml", "--epochs", "-1"], &["--epochs"]);
@@ -482,6 +489,33 @@ fn bad_training_configs_name_the_field() {
 /// No output may replace an input of the same command (scenario, policy,
 /// URDF, training config, run list) or another of its outputs; paths are
 /// compared however they are spelled.
+/// A start box that obstacles cover: `run` cannot place the fleet, so
+/// `train --scenario` refuses it too, before any derivation or training.
+#[test]
+fn a_start_box_covered_by_obstacles_is_refused_by_train_from_scenario() {
+    let c = Case::new();
+    c.edit(
+        "s.toml",
+        "x_m = [-5.0, 5.0], y_m = [-5.0, 5.0]",
+        "x_m = [10.0, 15.0], y_m = [10.0, 15.0]",
+    )
+    .edit(
+        "s.toml",
+        "shape = \"ball\"\nradius_m = 0.5\nposition_m = [3.0, 3.0, 0.5]",
+        "shape = \"cuboid\"\nhalf_extents_m = [5.0, 5.0, 0.5]\nposition_m = [12.5, 12.5, 0.5]",
+    )
+    .edit(
+        "s.toml",
+        "[output]",
+        "[avoidance]\nenabled = false\n\n[output]",
+    );
+    c.refused(&RUN, &["s.toml", "fleet.uniform", "not covered"]);
+    c.refused(
+        &["train", "--scenario", "s.toml", "--print-config"],
+        &["s.toml", "fleet.uniform", "not covered"],
+    );
+}
+
 #[test]
 fn outputs_that_would_replace_inputs_or_each_other_are_refused() {
     let c = Case::new();
@@ -595,6 +629,13 @@ fn bad_run_lists_are_refused_by_merge() {
     c.refused(
         &["sweep", "--merge", "r.json", "--out", "m"],
         &["r.json", "runs[0].physics_m"],
+    );
+    // Finite, but its mean overflows to inf (and the plot looped forever).
+    bad["runs"][0]["physics_m"] = serde_json::json!([1.7e308]);
+    std::fs::write(c.path("r.json"), serde_json::to_string(&bad).unwrap()).unwrap();
+    c.refused(
+        &["sweep", "--merge", "r.json", "--out", "m"],
+        &["r.json", "runs[0].physics_m", "1e7"],
     );
     std::fs::write(c.path("r.json"), "{\"format\": 3}").unwrap();
     c.refused(&["sweep", "--merge", "r.json", "--out", "m"], &["r.json"]);

@@ -146,3 +146,37 @@ fn a_viewer_that_is_not_listening_fails_the_run_at_once() {
     assert!(stderr.contains("no viewer is listening"), "{stderr}");
     assert!(stderr.contains(&format!("127.0.0.1:{port}")), "{stderr}");
 }
+
+/// `husky-sim … | head -1`: a closed stdout drops the lines, it does not
+/// panic the command (before its outputs are written, for `sweep`).
+#[test]
+fn a_closed_stdout_does_not_panic_the_command() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    scenario(d);
+    let four_husky = root().join("scenarios/four_husky.toml");
+    for args in [
+        &[
+            "train",
+            "--scenario",
+            four_husky.to_str().unwrap(),
+            "--print-config",
+        ][..],
+        &["run", "s.toml", "--out", "o", "--no-record"],
+        &["sweep", "s.toml", "--seeds", "1", "--out", "sw"],
+    ] {
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+            .current_dir(d)
+            .args(args)
+            .stdout(writer)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+    }
+    assert!(d.join("o/report.json").is_file());
+    assert!(d.join("sw/runs.json").is_file());
+}

@@ -22,19 +22,21 @@ fn figures_1_and_4_are_drawn_with_their_numbers() {
     let out = dir.path().join("figs");
     let configs = root().join("scenarios");
     let policy = root().join("assets/policies/notebook_obstacle.json");
-    let r = husky_sim(&[
-        "figures",
-        "1",
-        "4",
-        "--epochs",
-        "2",
-        "--out",
-        out.to_str().unwrap(),
-        "--configs",
-        configs.to_str().unwrap(),
-        "--policy",
-        policy.to_str().unwrap(),
-    ]);
+    let figures = |which: &[&str]| {
+        let paths = [&out, &configs, &policy].map(|p| p.to_str().unwrap().to_string());
+        let mut args = vec!["figures"];
+        args.extend(which);
+        args.extend([
+            "--out",
+            &paths[0],
+            "--configs",
+            &paths[1],
+            "--policy",
+            &paths[2],
+        ]);
+        husky_sim(&args)
+    };
+    let r = figures(&["1", "4", "--epochs", "2"]);
     let stderr = String::from_utf8_lossy(&r.stderr);
     assert!(r.status.success(), "{stderr}");
     for png in [
@@ -100,6 +102,13 @@ fn figures_1_and_4_are_drawn_with_their_numbers() {
         assert!(floor > 0.0 && floor < 1.0, "floor {floor}");
         assert_eq!(r["cost"].as_array().unwrap().len(), 2);
     }
+    // Redrawing figure 1 alone keeps figure 4's numbers.
+    let r = figures(&["1"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let again: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("figures.json")).unwrap()).unwrap();
+    assert_eq!(again["figure_4"], numbers["figure_4"]);
+    assert!(again["figure_1"].is_object());
 }
 
 #[test]

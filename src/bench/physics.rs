@@ -248,7 +248,7 @@ fn print_row(r: &BenchRow) {
         (Some(c), Some(x)) => format!(" | cpu {c:.3} s, {x:.0} robot-steps/cpu-s"),
         _ => String::new(),
     };
-    println!(
+    crate::outln!(
         "{:<59} {:>4} robots {:>6} steps {:>7.3} s {:>9.1} steps/s {:>8.0} robot-steps/s {:>6.2}x real time{cpu}",
         r.mode, r.robots, r.steps, r.wall_s, r.steps_per_s, r.robot_steps_per_s, r.real_time_factor
     );
@@ -267,13 +267,13 @@ pub fn bench_physics(reps: usize) -> Result<Vec<BenchRow>> {
         (synthetic_policy(1), "synthetic 4-100-50-2 MLP".to_string())
     };
     let cores = rayon::current_num_threads();
-    println!(
+    crate::outln!(
         "husky-sim bench physics: 240 Hz, flat ground; on 1 thread and on {cores}; wheels driven \
          by contact tangent velocity (the default robot.wheel_model, one body per robot), or on \
          motorised impulse joints (`joints`)"
     );
-    println!("policy in the loop: {policy_name}, 20 Hz, with the kinematic unicycles");
-    println!(
+    crate::outln!("policy in the loop: {policy_name}, 20 Hz, with the kinematic unicycles");
+    crate::outln!(
         "robot collisions off: the fleet is split into worlds of {} robots, stepped in parallel; \
          on: one world, with the separation layer",
         crate::sim::world::ROBOTS_PER_WORLD
@@ -399,12 +399,12 @@ pub fn bench_run(reps: usize) -> Result<Vec<BenchRow>> {
     let reps = reps.max(1);
     let path = find_asset("scenarios/four_husky.toml");
     let scenario = Scenario::load(&path)?;
-    println!(
+    crate::outln!(
         "husky-sim bench run: {} (setup + loop + report; the recording to out/bench/four_husky.rrd)",
         path.display()
     );
     if !scenario.policy_path.is_file() {
-        println!(
+        crate::outln!(
             "note: {} is missing; using the synthetic policy",
             scenario.policy_path.display()
         );
@@ -467,6 +467,6 @@ fn write_rows(what: &str, rows: &[BenchRow]) -> Result<()> {
     let json = serde_json::to_string_pretty(rows)
         .map_err(|e| Error::Runtime(format!("cannot serialise bench results: {e}")))?;
     crate::io::write_atomic(&path, json.as_bytes())?;
-    println!("results: {}", path.display());
+    crate::outln!("results: {}", path.display());
     Ok(())
 }

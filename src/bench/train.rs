@@ -70,7 +70,7 @@ pub fn bench_train_epoch(reps: usize) -> Result<Vec<EpochTimes>> {
             let problem = Problem::new(&config)?;
             let burn = time_epochs(&problem, reps, false);
             let fused = time_epochs(&problem, reps, true);
-            println!(
+            crate::outln!(
                 "train epoch: unicycle, M = {m}, 100 steps, N = 10, MLP 4-100-50-2, kernel KL{}: burn {burn:.3} s/epoch, fused {fused:.4} s/epoch ({:.1}x; median of {})",
                 if obstacle { ", the paper's disc" } else { "" },
                 burn / fused,

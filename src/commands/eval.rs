@@ -113,7 +113,7 @@ pub fn execute(args: &EvalArgs) -> Result<()> {
     crate::io::write_atomic(&args.out.join(EVAL_JSON), json.as_bytes())?;
     write_figures(&args.out, &config, &report)?;
     let s = &report.summary;
-    println!(
+    crate::outln!(
         "{}: {} test states, final divergence {:.3} (target floor {:.3}), mean xy distance {:.3} (median {:.3}), final mean {:?}, final std {:?}, max |u| {:?}, trajectories leaving the free space {}, steered into an obstacle {}; report and plots -> {}",
         args.policy.display(),
         s.samples,
@@ -134,7 +134,7 @@ pub fn execute(args: &EvalArgs) -> Result<()> {
         format!("{lo:.3}–{hi:.3}")
     };
     if file.draws.seeds.len() > 1 {
-        println!(
+        crate::outln!(
             "  over {} draws (seeds {}–{}): final divergence {}, mean xy distance {}",
             file.draws.seeds.len(),
             file.draws.seeds[0],

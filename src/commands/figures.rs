@@ -104,7 +104,7 @@ pub fn execute(args: &FiguresArgs) -> Result<()> {
         let report = evaluate(policy, config, TEST_STATES, TEST_SEED)?;
         let path = args.out.join("fig1_clouds.png");
         super::eval::write_clouds(&path, config, &report)?;
-        println!("figure 1 -> {}", path.display());
+        crate::outln!("figure 1 -> {}", path.display());
         summary.insert(
             "figure_1".into(),
             serde_json::to_value(&report.summary).expect("plain data"),
@@ -140,7 +140,7 @@ pub fn execute(args: &FiguresArgs) -> Result<()> {
             "5-D system, N = 40: training cost",
             &at_40,
         )?;
-        println!("figure 3 -> {}/fig3[abc]_*.png", args.out.display());
+        crate::outln!("figure 3 -> {}/fig3[abc]_*.png", args.out.display());
         summary.insert("figure_3".into(), to_json(&results));
     }
     if let Some(base) = &fig4 {
@@ -161,13 +161,23 @@ pub fn execute(args: &FiguresArgs) -> Result<()> {
             &by_m,
             by_samples,
         )?;
-        println!("figure 4 -> {}/fig4[ab]_*.png", args.out.display());
+        crate::outln!("figure 4 -> {}/fig4[ab]_*.png", args.out.display());
         summary.insert("figure_4".into(), to_json(&results));
     }
-    let json = serde_json::to_string_pretty(&summary).expect("plain data");
+    // The figures not redrawn this time keep their numbers from before.
     let path = args.out.join("figures.json");
+    let earlier = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|text| {
+            serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(&text).ok()
+        })
+        .unwrap_or_default();
+    for (figure, numbers) in earlier {
+        summary.entry(figure).or_insert(numbers);
+    }
+    let json = serde_json::to_string_pretty(&summary).expect("plain data");
     crate::io::write_atomic(&path, json.as_bytes())?;
-    println!("numbers -> {}", path.display());
+    crate::outln!("numbers -> {}", path.display());
     Ok(())
 }
 
@@ -207,7 +217,7 @@ fn run_study(
         let seconds = started.elapsed().as_secs_f64();
         let last = curve.points.last().map_or(f64::NAN, |p| p.1);
         let floor = curve.draw.floor(&config);
-        println!(
+        crate::outln!(
             "{}: M = {samples}, N = {instances}: {} epochs in {seconds:.1} s, final KL {last:.3} (floor {:.3})",
             base.name,
             outcome.log.len(),

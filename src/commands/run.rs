@@ -127,7 +127,7 @@ pub fn execute(args: &RunArgs) -> Result<()> {
     crate::io::write_atomic(&report_path, json.as_bytes())?;
     if args.quiet {
         let p = &outcome.report.fleet.physics;
-        println!(
+        crate::outln!(
             "{}: mean {:.3} m, median {:.3} m, max {:.3} m, success {:.0}% -> {}",
             outcome.report.scenario,
             p.mean_m,
@@ -137,10 +137,10 @@ pub fn execute(args: &RunArgs) -> Result<()> {
             report_path.display()
         );
     } else {
-        println!("{}", outcome.report.summary());
-        println!("  report: {}", report_path.display());
+        crate::outln!("{}", outcome.report.summary());
+        crate::outln!("  report: {}", report_path.display());
         if let RecordTarget::File(rrd) = &target {
-            println!(
+            crate::outln!(
                 "  recording: {}",
                 crate::io::name_for_outcome(rrd).display()
             );

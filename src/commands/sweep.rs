@@ -126,7 +126,7 @@ pub fn execute(args: &SweepArgs) -> Result<()> {
         eprintln!();
     }
     let runs = outcome.runs;
-    println!(
+    crate::outln!(
         "sweep: {} runs on {jobs} threads in {:.1} s",
         runs.runs.len(),
         started.elapsed().as_secs_f64()
@@ -150,7 +150,7 @@ pub fn execute(args: &SweepArgs) -> Result<()> {
         // tables come from `--merge`, so no shard overwrites another's.
         let path = output_name(&out, &runs_name, &runs);
         write_runs(&path, &runs)?;
-        println!(
+        crate::outln!(
             "shard {}/{}: run list -> {} (tables: husky-sim sweep --merge {}/runs-*-of-{}.json)",
             shard.index,
             shard.count,
@@ -257,14 +257,14 @@ fn write_outputs(out: &Path, runs_name: &str, runs: &SweepRuns) -> Result<()> {
         plot(&name(TABLES[2]), runs, &rows)?;
     }
     if !runs.complete {
-        println!(
+        crate::outln!(
             "INCOMPLETE: {} of {} runs (written as runs.incomplete.json, sweep.incomplete.csv, ...)",
             runs.runs.len(),
             runs.total_runs
         );
     }
-    print!("{}", table_text(&rows));
-    println!("tables and plot -> {}", out.display());
+    crate::out!("{}", table_text(&rows));
+    crate::outln!("tables and plot -> {}", out.display());
     Ok(())
 }
 

@@ -140,6 +140,8 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         (Some(path), _) => (TrainConfig::load(path)?, path.clone(), None),
         (None, Some(path)) => {
             let scenario = Scenario::load(path)?;
+            // A fleet `run` could not place is no task to train for.
+            crate::sim::setup::initial_poses(&scenario, scenario.file.seed)?;
             let radius = crate::sim::setup::footprint_radius(&scenario)?;
             let config = TrainConfig::from_scenario(&scenario, radius)?;
             (config, path.clone(), Some(scenario))
@@ -158,7 +160,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
     if args.print_config {
         let text = toml::to_string(&config)
             .map_err(|e| Error::Runtime(format!("cannot write the config as TOML: {e}")))?;
-        println!(
+        crate::outln!(
             "# The training config of {} (husky-sim {}).\n{text}",
             source.display(),
             env!("CARGO_PKG_VERSION")
@@ -338,7 +340,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             out_dir.display()
         )));
     }
-    println!(
+    crate::outln!(
         "trained {} for {}{} epochs in {:.1} s: final cost {:.4}; on {} fresh test states: divergence {:.3} (target floor {:.3}; {} of the way from p_initial), mean xy distance {:.3}, final mean {:?}; policy -> {}, log and plots -> {}",
         config.name,
         match config.optim.restarts {

@@ -346,9 +346,12 @@ impl Policy {
             )));
         }
         if let Some(b) = &m.control_bounds {
-            if b.len() != m.control_dim || b.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+            if b.len() != m.control_dim
+                || b.iter().any(|v| !(MIN_SCALE..=MAX_ABS_STATE).contains(v))
+            {
                 return Err(bad(format!(
-                    "`meta.control_bounds` must hold {} finite values > 0",
+                    "`meta.control_bounds` must hold {} values in [{MIN_SCALE:e}, \
+                     {MAX_ABS_STATE:e}]",
                     m.control_dim
                 )));
             }

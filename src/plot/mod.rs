@@ -130,10 +130,17 @@ where
     }
 }
 
-/// `(min, max)` of the finite values, or `None` if there are none.
+/// Whether `v` can go on an axis: finite, and small enough that the padded
+/// range and plotters' tick arithmetic stay finite (a value of 1e308 made
+/// plotters loop forever).
+fn plottable(v: f64) -> bool {
+    v.is_finite() && v.abs() <= 1e100
+}
+
+/// `(min, max)` of the [`plottable`] values, or `None` if there are none.
 fn finite_bounds(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     values
-        .filter(|v| v.is_finite())
+        .filter(|v| plottable(*v))
         .fold(None, |acc, v| match acc {
             None => Some((v, v)),
             Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
@@ -171,7 +178,7 @@ fn finite_pairs(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
     points
         .iter()
         .copied()
-        .filter(|(x, y)| x.is_finite() && y.is_finite())
+        .filter(|(x, y)| plottable(*x) && plottable(*y))
         .collect()
 }
 

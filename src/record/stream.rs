@@ -22,6 +22,10 @@ pub(crate) fn rec_err(label: &str, err: impl std::fmt::Display) -> Error {
     Error::Runtime(format!("recording {label}: {err}"))
 }
 
+/// How long finishing a recording file may take: what is still buffered at
+/// the end (the writer streams during the run) takes well under a second.
+const FILE_FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
+
 /// The label used in error messages for a target.
 fn target_label(target: &RecordTarget) -> String {
     match target {
@@ -119,19 +123,25 @@ impl Sink {
         let Sink { rec, file, label } = self;
         match file {
             Some((temp, path)) => {
-                let flushed = rec.flush_blocking().map_err(|e| {
-                    rec_err(
+                // Bounded: when the file writer dies on a write error (a
+                // full disk), the SDK's flush can wait for it forever.
+                let flushed = rec.flush_with_timeout(FILE_FLUSH_TIMEOUT);
+                if let Err(e) = flushed {
+                    let _ = std::fs::remove_file(&temp);
+                    // Its drop would wait on the same dead writer.
+                    std::mem::forget(rec);
+                    return Err(rec_err(
                         &label,
                         format!("{e} (is the disk full?); an earlier file there is kept"),
-                    )
-                });
+                    ));
+                }
                 // Writes the footer and closes the file (FileSink defers its
                 // finalisation to shutdown).
                 rec.finalize_deferred_sinks();
                 drop(rec);
                 // The file writer only logs a failure at its end (a full
                 // disk, say), so the file itself must show it is complete.
-                match flushed.and_then(|()| check_complete(&temp, &label)) {
+                match check_complete(&temp, &label) {
                     // Stopped by Ctrl-C, the recording is complete as far
                     // as the run went, but must not replace a whole one.
                     Ok(()) => io::commit_temp(&temp, &io::name_for_outcome(&path)),

@@ -148,6 +148,11 @@ pub fn variants(axes: &[Axis]) -> Vec<Assignment> {
     out
 }
 
+/// The largest final distance a run list may hold: a run's world is
+/// bounded by 1e5 m (scenario validation), so anything beyond is corrupt
+/// (1e308 overflowed the tables' means to inf and hung the plot).
+const MAX_DISTANCE_M: f64 = 1e7;
+
 /// A scenario with an assignment applied (validated like a file).
 pub fn scenario_with(path: &Path, assignment: &Assignment) -> Result<Scenario> {
     let text = crate::io::read_to_string(path)?;
@@ -337,12 +342,12 @@ impl SweepRuns {
                 .physics_m
                 .iter()
                 .chain(&r.kinematic_m)
-                .find(|d| !(d.is_finite() && **d >= 0.0))
+                .find(|d| !(d.is_finite() && (0.0..=MAX_DISTANCE_M).contains(*d)))
             {
                 return Err(Error::invalid(
                     path,
                     field("physics_m"),
-                    format!("finite distances >= 0, found {d}"),
+                    format!("distances in [0, {MAX_DISTANCE_M:e}] m, found {d}"),
                 ));
             }
             if !(r.success_radius_m.is_finite() && r.success_radius_m > 0.0) {

@@ -66,17 +66,7 @@ impl TrainConfig {
         v.len("target.std", self.target.std.len(), d)?;
         v.all_finite("target.mean", &self.target.mean)?;
         for (i, s) in self.target.std.iter().enumerate() {
-            let field = format!("target.std[{i}]");
-            v.positive(&field, *s)?;
-            if !(MIN_SCALE..=MAX_ABS_STATE).contains(s) {
-                return Err(v.fail(
-                    &field,
-                    format!(
-                        "a number in [{MIN_SCALE:e}, {MAX_ABS_STATE:e}] (what a policy file \
-                         holds), found {s}"
-                    ),
-                ));
-            }
+            policy_scale(&v, &format!("target.std[{i}]"), *s)?;
         }
         for i in 0..d {
             let m = self.target.mean[i];
@@ -257,7 +247,7 @@ impl TrainConfig {
         if let Some(b) = &self.policy.control_bounds {
             v.len("policy.control_bounds", b.len(), control_dim)?;
             for (i, x) in b.iter().enumerate() {
-                v.positive(&format!("policy.control_bounds[{i}]"), *x)?;
+                policy_scale(&v, &format!("policy.control_bounds[{i}]"), *x)?;
             }
         }
         if self.policy.target_frame {
@@ -317,6 +307,20 @@ impl TrainConfig {
 /// files): an ASCII letter or digit, `_` or `-`.
 pub fn name_char(c: char) -> bool {
     c.is_ascii_alphanumeric() || c == '_' || c == '-'
+}
+
+/// A positive scale the policy file holds: within [`MIN_SCALE`, `MAX_ABS_STATE`]
+/// (the network runs in f32), refused here rather than after training.
+fn policy_scale(v: &Validator<'_>, field: &str, x: f64) -> Result<()> {
+    v.positive(field, x)?;
+    if (MIN_SCALE..=MAX_ABS_STATE).contains(&x) {
+        Ok(())
+    } else {
+        Err(v.fail(
+            field,
+            format!("a number in [{MIN_SCALE:e}, {MAX_ABS_STATE:e}] (what a policy file holds), found {x}"),
+        ))
+    }
 }
 
 fn check_dims(v: &Validator<'_>, field: &str, dims: Option<&[usize]>, d: usize) -> Result<()> {
