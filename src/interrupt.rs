@@ -1,5 +1,6 @@
-//! SIGINT handling: Ctrl-C sets a flag that long loops poll (the runner once
-//! per control tick, training once per epoch, a sweep between runs), so they
+//! SIGINT handling: Ctrl-C (and SIGTERM or SIGHUP, as `kill` and a closed
+//! terminal send) sets a flag that long loops poll (the runner once per
+//! control tick, training once per epoch, a sweep between runs), so they
 //! stop cleanly, finalise their outputs and return [`crate::Error::Interrupted`].
 
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -180,3 +180,41 @@ fn a_closed_stdout_does_not_panic_the_command() {
     assert!(d.join("o/report.json").is_file());
     assert!(d.join("sw/runs.json").is_file());
 }
+
+/// `kill` (SIGTERM) stops a run as Ctrl-C does: exit 130, its outputs under
+/// their incomplete names, no hidden temporary file left behind.
+#[test]
+fn sigterm_stops_a_run_as_ctrl_c_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    scenario(d);
+    let long = std::fs::read_to_string(d.join("s.toml"))
+        .unwrap()
+        .replace("duration_s = 0.5", "duration_s = 600.0");
+    std::fs::write(d.join("s.toml"), long).unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
+        .current_dir(d)
+        .args(["run", "s.toml", "--out", "o", "--quiet"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let temp = d.join(format!("o/.four_husky.rrd.partial-{}", child.id()));
+    let t0 = std::time::Instant::now();
+    while !temp.exists() {
+        assert!(t0.elapsed().as_secs() < 60, "the recording never started");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let kill = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{stderr}");
+    assert!(d.join("o/report.incomplete.json").is_file(), "{stderr}");
+    assert!(d.join("o/four_husky.incomplete.rrd").is_file(), "{stderr}");
+    assert!(!temp.exists(), "the temporary recording was left behind");
+}
