@@ -5,8 +5,29 @@
 use crate::error::{Error, Result};
 use std::path::{Component, Path, PathBuf};
 
+/// Where writing `path` lands: the file a symbolic link at `path` points
+/// to (followed to its end), so that an output given as a link replaces the
+/// file it names, not the link; `path` itself otherwise. The temporary file
+/// goes beside this target, on its file system.
+pub fn write_target(path: &Path) -> PathBuf {
+    let mut target = path.to_path_buf();
+    // Bounded like the OS's own resolution: a loop is left to the write.
+    for _ in 0..40 {
+        let is_link = std::fs::symlink_metadata(&target).is_ok_and(|m| m.file_type().is_symlink());
+        let Some(next) = is_link.then(|| std::fs::read_link(&target).ok()).flatten() else {
+            break;
+        };
+        target = match target.parent() {
+            Some(dir) if next.is_relative() => dir.join(next),
+            _ => next,
+        };
+    }
+    target
+}
+
 /// The temporary name used while `path` is being written.
 pub fn temp_path(path: &Path) -> PathBuf {
+    let path = &write_target(path);
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -18,7 +39,11 @@ pub fn temp_path(path: &Path) -> PathBuf {
 /// choose the format from the extension (e.g. plotters' PNG encoder), which
 /// [`temp_path`]'s `.partial-<pid>` suffix would defeat.
 pub fn temp_path_keep_ext(path: &Path) -> PathBuf {
-    renamed_stem(path, ".", &format!(".partial-{}", std::process::id()))
+    renamed_stem(
+        &write_target(path),
+        ".",
+        &format!(".partial-{}", std::process::id()),
+    )
 }
 
 /// The name an incomplete output goes under (a run stopped by Ctrl-C, a
@@ -84,6 +109,7 @@ pub fn special_file(path: &Path) -> Option<&'static str> {
 /// final name (see [`special_file`]) is left alone, and so is the temporary
 /// file, whose name the error gives.
 pub fn commit_temp(temp: &Path, path: &Path) -> Result<()> {
+    let path = &write_target(path);
     if let Some(what) = special_file(path) {
         return Err(Error::Runtime(format!(
             "{} is {what}, not a file: it was left alone, and the output is in {}",
@@ -161,7 +187,7 @@ pub fn check_output_file(path: &Path, origin: Origin) -> Result<()> {
     if path.is_dir() {
         return Err(origin.refuse(path, "a file name (this is an existing directory)".into()));
     }
-    if let Some(what) = special_file(path) {
+    if let Some(what) = special_file(&write_target(path)) {
         return Err(origin.refuse(
             path,
             format!("a file name (this is {what}, which the output would replace)"),

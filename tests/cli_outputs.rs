@@ -218,3 +218,41 @@ fn sigterm_stops_a_run_as_ctrl_c_does() {
     assert!(d.join("o/four_husky.incomplete.rrd").is_file(), "{stderr}");
     assert!(!temp.exists(), "the temporary recording was left behind");
 }
+
+/// An output given as a symbolic link replaces the file the link names (an
+/// existing one, or one a dangling link names), and the link stays a link.
+#[test]
+fn an_output_given_as_a_link_is_written_through_it() {
+    use std::os::unix::fs::symlink;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    scenario(d);
+    std::fs::create_dir_all(d.join("keep")).unwrap();
+    std::fs::write(d.join("keep/old.rrd"), "earlier").unwrap();
+    symlink("keep/old.rrd", d.join("link.rrd")).unwrap();
+    // A dangling link where the report goes.
+    std::fs::create_dir_all(d.join("o")).unwrap();
+    symlink("../keep/new.json", d.join("o/report.json")).unwrap();
+    let out = husky_sim(
+        d,
+        &[
+            "run", "s.toml", "--out", "o", "--rrd", "link.rrd", "--quiet",
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    for (link, target) in [
+        ("link.rrd", "keep/old.rrd"),
+        ("o/report.json", "keep/new.json"),
+    ] {
+        let meta = std::fs::symlink_metadata(d.join(link)).unwrap();
+        assert!(meta.file_type().is_symlink(), "{link} is no longer a link");
+        assert!(
+            std::fs::metadata(d.join(target)).unwrap().len() > 1000,
+            "{target}"
+        );
+    }
+    assert!(std::fs::read(d.join("keep/old.rrd"))
+        .unwrap()
+        .starts_with(b"RRF2"));
+}
