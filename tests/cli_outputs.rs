@@ -4,6 +4,8 @@
 //! training the divergence cannot judge ships nothing; a viewer that is not
 //! there fails the run at once instead of hanging it.
 
+mod support;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -11,12 +13,15 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// `husky-sim args…` to run in `dir`.
+fn command(dir: &Path, args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_husky-sim"));
+    c.current_dir(dir).args(args);
+    c
+}
+
 fn husky_sim(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_husky-sim"))
-        .current_dir(dir)
-        .args(args)
-        .output()
-        .unwrap()
+    command(dir, args).output().unwrap()
 }
 
 /// A short four_husky copy in `dir` (s.toml, its URDF and policy beside it).
@@ -167,12 +172,7 @@ fn a_closed_stdout_does_not_panic_the_command() {
     ] {
         let (reader, writer) = std::io::pipe().unwrap();
         drop(reader);
-        let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
-            .current_dir(d)
-            .args(args)
-            .stdout(writer)
-            .output()
-            .unwrap();
+        let out = command(d, args).stdout(writer).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(0), "{args:?}: {stderr}");
         assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
@@ -192,26 +192,14 @@ fn sigterm_stops_a_run_as_ctrl_c_does() {
         .unwrap()
         .replace("duration_s = 0.5", "duration_s = 600.0");
     std::fs::write(d.join("s.toml"), long).unwrap();
-    let child = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
-        .current_dir(d)
-        .args(["run", "s.toml", "--out", "o", "--quiet"])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let temp = d.join(format!("o/.four_husky.rrd.partial-{}", child.id()));
-    let t0 = std::time::Instant::now();
-    while !temp.exists() {
-        assert!(t0.elapsed().as_secs() < 60, "the recording never started");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    std::thread::sleep(std::time::Duration::from_millis(500));
-    let kill = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(kill.success());
-    let out = child.wait_with_output().unwrap();
+    let (out, temp) = support::signal_once_recording(
+        env!("CARGO_BIN_EXE_husky-sim"),
+        d,
+        &["run", "s.toml", "--out", "o", "--quiet"],
+        |pid| d.join(format!("o/.four_husky.rrd.partial-{pid}")),
+        std::time::Duration::from_millis(500),
+        "-TERM",
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(130), "{stderr}");
     assert!(d.join("o/report.incomplete.json").is_file(), "{stderr}");

@@ -7,8 +7,8 @@ mod support;
 
 use husky_sim::control::policy::PolicyFile;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 use support::record::Rerun;
 
 /// A unicycle policy with zero weights: constant `(tanh(bv), 2 tanh(bw))`.
@@ -336,33 +336,15 @@ fn sigint_mid_run_leaves_a_recording_that_opens() {
     for f in ["rec_e2e.rrd", "report.json"] {
         std::fs::write(out_dir.join(f), "earlier").unwrap();
     }
-    let mut child = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
-        .args(["run", scen.to_str().unwrap(), "--quiet"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let temp = out_dir.join(format!(".rec_e2e.rrd.partial-{}", child.id()));
-    let t0 = Instant::now();
-    while !temp.exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "the recording never started"
-        );
-        if let Some(st) = child.try_wait().unwrap() {
-            panic!("run ended before the signal: {st}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
     // Let it run some ticks, then Ctrl-C.
-    std::thread::sleep(Duration::from_millis(700));
-    assert!(child.try_wait().unwrap().is_none(), "still running");
-    let kill = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(kill.success());
-    let out = child.wait_with_output().unwrap();
+    let (out, temp) = support::signal_once_recording(
+        env!("CARGO_BIN_EXE_husky-sim"),
+        dir.path(),
+        &["run", scen.to_str().unwrap(), "--quiet"],
+        |pid| out_dir.join(format!(".rec_e2e.rrd.partial-{pid}")),
+        Duration::from_millis(700),
+        "-INT",
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(
         out.status.code(),

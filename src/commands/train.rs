@@ -304,42 +304,41 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             outcome.restart_scores
         );
     }
-    if rejected && learned.is_none() {
-        return Err(Error::Runtime(format!(
-            "the divergence cannot judge this policy: on {} fresh test states it is {:.3}, \
-             against p_initial's {:.3} and the floor {:.3} (p_initial must score above 1.5x \
-             the floor, all finite): the evaluation kernel (cost.eval_bandwidth, or the \
-             training kernel at the target) or target.std is degenerate. {} was not written; \
-             the policy is in {} and the log and plots in {}",
-            s.samples,
-            s.final_divergence,
-            s.initial_divergence,
-            s.target_floor_divergence,
-            policy_path.display(),
-            written_to.display(),
-            out_dir.display()
-        )));
-    }
-    if rejected {
-        return Err(Error::Runtime(format!(
-            "training did not reach p_target: on {} fresh test states the divergence is {:.3}, \
-             {:.0} % of the way (log scale) from p_initial's {:.3} to the floor {:.3}, below \
-             the {:.0} % a policy needs to be shipped (mean xy distance {:.3}). Training ended \
-             {}: change the recipe or the seed. {} was not written; the \
-             policy is in {} and the log and plots in {}",
-            s.samples,
-            s.final_divergence,
-            learned.unwrap_or(0.0) * 100.0,
-            s.initial_divergence,
-            s.target_floor_divergence,
-            MIN_LEARNED_FRACTION * 100.0,
-            s.mean_xy_distance,
-            outcome.stop.describe(config.optim.epochs),
-            policy_path.display(),
-            written_to.display(),
-            out_dir.display()
-        )));
-    }
+    let learned = match learned {
+        Some(f) if f >= MIN_LEARNED_FRACTION => f,
+        judged => {
+            let why = match judged {
+                None => format!(
+                    "the divergence cannot judge this policy: on {} fresh test states it is \
+                 {:.3}, against p_initial's {:.3} and the floor {:.3} (p_initial must score \
+                 above 1.5x the floor, all finite): the evaluation kernel \
+                 (cost.eval_bandwidth, or the training kernel at the target) or target.std \
+                 is degenerate",
+                    s.samples, s.final_divergence, s.initial_divergence, s.target_floor_divergence,
+                ),
+                Some(f) => format!(
+                    "training did not reach p_target: on {} fresh test states the divergence is \
+                 {:.3}, {:.0} % of the way (log scale) from p_initial's {:.3} to the floor \
+                 {:.3}, below the {:.0} % a policy needs to be shipped (mean xy distance \
+                 {:.3}). Training ended {}: change the recipe or the seed",
+                    s.samples,
+                    s.final_divergence,
+                    f * 100.0,
+                    s.initial_divergence,
+                    s.target_floor_divergence,
+                    MIN_LEARNED_FRACTION * 100.0,
+                    s.mean_xy_distance,
+                    outcome.stop.describe(config.optim.epochs),
+                ),
+            };
+            return Err(Error::Runtime(format!(
+                "{why}. {} was not written; the policy is in {} and the log and plots in {}",
+                policy_path.display(),
+                written_to.display(),
+                out_dir.display()
+            )));
+        }
+    };
     crate::outln!(
         "trained {} for {}{} epochs in {:.1} s: final cost {:.4}; on {} fresh test states: divergence {:.3} (target floor {:.3}; {} of the way from p_initial), mean xy distance {:.3}, final mean {:?}; policy -> {}, log and plots -> {}",
         config.name,
@@ -353,7 +352,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         s.samples,
         s.final_divergence,
         s.target_floor_divergence,
-        learned.map_or("n/a".to_string(), |f| format!("{:.0} %", f * 100.0)),
+        format!("{:.0} %", learned * 100.0),
         s.mean_xy_distance,
         s.final_mean.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
         policy_path.display(),

@@ -9,6 +9,16 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 use std::path::Path;
 
+/// Why `path`, named as an input file, cannot be read as one: for the end
+/// of a message "an existing file, `path` …".
+pub fn why_not_a_file(path: &Path) -> &'static str {
+    if path.is_dir() {
+        "is a directory"
+    } else {
+        "was not found"
+    }
+}
+
 /// Parse a TOML file into `T`. Syntax errors, unknown fields and wrong types
 /// come back as [`Error::Parse`] with toml's message (field and line); so do
 /// lists with more values than a fixed-size field holds (see [`from_table`]).

@@ -539,15 +539,14 @@ impl Scenario {
 
 /// A scenario error for a file that exists but whose URDF/policy path is missing.
 pub fn missing_file(path: &Path, field: &str, target: &Path) -> Error {
-    let why = if target.is_dir() {
-        "is a directory"
-    } else {
-        "was not found"
-    };
     Error::invalid(
         path,
         field,
-        format!("an existing file, `{}` {why}", target.display()),
+        format!(
+            "an existing file, `{}` {}",
+            target.display(),
+            crate::config::why_not_a_file(target)
+        ),
     )
 }
 

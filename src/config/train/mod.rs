@@ -298,11 +298,7 @@ impl TrainConfig {
                 format!(
                     "an existing scenario file, `{}` {}",
                     scenario_path.display(),
-                    if scenario_path.is_dir() {
-                        "is a directory"
-                    } else {
-                        "was not found"
-                    }
+                    super::why_not_a_file(&scenario_path)
                 ),
             ));
         }
