@@ -32,18 +32,40 @@ pub fn temp_path(path: &Path) -> PathBuf {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    path.with_file_name(format!(".{name}.partial-{}", std::process::id()))
+    let suffix = format!(".partial-{}", std::process::id());
+    let name = fit_name(&name, 1 + suffix.len());
+    path.with_file_name(format!(".{name}{suffix}"))
+}
+
+/// The longest file name most file systems hold (bytes).
+const NAME_MAX: usize = 255;
+
+/// `name`, or where `extra` more bytes would take it past [`NAME_MAX`], its
+/// start and a hash of the whole (so that two long names sharing a start
+/// still get different temporary names): an output whose own name fits
+/// must not fail because its temporary name does not.
+fn fit_name(name: &str, extra: usize) -> String {
+    use std::hash::{Hash, Hasher};
+    if name.len() + extra <= NAME_MAX {
+        return name.to_string();
+    }
+    let mut hasher = std::collections::hash_map::DefaultHasher::new();
+    name.hash(&mut hasher);
+    let tag = format!("~{:016x}", hasher.finish());
+    let room = NAME_MAX.saturating_sub(extra + tag.len());
+    let cut = (0..=room.min(name.len()))
+        .rev()
+        .find(|&i| name.is_char_boundary(i))
+        .unwrap_or(0);
+    format!("{}{tag}", &name[..cut])
 }
 
 /// A temporary name beside `path` that keeps its extension, for writers that
 /// choose the format from the extension (e.g. plotters' PNG encoder), which
 /// [`temp_path`]'s `.partial-<pid>` suffix would defeat.
 pub fn temp_path_keep_ext(path: &Path) -> PathBuf {
-    renamed_stem(
-        &write_target(path),
-        ".",
-        &format!(".partial-{}", std::process::id()),
-    )
+    let suffix = format!(".partial-{}", std::process::id());
+    renamed_stem(&write_target(path), ".", &suffix)
 }
 
 /// The name an incomplete output goes under (a run stopped by Ctrl-C, a
@@ -53,15 +75,23 @@ pub fn incomplete_name(path: &Path) -> PathBuf {
     renamed_stem(path, "", ".incomplete")
 }
 
-/// `path` with its file stem framed by `prefix` and `suffix`, its extension kept.
+/// `path` with its file stem framed by `prefix` and `suffix`, its extension
+/// kept, the stem shortened by [`fit_name`] where the frame needs the room.
 fn renamed_stem(path: &Path, prefix: &str, suffix: &str) -> PathBuf {
     let stem = path
         .file_stem()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let name = match path.extension() {
-        Some(ext) => format!("{prefix}{stem}{suffix}.{}", ext.to_string_lossy()),
-        None => format!("{prefix}{stem}{suffix}"),
+        Some(ext) => {
+            let ext = ext.to_string_lossy();
+            let stem = fit_name(&stem, prefix.len() + suffix.len() + 1 + ext.len());
+            format!("{prefix}{stem}{suffix}.{ext}")
+        }
+        None => {
+            let stem = fit_name(&stem, prefix.len() + suffix.len());
+            format!("{prefix}{stem}{suffix}")
+        }
     };
     path.with_file_name(name)
 }
@@ -133,9 +163,15 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     written
 }
 
-/// Read a whole file, mapping the error to one naming the path.
+/// Read a whole file, mapping the error to one naming the path. A leading
+/// UTF-8 byte-order mark (as Windows editors write) is dropped: JSON
+/// parsers refuse it with a bare "expected value at line 1 column 1".
 pub fn read_to_string(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path).map_err(|e| Error::io(path, e))
+    let mut text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    if text.starts_with('\u{feff}') {
+        text.drain(..'\u{feff}'.len_utf8());
+    }
+    Ok(text)
 }
 
 /// Where an output path came from, for the message that refuses it.
@@ -294,6 +330,29 @@ fn check_writable_ancestor(path: &Path, origin: Origin) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn temporary_names_of_long_outputs_fit_and_stay_distinct() {
+        let a = format!("{}a.rrd", "r".repeat(249));
+        let b = format!("{}b.rrd", "r".repeat(249));
+        let names: Vec<String> = [&a, &b]
+            .iter()
+            .flat_map(|n| [temp_path(Path::new(n)), temp_path_keep_ext(Path::new(n))])
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        for n in &names {
+            assert!(n.len() <= NAME_MAX, "{} bytes: {n}", n.len());
+            assert!(n.starts_with(".rrrr"), "{n}");
+        }
+        assert!(names[1].ends_with(".rrd"), "{}", names[1]);
+        assert_ne!(names[0], names[2]);
+        assert_ne!(names[1], names[3]);
+        // A short name is left as it was.
+        assert_eq!(fit_name("report.json", 20), "report.json");
+        // Multi-byte characters are cut at a character boundary.
+        let wide = "é".repeat(200);
+        assert!(fit_name(&wide, 20).len() <= NAME_MAX - 20);
+    }
 
     #[test]
     fn resolved_paths_compare_equal_across_spellings() {

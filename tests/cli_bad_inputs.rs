@@ -5,137 +5,12 @@
 //! URDF (`husky.urdf`), a policy (`p.json`) and a training config (`t.toml`),
 //! with one thing broken.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+// The binary's path (`CARGO_BIN_EXE_*`) exists only for tests, so the
+// fixture is not in `support`, which an example shares.
+#[path = "support/case.rs"]
+mod case;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-const SCENARIO: &str = r#"name = "bad"
-duration_s = 0.5
-control_rate_hz = 20.0
-seed = 1
-
-[world]
-robot_collisions = false
-
-[robot]
-urdf = "husky.urdf"
-max_speed_mps = 1.0
-max_yaw_rate_rps = 2.0
-
-[fleet]
-count = 2
-uniform = { x_m = [-5.0, 5.0], y_m = [-5.0, 5.0] }
-
-[policy]
-file = "p.json"
-
-[target]
-mean_m = [0.0, 0.0]
-covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]
-success_radius_m = 1.0
-
-[[obstacles]]
-name = "rock"
-shape = "ball"
-radius_m = 0.5
-position_m = [3.0, 3.0, 0.5]
-
-[output]
-dir = "o"
-"#;
-
-struct Case {
-    dir: tempfile::TempDir,
-}
-
-impl Case {
-    fn new() -> Self {
-        let dir = tempfile::tempdir().unwrap();
-        let d = dir.path();
-        std::fs::write(d.join("s.toml"), SCENARIO).unwrap();
-        std::fs::copy(root().join("assets/husky/husky.urdf"), d.join("husky.urdf")).unwrap();
-        std::fs::copy(root().join("assets/policies/husky.json"), d.join("p.json")).unwrap();
-        let train = std::fs::read_to_string(root().join("scenarios/train_notebook.toml"))
-            .unwrap()
-            .replace("assets/policies/notebook.json", "tp.json")
-            .replace("out/train_notebook", "to");
-        std::fs::write(d.join("t.toml"), train).unwrap();
-        Self { dir }
-    }
-
-    fn path(&self, name: &str) -> PathBuf {
-        self.dir.path().join(name)
-    }
-
-    /// Replace `from` by `to` in file `name` (which must contain it).
-    fn edit(&self, name: &str, from: &str, to: &str) -> &Self {
-        let text = std::fs::read_to_string(self.path(name)).unwrap();
-        assert!(text.contains(from), "{name} lacks {from:?}");
-        std::fs::write(self.path(name), text.replacen(from, to, 1)).unwrap();
-        self
-    }
-
-    /// Edit the policy's JSON.
-    fn edit_policy(&self, edit: impl FnOnce(&mut serde_json::Value)) -> &Self {
-        let mut v: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(self.path("p.json")).unwrap()).unwrap();
-        edit(&mut v);
-        std::fs::write(self.path("p.json"), serde_json::to_string(&v).unwrap()).unwrap();
-        self
-    }
-
-    fn listing(&self) -> Vec<(String, Vec<u8>)> {
-        fn walk(dir: &Path, base: &Path, out: &mut Vec<(String, Vec<u8>)>) {
-            for e in std::fs::read_dir(dir).unwrap() {
-                let p = e.unwrap().path();
-                let name = p.strip_prefix(base).unwrap().display().to_string();
-                if p.is_dir() {
-                    out.push((name + "/", Vec::new()));
-                    walk(&p, base, out);
-                } else {
-                    out.push((name, std::fs::read(&p).unwrap()));
-                }
-            }
-        }
-        let mut out = Vec::new();
-        walk(self.dir.path(), self.dir.path(), &mut out);
-        out.sort();
-        out
-    }
-
-    /// Run `husky-sim args…` in the case directory: exit 2, no panic, a
-    /// message with every needle, and the directory exactly as before.
-    fn refused(&self, args: &[&str], needles: &[&str]) {
-        let before = self.listing();
-        let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
-            .current_dir(self.dir.path())
-            .args(args)
-            .output()
-            .unwrap();
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "husky-sim {args:?}: {stderr}");
-        assert!(
-            !stderr.contains("panicked"),
-            "husky-sim {args:?} panicked: {stderr}"
-        );
-        for n in needles {
-            assert!(
-                stderr.contains(n),
-                "husky-sim {args:?}: the message lacks {n:?}: {stderr}"
-            );
-        }
-        let after = self.listing();
-        let changed: Vec<&String> = after
-            .iter()
-            .filter(|e| !before.contains(e))
-            .map(|(n, _)| n)
-            .collect();
-        assert!(changed.is_empty(), "husky-sim {args:?} left {changed:?}");
-    }
-}
+use case::{root, Case};
 
 const RUN: [&str; 2] = ["run", "s.toml"];
 
@@ -257,6 +132,9 @@ fn bad_scenarios_name_the_field() {
         ("[robot]\n", "[robot]\nwheel_friction = 1e30\n", &["s.toml", "robot.wheel_friction", "friction"]),
         ("[world]\n", "[world]\nground_friction = 1e39\n", &["s.toml", "world.ground_friction", "friction"]),
         ("[robot]\n", "[robot]\nwheel_model = \"tracks\"\n", &["s.toml", "wheel_model", "joints", "contact"]),
+        ("[robot]\n", "[robot]\nmotor_max_torque_nm = 1e30\n", &["s.toml", "robot.motor_max_torque_nm", "1e6"]),
+        ("[robot]\n", "[robot]\nmotor_factor = 1e300\n", &["s.toml", "robot.motor_factor", "1e12"]),
+        ("shape = \"ball\"", "shape = \"ball\"\nfriction = 1e30", &["s.toml", "obstacles[0].friction", "friction"]),
         ("[robot]\n", "[robot]\nwheel_model = \"contact\"\nmotor_max_torque_nm = 15.0\n", &["s.toml", "robot.motor_max_torque_nm", "no motor"]),
         ("[world]\n", "[world]\nsubsteps = 1000000000\n", &["s.toml", "world.substeps"]),
         ("[world]\n", "[world]\ngravity_mps2 = [0.0, 0.0, 9.81]\n", &["s.toml", "world.gravity_mps2"]),
@@ -564,11 +442,7 @@ fn outputs_that_would_replace_inputs_or_each_other_are_refused() {
 #[test]
 fn bad_sweep_variants_are_refused_before_any_run() {
     let c = Case::new();
-    let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
-        .current_dir(c.dir.path())
-        .args(["sweep", "s.toml", "--seeds", "1", "--out", "sw"])
-        .output()
-        .unwrap();
+    let out = c.output(&["sweep", "s.toml", "--seeds", "1", "--out", "sw"]);
     assert_eq!(
         out.status.code(),
         Some(0),
@@ -669,11 +543,7 @@ fn bad_run_lists_are_refused_by_merge() {
 #[test]
 fn a_policy_without_a_readable_schedule_runs_with_a_note() {
     let run = |c: &Case| {
-        let out = Command::new(env!("CARGO_BIN_EXE_husky-sim"))
-            .current_dir(c.dir.path())
-            .args(["run", "s.toml", "--no-record", "--quiet"])
-            .output()
-            .unwrap();
+        let out = c.output(&["run", "s.toml", "--no-record", "--quiet"]);
         let stderr = String::from_utf8_lossy(&out.stderr).to_string();
         assert_eq!(out.status.code(), Some(0), "{stderr}");
         stderr

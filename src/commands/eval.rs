@@ -158,28 +158,7 @@ pub fn config_of(policy: &Policy, path: &Path) -> Result<TrainConfig> {
             message: format!("`meta.train_config_toml` is not a valid training config: {e}"),
         })?;
     config.validate(path)?;
-    // The stored config must be the one the metadata was derived from: a
-    // mismatch would roll out another system or draw states off the domain.
-    let m = &policy.meta;
-    let mismatch = |field: &str| {
-        Error::Policy {
-        path: path.to_path_buf(),
-        message: format!(
-            "`meta.train_config_toml` does not match the metadata (its `{field}` differs): the file was edited"
-        ),
-    }
-    };
-    if config.system != m.system {
-        return Err(mismatch("system"));
-    }
-    if config.domain.low != m.domain_low || config.domain.high != m.domain_high {
-        return Err(mismatch("domain"));
-    }
-    if (config.forward.horizon_s - m.horizon_s).abs() > 1e-9 * m.horizon_s.max(1.0)
-        || (config.forward.dt_s - m.dt_s).abs() > 1e-12
-    {
-        return Err(mismatch("forward.horizon_s / forward.dt_s"));
-    }
+    policy.check_stored_config(&config, path)?;
     Ok(config)
 }
 

@@ -85,8 +85,14 @@ pub fn execute(args: &FiguresArgs) -> Result<()> {
     let fig1 = which
         .contains(&FigureId::One)
         .then(|| load_policy(&args.policy))
-        .transpose()?;
-    let load = |name: &str| TrainConfig::load(&args.configs.join(name));
+        .transpose()
+        .map_err(|e| unreadable_flag(e, "--policy", &args.policy, "a readable policy file"))?;
+    let load = |name: &str| {
+        TrainConfig::load(&args.configs.join(name)).map_err(|e| {
+            let holding = format!("a directory holding {name} (the checkout's scenarios/)");
+            unreadable_flag(e, "--configs", &args.configs, &holding)
+        })
+    };
     let fig3 = which
         .contains(&FigureId::Three)
         .then(|| load("train_five_d.toml"))
@@ -179,6 +185,20 @@ pub fn execute(args: &FiguresArgs) -> Result<()> {
     crate::io::write_atomic(&path, json.as_bytes())?;
     crate::outln!("numbers -> {}", path.display());
     Ok(())
+}
+
+/// A file the flag named that cannot be read becomes an error about the
+/// flag (the OS's bare "No such file" did not say which flag to fix); a
+/// file that reads but is bad keeps its own message.
+fn unreadable_flag(e: Error, flag: &str, value: &Path, expected: &str) -> Error {
+    match e {
+        Error::Io { path, source } => Error::arg(
+            flag,
+            value.display(),
+            format!("{expected} (`{}`: {source})", path.display()),
+        ),
+        other => other,
+    }
 }
 
 fn load_policy(path: &Path) -> Result<(Policy, TrainConfig)> {

@@ -24,11 +24,34 @@ pub fn why_not_a_file(path: &Path) -> &'static str {
 /// lists with more values than a fixed-size field holds (see [`from_table`]).
 pub fn load_toml<T: DeserializeOwned + Serialize>(path: &Path) -> Result<T> {
     let text = crate::io::read_to_string(path)?;
-    let table: toml::Table = toml::from_str(&text).map_err(|e| Error::Parse {
+    from_table(parse_toml(&text, path)?, path)
+}
+
+/// The longest source line a TOML syntax error quotes: toml echoes the
+/// whole line (200 KB for one 100000-deep array).
+const MAX_QUOTED_LINE: usize = 160;
+
+/// Parse TOML text (of `path`) into a table; a syntax error is
+/// [`Error::Parse`] with toml's message (line, column, what it expected),
+/// every quoted line cut to [`MAX_QUOTED_LINE`] characters.
+pub fn parse_toml(text: &str, path: &Path) -> Result<toml::Table> {
+    toml::from_str(text).map_err(|e| Error::Parse {
         path: path.to_path_buf(),
-        message: e.to_string().trim_end().to_string(),
-    })?;
-    from_table(table, path)
+        message: shorten_lines(e.to_string().trim_end(), MAX_QUOTED_LINE),
+    })
+}
+
+/// `message` with every line longer than `max` characters cut to `max`
+/// and marked with an ellipsis.
+fn shorten_lines(message: &str, max: usize) -> String {
+    let lines: Vec<String> = message
+        .lines()
+        .map(|line| match line.char_indices().nth(max) {
+            Some((cut, _)) => format!("{} …", &line[..cut]),
+            None => line.to_string(),
+        })
+        .collect();
+    lines.join("\n")
 }
 
 /// Deserialize `T` from a parsed TOML table. serde fills a fixed-size array

@@ -11,6 +11,7 @@
 //! with [`MlpWeights::from_layers`]; both paths apply [`PolicyMeta`]'s mapping
 //! through the functions below, so they cannot drift apart.
 
+use crate::config::train::TrainConfig;
 use crate::error::{Error, Result};
 use crate::geom::wrap_angle;
 use serde::{Deserialize, Serialize};
@@ -417,14 +418,46 @@ impl Policy {
         })
     }
 
+    /// Refuse a training config (the one parsed from
+    /// `meta.train_config_toml`) that is not the one the metadata was
+    /// derived from: rolled out, it would drive another system, draw states
+    /// off the domain or scale time differently. Only an edited file gets
+    /// here.
+    pub fn check_stored_config(&self, config: &TrainConfig, path: &Path) -> Result<()> {
+        let m = &self.meta;
+        let mismatch = |field: &str| Error::Policy {
+            path: path.to_path_buf(),
+            message: format!(
+                "`meta.train_config_toml` does not match the metadata (its `{field}` differs): \
+                 the file was edited"
+            ),
+        };
+        if config.system != m.system {
+            return Err(mismatch("system"));
+        }
+        if config.domain.low != m.domain_low || config.domain.high != m.domain_high {
+            return Err(mismatch("domain"));
+        }
+        if (config.forward.horizon_s - m.horizon_s).abs() > 1e-9 * m.horizon_s.max(1.0)
+            || (config.forward.dt_s - m.dt_s).abs() > 1e-12
+        {
+            return Err(mismatch("forward.horizon_s / forward.dt_s"));
+        }
+        Ok(())
+    }
+
     /// Read and validate a policy file.
     pub fn load(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        let text = String::from_utf8(bytes).map_err(|_| Error::Policy {
-            path: path.to_path_buf(),
-            message:
-                "not a policy file: binary data, expected the JSON text `husky-sim train` writes"
-                    .into(),
+        let text = crate::io::read_to_string(path).map_err(|e| match e {
+            Error::Io { source, .. } if source.kind() == std::io::ErrorKind::InvalidData => {
+                Error::Policy {
+                    path: path.to_path_buf(),
+                    message: "not a policy file: binary data, expected the JSON text \
+                              `husky-sim train` writes"
+                        .into(),
+                }
+            }
+            other => other,
         })?;
         let file: PolicyFile = serde_json::from_str(&text).map_err(|e| Error::Policy {
             path: path.to_path_buf(),

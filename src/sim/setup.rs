@@ -5,6 +5,7 @@
 use crate::config::scenario::{
     footprint_distance, AfterHorizon, Scenario, INITIAL_OBSTACLE_CLEARANCE_M,
 };
+use crate::config::train::TrainConfig;
 use crate::control::policy::Policy;
 use crate::error::{Error, Result};
 use crate::report::distribution::gaussian_samples;
@@ -71,6 +72,12 @@ pub fn check_policy(scenario: &Scenario, policy: &Policy, path: &Path) -> Result
         message,
     };
     let m = &policy.meta;
+    // An unreadable stored config only costs the schedule re-entry (see
+    // `reentry_note`); a readable one that contradicts the metadata means
+    // an edited file, which eval refuses too.
+    if let Ok(config) = TrainConfig::from_toml_str(&m.train_config_toml, path) {
+        policy.check_stored_config(&config, path)?;
+    }
     if m.system != "unicycle" {
         return Err(bad(format!(
             "controls the system {:?}; a Husky scenario needs a \"unicycle\" policy",

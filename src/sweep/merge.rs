@@ -1,6 +1,6 @@
 //! Joining the run lists of a sharded sweep (`husky-sim sweep --merge`).
 
-use super::{SweepRun, SweepRuns};
+use super::{SweepRun, SweepRuns, TargetShape};
 use crate::config::scenario::WheelModel;
 use crate::error::{Error, Result};
 use std::path::{Path, PathBuf};
@@ -15,24 +15,26 @@ pub fn merge(parts: Vec<(PathBuf, SweepRuns)>) -> Result<SweepRuns> {
         .ok_or_else(|| Error::arg("--merge", "", "at least one runs*.json file"))?;
     let total = merged.total_runs;
     let mut seen: Vec<Option<PathBuf>> = vec![None; total];
-    // Each variant's wheel model, and the shard it was first seen in: shards
-    // run before and after the default model changed must not mix.
-    let mut models: std::collections::BTreeMap<usize, (Option<WheelModel>, PathBuf)> =
+    // What each variant's runs must share, and the shard it was first seen
+    // in: shards run before and after the default wheel model changed, or
+    // of a scenario whose target was edited in between, must not mix (the
+    // tables judge every run of a variant by its first run's target).
+    let mut shared: std::collections::BTreeMap<usize, (VariantSettings, PathBuf)> =
         Default::default();
     let mut note = |path: &Path, runs: &[SweepRun]| -> Result<()> {
         for r in runs {
-            let (model, first) = models
+            let settings = VariantSettings::of(r);
+            let (first, first_path) = shared
                 .entry(r.variant)
-                .or_insert_with(|| (r.wheel_model, path.to_path_buf()));
-            if *model != r.wheel_model {
+                .or_insert_with(|| (settings, path.to_path_buf()));
+            if let Some((field, held, found)) = first.differs_from(&settings) {
                 return Err(Error::invalid(
                     path,
-                    "runs.wheel_model",
+                    format!("runs.{field}"),
                     format!(
-                        "the wheel model of variant {} in {} ({model:?}), found {:?}",
+                        "the {field} of variant {} in {} ({held}), found {found}",
                         r.variant,
-                        first.display(),
-                        r.wheel_model
+                        first_path.display(),
                     ),
                 ));
             }
@@ -82,4 +84,47 @@ pub fn merge(parts: Vec<(PathBuf, SweepRuns)>) -> Result<SweepRuns> {
     merged.runs.sort_by_key(|r| r.index);
     merged.complete = merged.runs.len() == merged.total_runs;
     Ok(merged)
+}
+
+/// What every run of one variant shares whichever shard ran it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct VariantSettings {
+    wheel_model: Option<WheelModel>,
+    success_radius_m: f64,
+    target: Option<TargetShape>,
+}
+
+impl VariantSettings {
+    fn of(run: &SweepRun) -> Self {
+        Self {
+            wheel_model: run.wheel_model,
+            success_radius_m: run.success_radius_m,
+            target: run.target,
+        }
+    }
+
+    /// The first setting `other` differs in: (field, this value, other's).
+    fn differs_from(&self, other: &Self) -> Option<(&'static str, String, String)> {
+        if self.wheel_model != other.wheel_model {
+            Some((
+                "wheel_model",
+                format!("{:?}", self.wheel_model),
+                format!("{:?}", other.wheel_model),
+            ))
+        } else if self.success_radius_m != other.success_radius_m {
+            Some((
+                "success_radius_m",
+                format!("{} m", self.success_radius_m),
+                format!("{} m", other.success_radius_m),
+            ))
+        } else if self.target != other.target {
+            Some((
+                "target",
+                format!("{:?}", self.target),
+                format!("{:?}", other.target),
+            ))
+        } else {
+            None
+        }
+    }
 }

@@ -156,10 +156,7 @@ const MAX_DISTANCE_M: f64 = 1e7;
 /// A scenario with an assignment applied (validated like a file).
 pub fn scenario_with(path: &Path, assignment: &Assignment) -> Result<Scenario> {
     let text = crate::io::read_to_string(path)?;
-    let mut doc: toml::Table = toml::from_str(&text).map_err(|e| Error::Parse {
-        path: path.to_path_buf(),
-        message: e.to_string().trim_end().to_string(),
-    })?;
+    let mut doc = crate::config::parse_toml(&text, path)?;
     for (field, value) in assignment {
         set_field(&mut doc, field, value.clone(), path)?;
     }

@@ -15,6 +15,12 @@ const FRICTION_WHY: &str = "real friction coefficients are below about 2";
 const MAX_DAMPING_PER_S: f64 = 1e3;
 const DAMPING_WHY: &str = "damping of 1e3 /s stops a robot within a millisecond";
 
+/// The largest wheel-motor torque limit, N·m (`robot.motor_max_torque_nm`).
+const MAX_MOTOR_TORQUE_NM: f64 = 1e6;
+
+/// The largest velocity-motor stiffness (`robot.motor_factor`).
+const MAX_MOTOR_FACTOR: f64 = 1e12;
+
 /// The smallest `robot.mass_scale`: at 1e-30 the robots froze silently.
 const MIN_MASS_SCALE: f64 = 1e-3;
 
@@ -169,8 +175,18 @@ impl ScenarioFile {
             [MIN_MASS_SCALE, MAX_MASS_SCALE],
             "at 1e-30 the robots froze in the f32 physics",
         )?;
-        v.positive("robot.motor_max_torque_nm", r.motor_max_torque_nm())?;
-        v.positive("robot.motor_factor", r.motor_factor())?;
+        v.positive_at_most(
+            "robot.motor_max_torque_nm",
+            r.motor_max_torque_nm(),
+            MAX_MOTOR_TORQUE_NM,
+            "a wheel motor; the Husky's give tens of N·m, and beyond f32 the limit is lost",
+        )?;
+        v.positive_at_most(
+            "robot.motor_factor",
+            r.motor_factor(),
+            MAX_MOTOR_FACTOR,
+            "1e5 already holds the wheel speed within 0.5 %",
+        )?;
         if r.wheel_model == Some(WheelModel::Contact) {
             // The contact wheels have no motor: a motor setting would be
             // silently ignored.
@@ -412,7 +428,12 @@ pub fn validate_obstacle(v: &Validator<'_>, field: &str, o: &ObstacleConfig) -> 
         MAX_ABS_ANGLE_RAD,
         ANGLE_WHY,
     )?;
-    v.non_negative(&format!("{field}.friction"), o.friction)?;
+    v.within(
+        &format!("{field}.friction"),
+        o.friction,
+        [0.0, MAX_FRICTION],
+        FRICTION_WHY,
+    )?;
     let need = |name: &str, present: bool| -> Result<()> {
         if present {
             Ok(())

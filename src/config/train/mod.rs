@@ -322,10 +322,7 @@ impl TrainConfig {
 
     /// Parse and validate config text; `path` is only used in messages.
     pub fn from_toml_str(text: &str, path: &Path) -> Result<Self> {
-        let config: TrainConfig = toml::from_str(text).map_err(|e| crate::Error::Parse {
-            path: path.to_path_buf(),
-            message: e.to_string().trim_end().to_string(),
-        })?;
+        let config: TrainConfig = super::from_table(super::parse_toml(text, path)?, path)?;
         config.validate(path)?;
         Ok(config)
     }
