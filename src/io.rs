@@ -75,6 +75,12 @@ pub fn incomplete_name(path: &Path) -> PathBuf {
     renamed_stem(path, "", ".incomplete")
 }
 
+/// The name a rejected training's companion output goes under:
+/// `<stem>.rejected.<ext>` beside `path`.
+pub fn rejected_name(path: &Path) -> PathBuf {
+    renamed_stem(path, "", ".rejected")
+}
+
 /// `path` with its file stem framed by `prefix` and `suffix`, its extension
 /// kept, the stem shortened by [`fit_name`] where the frame needs the room.
 fn renamed_stem(path: &Path, prefix: &str, suffix: &str) -> PathBuf {

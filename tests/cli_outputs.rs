@@ -121,6 +121,12 @@ fn a_training_the_divergence_cannot_judge_ships_nothing() {
     assert!(config.contains("eval_bandwidth = 1e30"));
     std::fs::write(d.join("t.toml"), config).unwrap();
     std::fs::write(d.join("tp.json"), "the earlier policy").unwrap();
+    // The earlier training's companions in the same output directory.
+    std::fs::create_dir(d.join("to")).unwrap();
+    let earlier = ["training_log.csv", "eval.json", "cost.png", "clouds.png"];
+    for name in earlier {
+        std::fs::write(d.join("to").join(name), "earlier").unwrap();
+    }
     let out = husky_sim(d, &["train", "t.toml", "--epochs", "2"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
@@ -131,6 +137,17 @@ fn a_training_the_divergence_cannot_judge_ships_nothing() {
         "the earlier policy"
     );
     assert!(d.join("to/rejected_policy.json").exists());
+    for name in earlier {
+        let kept = std::fs::read_to_string(d.join("to").join(name)).unwrap();
+        assert_eq!(kept, "earlier", "{name} was replaced");
+        let (stem, ext) = name.split_once('.').unwrap();
+        let rejected = d.join("to").join(format!("{stem}.rejected.{ext}"));
+        assert!(
+            std::fs::metadata(&rejected).unwrap().len() > 20,
+            "{rejected:?}"
+        );
+    }
+    assert!(stderr.contains("rejected"), "{stderr}");
 }
 
 #[test]

@@ -492,7 +492,9 @@ fn a_stuck_recipe_stops_on_its_plateau_and_is_not_shipped() {
     );
     assert!(!policy.exists(), "a stuck policy must not be shipped");
     assert!(out.join("rejected_policy.json").is_file());
-    let log = std::fs::read_to_string(out.join("training_log.csv")).unwrap();
+    // The log goes under its rejected name (an earlier training's stays).
+    assert!(!out.join("training_log.csv").exists());
+    let log = std::fs::read_to_string(out.join("training_log.rejected.csv")).unwrap();
     assert_eq!(log.lines().count(), 1 + 6, "header and epochs 1-6:\n{log}");
     let kept = Policy::load(&out.join("rejected_policy.json")).unwrap();
     assert_eq!(kept.meta.metrics["epochs"], 6);

@@ -76,7 +76,8 @@ const LOG_CSV: &str = "training_log.csv";
 const COST_PNG: &str = "cost.png";
 /// Where a policy that did not learn goes instead of the policy path.
 const REJECTED_POLICY: &str = "rejected_policy.json";
-/// Every file `train` writes into its output directory.
+/// Every file `train` writes into its output directory (a rejected training
+/// writes them under [`crate::io::rejected_name`]s).
 const OUT_DIR_FILES: [&str; 5] = [LOG_CSV, EVAL_JSON, COST_PNG, CLOUDS_PNG, REJECTED_POLICY];
 
 /// Refuse an output of `train` that is one of its inputs (the config or
@@ -111,7 +112,11 @@ fn check_distinct_files(
             ),
         ));
     }
-    let in_dir: Vec<PathBuf> = OUT_DIR_FILES.iter().map(|n| out_dir.join(n)).collect();
+    let in_dir: Vec<PathBuf> = OUT_DIR_FILES
+        .iter()
+        .map(|n| out_dir.join(n))
+        .flat_map(|p| [crate::io::rejected_name(&p), p])
+        .collect();
     let mut outputs: Vec<(&Path, Origin, String)> = in_dir
         .iter()
         .map(|p| {
@@ -254,18 +259,29 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
     } else {
         policy_path.clone()
     };
+    // A rejected training's log, figures and plots go under `.rejected`
+    // names: the files of an earlier, shipped training in the same
+    // directory stay as they were.
+    let companion = |name: &str| {
+        let path = out_dir.join(name);
+        if rejected {
+            crate::io::rejected_name(&path)
+        } else {
+            path
+        }
+    };
     crate::io::write_atomic(&written_to, json.as_bytes())?;
-    write_log(&out_dir.join(LOG_CSV), &outcome.log)?;
+    write_log(&companion(LOG_CSV), &outcome.log)?;
     let eval_json = serde_json::to_string_pretty(&outcome.eval.summary).expect("plain data");
-    crate::io::write_atomic(&out_dir.join(EVAL_JSON), eval_json.as_bytes())?;
-    super::eval::write_figures(&out_dir, &config, &outcome.eval)?;
+    crate::io::write_atomic(&companion(EVAL_JSON), eval_json.as_bytes())?;
+    super::eval::write_clouds(&companion(CLOUDS_PNG), &config, &outcome.eval)?;
     let cost: Vec<(f64, f64)> = outcome
         .log
         .iter()
         .map(|l| (l.epoch as f64, l.cost))
         .collect();
     crate::plot::plot_series(
-        &out_dir.join(COST_PNG),
+        &companion(COST_PNG),
         &format!("{}: training cost", config.name),
         "epoch",
         "cost",
@@ -332,7 +348,8 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
                 ),
             };
             return Err(Error::Runtime(format!(
-                "{why}. {} was not written; the policy is in {} and the log and plots in {}",
+                "{why}. {} was not written; the policy is in {} and the log and plots in {} \
+                 (`*.rejected.*`, beside any earlier training's)",
                 policy_path.display(),
                 written_to.display(),
                 out_dir.display()
