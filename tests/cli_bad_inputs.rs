@@ -297,6 +297,11 @@ fn bad_training_configs_name_the_field() {
             &["t.toml", "cost.dims"],
         ),
         (
+            "std = [0.3, 0.3, 0.3]\n",
+            "std = [0.3, 0.3, 0.3]\ncorrelation_xy = 1.0\n",
+            &["t.toml", "target.correlation_xy", "(-1, 1)"],
+        ),
+        (
             "samples = 500",
             "samples = 1000000000000",
             &["t.toml", "forward.samples"],

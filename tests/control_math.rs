@@ -524,3 +524,33 @@ fn target_frame_inputs_turn_with_the_robot_about_the_target() {
     bad.angle_dims = vec![];
     assert!(Policy::from_file(PolicyFile::new(bad, net), Path::new("<test>")).is_err());
 }
+
+/// p_target with `target.correlation_xy`: x and y keep their stds and take
+/// the correlation (20000 samples: the sample correlation's standard error
+/// is about 0.003); the other coordinates stay independent of both.
+#[test]
+fn target_samples_take_the_xy_correlation() {
+    let mut config = TrainConfig::load(
+        &std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/train_notebook.toml"),
+    )
+    .unwrap();
+    config.target.correlation_xy = -0.6;
+    config.target.std = vec![0.3, 0.2, 0.25];
+    let s = sample_target(&config, &mut ChaCha8Rng::seed_from_u64(11), 20_000);
+    let n = s.len() as f64;
+    let mean = |k: usize| (0..s.len()).map(|i| s.row(i)[k]).sum::<f64>() / n;
+    let cov = |a: usize, b: usize| {
+        let (ma, mb) = (mean(a), mean(b));
+        (0..s.len())
+            .map(|i| (s.row(i)[a] - ma) * (s.row(i)[b] - mb))
+            .sum::<f64>()
+            / n
+    };
+    let corr = |a: usize, b: usize| cov(a, b) / (cov(a, a) * cov(b, b)).sqrt();
+    for (k, want) in [0.3, 0.2, 0.25].into_iter().enumerate() {
+        let got = cov(k, k).sqrt();
+        assert!((got - want).abs() < 0.01 * want * 3.0, "std {k}: {got}");
+    }
+    assert!((corr(0, 1) + 0.6).abs() < 0.015, "{}", corr(0, 1));
+    assert!(corr(0, 2).abs() < 0.015 && corr(1, 2).abs() < 0.015);
+}

@@ -216,15 +216,42 @@ fn listed_poses_and_obstacles_give_the_domain_and_the_grown_footprints() {
     assert_eq!(c.domain.high[..2], [6.0, 9.0]);
 }
 
+/// A correlated target (until 2026-12-24 refused) is trained as it is:
+/// the derived config's marginal stds and x-y correlation give back the
+/// scenario's covariance, and the task takes the world-input recipe (the
+/// target frame cannot shape a cloud that is not round).
+#[test]
+fn a_correlated_target_derives_its_covariance() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = edited_four_husky(
+        dir.path(),
+        &[(
+            "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
+            "covariance_m2 = [[0.3, -0.12], [-0.12, 0.2]]",
+        )],
+    );
+    let c = derived(&path);
+    let t = &c.target;
+    let cov = [
+        t.std[0] * t.std[0],
+        t.correlation_xy * t.std[0] * t.std[1],
+        t.std[1] * t.std[1],
+    ];
+    for (got, want) in cov.iter().zip([0.3, -0.12, 0.2]) {
+        assert!((got - want).abs() < 1e-12, "{cov:?}");
+    }
+    assert!(!c.policy.target_frame);
+    assert!(c.target_frame_unfit().unwrap().contains("correlation"));
+    // A diagonal target keeps no correlation at all (the field is left out).
+    let round = derived(&edited_four_husky(dir.path(), &[]));
+    assert_eq!(round.target.correlation_xy, 0.0);
+    assert!(round.policy.target_frame);
+}
+
 #[test]
 fn impossible_scenarios_are_refused_with_the_field_that_makes_them_so() {
     let cases: &[(&str, &str, &str)] = &[
         ("duration_s = 80.0", "duration_s = 30.0", "duration_s"),
-        (
-            "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
-            "covariance_m2 = [[0.2, 0.05], [0.05, 0.2]]",
-            "target.covariance_m2",
-        ),
         (
             "position_scale = 1.0",
             "position_scale = 2.0",

@@ -113,15 +113,24 @@ pub fn sample_target(config: &TrainConfig, rng: &mut ChaCha8Rng, m: usize) -> Sa
     let region = Region::forward(config);
     let d = config.state_dim();
     let t = &config.target;
+    let rho = t.correlation_xy;
     let mut data = Vec::with_capacity(m * d);
     for _ in 0..m {
         let x = region.draw_admitted(|| {
+            let mut z0 = 0.0;
             (0..d)
                 .map(|i| {
                     if t.uniform_dims.contains(&i) {
                         rng.random_range(config.domain.low[i]..config.domain.high[i])
                     } else {
-                        let z: f64 = StandardNormal.sample(rng);
+                        let mut z: f64 = StandardNormal.sample(rng);
+                        // Coordinate 1 from coordinate 0's draw: the
+                        // Cholesky factor of the 2x2 correlation.
+                        match i {
+                            0 => z0 = z,
+                            1 if rho != 0.0 => z = rho * z0 + (1.0 - rho * rho).sqrt() * z,
+                            _ => {}
+                        }
                         t.mean[i] + t.std[i] * z
                     }
                 })

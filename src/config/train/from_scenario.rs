@@ -214,16 +214,6 @@ impl TrainConfig {
             }
         }
         let c = f.target.covariance_m2;
-        if c[0][1].abs() > 1e-9 * (c[0][0] + c[1][1]) {
-            return Err(fail(
-                "target.covariance_m2",
-                format!(
-                    "a diagonal covariance for `train --scenario` (training draws x and y \
-                     independently), found off-diagonal {}",
-                    c[0][1]
-                ),
-            ));
-        }
         let (v_max, w_max) = (f.robot.max_speed_mps, f.robot.max_yaw_rate_rps);
         let mean = f.target.mean_m;
         let std = [c[0][0].sqrt(), c[1][1].sqrt()];
@@ -334,6 +324,7 @@ impl TrainConfig {
                 mean: vec![mean[0], mean[1], 0.0],
                 std: vec![std[0], std[1], 1.0],
                 uniform_dims: vec![2],
+                correlation_xy: correlation(c),
             },
             forward: ForwardConfig {
                 samples: RECIPE.samples,
@@ -423,6 +414,18 @@ impl TrainConfig {
             ))
         })?;
         Ok(config)
+    }
+}
+
+/// The correlation of x and y in a scenario's target covariance (validated
+/// symmetric positive definite, so |ρ| < 1); a rounding-size one is 0, so
+/// that an isotropic target keeps the target-frame recipe.
+fn correlation(c: [[f64; 2]; 2]) -> f64 {
+    let rho = c[0][1] / (c[0][0] * c[1][1]).sqrt();
+    if rho.abs() < 1e-9 {
+        0.0
+    } else {
+        rho
     }
 }
 

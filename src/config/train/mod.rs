@@ -36,7 +36,7 @@ pub struct TrainConfig {
     pub system: String,
     /// The box domain Ω.
     pub domain: DomainConfig,
-    /// p_target, a Gaussian with diagonal covariance.
+    /// p_target, a Gaussian (correlated in x, y at most).
     pub target: TargetConfig,
     /// The forward (noising) process.
     pub forward: ForwardConfig,
@@ -98,6 +98,11 @@ pub struct TargetConfig {
     /// cost ignores them by default, and p_initial is uniform on them too.
     #[serde(default)]
     pub uniform_dims: Vec<usize>,
+    /// Correlation of coordinates 0 and 1 (x and y) in p_target, in (−1, 1)
+    /// (default 0): with `std` the full covariance of a planar target,
+    /// `[[s0², ρ s0 s1], [ρ s0 s1, s1²]]`.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub correlation_xy: f64,
 }
 
 /// How the noise scale evolves with forward time.

@@ -24,6 +24,7 @@ impl TrainConfig {
                 mean: vec![0.0; 3],
                 std: vec![0.3; 3],
                 uniform_dims: Vec::new(),
+                correlation_xy: 0.0,
             },
             forward: ForwardConfig {
                 samples,

@@ -68,6 +68,21 @@ impl TrainConfig {
         for (i, s) in self.target.std.iter().enumerate() {
             policy_scale(&v, &format!("target.std[{i}]"), *s)?;
         }
+        let rho = self.target.correlation_xy;
+        if rho != 0.0 {
+            if !(rho.is_finite() && rho.abs() < 1.0) {
+                return Err(v.fail(
+                    "target.correlation_xy",
+                    format!("a correlation in (-1, 1), found {rho}"),
+                ));
+            }
+            if d < 2 || self.target.uniform_dims.iter().any(|&i| i < 2) {
+                return Err(v.fail(
+                    "target.correlation_xy",
+                    "coordinates 0 and 1 both Gaussian (not in target.uniform_dims)",
+                ));
+            }
+        }
         for i in 0..d {
             let m = self.target.mean[i];
             if !self.domain.angle_dims.contains(&i)
@@ -293,8 +308,8 @@ impl TrainConfig {
             Some("a planar pose (x, y, θ): 3 state coordinates, domain.angle_dims = [2]")
         } else if self.policy.input_scaling != InputScaling::Domain {
             Some("policy.input_scaling = \"domain\" (the inputs are scaled by the domain)")
-        } else if self.target.std[0] != self.target.std[1] {
-            Some("an isotropic target in (x, y), target.std[0] = target.std[1]: the policy turns with the robot, so it cannot shape the cloud differently in x and y")
+        } else if self.target.std[0] != self.target.std[1] || self.target.correlation_xy != 0.0 {
+            Some("an isotropic target in (x, y), target.std[0] = target.std[1] and no target.correlation_xy: the policy turns with the robot, so it cannot shape the cloud differently in x and y")
         } else if !self.obstacles.is_empty() || self.obstacles_from.is_some() {
             Some("no [[obstacles]]: the network sees only the target, not the obstacles")
         } else {
