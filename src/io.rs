@@ -141,19 +141,79 @@ pub fn special_file(path: &Path) -> Option<&'static str> {
     (!kind.is_file() && !kind.is_symlink() && !kind.is_dir()).then_some("a special file")
 }
 
-/// Move a completed temporary file to its final name. A special file at the
-/// final name (see [`special_file`]) is left alone, and so is the temporary
-/// file, whose name the error gives.
+thread_local! {
+    /// The completed temporary files an [`all_or_none`] scope holds back:
+    /// (temporary, final name).
+    static HELD: std::cell::RefCell<Option<Vec<(PathBuf, PathBuf)>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Run `write`, holding back the renames of every output it completes
+/// (through [`commit_temp`], on this thread), then make them all if it
+/// succeeds or remove every temporary file if it fails: a command's set of
+/// outputs changes together (a full disk half-way through an eval had left
+/// its new eval.json beside the old plots). A scope inside another joins it.
+pub fn all_or_none<T>(write: impl FnOnce() -> Result<T>) -> Result<T> {
+    let outermost = HELD.with(|h| {
+        let mut h = h.borrow_mut();
+        h.is_none().then(|| *h = Some(Vec::new())).is_some()
+    });
+    let result = write();
+    if !outermost {
+        return result;
+    }
+    let held = HELD.with(|h| h.borrow_mut().take()).unwrap_or_default();
+    let committed = result.and_then(|value| {
+        // Every final name is checked before the first rename.
+        if let Some((temp, path)) = held.iter().find(|(_, p)| special_file(p).is_some()) {
+            return Err(special_file_error(temp, path));
+        }
+        for (temp, path) in &held {
+            rename_into_place(temp, path)?;
+        }
+        Ok(value)
+    });
+    if committed.is_err() {
+        for (temp, _) in &held {
+            let _ = std::fs::remove_file(temp);
+        }
+    }
+    committed
+}
+
+fn special_file_error(temp: &Path, path: &Path) -> Error {
+    Error::Runtime(format!(
+        "{} is {}, not a file: it was left alone, and the output is in {}",
+        path.display(),
+        special_file(path).unwrap_or("a special file"),
+        temp.display()
+    ))
+}
+
+fn rename_into_place(temp: &Path, path: &Path) -> Result<()> {
+    std::fs::rename(temp, path).map_err(|e| Error::write(path, e))
+}
+
+/// Move a completed temporary file to its final name, or, inside an
+/// [`all_or_none`] scope, hold it back until the scope ends. A special file
+/// at the final name (see [`special_file`]) is left alone, and so is the
+/// temporary file, whose name the error gives.
 pub fn commit_temp(temp: &Path, path: &Path) -> Result<()> {
     let path = &write_target(path);
-    if let Some(what) = special_file(path) {
-        return Err(Error::Runtime(format!(
-            "{} is {what}, not a file: it was left alone, and the output is in {}",
-            path.display(),
-            temp.display()
-        )));
+    let held = HELD.with(|h| match h.borrow_mut().as_mut() {
+        Some(held) => {
+            held.push((temp.to_path_buf(), path.clone()));
+            true
+        }
+        None => false,
+    });
+    if held {
+        return Ok(());
     }
-    std::fs::rename(temp, path).map_err(|e| Error::write(path, e))
+    if special_file(path).is_some() {
+        return Err(special_file_error(temp, path));
+    }
+    rename_into_place(temp, path)
 }
 
 /// Write `bytes` to `path` atomically (temp file + rename).
@@ -336,6 +396,45 @@ fn check_writable_ancestor(path: &Path, origin: Origin) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn outputs_of_one_scope_change_together_or_not_at_all() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a.json"), dir.path().join("b.csv"));
+        std::fs::write(&a, "old a").unwrap();
+        std::fs::write(&b, "old b").unwrap();
+        let listing = || {
+            let mut names: Vec<String> = std::fs::read_dir(dir.path())
+                .unwrap()
+                .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect();
+            names.sort();
+            names
+        };
+        // The second output fails: the first keeps its old content too.
+        let failed = all_or_none(|| {
+            write_atomic(&a, b"new a")?;
+            Err::<(), _>(Error::Runtime("disk full".into()))
+        });
+        assert!(failed.is_err());
+        assert_eq!(std::fs::read_to_string(&a).unwrap(), "old a");
+        assert_eq!(listing(), ["a.json", "b.csv"]);
+        // Both complete: renamed together when the scope ends, not before.
+        all_or_none(|| {
+            write_atomic(&a, b"new a")?;
+            all_or_none(|| write_atomic(&b, b"new b"))?;
+            assert_eq!(std::fs::read_to_string(&a).unwrap(), "old a");
+            assert_eq!(std::fs::read_to_string(&b).unwrap(), "old b");
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(std::fs::read_to_string(&a).unwrap(), "new a");
+        assert_eq!(std::fs::read_to_string(&b).unwrap(), "new b");
+        assert_eq!(listing(), ["a.json", "b.csv"]);
+        // Outside a scope a write lands at once.
+        write_atomic(&a, b"newest a").unwrap();
+        assert_eq!(std::fs::read_to_string(&a).unwrap(), "newest a");
+    }
 
     #[test]
     fn temporary_names_of_long_outputs_fit_and_stay_distinct() {

@@ -110,8 +110,10 @@ pub fn execute(args: &EvalArgs) -> Result<()> {
         draws,
     };
     let json = serde_json::to_string_pretty(&file).expect("plain data");
-    crate::io::write_atomic(&args.out.join(EVAL_JSON), json.as_bytes())?;
-    write_figures(&args.out, &config, &report)?;
+    crate::io::all_or_none(|| {
+        crate::io::write_atomic(&args.out.join(EVAL_JSON), json.as_bytes())?;
+        write_figures(&args.out, &config, &report)
+    })?;
     let s = &report.summary;
     crate::outln!(
         "{}: {} test states, final divergence {:.3} (target floor {:.3}), mean xy distance {:.3} (median {:.3}), final mean {:?}, final std {:?}, max |u| {:?}, trajectories leaving the free space {}, steered into an obstacle {}; report and plots -> {}",

@@ -248,14 +248,21 @@ fn write_runs(path: &Path, runs: &SweepRuns) -> Result<()> {
 /// and print the table.
 fn write_outputs(out: &Path, runs_name: &str, runs: &SweepRuns) -> Result<()> {
     let name = |file: &str| output_name(out, file, runs);
+    // The run list first and on its own: it is the sweep's data, and the
+    // tables and plot can be made again from it (`--merge`); those change
+    // together.
     write_runs(&name(runs_name), runs)?;
     let rows = table(runs);
-    crate::io::write_atomic(&name(TABLES[0]), table_csv(&rows).as_bytes())?;
-    let json = serde_json::to_string_pretty(&rows).expect("plain data");
-    crate::io::write_atomic(&name(TABLES[1]), json.as_bytes())?;
-    if !rows.is_empty() {
-        plot(&name(TABLES[2]), runs, &rows)?;
-    }
+    crate::io::all_or_none(|| {
+        crate::io::write_atomic(&name(TABLES[0]), table_csv(&rows).as_bytes())?;
+        let json = serde_json::to_string_pretty(&rows).expect("plain data");
+        crate::io::write_atomic(&name(TABLES[1]), json.as_bytes())?;
+        if rows.is_empty() {
+            Ok(())
+        } else {
+            plot(&name(TABLES[2]), runs, &rows)
+        }
+    })?;
     if !runs.complete {
         crate::outln!(
             "INCOMPLETE: {} of {} runs (written as runs.incomplete.json, sweep.incomplete.csv, ...)",

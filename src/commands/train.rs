@@ -270,28 +270,32 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             path
         }
     };
+    // The policy first and on its own (minutes of training); its log,
+    // figures and plots then change together.
     crate::io::write_atomic(&written_to, json.as_bytes())?;
-    write_log(&companion(LOG_CSV), &outcome.log)?;
-    let eval_json = serde_json::to_string_pretty(&outcome.eval.summary).expect("plain data");
-    crate::io::write_atomic(&companion(EVAL_JSON), eval_json.as_bytes())?;
-    super::eval::write_clouds(&companion(CLOUDS_PNG), &config, &outcome.eval)?;
-    let cost: Vec<(f64, f64)> = outcome
-        .log
-        .iter()
-        .map(|l| (l.epoch as f64, l.cost))
-        .collect();
-    crate::plot::plot_series(
-        &companion(COST_PNG),
-        &format!("{}: training cost", config.name),
-        "epoch",
-        "cost",
-        &[crate::plot::Series {
-            label: "weighted divergence",
-            color: (31, 119, 180),
-            points: &cost,
-        }],
-        false,
-    )?;
+    crate::io::all_or_none(|| {
+        write_log(&companion(LOG_CSV), &outcome.log)?;
+        let eval_json = serde_json::to_string_pretty(&outcome.eval.summary).expect("plain data");
+        crate::io::write_atomic(&companion(EVAL_JSON), eval_json.as_bytes())?;
+        super::eval::write_clouds(&companion(CLOUDS_PNG), &config, &outcome.eval)?;
+        let cost: Vec<(f64, f64)> = outcome
+            .log
+            .iter()
+            .map(|l| (l.epoch as f64, l.cost))
+            .collect();
+        crate::plot::plot_series(
+            &companion(COST_PNG),
+            &format!("{}: training cost", config.name),
+            "epoch",
+            "cost",
+            &[crate::plot::Series {
+                label: "weighted divergence",
+                color: (31, 119, 180),
+                points: &cost,
+            }],
+            false,
+        )
+    })?;
     let s = &outcome.eval.summary;
     if let StopReason::Plateau { .. } = outcome.stop {
         eprintln!(
