@@ -132,6 +132,7 @@ fn bad_scenarios_name_the_field() {
         ("[robot]\n", "[robot]\nwheel_friction = 1e30\n", &["s.toml", "robot.wheel_friction", "friction"]),
         ("[world]\n", "[world]\nground_friction = 1e39\n", &["s.toml", "world.ground_friction", "friction"]),
         ("[robot]\n", "[robot]\nwheel_model = \"tracks\"\n", &["s.toml", "wheel_model", "joints", "contact"]),
+        ("file = \"p.json\"", "file = \"p.json\"\ntime_scale = 1e-308", &["s.toml", "policy.time_scale", "1e-3"]),
         ("[robot]\n", "[robot]\nmotor_max_torque_nm = 1e30\n", &["s.toml", "robot.motor_max_torque_nm", "1e6"]),
         ("[robot]\n", "[robot]\nmotor_factor = 1e300\n", &["s.toml", "robot.motor_factor", "1e12"]),
         ("shape = \"ball\"", "shape = \"ball\"\nfriction = 1e30", &["s.toml", "obstacles[0].friction", "friction"]),

@@ -21,6 +21,10 @@ const MAX_MOTOR_TORQUE_NM: f64 = 1e6;
 /// The largest velocity-motor stiffness (`robot.motor_factor`).
 const MAX_MOTOR_FACTOR: f64 = 1e12;
 
+/// The largest `policy.position_scale` and `time_scale`, and the inverse of
+/// the smallest: at a time scale of 1e-308 the policy commanded 0 m/s.
+const MAX_POLICY_SCALE: f64 = 1e3;
+
 /// The smallest `robot.mass_scale`: at 1e-30 the robots froze silently.
 const MIN_MASS_SCALE: f64 = 1e-3;
 
@@ -287,8 +291,17 @@ impl ScenarioFile {
         }
 
         // [policy]
-        v.positive("policy.position_scale", self.policy.position_scale)?;
-        v.positive("policy.time_scale", self.policy.time_scale)?;
+        for (field, scale) in [
+            ("policy.position_scale", self.policy.position_scale),
+            ("policy.time_scale", self.policy.time_scale),
+        ] {
+            v.within(
+                field,
+                scale,
+                [1.0 / MAX_POLICY_SCALE, MAX_POLICY_SCALE],
+                "beyond, the policy's commands round to 0 or overflow the robot's limits",
+            )?;
+        }
 
         // [safety]
         v.non_negative("safety.inflate_m", self.safety.inflate_m)?;
