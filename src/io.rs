@@ -25,7 +25,9 @@ pub fn write_target(path: &Path) -> PathBuf {
     target
 }
 
-/// The temporary name used while `path` is being written.
+/// The temporary name used while `path` is being written. Temporary files
+/// of the same output that a killed process left behind are removed (see
+/// [`remove_abandoned`]).
 pub fn temp_path(path: &Path) -> PathBuf {
     let path = &write_target(path);
     let name = path
@@ -34,7 +36,58 @@ pub fn temp_path(path: &Path) -> PathBuf {
         .unwrap_or_default();
     let suffix = format!(".partial-{}", std::process::id());
     let name = fit_name(&name, 1 + suffix.len());
-    path.with_file_name(format!(".{name}{suffix}"))
+    let temp = path.with_file_name(format!(".{name}{suffix}"));
+    remove_abandoned(&temp);
+    temp
+}
+
+/// How old an abandoned temporary file must be before it is removed: a
+/// process on another machine sharing the directory is not seen in /proc.
+const ABANDONED_AFTER: std::time::Duration = std::time::Duration::from_secs(600);
+
+/// Remove the temporary files beside `temp` that differ from it only in
+/// the process id, where that process no longer runs and the file was last
+/// written over [`ABANDONED_AFTER`] ago: what a SIGKILL, which nothing can
+/// catch, leaves of an output (Linux only; elsewhere nothing is removed).
+fn remove_abandoned(temp: &Path) {
+    if !cfg!(target_os = "linux") {
+        return;
+    }
+    let own = format!(".partial-{}", std::process::id());
+    let (Some(dir), Some(name)) = (temp.parent(), temp.file_name()) else {
+        return;
+    };
+    let name = name.to_string_lossy();
+    let Some((head, tail)) = name.split_once(&own) else {
+        return;
+    };
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let other = entry.file_name().to_string_lossy().into_owned();
+        let pid = other
+            .strip_prefix(head)
+            .and_then(|rest| rest.strip_prefix(".partial-"))
+            .and_then(|rest| rest.strip_suffix(tail))
+            .filter(|pid| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()));
+        let Some(pid) = pid else { continue };
+        let alive = Path::new("/proc").join(pid).exists();
+        let old = entry
+            .metadata()
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age > ABANDONED_AFTER);
+        if !alive && old && other != *name {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 /// The longest file name most file systems hold (bytes).
@@ -65,7 +118,9 @@ fn fit_name(name: &str, extra: usize) -> String {
 /// [`temp_path`]'s `.partial-<pid>` suffix would defeat.
 pub fn temp_path_keep_ext(path: &Path) -> PathBuf {
     let suffix = format!(".partial-{}", std::process::id());
-    renamed_stem(&write_target(path), ".", &suffix)
+    let temp = renamed_stem(&write_target(path), ".", &suffix);
+    remove_abandoned(&temp);
+    temp
 }
 
 /// The name an incomplete output goes under (a run stopped by Ctrl-C, a
@@ -396,6 +451,34 @@ fn check_writable_ancestor(path: &Path, origin: Origin) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn temporary_files_a_killed_process_left_are_removed() {
+        let dir = tempfile::tempdir().unwrap();
+        let age = |name: &str, secs: u64| {
+            let p = dir.path().join(name);
+            let f = std::fs::File::create(&p).unwrap();
+            let when = std::time::SystemTime::now() - std::time::Duration::from_secs(secs);
+            f.set_modified(when).unwrap();
+            p
+        };
+        // No process has a PID this large (Linux's limit is 2^22); PID 1 runs.
+        let dead = age(".a.json.partial-999999999", 3600);
+        let recent = age(".a.json.partial-999999998", 10);
+        let running = age(".a.json.partial-1", 3600);
+        let other_output = age(".b.json.partial-999999999", 3600);
+        let png = age(".c.partial-999999999.png", 3600);
+        let temp = temp_path(&dir.path().join("a.json"));
+        assert!(!dead.exists());
+        for kept in [&recent, &running, &other_output, &png] {
+            assert!(kept.exists(), "{kept:?} was removed");
+        }
+        assert!(temp.ends_with(format!(".a.json.partial-{}", std::process::id())));
+        temp_path_keep_ext(&dir.path().join("c.png"));
+        assert!(!png.exists());
+        assert!(other_output.exists());
+    }
 
     #[test]
     fn outputs_of_one_scope_change_together_or_not_at_all() {
