@@ -216,7 +216,8 @@ fn listed_poses_and_obstacles_give_the_domain_and_the_grown_footprints() {
     assert_eq!(c.domain.high[..2], [6.0, 9.0]);
 }
 
-/// A correlated target (until 2026-12-24 refused) is trained as it is:
+/// A correlated target (until 2026-12-24 refused) is trained as it is
+/// (a nearly isotropic one as its isotropic stand-in):
 /// the derived config's marginal stds and x-y correlation give back the
 /// scenario's covariance, and the task takes the world-input recipe (the
 /// target frame cannot shape a cloud that is not round).
@@ -246,6 +247,37 @@ fn a_correlated_target_derives_its_covariance() {
     let round = derived(&edited_four_husky(dir.path(), &[]));
     assert_eq!(round.target.correlation_xy, 0.0);
     assert!(round.policy.target_frame);
+    // A target within 10 % of isotropic (eigenvalues 0.205 ± 0.0112) is
+    // trained as N(mean, 0.205 I), in the target frame.
+    let near = derived(&edited_four_husky(
+        dir.path(),
+        &[(
+            "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
+            "covariance_m2 = [[0.2, 0.01], [0.01, 0.21]]",
+        )],
+    ));
+    assert_eq!(near.target.correlation_xy, 0.0);
+    for s in &near.target.std[..2] {
+        assert!((s * s - 0.205).abs() < 1e-12, "{:?}", near.target.std);
+    }
+    assert!(near.policy.target_frame);
+}
+
+/// A thin start region (40 × 4 m) gets a domain whose short side is grown,
+/// about its centre, to half the long one: the policy must not learn to
+/// lean on walls the robots will not have.
+#[test]
+fn a_thin_start_region_gets_a_domain_half_as_wide_as_long() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = derived(&edited_four_husky(
+        dir.path(),
+        &[("y_m = [-20.0, 20.0]", "y_m = [-2.0, 2.0]")],
+    ));
+    let side = |d: usize| c.domain.high[d] - c.domain.low[d];
+    // x: the box grown by 1 m; y: half of that, centred on 0.
+    assert!((side(0) - 42.0).abs() < 1e-9, "{:?}", c.domain);
+    assert!((side(1) - 21.0).abs() < 1e-9, "{:?}", c.domain);
+    assert!((c.domain.low[1] + 10.5).abs() < 1e-9, "{:?}", c.domain);
 }
 
 #[test]

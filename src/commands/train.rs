@@ -149,6 +149,17 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             crate::sim::setup::initial_poses(&scenario, scenario.file.seed)?;
             let radius = crate::sim::setup::footprint_radius(&scenario)?;
             let config = TrainConfig::from_scenario(&scenario, radius)?;
+            let c = scenario.file.target.covariance_m2;
+            if c[0][0] != c[1][1] || c[0][1] != 0.0 {
+                if let ([s, _], 0.0) = crate::config::train::training_target(c) {
+                    eprintln!(
+                        "note: the target's covariance {c:?} is within {:.0} % of isotropic: \
+                         trained for N(mean, {:.4} I), which keeps the target-frame recipe",
+                        crate::config::train::NEAR_ISOTROPIC * 100.0,
+                        s * s
+                    );
+                }
+            }
             (config, path.clone(), Some(scenario))
         }
         (None, None) => unreachable!("clap requires a config or --scenario"),

@@ -179,6 +179,14 @@ fn domain_second_moment(low: [f64; 2], high: [f64; 2], mean: [f64; 2]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// The smallest ratio of the derived domain's short side to its long one.
+/// In a thin domain (q0 of docs/train_from_scenario.md: 55 × 10 m) the
+/// reverse rollout's clamp to the walls steers the training samples, and a
+/// target-frame policy learnt to lean on them: at run time, with no walls,
+/// 8 of 96 robots left the strip and ended 6–20 m out; with the short side
+/// grown to half the long one every robot ended within 1.3 m.
+pub const MIN_DOMAIN_ASPECT: f64 = 0.5;
+
 /// The domain extends this far (m) beyond the start region on every side,
 /// so a robot that starts at its edge and swerves stays where the policy
 /// was trained.
@@ -217,12 +225,22 @@ impl TrainConfig {
         let (v_max, w_max) = (f.robot.max_speed_mps, f.robot.max_yaw_rate_rps);
         let mean = f.target.mean_m;
         let std = [c[0][0].sqrt(), c[1][1].sqrt()];
+        let (trained_std, correlation_xy) = training_target(c);
         // The start region, with p_target's ±3σ box, grown by the margin.
         let (lo, hi) = f.fleet.start_box();
-        let low: [f64; 2] =
+        let mut low: [f64; 2] =
             std::array::from_fn(|d| lo[d].min(mean[d] - 3.0 * std[d]) - DOMAIN_MARGIN_M);
-        let high: [f64; 2] =
+        let mut high: [f64; 2] =
             std::array::from_fn(|d| hi[d].max(mean[d] + 3.0 * std[d]) + DOMAIN_MARGIN_M);
+        // A thin domain's short side grown about its centre to
+        // MIN_DOMAIN_ASPECT of the long one.
+        for d in 0..2 {
+            let short = MIN_DOMAIN_ASPECT * (high[1 - d] - low[1 - d]) - (high[d] - low[d]);
+            if short > 0.0 {
+                low[d] -= 0.5 * short;
+                high[d] += 0.5 * short;
+            }
+        }
         let spread = domain_second_moment(low, high, mean);
         let s0_sq = 0.5 * (c[0][0] + c[1][1]);
         let s0 = s0_sq.sqrt();
@@ -322,9 +340,9 @@ impl TrainConfig {
             },
             target: TargetConfig {
                 mean: vec![mean[0], mean[1], 0.0],
-                std: vec![std[0], std[1], 1.0],
+                std: vec![trained_std[0], trained_std[1], 1.0],
                 uniform_dims: vec![2],
-                correlation_xy: correlation(c),
+                correlation_xy,
             },
             forward: ForwardConfig {
                 samples: RECIPE.samples,
@@ -417,15 +435,27 @@ impl TrainConfig {
     }
 }
 
-/// The correlation of x and y in a scenario's target covariance (validated
-/// symmetric positive definite, so |ρ| < 1); a rounding-size one is 0, so
-/// that an isotropic target keeps the target-frame recipe.
-fn correlation(c: [[f64; 2]; 2]) -> f64 {
-    let rho = c[0][1] / (c[0][0] * c[1][1]).sqrt();
-    if rho.abs() < 1e-9 {
-        0.0
+/// How far from isotropic a target may be and still be trained as the
+/// isotropic N(mean, λ̄ I), λ̄ the mean of its covariance's eigenvalues:
+/// the eigenvalues' half gap over λ̄. Within it the isotropic cloud's KL to
+/// the target is at most about 0.1² / 2 = 0.005, a seventh of the eval
+/// floor (0.036), and the task keeps the target-frame recipe, which a
+/// covariance of [[0.2, 0.002], [0.002, 0.2]] lost (its world-input policy
+/// drove backwards on 39 % of the ticks).
+pub const NEAR_ISOTROPIC: f64 = 0.1;
+
+/// The training target of a scenario's target covariance `c` (validated
+/// symmetric positive definite): per-coordinate stds and the x-y
+/// correlation, or the isotropic stand-in of a near-isotropic one (see
+/// [`NEAR_ISOTROPIC`]).
+pub fn training_target(c: [[f64; 2]; 2]) -> ([f64; 2], f64) {
+    let mean = 0.5 * (c[0][0] + c[1][1]);
+    let half_gap = (0.5 * (c[0][0] - c[1][1])).hypot(c[0][1]);
+    if half_gap <= NEAR_ISOTROPIC * mean {
+        ([mean.sqrt(); 2], 0.0)
     } else {
-        rho
+        let std = [c[0][0].sqrt(), c[1][1].sqrt()];
+        (std, c[0][1] / (std[0] * std[1]))
     }
 }
 
