@@ -27,7 +27,7 @@ pub fn write_target(path: &Path) -> PathBuf {
 
 /// The temporary name used while `path` is being written. Temporary files
 /// of the same output that a killed process left behind are removed (see
-/// [`remove_abandoned`]).
+/// `remove_abandoned`).
 pub fn temp_path(path: &Path) -> PathBuf {
     let path = &write_target(path);
     let name = path

@@ -33,7 +33,7 @@ const MAX_QUOTED_LINE: usize = 160;
 
 /// Parse TOML text (of `path`) into a table; a syntax error is
 /// [`Error::Parse`] with toml's message (line, column, what it expected),
-/// every quoted line cut to [`MAX_QUOTED_LINE`] characters.
+/// every quoted line cut to `MAX_QUOTED_LINE` (160) characters.
 pub fn parse_toml(text: &str, path: &Path) -> Result<toml::Table> {
     toml::from_str(text).map_err(|e| Error::Parse {
         path: path.to_path_buf(),
