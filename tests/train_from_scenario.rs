@@ -243,17 +243,6 @@ fn a_correlated_target_derives_its_covariance() {
     }
     assert!(!c.policy.target_frame);
     assert!(c.target_frame_unfit().unwrap().contains("correlation"));
-    // World inputs without obstacles take the target frame's reversing
-    // weight, rollback and restarts (they kept the policies driving forwards).
-    let t = &RECIPE.target_frame;
-    assert_eq!(
-        (
-            c.cost.reverse_weight,
-            c.optim.spike_rollback,
-            c.optim.restarts
-        ),
-        (t.reverse_weight, t.spike_rollback, t.restarts)
-    );
     // A diagonal target keeps no correlation at all (the field is left out).
     let round = derived(&edited_four_husky(dir.path(), &[]));
     assert_eq!(round.target.correlation_xy, 0.0);

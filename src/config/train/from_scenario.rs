@@ -96,12 +96,8 @@ pub struct Recipe {
 /// What the recipe changes where the task allows the target-frame inputs
 /// ([`TrainConfig::target_frame_unfit`] is `None`: no obstacles, an isotropic
 /// target): `policy.target_frame`, the reversing weight those inputs need,
-/// the rollback on cost spikes and the restarts. Without obstacles but with
-/// a target that is not round (world inputs) the same reversing weight,
-/// rollback and restarts (session 30: the world-input policies of rs6 and
-/// q7 of docs/train_from_scenario.md drove backwards on 39 % and 14 % of
-/// their ticks; with them on none, and q7's success rose from 0.80 to
-/// 0.94). With obstacles trained round, the world-input recipe stands.
+/// the rollback on cost spikes and the restarts. Elsewhere the world-input
+/// recipe stands.
 #[derive(Debug, Clone, Copy)]
 pub struct TargetFrameRecipe {
     /// `cost.reverse_weight` (the world-input recipe's is `Recipe::reverse_weight`).
@@ -116,11 +112,6 @@ impl TargetFrameRecipe {
     /// Turns a world-input config into the target-frame one.
     fn apply(&self, config: &mut TrainConfig) {
         config.policy.target_frame = true;
-        self.apply_drive(config);
-    }
-
-    /// The reversing weight, rollback and restarts alone.
-    fn apply_drive(&self, config: &mut TrainConfig) {
         config.cost.reverse_weight = self.reverse_weight;
         config.optim.spike_rollback = self.spike_rollback;
         config.optim.restarts = self.restarts;
@@ -431,8 +422,6 @@ impl TrainConfig {
         };
         if config.target_frame_unfit().is_none() {
             RECIPE.target_frame.apply(&mut config);
-        } else if config.obstacles.is_empty() {
-            RECIPE.target_frame.apply_drive(&mut config);
         }
         // The derivation must give a valid config; if not, that is a bug
         // here, reported against the scenario it came from.
