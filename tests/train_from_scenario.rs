@@ -261,6 +261,31 @@ fn a_correlated_target_derives_its_covariance() {
         assert!((s * s - 0.205).abs() < 1e-12, "{:?}", near.target.std);
     }
     assert!(near.policy.target_frame);
+    // `train` says so, and only then: not for a round target, nor for one
+    // trained as it is (diagonal but not round, or correlated).
+    let note = "within 10 % of isotropic";
+    for (covariance, noted) in [
+        ("[[0.2, 0.01], [0.01, 0.21]]", true),
+        ("[[0.2, 0.0], [0.0, 0.2]]", false),
+        ("[[0.111, 0.0], [0.0, 0.2307]]", false),
+        ("[[0.3, -0.12], [-0.12, 0.2]]", false),
+    ] {
+        let path = edited_four_husky(
+            dir.path(),
+            &[(
+                "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
+                &format!("covariance_m2 = {covariance}"),
+            )],
+        );
+        let (code, _, err) = husky_sim(&[
+            "train",
+            "--scenario",
+            path.to_str().unwrap(),
+            "--print-config",
+        ]);
+        assert_eq!(code, 0, "{err}");
+        assert_eq!(err.contains(note), noted, "{covariance}: {err}");
+    }
 }
 
 /// A thin start region (40 × 4 m) gets a domain whose short side is grown,

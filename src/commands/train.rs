@@ -150,13 +150,14 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             let radius = crate::sim::setup::footprint_radius(&scenario)?;
             let config = TrainConfig::from_scenario(&scenario, radius)?;
             let c = scenario.file.target.covariance_m2;
-            if c[0][0] != c[1][1] || c[0][1] != 0.0 {
-                if let ([s, _], 0.0) = crate::config::train::training_target(c) {
+            let isotropic = c[0][0] == c[1][1] && c[0][1] == 0.0;
+            if let Some(variance) = crate::config::train::isotropic_stand_in(c) {
+                if !isotropic {
                     eprintln!(
                         "note: the target's covariance {c:?} is within {:.0} % of isotropic: \
-                         trained for N(mean, {:.4} I), which keeps the target-frame recipe",
+                         trained for N(mean, {variance:.4} I), which keeps the target-frame \
+                         recipe",
                         crate::config::train::NEAR_ISOTROPIC * 100.0,
-                        s * s
                     );
                 }
             }

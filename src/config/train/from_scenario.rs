@@ -449,14 +449,22 @@ pub const NEAR_ISOTROPIC: f64 = 0.1;
 /// correlation, or the isotropic stand-in of a near-isotropic one (see
 /// [`NEAR_ISOTROPIC`]).
 pub fn training_target(c: [[f64; 2]; 2]) -> ([f64; 2], f64) {
+    match isotropic_stand_in(c) {
+        Some(variance) => ([variance.sqrt(); 2], 0.0),
+        None => {
+            let std = [c[0][0].sqrt(), c[1][1].sqrt()];
+            (std, c[0][1] / (std[0] * std[1]))
+        }
+    }
+}
+
+/// The variance of the isotropic target a near-isotropic covariance `c` is
+/// trained as (its eigenvalues' mean; see [`NEAR_ISOTROPIC`]), or `None`
+/// where `c` is trained as it is.
+pub fn isotropic_stand_in(c: [[f64; 2]; 2]) -> Option<f64> {
     let mean = 0.5 * (c[0][0] + c[1][1]);
     let half_gap = (0.5 * (c[0][0] - c[1][1])).hypot(c[0][1]);
-    if half_gap <= NEAR_ISOTROPIC * mean {
-        ([mean.sqrt(); 2], 0.0)
-    } else {
-        let std = [c[0][0].sqrt(), c[1][1].sqrt()];
-        (std, c[0][1] / (std[0] * std[1]))
-    }
+    (half_gap <= NEAR_ISOTROPIC * mean).then_some(mean)
 }
 
 #[cfg(test)]

@@ -11,8 +11,8 @@ mod validate;
 
 pub use cost::{CostConfig, CostKind, ObstacleContact};
 pub use from_scenario::{
-    training_target, Recipe, DOMAIN_MARGIN_M, HORIZON_SHARE_OF_RUN, MIN_DOMAIN_ASPECT,
-    NEAR_ISOTROPIC, RECIPE,
+    isotropic_stand_in, training_target, Recipe, DOMAIN_MARGIN_M, HORIZON_SHARE_OF_RUN,
+    MIN_DOMAIN_ASPECT, NEAR_ISOTROPIC, RECIPE,
 };
 use optim::{
     default_beta1, default_beta2, default_plateau_epochs, default_restarts, is_zero_usize,
