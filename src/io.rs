@@ -34,12 +34,19 @@ pub fn temp_path(path: &Path) -> PathBuf {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let suffix = format!(".partial-{}", std::process::id());
-    let name = fit_name(&name, 1 + suffix.len());
-    let temp = path.with_file_name(format!(".{name}{suffix}"));
+    let temp = path.with_file_name(framed(&name, ".", &partial_suffix()));
     remove_abandoned(&temp);
     temp
 }
+
+/// What a temporary name adds after the output's name (or stem): this
+/// process's id, so that two processes writing one output do not collide.
+fn partial_suffix() -> String {
+    format!("{PARTIAL}{}", std::process::id())
+}
+
+/// The mark of a temporary name, before the process id.
+const PARTIAL: &str = ".partial-";
 
 /// How old an abandoned temporary file must be before it is removed: a
 /// process on another machine sharing the directory is not seen in /proc.
@@ -53,7 +60,7 @@ fn remove_abandoned(temp: &Path) {
     if !cfg!(target_os = "linux") {
         return;
     }
-    let own = format!(".partial-{}", std::process::id());
+    let own = partial_suffix();
     let (Some(dir), Some(name)) = (temp.parent(), temp.file_name()) else {
         return;
     };
@@ -73,7 +80,7 @@ fn remove_abandoned(temp: &Path) {
         let other = entry.file_name().to_string_lossy().into_owned();
         let pid = other
             .strip_prefix(head)
-            .and_then(|rest| rest.strip_prefix(".partial-"))
+            .and_then(|rest| rest.strip_prefix(PARTIAL))
             .and_then(|rest| rest.strip_suffix(tail))
             .filter(|pid| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()));
         let Some(pid) = pid else { continue };
@@ -117,8 +124,7 @@ fn fit_name(name: &str, extra: usize) -> String {
 /// choose the format from the extension (e.g. plotters' PNG encoder), which
 /// [`temp_path`]'s `.partial-<pid>` suffix would defeat.
 pub fn temp_path_keep_ext(path: &Path) -> PathBuf {
-    let suffix = format!(".partial-{}", std::process::id());
-    let temp = renamed_stem(&write_target(path), ".", &suffix);
+    let temp = renamed_stem(&write_target(path), ".", &partial_suffix());
     remove_abandoned(&temp);
     temp
 }
@@ -137,24 +143,24 @@ pub fn rejected_name(path: &Path) -> PathBuf {
 }
 
 /// `path` with its file stem framed by `prefix` and `suffix`, its extension
-/// kept, the stem shortened by [`fit_name`] where the frame needs the room.
+/// kept (see [`framed`]).
 fn renamed_stem(path: &Path, prefix: &str, suffix: &str) -> PathBuf {
     let stem = path
         .file_stem()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let name = match path.extension() {
-        Some(ext) => {
-            let ext = ext.to_string_lossy();
-            let stem = fit_name(&stem, prefix.len() + suffix.len() + 1 + ext.len());
-            format!("{prefix}{stem}{suffix}.{ext}")
-        }
-        None => {
-            let stem = fit_name(&stem, prefix.len() + suffix.len());
-            format!("{prefix}{stem}{suffix}")
-        }
+    let suffix = match path.extension() {
+        Some(ext) => format!("{suffix}.{}", ext.to_string_lossy()),
+        None => suffix.to_string(),
     };
-    path.with_file_name(name)
+    path.with_file_name(framed(&stem, prefix, &suffix))
+}
+
+/// `{prefix}{name}{suffix}`, `name` shortened by [`fit_name`] where the
+/// frame needs the room.
+fn framed(name: &str, prefix: &str, suffix: &str) -> String {
+    let name = fit_name(name, prefix.len() + suffix.len());
+    format!("{prefix}{name}{suffix}")
 }
 
 /// `path`, or its [`incomplete_name`] once Ctrl-C has stopped the command.
