@@ -96,6 +96,7 @@ pub struct EvalReport {
 
 /// The test states and p_target samples of one evaluation, drawn in a fixed
 /// order from one seed: the same seed gives the same draw everywhere.
+#[derive(Debug, Clone)]
 pub struct TestDraw {
     /// Test states from p_initial.
     pub initial: Samples,

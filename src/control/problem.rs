@@ -15,6 +15,8 @@ use crate::geom::obstacles::ObstacleField;
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use std::sync::mpsc;
+use std::thread::JoinHandle;
 
 /// Build the policy metadata (without metrics) for a config.
 pub fn policy_meta(config: &TrainConfig, system: &dyn ControlAffine) -> Result<PolicyMeta> {
@@ -125,6 +127,83 @@ pub fn bandwidth_for(config: &TrainConfig, reference: &Samples) -> f64 {
     config.cost.bandwidth * spread
 }
 
+/// One draw of the forward process (step 1 of Algorithm 1): the fields of
+/// [`Problem`] it sets.
+pub struct ForwardDraw {
+    target: Samples,
+    forward_at_instances: Vec<Samples>,
+    forward_final: Samples,
+    bandwidths: Vec<f64>,
+}
+
+impl ForwardDraw {
+    /// Draw p_target samples from `rng` and run the forward process from
+    /// them, kept at the instances and at T.
+    pub fn new(config: &TrainConfig, rng: &mut ChaCha8Rng) -> Self {
+        let target = sample_target(config, rng, config.forward.samples);
+        let k = config.steps();
+        let mut keep: Vec<usize> = config.instance_steps().iter().map(|&s| k - s).collect();
+        keep.push(k);
+        let mut snaps = run_forward(config, rng, &target, &keep);
+        let forward_final = snaps.pop().expect("final snapshot");
+        Self {
+            bandwidths: snaps.iter().map(|s| bandwidth_for(config, s)).collect(),
+            forward_at_instances: snaps,
+            forward_final,
+            target,
+        }
+    }
+}
+
+/// The forward draws of `optim` epochs, one after another from one
+/// generator, made on a thread of their own one draw ahead of training
+/// (the same draws in the same order as drawn inline).
+pub struct ForwardDraws {
+    receiver: Option<mpsc::Receiver<ForwardDraw>>,
+    worker: Option<JoinHandle<()>>,
+}
+
+impl ForwardDraws {
+    /// Start drawing for `config` from `rng`.
+    pub fn spawn(config: &TrainConfig, mut rng: ChaCha8Rng) -> Self {
+        let (sender, receiver) = mpsc::sync_channel(1);
+        let config = config.clone();
+        let worker = std::thread::spawn(move || {
+            // Ends when the receiver is dropped.
+            while sender.send(ForwardDraw::new(&config, &mut rng)).is_ok() {}
+        });
+        Self {
+            receiver: Some(receiver),
+            worker: Some(worker),
+        }
+    }
+
+    /// The next draw.
+    pub fn next_draw(&mut self) -> ForwardDraw {
+        match self.receiver.as_ref().map(|r| r.recv()) {
+            Some(Ok(draw)) => draw,
+            // The worker stopped: only a panic of its own ends it early.
+            _ => {
+                self.receiver = None;
+                let worker = self.worker.take().expect("joined once");
+                match worker.join() {
+                    Err(panic) => std::panic::resume_unwind(panic),
+                    Ok(()) => unreachable!("the forward draws end only when dropped"),
+                }
+            }
+        }
+    }
+}
+
+impl Drop for ForwardDraws {
+    fn drop(&mut self) {
+        self.receiver = None;
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+    }
+}
+
 /// The training problem: forward snapshots and everything an epoch needs.
 pub struct Problem<'a> {
     /// The config.
@@ -187,15 +266,15 @@ impl<'a> Problem<'a> {
 
     /// Draw p_target samples and run the forward process from them.
     pub fn draw_forward(&mut self, rng: &mut ChaCha8Rng) {
-        let config = self.config;
-        self.target = sample_target(config, rng, config.forward.samples);
-        let k = config.steps();
-        let mut keep: Vec<usize> = self.instance_steps.iter().map(|&s| k - s).collect();
-        keep.push(k);
-        let mut snaps = run_forward(config, rng, &self.target, &keep);
-        self.forward_final = snaps.pop().expect("final snapshot");
-        self.bandwidths = snaps.iter().map(|s| bandwidth_for(config, s)).collect();
-        self.forward_at_instances = snaps;
+        self.set_forward(ForwardDraw::new(self.config, rng));
+    }
+
+    /// Take `draw` as the forward process (drawn for this problem's config).
+    pub fn set_forward(&mut self, draw: ForwardDraw) {
+        self.target = draw.target;
+        self.forward_at_instances = draw.forward_at_instances;
+        self.forward_final = draw.forward_final;
+        self.bandwidths = draw.bandwidths;
     }
 
     /// The forward clouds as tensors: the reverse start and, per instance,

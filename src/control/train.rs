@@ -14,10 +14,10 @@ use super::network::Mlp;
 use super::plateau::PlateauWatch;
 pub use super::plateau::StopReason;
 use super::policy::{MlpWeights, PolicyFile};
-use super::problem::Problem;
+use super::problem::{ForwardDraws, Problem};
 use super::provenance::Provenance;
 use super::rollback::SpikeWatch;
-use super::validation::{validation_draw, Validation};
+use super::validation::{validation_draw, Validator};
 use crate::config::train::{Engine, TrainConfig, VALIDATION_SAMPLES};
 use crate::error::{Error, Result};
 use burn::optim::{decay::WeightDecayConfig, AdamConfig};
@@ -267,8 +267,9 @@ fn train_candidate<'a>(
     let mut optim = adam.init();
     check_engine(config, Path::new(&config.name))?;
     let mut engine = EpochEngine::new(config, &problem, &device);
-    let mut redraw_rng = ChaCha8Rng::seed_from_u64(run_seed ^ 0x5eed_0002);
     let every = config.forward.resample_every;
+    let mut redraws = (every > 0)
+        .then(|| ForwardDraws::spawn(config, ChaCha8Rng::seed_from_u64(run_seed ^ 0x5eed_0002)));
     // Not pre-sized by the epoch budget: a plateau may stop training long
     // before it, and the budget is the user's number.
     let mut log = Vec::new();
@@ -283,12 +284,12 @@ fn train_candidate<'a>(
         scale_weights(&mut zero, 0.0);
         zero
     });
-    let mut validation = validation_draw.map(|draw| Validation::new(config, draw));
+    let mut validation = validation_draw.map(|draw| Validator::spawn(config, draw, &problem.meta));
     let mut spikes = SpikeWatch::new(config.optim.spike_rollback);
     let mut last_divergence = None;
     for epoch in 1..=config.optim.epochs {
-        if every > 0 && epoch > 1 && (epoch - 1) % every == 0 {
-            problem.draw_forward(&mut redraw_rng);
+        if let Some(draws) = redraws.as_mut().filter(|_| epoch > 1 && (epoch - 1) % every == 0) {
+            problem.set_forward(draws.next_draw());
             engine.forward_redrawn(&problem, &device);
         }
         problem.drive_scale = super::rollout::drive_scale(config, epoch, last_divergence);
@@ -337,7 +338,7 @@ fn train_candidate<'a>(
                     }
                     None => net.to_weights(),
                 };
-                v.consider(epoch, candidate, &problem.meta)?;
+                v.consider(epoch, candidate);
             }
         }
         let entry = EpochLog {
@@ -370,18 +371,16 @@ fn train_candidate<'a>(
     let mut network = average.unwrap_or_else(|| best_net.to_weights());
     let mut validated = serde_json::Value::Null;
     let mut validation_score = None;
-    if let Some(mut v) = validation {
-        if v.last_epoch != epochs_run {
-            v.consider(epochs_run, network.clone(), &problem.meta)?;
-        }
+    if let Some(v) = validation {
+        let v = v.finish(epochs_run, &network)?;
         validated = serde_json::json!({
-            "epoch": v.best_epoch,
-            "divergence": v.best_divergence,
+            "epoch": v.epoch,
+            "divergence": v.divergence,
             "samples": VALIDATION_SAMPLES,
         });
         saved_network = "best_validation";
-        validation_score = Some(v.best_divergence);
-        network = v.best.expect("at least one validation");
+        validation_score = Some(v.divergence);
+        network = v.network;
     }
     let score = validation_score.unwrap_or(best_cost);
     let mut metrics = serde_json::json!({

@@ -7,6 +7,8 @@ use super::policy::{MlpWeights, Policy, PolicyFile, PolicyMeta};
 use crate::config::train::{TrainConfig, VALIDATION_SAMPLES};
 use crate::error::Result;
 use std::path::Path;
+use std::sync::mpsc;
+use std::thread::JoinHandle;
 
 /// The validation of [`crate::config::train::OptimConfig::validate_every`]:
 /// a fixed draw of test states, and the best network seen on it.
@@ -17,8 +19,6 @@ pub(super) struct Validation<'a> {
     pub best: Option<MlpWeights>,
     pub best_epoch: usize,
     pub best_divergence: f64,
-    /// The last epoch validated.
-    pub last_epoch: usize,
 }
 
 /// The validation draw of `config`, or `None` without `optim.validate_every`:
@@ -38,7 +38,6 @@ impl<'a> Validation<'a> {
             best: None,
             best_epoch: 0,
             best_divergence: f64::INFINITY,
-            last_epoch: 0,
         }
     }
 
@@ -47,7 +46,6 @@ impl<'a> Validation<'a> {
         let file = PolicyFile::new(meta.clone(), network.clone());
         let policy = Policy::from_file(file, Path::new("<validation>"))?;
         let d = final_divergence(&policy, self.config, self.draw)?;
-        self.last_epoch = epoch;
         // A NaN never wins; the first finite one does.
         if d < self.best_divergence || self.best.is_none() {
             self.best_divergence = d;
@@ -55,6 +53,83 @@ impl<'a> Validation<'a> {
             self.best = Some(network);
         }
         Ok(())
+    }
+}
+
+/// What the validation of one run chose: the best network, its epoch and
+/// its validation divergence.
+pub(super) struct Validated {
+    pub network: MlpWeights,
+    pub epoch: usize,
+    pub divergence: f64,
+}
+
+/// The [`Validation`] of one run on a thread of its own. It only chooses
+/// among the networks training passes by, so training need not wait for
+/// it: the same networks are validated in the same order as inline, and
+/// the choice is the same.
+pub(super) struct Validator {
+    sender: Option<mpsc::Sender<(usize, MlpWeights)>>,
+    worker: Option<JoinHandle<Result<Validated>>>,
+    last_sent: usize,
+}
+
+impl Validator {
+    /// Start validating on `draw` the networks of a run with `meta`.
+    pub fn spawn(config: &TrainConfig, draw: &TestDraw, meta: &PolicyMeta) -> Self {
+        let (sender, receiver) = mpsc::channel::<(usize, MlpWeights)>();
+        let (config, draw, meta) = (config.clone(), draw.clone(), meta.clone());
+        let worker = std::thread::spawn(move || {
+            let mut v = Validation::new(&config, &draw);
+            for (epoch, network) in receiver {
+                v.consider(epoch, network, &meta)?;
+            }
+            Ok(Validated {
+                network: v.best.expect("at least one validation"),
+                epoch: v.best_epoch,
+                divergence: v.best_divergence,
+            })
+        });
+        Self {
+            sender: Some(sender),
+            worker: Some(worker),
+            last_sent: 0,
+        }
+    }
+
+    /// Queue the network of `epoch` for validation.
+    pub fn consider(&mut self, epoch: usize, network: MlpWeights) {
+        self.last_sent = epoch;
+        if let Some(s) = &self.sender {
+            // Fails only once the worker stopped on an error, which
+            // `finish` reports.
+            let _ = s.send((epoch, network));
+        }
+    }
+
+    /// The choice, once the run's last epoch `epochs_run` has been
+    /// validated too (`network` is its network, in case a plateau ended
+    /// the run between two checks).
+    pub fn finish(mut self, epochs_run: usize, network: &MlpWeights) -> Result<Validated> {
+        if self.last_sent != epochs_run {
+            self.consider(epochs_run, network.clone());
+        }
+        self.sender = None;
+        let worker = self.worker.take().expect("joined once");
+        worker
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+    }
+}
+
+impl Drop for Validator {
+    /// A run that ends on an error still waits for its validations, so no
+    /// thread outlives it.
+    fn drop(&mut self) {
+        self.sender = None;
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
     }
 }
 
@@ -91,6 +166,5 @@ mod tests {
         );
         assert!(v.best_divergence < first);
         assert_eq!(v.best.as_ref(), Some(&trained.network));
-        assert_eq!(v.last_epoch, 3);
     }
 }
