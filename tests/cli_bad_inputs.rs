@@ -244,6 +244,13 @@ fn bad_policies_are_refused_before_anything_runs() {
         v["meta"]["domain_high"] = low;
     });
     c.refused(&["eval", "p.json"], &["p.json", "domain_low"]);
+    // A target axis for a network that sees the state, not the target frame.
+    let c = Case::new();
+    c.edit_policy(|v| {
+        v["meta"]["target_frame"] = serde_json::json!(false);
+        v["meta"]["target_axis_rad"] = serde_json::json!(0.3);
+    });
+    c.refused(&RUN, &["p.json", "target_axis_rad", "target_frame"]);
     let c = Case::new();
     c.edit_policy(|v| {
         let toml = v["meta"]["train_config_toml"]

@@ -519,6 +519,48 @@ fn target_frame_inputs_turn_with_the_robot_about_the_target() {
             "turned by {turn}: {v:?} against {u:?}"
         );
     }
+    // A target that is not round: its axis as seen from the robot comes
+    // in too, so only a half turn about the centre (which maps the target
+    // onto itself) leaves the controls the same.
+    let mut oval = meta.clone();
+    oval.target_axis_rad = Some(0.4);
+    let mut inputs = [0f32; 5];
+    network_inputs(&[7.0, 3.0, 1.1], &oval, &mut inputs);
+    let (s2, c2) = (2.0f64 * (0.4 - 1.1)).sin_cos();
+    assert!((inputs[3] as f64 - c2).abs() < 1e-6 && (inputs[4] as f64 - s2).abs() < 1e-6);
+    let net6 = Mlp::init(&[6, 16, 2], &mut ChaCha8Rng::seed_from_u64(6), &device).to_weights();
+    let oval_policy = Policy::from_file(
+        PolicyFile::new(oval.clone(), net6.clone()),
+        Path::new("<test>"),
+    )
+    .unwrap();
+    let controls = |pose: [f64; 3]| {
+        let mut u = [0.0; 2];
+        oval_policy.act_batch(&pose, 10.0, &mut u);
+        u
+    };
+    let u = controls([x, y, th]);
+    let half = controls([-x, -y, th + std::f64::consts::PI]);
+    let quarter = controls([-y, x, th + std::f64::consts::FRAC_PI_2]);
+    assert!(
+        (u[0] - half[0]).abs() < 1e-5 && (u[1] - half[1]).abs() < 1e-5,
+        "{half:?} vs {u:?}"
+    );
+    assert!(
+        (u[0] - quarter[0]).abs() + (u[1] - quarter[1]).abs() > 1e-3,
+        "{quarter:?} vs {u:?}"
+    );
+    // Its network must take the two inputs, and the axis needs the target frame.
+    assert!(Policy::from_file(
+        PolicyFile::new(oval.clone(), net.clone()),
+        Path::new("<test>")
+    )
+    .is_err());
+    oval.target_frame = false;
+    let refused = Policy::from_file(PolicyFile::new(oval, net6), Path::new("<test>"))
+        .err()
+        .expect("refused");
+    assert!(refused.to_string().contains("target_axis_rad"), "{refused}");
     // A policy file that claims target-frame inputs for another state is refused.
     let mut bad = meta;
     bad.angle_dims = vec![];

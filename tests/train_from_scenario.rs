@@ -216,76 +216,49 @@ fn listed_poses_and_obstacles_give_the_domain_and_the_grown_footprints() {
     assert_eq!(c.domain.high[..2], [6.0, 9.0]);
 }
 
-/// A correlated target (until 2026-12-24 refused) is trained as it is
-/// (a nearly isotropic one as its isotropic stand-in):
+/// A correlated target (until 2026-12-24 refused) is trained as it is:
 /// the derived config's marginal stds and x-y correlation give back the
-/// scenario's covariance, and the task takes the world-input recipe (the
-/// target frame cannot shape a cloud that is not round).
+/// scenario's covariance, and the task takes the target-frame recipe, whose
+/// network sees the target's major axis from the robot (since session 31;
+/// before, such targets took the world-input recipe).
 #[test]
 fn a_correlated_target_derives_its_covariance() {
+    use husky_sim::control::features::major_axis;
+    use husky_sim::control::problem::Problem;
     let dir = tempfile::tempdir().unwrap();
-    let path = edited_four_husky(
-        dir.path(),
-        &[(
-            "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
-            "covariance_m2 = [[0.3, -0.12], [-0.12, 0.2]]",
-        )],
-    );
-    let c = derived(&path);
-    let t = &c.target;
-    let cov = [
-        t.std[0] * t.std[0],
-        t.correlation_xy * t.std[0] * t.std[1],
-        t.std[1] * t.std[1],
-    ];
-    for (got, want) in cov.iter().zip([0.3, -0.12, 0.2]) {
-        assert!((got - want).abs() < 1e-12, "{cov:?}");
-    }
-    assert!(!c.policy.target_frame);
-    assert!(c.target_frame_unfit().unwrap().contains("correlation"));
-    // A diagonal target keeps no correlation at all (the field is left out).
-    let round = derived(&edited_four_husky(dir.path(), &[]));
-    assert_eq!(round.target.correlation_xy, 0.0);
-    assert!(round.policy.target_frame);
-    // A target within 10 % of isotropic (eigenvalues 0.205 ± 0.0112) is
-    // trained as N(mean, 0.205 I), in the target frame.
-    let near = derived(&edited_four_husky(
-        dir.path(),
-        &[(
-            "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
-            "covariance_m2 = [[0.2, 0.01], [0.01, 0.21]]",
-        )],
-    ));
-    assert_eq!(near.target.correlation_xy, 0.0);
-    for s in &near.target.std[..2] {
-        assert!((s * s - 0.205).abs() < 1e-12, "{:?}", near.target.std);
-    }
-    assert!(near.policy.target_frame);
-    // `train` says so, and only then: not for a round target, nor for one
-    // trained as it is (diagonal but not round, or correlated).
-    let note = "within 10 % of isotropic";
-    for (covariance, noted) in [
-        ("[[0.2, 0.01], [0.01, 0.21]]", true),
-        ("[[0.2, 0.0], [0.0, 0.2]]", false),
-        ("[[0.111, 0.0], [0.0, 0.2307]]", false),
-        ("[[0.3, -0.12], [-0.12, 0.2]]", false),
+    for (covariance, want) in [
+        ("[[0.3, -0.12], [-0.12, 0.2]]", [0.3, -0.12, 0.2]),
+        // Nearly round: trained as it is too (until session 31 as N(mean, 0.205 I)).
+        ("[[0.2, 0.01], [0.01, 0.21]]", [0.2, 0.01, 0.21]),
     ] {
-        let path = edited_four_husky(
+        let c = derived(&edited_four_husky(
             dir.path(),
             &[(
                 "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
                 &format!("covariance_m2 = {covariance}"),
             )],
-        );
-        let (code, _, err) = husky_sim(&[
-            "train",
-            "--scenario",
-            path.to_str().unwrap(),
-            "--print-config",
-        ]);
-        assert_eq!(code, 0, "{err}");
-        assert_eq!(err.contains(note), noted, "{covariance}: {err}");
+        ));
+        let t = &c.target;
+        let cov = [
+            t.std[0] * t.std[0],
+            t.correlation_xy * t.std[0] * t.std[1],
+            t.std[1] * t.std[1],
+        ];
+        for (got, want) in cov.iter().zip(want) {
+            assert!((got - want).abs() < 1e-12, "{cov:?}");
+        }
+        assert!(c.policy.target_frame);
+        assert_eq!(c.cost.reverse_weight, RECIPE.target_frame.reverse_weight);
+        let axis = Problem::new(&c).unwrap().meta.target_axis_rad.unwrap();
+        let expected = major_axis(want[0], want[2], want[1]).unwrap();
+        assert!((axis - expected).abs() < 1e-9, "{axis} vs {expected}");
     }
+    // A diagonal target keeps no correlation at all (the field is left
+    // out), and a round one no axis.
+    let round = derived(&edited_four_husky(dir.path(), &[]));
+    assert_eq!(round.target.correlation_xy, 0.0);
+    assert!(round.policy.target_frame);
+    assert_eq!(Problem::new(&round).unwrap().meta.target_axis_rad, None);
 }
 
 /// A thin start region (40 × 4 m) gets a domain whose short side is grown,

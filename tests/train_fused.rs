@@ -248,6 +248,17 @@ fn fused_epoch_matches_burn_with_the_running_cost_on_the_controls() {
     eprintln!("husky with target-frame inputs: cost {c:.1e}, gradient {g:.1e}");
     let (c, g) = compare(&config, &mut FusedEngine::portable(), 3);
     eprintln!("the same, portable: cost {c:.1e}, gradient {g:.1e}");
+    // And a target that is not round, whose major axis the network sees
+    // from the robot's frame (two more inputs).
+    config.target.std = vec![0.7, 0.35, 1.0];
+    config.target.correlation_xy = 0.4;
+    let problem = Problem::new(&config).unwrap();
+    assert!(problem.meta.target_axis_rad.is_some());
+    assert_eq!(husky_sim::control::policy::input_width(&problem.meta), 6);
+    let (c, g) = compare(&config, &mut FusedEngine::new(), 2);
+    eprintln!("husky with the target's axis: cost {c:.1e}, gradient {g:.1e}");
+    let (c, g) = compare(&config, &mut FusedEngine::portable(), 3);
+    eprintln!("the same, portable: cost {c:.1e}, gradient {g:.1e}");
     let mut notebook = bench_config(120);
     notebook.cost.reverse_weight = 0.3;
     notebook.cost.effort_weight = 0.1;

@@ -5,11 +5,13 @@
 mod support;
 
 use burn::tensor::{Device, Tensor, TensorData};
+use husky_sim::config::train::TrainConfig;
 use husky_sim::control::network::Mlp;
 use husky_sim::control::policy::Policy;
 use husky_sim::control::problem::Problem;
 use husky_sim::control::rollout::Rollout;
 use husky_sim::control::train::{train, TrainObserver};
+use std::path::Path;
 use std::process::Command;
 
 use support::train::{short, short_toml};
@@ -191,9 +193,25 @@ fn the_network_kept_is_the_best_on_the_validation_draw() {
 
 #[test]
 fn saved_and_reloaded_policy_gives_identical_actions() {
-    let mut config = short();
-    config.optim.epochs = 3;
-    let outcome = train(&config, &mut Quiet).unwrap();
+    // The state inputs, and the target-frame ones for a target that is not
+    // round (its axis seen from the robot).
+    let mut turned = short();
+    turned.policy.target_frame = true;
+    turned.domain.angle_dims = vec![2];
+    (turned.domain.low[2], turned.domain.high[2]) = (-std::f64::consts::PI, std::f64::consts::PI);
+    turned.target.std = vec![0.4, 0.2, turned.target.std[2]];
+    turned.target.correlation_xy = 0.3;
+    for mut config in [short(), turned.checked(Path::new("turned.toml")).unwrap()] {
+        config.optim.epochs = 3;
+        saved_policy_acts_as_trained(&config);
+    }
+}
+
+/// Train `config` briefly, save and reload its policy: the burn network
+/// gives bit-identical controls before and after, and the simulator's
+/// plain-Rust inference agrees with burn to f32 precision.
+fn saved_policy_acts_as_trained(config: &TrainConfig) {
+    let outcome = train(config, &mut Quiet).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("p.json");
     std::fs::write(
@@ -207,9 +225,8 @@ fn saved_and_reloaded_policy_gives_identical_actions() {
         outcome.policy,
         "the file round-trips exactly"
     );
-    // Burn network before saving vs after reloading: bit-identical controls.
     let device = Device::flex();
-    let problem = Problem::new(&config).unwrap();
+    let problem = Problem::new(config).unwrap();
     let before = Mlp::from_weights(&outcome.policy.network, &device);
     let after = Mlp::from_weights(loaded.network(), &device);
     let rollout: Rollout<'_> = problem.rollout();
@@ -227,14 +244,14 @@ fn saved_and_reloaded_policy_gives_identical_actions() {
         .try_into_vec()
         .unwrap();
     assert_eq!(ua, ub);
-    // The plain-Rust inference used by the simulator agrees with burn to f32 precision.
     let xs: Vec<f64> = states.iter().map(|&v| v as f64).collect();
     let mut uc = vec![0.0; n * 2];
     loaded.act_batch(&xs, 1.25, &mut uc);
     for (i, (a, c)) in ua.iter().zip(&uc).enumerate() {
         assert!(
             (*a as f64 - c).abs() < 1e-4,
-            "sample {i}: burn {a} vs plain {c}"
+            "{}: sample {i}: burn {a} vs plain {c}",
+            config.name
         );
     }
 }

@@ -116,6 +116,7 @@ pub fn unicycle_meta(half_extent_m: f64, input_scale_m: f64, horizon_s: f64) -> 
         trained_on: None,
         cos_sin_angles: false,
         target_frame: false,
+        target_axis_rad: None,
     }
 }
 

@@ -149,18 +149,6 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             crate::sim::setup::initial_poses(&scenario, scenario.file.seed)?;
             let radius = crate::sim::setup::footprint_radius(&scenario)?;
             let config = TrainConfig::from_scenario(&scenario, radius)?;
-            let c = scenario.file.target.covariance_m2;
-            let isotropic = c[0][0] == c[1][1] && c[0][1] == 0.0;
-            if let Some(variance) = crate::config::train::isotropic_stand_in(c) {
-                if !isotropic {
-                    eprintln!(
-                        "note: the target's covariance {c:?} is within {:.0} % of isotropic: \
-                         trained for N(mean, {variance:.4} I), which keeps the target-frame \
-                         recipe",
-                        crate::config::train::NEAR_ISOTROPIC * 100.0,
-                    );
-                }
-            }
             (config, path.clone(), Some(scenario))
         }
         (None, None) => unreachable!("clap requires a config or --scenario"),

@@ -5,6 +5,7 @@ pub mod diffusion;
 pub mod divergence;
 mod epoch;
 pub mod eval;
+pub mod features;
 pub mod fused;
 pub mod network;
 mod plateau;

@@ -11,9 +11,12 @@
 //! with [`MlpWeights::from_layers`]; both paths apply [`PolicyMeta`]'s mapping
 //! through the functions below, so they cannot drift apart.
 
+pub use super::features::{
+    box_radius, input_width, network_inputs, state_features, target_frame_scale,
+    target_in_robot_frame, time_input,
+};
 use crate::config::train::TrainConfig;
 use crate::error::{Error, Result};
-use crate::geom::wrap_angle;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -95,76 +98,12 @@ pub struct PolicyMeta {
     /// instead of the state itself. Default false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub target_frame: bool,
-}
-
-/// Width of the network's input for `meta`: the state features, then time.
-pub fn input_width(meta: &PolicyMeta) -> usize {
-    state_features(meta) + 1
-}
-
-/// Number of state features (time excluded).
-pub fn state_features(meta: &PolicyMeta) -> usize {
-    if meta.target_frame {
-        return 3;
-    }
-    meta.state_dim
-        + if meta.cos_sin_angles {
-            meta.angle_dims.len()
-        } else {
-            0
-        }
-}
-
-/// The length (state units) that divides the target-frame inputs: the mean
-/// of the x and y input scales, one length for both since the frame turns
-/// with the robot.
-pub fn target_frame_scale(meta: &PolicyMeta) -> f64 {
-    0.5 * (meta.state_scale[0] + meta.state_scale[1])
-}
-
-/// The target mean in the frame of a robot at pose (x, y, θ), over
-/// [`target_frame_scale`]: (p, q) = R(−θ)(μ − (x, y)) / S, p ahead, q to
-/// the left.
-pub fn target_in_robot_frame(x: &[f64], meta: &PolicyMeta) -> [f64; 2] {
-    let s = target_frame_scale(meta);
-    let (dx, dy) = (meta.target_mean[0] - x[0], meta.target_mean[1] - x[1]);
-    let (sn, cs) = x[2].sin_cos();
-    [(dx * cs + dy * sn) / s, (dy * cs - dx * sn) / s]
-}
-
-/// How far out in the domain box a position is, max(|x̂|, |ŷ|) of the
-/// scaled (x, y): 0 at the box's centre, 1 on its sides. The third
-/// target-frame input: it tells the box's corners from its sides, which
-/// the target alone cannot (a start 28 m out can only be in a corner of a
-/// 40 m square), and it is the same under quarter turns about the centre.
-pub fn box_radius(x: &[f64], meta: &PolicyMeta) -> f64 {
-    let a = ((x[0] - meta.state_offset[0]) / meta.state_scale[0]).abs();
-    let b = ((x[1] - meta.state_offset[1]) / meta.state_scale[1]).abs();
-    a.max(b)
-}
-
-/// The network's state features of one state `x` into `out` (length
-/// [`state_features`]).
-pub fn network_inputs(x: &[f64], meta: &PolicyMeta, out: &mut [f32]) {
-    if meta.target_frame {
-        let [p, q] = target_in_robot_frame(x, meta);
-        out[0] = p as f32;
-        out[1] = q as f32;
-        out[2] = box_radius(x, meta) as f32;
-        return;
-    }
-    let d = meta.state_dim;
-    for i in 0..d {
-        let angle = meta.angle_dims.iter().position(|&a| a == i);
-        out[i] = match angle {
-            Some(j) if meta.cos_sin_angles => {
-                out[d + j] = x[i].sin() as f32;
-                x[i].cos() as f32
-            }
-            Some(_) => ((wrap_angle(x[i]) - meta.state_offset[i]) / meta.state_scale[i]) as f32,
-            None => ((x[i] - meta.state_offset[i]) / meta.state_scale[i]) as f32,
-        };
-    }
+    /// With `target_frame`, the major axis of a target that is not round in
+    /// (x, y) (radians from the x axis): the network also sees it from the
+    /// robot's frame ([`super::features::target_axis_inputs`]). Absent for a
+    /// round target.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_axis_rad: Option<f64>,
 }
 
 /// One dense layer, `y = x W + b` with `W` stored row-major `[inputs][outputs]`
@@ -367,6 +306,14 @@ impl Policy {
                 "`meta.target_frame` needs a planar pose: state_dim 3 with angle_dims [2]".into(),
             ));
         }
+        if let Some(axis) = m.target_axis_rad {
+            if !m.target_frame || !axis.is_finite() {
+                return Err(bad(
+                    "`meta.target_axis_rad` must be a finite angle, and only with `meta.target_frame`"
+                        .into(),
+                ));
+            }
+        }
         let net = &file.network;
         if net.activation != "relu" {
             return Err(bad(format!(
@@ -550,11 +497,6 @@ impl Policy {
             }
         }
     }
-}
-
-/// The network's time input for reverse time `t_s`.
-pub fn time_input(t_s: f64, meta: &PolicyMeta) -> f64 {
-    t_s.clamp(0.0, meta.horizon_s) / meta.time_scale_s
 }
 
 /// Apply the actuator bound of control `j` to a raw network output.

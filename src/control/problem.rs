@@ -57,7 +57,19 @@ pub fn policy_meta(config: &TrainConfig, system: &dyn ControlAffine) -> Result<P
         trained_on: None,
         cos_sin_angles: config.policy.cos_sin_angles,
         target_frame: config.policy.target_frame,
+        target_axis_rad: config
+            .policy
+            .target_frame
+            .then(|| target_axis(config))
+            .flatten(),
     })
+}
+
+/// The major axis of the training target in (x, y), `None` where it is round.
+fn target_axis(config: &TrainConfig) -> Option<f64> {
+    let t = &config.target;
+    let (sx, sy) = (t.std[0], t.std[1]);
+    super::features::major_axis(sx * sx, sy * sy, t.correlation_xy * sx * sy)
 }
 
 /// Tensor `[M, d]` of samples.

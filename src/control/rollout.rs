@@ -199,8 +199,10 @@ impl Rollout<'_> {
         Tensor::cat(cols, 1)
     }
 
-    /// [`super::policy::target_in_robot_frame`] and
-    /// [`super::policy::box_radius`] on tensors: `[M, 3]`.
+    /// [`super::features::target_in_robot_frame`],
+    /// [`super::features::box_radius`] and, for a target that is not
+    /// round, [`super::features::target_axis_inputs`] on tensors: `[M, 3]`
+    /// or `[M, 5]`.
     fn target_frame_features(m: &super::policy::PolicyMeta, x: Tensor<2>) -> Tensor<2> {
         let s = super::policy::target_frame_scale(m) as f32;
         let dx = x
@@ -214,6 +216,11 @@ impl Rollout<'_> {
             .neg()
             .add_scalar(m.target_mean[1] as f32);
         let theta = x.clone().narrow(1, 2, 1);
+        // (cos 2(φ − θ), sin 2(φ − θ)).
+        let axis = m.target_axis_rad.map(|phi| {
+            let a = theta.clone().mul_scalar(-2.0).add_scalar(2.0 * phi as f32);
+            [a.clone().cos(), a.sin()]
+        });
         let (cs, sn) = (theta.clone().cos(), theta.sin());
         let p = dx.clone() * cs.clone() + dy.clone() * sn.clone();
         let q = dy * cs - dx * sn;
@@ -229,7 +236,9 @@ impl Rollout<'_> {
         let (a, b) = (scaled_abs(0), scaled_abs(1));
         // max(a, b), differentiable as burn's abs is.
         let radius = (a.clone() + b.clone() + (a - b).abs()).mul_scalar(0.5);
-        Tensor::cat(vec![pq, radius], 1)
+        let mut columns = vec![pq, radius];
+        columns.extend(axis.into_iter().flatten());
+        Tensor::cat(columns, 1)
     }
 
     fn wrap_angles(&self, x: Tensor<2>) -> Tensor<2> {

@@ -288,7 +288,10 @@ fn train_candidate<'a>(
     let mut spikes = SpikeWatch::new(config.optim.spike_rollback);
     let mut last_divergence = None;
     for epoch in 1..=config.optim.epochs {
-        if let Some(draws) = redraws.as_mut().filter(|_| epoch > 1 && (epoch - 1) % every == 0) {
+        if let Some(draws) = redraws
+            .as_mut()
+            .filter(|_| epoch > 1 && (epoch - 1) % every == 0)
+        {
             problem.set_forward(draws.next_draw());
             engine.forward_redrawn(&problem, &device);
         }

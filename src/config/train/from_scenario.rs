@@ -94,10 +94,10 @@ pub struct Recipe {
 }
 
 /// What the recipe changes where the task allows the target-frame inputs
-/// ([`TrainConfig::target_frame_unfit`] is `None`: no obstacles, an isotropic
-/// target): `policy.target_frame`, the reversing weight those inputs need,
-/// the rollback on cost spikes and the restarts. Elsewhere the world-input
-/// recipe stands.
+/// ([`TrainConfig::target_frame_unfit`] is `None`: no obstacles in the
+/// derived config): `policy.target_frame`, the reversing weight those
+/// inputs need, the rollback on cost spikes and the restarts. Elsewhere
+/// the world-input recipe stands.
 #[derive(Debug, Clone, Copy)]
 pub struct TargetFrameRecipe {
     /// `cost.reverse_weight` (the world-input recipe's is `Recipe::reverse_weight`).
@@ -225,7 +225,6 @@ impl TrainConfig {
         let (v_max, w_max) = (f.robot.max_speed_mps, f.robot.max_yaw_rate_rps);
         let mean = f.target.mean_m;
         let std = [c[0][0].sqrt(), c[1][1].sqrt()];
-        let (trained_std, correlation_xy) = training_target(c);
         // The start region, with p_target's ±3σ box, grown by the margin.
         let (lo, hi) = f.fleet.start_box();
         let mut low: [f64; 2] =
@@ -340,9 +339,9 @@ impl TrainConfig {
             },
             target: TargetConfig {
                 mean: vec![mean[0], mean[1], 0.0],
-                std: vec![trained_std[0], trained_std[1], 1.0],
+                std: vec![std[0], std[1], 1.0],
                 uniform_dims: vec![2],
-                correlation_xy,
+                correlation_xy: c[0][1] / (std[0] * std[1]),
             },
             forward: ForwardConfig {
                 samples: RECIPE.samples,
@@ -433,38 +432,6 @@ impl TrainConfig {
         })?;
         Ok(config)
     }
-}
-
-/// How far from isotropic a target may be and still be trained as the
-/// isotropic N(mean, λ̄ I), λ̄ the mean of its covariance's eigenvalues:
-/// the eigenvalues' half gap over λ̄. Within it the isotropic cloud's KL to
-/// the target is at most about 0.1² / 2 = 0.005, a seventh of the eval
-/// floor (0.036), and the task keeps the target-frame recipe, which a
-/// covariance of [[0.2, 0.002], [0.002, 0.2]] lost (its world-input policy
-/// drove backwards on 39 % of the ticks).
-pub const NEAR_ISOTROPIC: f64 = 0.1;
-
-/// The training target of a scenario's target covariance `c` (validated
-/// symmetric positive definite): per-coordinate stds and the x-y
-/// correlation, or the isotropic stand-in of a near-isotropic one (see
-/// [`NEAR_ISOTROPIC`]).
-pub fn training_target(c: [[f64; 2]; 2]) -> ([f64; 2], f64) {
-    match isotropic_stand_in(c) {
-        Some(variance) => ([variance.sqrt(); 2], 0.0),
-        None => {
-            let std = [c[0][0].sqrt(), c[1][1].sqrt()];
-            (std, c[0][1] / (std[0] * std[1]))
-        }
-    }
-}
-
-/// The variance of the isotropic target a near-isotropic covariance `c` is
-/// trained as (its eigenvalues' mean; see [`NEAR_ISOTROPIC`]), or `None`
-/// where `c` is trained as it is.
-pub fn isotropic_stand_in(c: [[f64; 2]; 2]) -> Option<f64> {
-    let mean = 0.5 * (c[0][0] + c[1][1]);
-    let half_gap = (0.5 * (c[0][0] - c[1][1])).hypot(c[0][1]);
-    (half_gap <= NEAR_ISOTROPIC * mean).then_some(mean)
 }
 
 #[cfg(test)]

@@ -10,10 +10,7 @@ mod optim;
 mod validate;
 
 pub use cost::{CostConfig, CostKind, ObstacleContact};
-pub use from_scenario::{
-    isotropic_stand_in, training_target, Recipe, DOMAIN_MARGIN_M, HORIZON_SHARE_OF_RUN,
-    MIN_DOMAIN_ASPECT, NEAR_ISOTROPIC, RECIPE,
-};
+pub use from_scenario::{Recipe, DOMAIN_MARGIN_M, HORIZON_SHARE_OF_RUN, MIN_DOMAIN_ASPECT, RECIPE};
 use optim::{
     default_beta1, default_beta2, default_plateau_epochs, default_restarts, is_zero_usize,
 };
@@ -215,8 +212,11 @@ pub struct PolicyConfig {
     /// target there the final cloud cannot be off-centre or lopsided: with
     /// world inputs that was one training's outcome among others (final
     /// means up to 0.14 m out, clouds heavier on one side;
-    /// docs/training.md). Needs an isotropic target in (x, y) and no
-    /// obstacles (the network cannot see them). Default false.
+    /// docs/training.md). A target that is not round in (x, y) adds its
+    /// major axis as seen from the robot (two inputs; see
+    /// `control::features`), and the turn that leaves the policy the same
+    /// is then the half turn. Needs no obstacles (the network cannot see
+    /// them). Default false.
     #[serde(default, skip_serializing_if = "is_false")]
     pub target_frame: bool,
     /// Start from the weights of this policy file (relative to the config's

@@ -308,8 +308,6 @@ impl TrainConfig {
             Some("a planar pose (x, y, θ): 3 state coordinates, domain.angle_dims = [2]")
         } else if self.policy.input_scaling != InputScaling::Domain {
             Some("policy.input_scaling = \"domain\" (the inputs are scaled by the domain)")
-        } else if self.target.std[0] != self.target.std[1] || self.target.correlation_xy != 0.0 {
-            Some("an isotropic target in (x, y), target.std[0] = target.std[1] and no target.correlation_xy: the policy turns with the robot, so it cannot shape the cloud differently in x and y")
         } else if !self.obstacles.is_empty() || self.obstacles_from.is_some() {
             Some("no [[obstacles]]: the network sees only the target, not the obstacles")
         } else {

@@ -186,7 +186,8 @@ pub(super) fn chunk_backward<S: Simd>(c: &mut Chunk, s: &Setup, grad: &[Vec<f32>
 /// The adjoint of the state through the target-frame inputs: `adj` =
 /// `adjx` + the input rows' adjoint `gb` through (p, q) = k R(−θ)(μ −
 /// (x, y)) (∂/∂x = −k (cos θ, −sin θ), ∂/∂y = −k (sin θ, cos θ),
-/// ∂/∂θ = k (q, −p), p and q unscaled) and the box radius.
+/// ∂/∂θ = k (q, −p), p and q unscaled), the box radius and the target's
+/// axis.
 fn target_frame_backward<S: Simd>(
     x: &[f32],
     gb: &[f32],
@@ -206,7 +207,15 @@ fn target_frame_backward<S: Simd>(
             let gq = S::mul(S::load(gb.as_ptr().add(cw + o)), k);
             let gx = S::sub(S::mul(gq, sn), S::mul(gp, cs));
             let gy = S::sub(S::splat(0.0), S::add(S::mul(gp, sn), S::mul(gq, cs)));
-            let gt = S::sub(S::mul(gp, q), S::mul(gq, p));
+            let mut gt = S::sub(S::mul(gp, q), S::mul(gq, p));
+            if let Some(axis) = f.axis {
+                // d/dθ (cos 2(φ − θ), sin 2(φ − θ)) = 2 (sin, −cos).
+                let [c, s] = super::forward::axis_inputs::<S>(sn, cs, axis);
+                let gc = S::load(gb.as_ptr().add(3 * cw + o));
+                let gs = S::load(gb.as_ptr().add(4 * cw + o));
+                let g = S::sub(S::mul(gc, s), S::mul(gs, c));
+                gt = S::add(gt, S::mul(S::splat(2.0), g));
+            }
             // The box radius max(|x̂|, |ŷ|): the larger carries g · sign / scale.
             let [a, b] = scaled_xy::<S>(x, f.boxed, cw, o);
             let g = S::load(gb.as_ptr().add(2 * cw + o));

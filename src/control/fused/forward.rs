@@ -52,7 +52,8 @@ pub(super) fn build_input<S: Simd>(xs: &[f32], xin: &mut [f32], s: &Setup, cw: u
 }
 
 /// The target-frame inputs (p, q) = R(−θ)(μ − (x, y)) / S and the box
-/// radius into input rows 0, 1 and 2.
+/// radius into input rows 0, 1 and 2, and the target's axis into rows 3
+/// and 4 where it has one.
 #[inline(always)]
 fn target_frame_input<S: Simd>(xs: &[f32], xin: &mut [f32], f: &TargetFrame, cw: usize) {
     for v in 0..cw / LANES {
@@ -60,7 +61,12 @@ fn target_frame_input<S: Simd>(xs: &[f32], xin: &mut [f32], f: &TargetFrame, cw:
         // SAFETY: state rows 0..3 lie within d × cw, input rows 0..3
         // within (n_in + 1) × cw.
         unsafe {
-            let [p, q, _, _] = target_frame_at::<S>(xs, f, cw, o);
+            let [p, q, sn, cs] = target_frame_at::<S>(xs, f, cw, o);
+            if let Some(axis) = f.axis {
+                let [c, s] = axis_inputs::<S>(sn, cs, axis);
+                S::store(xin.as_mut_ptr().add(3 * cw + o), c);
+                S::store(xin.as_mut_ptr().add(4 * cw + o), s);
+            }
             let k = S::splat(f.inv_scale);
             S::store(xin.as_mut_ptr().add(o), S::mul(p, k));
             S::store(xin.as_mut_ptr().add(cw + o), S::mul(q, k));
@@ -93,6 +99,19 @@ pub(super) unsafe fn target_frame_at<S: Simd>(
         S::sub(S::mul(dy, cs), S::mul(dx, sn)),
         sn,
         cs,
+    ]
+}
+
+/// (cos 2(φ − θ), sin 2(φ − θ)) from (sin θ, cos θ) and `axis` = (cos 2φ,
+/// sin 2φ): [`crate::control::features::target_axis_inputs`] per lane.
+#[inline(always)]
+pub(super) fn axis_inputs<S: Simd>(sn: S::V, cs: S::V, axis: [f32; 2]) -> [S::V; 2] {
+    let c2 = S::sub(S::mul(cs, cs), S::mul(sn, sn));
+    let s2 = S::mul(S::splat(2.0), S::mul(sn, cs));
+    let (ca, sa) = (S::splat(axis[0]), S::splat(axis[1]));
+    [
+        S::add(S::mul(ca, c2), S::mul(sa, s2)),
+        S::sub(S::mul(sa, c2), S::mul(ca, s2)),
     ]
 }
 

@@ -332,6 +332,9 @@ struct TargetFrame {
     inv_scale: f32,
     /// The box radius (input row 2): the offsets and 1 / scales of x and y.
     boxed: [f32; 4],
+    /// (cos 2φ, sin 2φ) of the target's major axis φ, for input rows 3 and
+    /// 4 (`PolicyMeta::target_axis_rad`).
+    axis: Option<[f32; 2]>,
 }
 
 /// Everything an epoch needs besides the buffers, in f32.
@@ -494,6 +497,10 @@ impl<'a> Setup<'a> {
                 (1.0 / meta.state_scale[0]) as f32,
                 (1.0 / meta.state_scale[1]) as f32,
             ],
+            axis: meta.target_axis_rad.map(|phi| {
+                let (s, c) = (2.0 * phi).sin_cos();
+                [c as f32, s as f32]
+            }),
         });
         let mut hoff = vec![0; layers.len()];
         let mut hsz = 0;
