@@ -14,10 +14,15 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
-/// A progress bar on a terminal (silence otherwise) and the optional rerun
-/// recording of costs and sample clouds.
+/// A progress bar on a terminal (off one, a line at every tenth of the
+/// epochs, for logs) and the optional rerun recording of costs and sample
+/// clouds.
 struct Progress {
     bar: Option<ProgressBar>,
+    /// Off a terminal: when training started, for the lines' estimate.
+    lines_since: Option<std::time::Instant>,
+    /// Runs of `optim.restarts` (at least 1).
+    runs: usize,
     recorder: Option<TrainRecorder>,
     clouds_every: usize,
     epochs: usize,
@@ -31,6 +36,22 @@ impl TrainObserver for Progress {
         if let Some(bar) = &self.bar {
             bar.set_message(format!("cost {:.4}", log.cost));
             bar.inc(1);
+        }
+        if let Some(started) = self.lines_since {
+            let total = self.epochs * self.runs;
+            let done = self.offset + log.epoch;
+            if done.is_multiple_of(total.div_ceil(10)) && done < total {
+                let elapsed = started.elapsed().as_secs_f64();
+                eprintln!(
+                    "training: epoch {} of {} (run {} of {}), cost {:.4}, {elapsed:.0} s, about {:.0} s left",
+                    log.epoch,
+                    self.epochs,
+                    self.offset / self.epochs.max(1) + 1,
+                    self.runs,
+                    log.cost,
+                    elapsed / done as f64 * (total - done) as f64
+                );
+            }
         }
         if let Some(r) = &mut self.recorder {
             r.log_epoch(self.offset + log.epoch, log.cost, &log.per_instance)?;
@@ -216,7 +237,8 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         ));
     }
     crate::interrupt::install();
-    let bar = std::io::stderr().is_terminal().then(|| {
+    let terminal = std::io::stderr().is_terminal();
+    let bar = terminal.then(|| {
         let bar = ProgressBar::new((config.optim.epochs * config.optim.restarts.max(1)) as u64);
         bar.set_style(
             ProgressStyle::with_template(
@@ -232,6 +254,8 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
     };
     let mut progress = Progress {
         bar,
+        lines_since: (!terminal).then(std::time::Instant::now),
+        runs: config.optim.restarts.max(1),
         recorder,
         clouds_every: args.rrd_every,
         epochs: config.optim.epochs,
