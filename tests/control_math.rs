@@ -557,9 +557,9 @@ fn target_frame_inputs_turn_with_the_robot_about_the_target() {
     )
     .is_err());
     oval.target_frame = false;
-    let refused = Policy::from_file(PolicyFile::new(oval, net6), Path::new("<test>"))
-        .err()
-        .expect("refused");
+    let Err(refused) = Policy::from_file(PolicyFile::new(oval, net6), Path::new("<test>")) else {
+        panic!("a target axis without the target frame is refused");
+    };
     assert!(refused.to_string().contains("target_axis_rad"), "{refused}");
     // A policy file that claims target-frame inputs for another state is refused.
     let mut bad = meta;

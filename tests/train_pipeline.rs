@@ -508,9 +508,15 @@ fn a_stuck_recipe_stops_on_its_plateau_and_is_not_shipped() {
         "{err}"
     );
     // Off a terminal, progress comes as a line at every tenth of the epochs.
-    let progress: Vec<&str> = err.lines().filter(|l| l.starts_with("training: ")).collect();
+    let progress: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("training: "))
+        .collect();
     assert_eq!(progress.len(), 1, "{err}");
-    assert!(progress[0].starts_with("training: epoch 4 of 40 (run 1 of 1), cost "), "{err}");
+    assert!(
+        progress[0].starts_with("training: epoch 4 of 40 (run 1 of 1), cost "),
+        "{err}"
+    );
     assert!(!policy.exists(), "a stuck policy must not be shipped");
     assert!(out.join("rejected_policy.json").is_file());
     // The log goes under its rejected name (an earlier training's stays).
