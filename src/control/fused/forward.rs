@@ -7,6 +7,39 @@
 use super::simd::{self, Simd, LANES};
 use super::*;
 
+/// The target-frame inputs (p, q) = R(−θ)(μ − (x, y)) / S and the box
+/// radius max(|x̂|, |ŷ|) (input rows 0, 1 and 2, from state rows 0, 1 (x,
+/// y) and 2 (θ)): μ, 1 / S and the scaling of x and y.
+pub(super) struct TargetFrame {
+    pub target: [f32; 2],
+    pub inv_scale: f32,
+    /// The box radius (input row 2): the offsets and 1 / scales of x and y.
+    pub boxed: [f32; 4],
+    /// (cos 2φ, sin 2φ) of the target's major axis φ, for input rows 3 and
+    /// 4 (`PolicyMeta::target_axis_rad`).
+    pub axis: Option<[f32; 2]>,
+}
+
+impl TargetFrame {
+    /// The target frame of `meta` (which has `target_frame`).
+    pub(super) fn of(meta: &crate::control::policy::PolicyMeta) -> Self {
+        Self {
+            target: [meta.target_mean[0] as f32, meta.target_mean[1] as f32],
+            inv_scale: (1.0 / crate::control::policy::target_frame_scale(meta)) as f32,
+            boxed: [
+                meta.state_offset[0] as f32,
+                meta.state_offset[1] as f32,
+                (1.0 / meta.state_scale[0]) as f32,
+                (1.0 / meta.state_scale[1]) as f32,
+            ],
+            axis: meta.target_axis_rad.map(|phi| {
+                let (s, c) = (2.0 * phi).sin_cos();
+                [c as f32, s as f32]
+            }),
+        }
+    }
+}
+
 /// The network's state input (wrapped, normalised) of step `k`; the time
 /// input is folded into layer 0's bias.
 #[inline(always)]

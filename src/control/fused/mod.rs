@@ -324,19 +324,6 @@ enum Dynamics<'a> {
     Generic(&'a dyn ControlAffine),
 }
 
-/// The target-frame inputs (p, q) = R(−θ)(μ − (x, y)) / S and the box
-/// radius max(|x̂|, |ŷ|) (input rows 0, 1 and 2, from state rows 0, 1 (x,
-/// y) and 2 (θ)): μ, 1 / S and the scaling of x and y.
-struct TargetFrame {
-    target: [f32; 2],
-    inv_scale: f32,
-    /// The box radius (input row 2): the offsets and 1 / scales of x and y.
-    boxed: [f32; 4],
-    /// (cos 2φ, sin 2φ) of the target's major axis φ, for input rows 3 and
-    /// 4 (`PolicyMeta::target_axis_rad`).
-    axis: Option<[f32; 2]>,
-}
-
 /// Everything an epoch needs besides the buffers, in f32.
 struct Setup<'a> {
     d: usize,
@@ -488,20 +475,7 @@ impl<'a> Setup<'a> {
                 sin_row[i] = Some(d + j);
             }
         }
-        let target_frame = meta.target_frame.then(|| TargetFrame {
-            target: [meta.target_mean[0] as f32, meta.target_mean[1] as f32],
-            inv_scale: (1.0 / super::policy::target_frame_scale(meta)) as f32,
-            boxed: [
-                meta.state_offset[0] as f32,
-                meta.state_offset[1] as f32,
-                (1.0 / meta.state_scale[0]) as f32,
-                (1.0 / meta.state_scale[1]) as f32,
-            ],
-            axis: meta.target_axis_rad.map(|phi| {
-                let (s, c) = (2.0 * phi).sin_cos();
-                [c as f32, s as f32]
-            }),
-        });
+        let target_frame = meta.target_frame.then(|| TargetFrame::of(meta));
         let mut hoff = vec![0; layers.len()];
         let mut hsz = 0;
         for l in 1..layers.len() - 1 {
