@@ -17,3 +17,4 @@ pub mod rollout;
 pub mod system;
 pub mod train;
 mod validation;
+mod worker;

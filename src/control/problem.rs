@@ -9,6 +9,7 @@ use super::network::Mlp;
 use super::policy::PolicyMeta;
 use super::rollout::{DriveCost, Rollout};
 use super::system::{self, ControlAffine};
+use super::worker::Worker;
 use crate::config::train::{CostKind, InputScaling, TrainConfig};
 use crate::error::{Error, Result};
 use crate::geom::obstacles::ObstacleField;
@@ -16,7 +17,6 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::sync::mpsc;
-use std::thread::JoinHandle;
 
 /// Build the policy metadata (without metrics) for a config.
 pub fn policy_meta(config: &TrainConfig, system: &dyn ControlAffine) -> Result<PolicyMeta> {
@@ -171,8 +171,10 @@ impl ForwardDraw {
 /// generator, made on a thread of their own one draw ahead of training
 /// (the same draws in the same order as drawn inline).
 pub struct ForwardDraws {
-    receiver: Option<mpsc::Receiver<ForwardDraw>>,
-    worker: Option<JoinHandle<()>>,
+    /// Declared before `worker`, so it closes first when dropped and the
+    /// worker's next send ends its loop.
+    receiver: mpsc::Receiver<ForwardDraw>,
+    worker: Worker<()>,
 }
 
 impl ForwardDraws {
@@ -180,38 +182,23 @@ impl ForwardDraws {
     pub fn spawn(config: &TrainConfig, mut rng: ChaCha8Rng) -> Self {
         let (sender, receiver) = mpsc::sync_channel(1);
         let config = config.clone();
-        let worker = std::thread::spawn(move || {
+        let worker = Worker::spawn(move || {
             // Ends when the receiver is dropped.
             while sender.send(ForwardDraw::new(&config, &mut rng)).is_ok() {}
         });
-        Self {
-            receiver: Some(receiver),
-            worker: Some(worker),
-        }
+        Self { receiver, worker }
     }
 
     /// The next draw.
     pub fn next_draw(&mut self) -> ForwardDraw {
-        match self.receiver.as_ref().map(|r| r.recv()) {
-            Some(Ok(draw)) => draw,
-            // The worker stopped: only a panic of its own ends it early.
-            _ => {
-                self.receiver = None;
-                let worker = self.worker.take().expect("joined once");
-                match worker.join() {
-                    Err(panic) => std::panic::resume_unwind(panic),
-                    Ok(()) => unreachable!("the forward draws end only when dropped"),
-                }
+        match self.receiver.recv() {
+            Ok(draw) => draw,
+            // The worker stopped: only a panic of its own, which the join
+            // raises again, ends it early.
+            Err(_) => {
+                self.worker.join();
+                unreachable!("the forward draws end only when dropped")
             }
-        }
-    }
-}
-
-impl Drop for ForwardDraws {
-    fn drop(&mut self) {
-        self.receiver = None;
-        if let Some(w) = self.worker.take() {
-            let _ = w.join();
         }
     }
 }

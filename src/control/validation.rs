@@ -4,11 +4,11 @@
 
 use super::eval::{final_divergence, TestDraw};
 use super::policy::{MlpWeights, Policy, PolicyFile, PolicyMeta};
+use super::worker::Worker;
 use crate::config::train::{TrainConfig, VALIDATION_SAMPLES};
 use crate::error::Result;
 use std::path::Path;
 use std::sync::mpsc;
-use std::thread::JoinHandle;
 
 /// The validation of [`crate::config::train::OptimConfig::validate_every`]:
 /// a fixed draw of test states, and the best network seen on it.
@@ -69,8 +69,10 @@ pub(super) struct Validated {
 /// it: the same networks are validated in the same order as inline, and
 /// the choice is the same.
 pub(super) struct Validator {
+    /// Declared before `worker`: a run that ends on an error drops the
+    /// sender first, and the worker then finishes the validations queued.
     sender: Option<mpsc::Sender<(usize, MlpWeights)>>,
-    worker: Option<JoinHandle<Result<Validated>>>,
+    worker: Worker<Result<Validated>>,
     last_sent: usize,
 }
 
@@ -79,7 +81,7 @@ impl Validator {
     pub fn spawn(config: &TrainConfig, draw: &TestDraw, meta: &PolicyMeta) -> Self {
         let (sender, receiver) = mpsc::channel::<(usize, MlpWeights)>();
         let (config, draw, meta) = (config.clone(), draw.clone(), meta.clone());
-        let worker = std::thread::spawn(move || {
+        let worker = Worker::spawn(move || {
             let mut v = Validation::new(&config, &draw);
             for (epoch, network) in receiver {
                 v.consider(epoch, network, &meta)?;
@@ -92,7 +94,7 @@ impl Validator {
         });
         Self {
             sender: Some(sender),
-            worker: Some(worker),
+            worker,
             last_sent: 0,
         }
     }
@@ -115,21 +117,7 @@ impl Validator {
             self.consider(epochs_run, network.clone());
         }
         self.sender = None;
-        let worker = self.worker.take().expect("joined once");
-        worker
-            .join()
-            .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
-    }
-}
-
-impl Drop for Validator {
-    /// A run that ends on an error still waits for its validations, so no
-    /// thread outlives it.
-    fn drop(&mut self) {
-        self.sender = None;
-        if let Some(w) = self.worker.take() {
-            let _ = w.join();
-        }
+        self.worker.join()
     }
 }
 

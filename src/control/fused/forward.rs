@@ -32,9 +32,9 @@ impl TargetFrame {
                 (1.0 / meta.state_scale[0]) as f32,
                 (1.0 / meta.state_scale[1]) as f32,
             ],
+            // The axis inputs at heading 0: (cos 2φ, sin 2φ).
             axis: meta.target_axis_rad.map(|phi| {
-                let (s, c) = (2.0 * phi).sin_cos();
-                [c as f32, s as f32]
+                crate::control::features::target_axis_inputs(0.0, phi).map(|v| v as f32)
             }),
         }
     }
