@@ -45,6 +45,14 @@ fn bad_flags_exit_2_and_name_the_flag() {
         &["sweep", "s.toml", "--set", "seed=1,2"],
         &["--set", "--seeds"],
     );
+    c.refused(
+        &["sweep", "s.toml", "--set", "robot.nonexistent=1,2"],
+        &["s.toml", "nonexistent", "with --set robot.nonexistent"],
+    );
+    c.refused(
+        &["sweep", "s.toml", "--set", "robot..x=1"],
+        &["--set", "empty parts"],
+    );
     c.refused(&["sweep", "s.toml", "--seeds", "0"], &["--seeds"]);
     c.refused(
         &["sweep", "s.toml", "--seeds", "1000000000000000000"],
@@ -125,6 +133,11 @@ fn bad_scenarios_name_the_field() {
         ("dir = \"o\"", "dir = \"o\"\nreport = \"../../escaped.json\"", &["s.toml", "output.report"]),
         ("dir = \"o\"", "dir = \"\"", &["s.toml", "output.dir"]),
         ("name = \"bad\"", "name = \"..\"", &["s.toml", "name"]),
+        // Too long for a file name: it failed only when the finished
+        // recording was renamed.
+        ("name = \"bad\"", format!("name = \"{}\"", "n".repeat(300)).as_str(), &["s.toml", "name", "at most 200 bytes"]),
+        ("name = \"bad\"", "name = \"a\\nb\"", &["s.toml", "name", "control characters"]),
+        ("dir = \"o\"", format!("dir = \"o\"\nreport = \"{}.json\"", "r".repeat(300)).as_str(), &["s.toml", "output.report", "at most 200 bytes"]),
         ("[robot]\n", "[robot]\nmass_scale = 1e300\n", &["s.toml", "robot.mass_scale"]),
         ("[robot]\n", "[robot]\nmass_scale = 1e-30\n", &["s.toml", "robot.mass_scale", "froze"]),
         ("[robot]\n", "[robot]\nlinear_damping = 1e30\n", &["s.toml", "robot.linear_damping", "1e3"]),
@@ -177,6 +190,50 @@ fn bad_scenarios_name_the_field() {
         "radius_m = 5.0\nposition_m = [12.0, 12.0, 0.5]",
     );
     c.refused(&RUN, &["s.toml", "fleet.uniform", "obstacle"]);
+    // With collisions on, robots may not start inside one another: drawn
+    // ones need a spacing no headings can defeat, listed ones are checked
+    // as placed (side by side at 0.8 m the Husky's 0.67 m width fits).
+    let c = Case::new();
+    c.edit(
+        "s.toml",
+        "robot_collisions = false",
+        "robot_collisions = true",
+    )
+    .edit("s.toml", "[fleet]\n", "[fleet]\nmin_separation_m = 0.5\n");
+    c.refused(
+        &RUN,
+        &[
+            "s.toml",
+            "fleet.min_separation_m",
+            "1.20 m",
+            "robot_collisions",
+        ],
+    );
+    let poses = |p: &str| {
+        let c = Case::new();
+        c.edit(
+            "s.toml",
+            "robot_collisions = false",
+            "robot_collisions = true",
+        )
+        .edit(
+            "s.toml",
+            "uniform = { x_m = [-5.0, 5.0], y_m = [-5.0, 5.0] }",
+            &format!("poses = {p}\nmin_separation_m = 0.5"),
+        );
+        c
+    };
+    poses("[[1.0, 1.0, 0.0], [1.5, 1.0, 0.0]]").refused(
+        &RUN,
+        &["s.toml", "fleet.poses[1]", "overlap", "fleet.poses[0]"],
+    );
+    let side_by_side = poses("[[1.0, 1.0, 0.0], [1.0, 1.8, 0.0]]");
+    let out = side_by_side.output(&RUN);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]
@@ -203,6 +260,16 @@ fn bad_urdfs_name_the_link_or_joint() {
         ("<box size=\"0.9874".to_string(), "<box size=\"1e39".to_string(), &["husky.urdf", "box size", "1e3"]),
         ("<mass value=\"46.0\"".to_string(), "<mass value=\"1e300\"".to_string(), &["husky.urdf", "mass", "1e6"]),
         (format!("<child link=\"{child}\""), "<child link=\"ghost\"".to_string(), &["husky.urdf", "ghost", "does not exist"]),
+        // A massless wheel never drove; a chassis of zero inertia flew off.
+        ("<mass value=\"2.637\"".to_string(), "<mass value=\"0\"".to_string(), &["husky.urdf", "front_left_wheel_link", "mass 0.0"]),
+        ("ixx=\"1.4841\"".to_string(), "ixx=\"0\"".to_string(), &["husky.urdf", "base_link", "ixx, iyy, izz"]),
+        (
+            "<mass value=\"2.637\"/>\n      <inertia ixx=\"0.020843\" ixy=\"0\" ixz=\"0\" iyy=\"0.035940\" iyz=\"0\" izz=\"0.020843\"/>".to_string(),
+            "<mass value=\"0\"/>\n      <inertia ixx=\"0\" ixy=\"0\" ixz=\"0\" iyy=\"0\" iyz=\"0\" izz=\"0\"/>".to_string(),
+            &["husky.urdf", "wheel link `front_left_wheel_link` has no mass"],
+        ),
+        // The XML parser recursed once per level and overflowed its stack.
+        ("</robot>".to_string(), format!("{}{}</robot>", "<a>".repeat(50_000), "</a>".repeat(50_000)), &["husky.urdf", "nested more than 100"]),
         (
             "</robot>".to_string(),
             "<link name=\"extra\"><collision><geometry><mesh filename=\"missing.stl\"/></geometry></collision></link>\n<joint name=\"extra_joint\" type=\"fixed\"><parent link=\"base_link\"/><child link=\"extra\"/></joint>\n</robot>".to_string(),
@@ -294,6 +361,12 @@ fn bad_policies_are_refused_before_anything_runs() {
 #[test]
 fn bad_training_configs_name_the_field() {
     for (from, to, needles) in [
+        // The contact code used its hull, the intrusion cost the points.
+        (
+            "[policy]\n",
+            "[[obstacles]]\nshape = \"convex_polygon\"\npoints = [[1.0, 1.0], [2.5, 1.0], [1.5, 1.5], [2.5, 2.5], [1.0, 2.5]]\n\n[policy]\n",
+            &["t.toml", "obstacles[0].points", "convex polygon"][..],
+        ),
         (
             "[policy]\n",
             "[policy]\ninit_from = \"nope.json\"\n",

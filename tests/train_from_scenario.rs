@@ -297,6 +297,19 @@ fn impossible_scenarios_are_refused_with_the_field_that_makes_them_so() {
             "[[obstacles]]\nshape = \"cylinder\"\nradius_m = 0.5\nhalf_height_m = 0.5\nposition_m = [0.5, 0.0, 0.5]\n# The pole",
             "target.mean_m",
         ),
+        // A valid run target, but one the recipe cannot be set in (it was
+        // an internal error: the derived config's std was below f32's).
+        (
+            "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
+            "covariance_m2 = [[1e-20, 0.0], [0.0, 1e-20]]",
+            "target.covariance_m2",
+        ),
+        // Wide, but thin across its minor axis (correlation 0.99999).
+        (
+            "covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]",
+            "covariance_m2 = [[0.2, 0.199998], [0.199998, 0.2]]",
+            "target.covariance_m2",
+        ),
     ];
     for (from, to, field) in cases {
         let dir = tempfile::tempdir().unwrap();

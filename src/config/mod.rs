@@ -130,7 +130,7 @@ impl<'a> Validator<'a> {
         if value.is_finite() {
             Ok(value)
         } else {
-            Err(self.fail(field, format!("a finite number, found {value}")))
+            Err(self.fail(field, format!("a finite number, found {value:?}")))
         }
     }
 
@@ -139,7 +139,7 @@ impl<'a> Validator<'a> {
         if value.is_finite() && value > 0.0 {
             Ok(value)
         } else {
-            Err(self.fail(field, format!("a finite number > 0, found {value}")))
+            Err(self.fail(field, format!("a finite number > 0, found {value:?}")))
         }
     }
 
@@ -148,7 +148,7 @@ impl<'a> Validator<'a> {
         if value.is_finite() && value >= 0.0 {
             Ok(value)
         } else {
-            Err(self.fail(field, format!("a finite number >= 0, found {value}")))
+            Err(self.fail(field, format!("a finite number >= 0, found {value:?}")))
         }
     }
 

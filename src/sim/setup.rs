@@ -287,6 +287,51 @@ fn empty_world(scenario: &Scenario) -> Result<SimWorld> {
     Ok(SimWorld::new(&scenario.file.world, model, drive))
 }
 
+/// With `world.robot_collisions` on, no two robots may start inside one
+/// another: the physics throws overlapping bodies apart (two at one pose:
+/// one ended on the other's roof). Listed poses are checked as placed;
+/// drawn ones must be spaced so that no two can overlap at any heading,
+/// whatever the seed.
+fn check_starts_apart(
+    scenario: &Scenario,
+    footprint: &Footprint,
+    initial: &[[f64; 3]],
+) -> Result<()> {
+    let f = &scenario.file.fleet;
+    if f.poses.is_none() {
+        let needed = 2.0 * footprint.reach();
+        if f.min_separation_m < needed {
+            return Err(Error::invalid(
+                &scenario.path,
+                "fleet.min_separation_m",
+                format!(
+                    "at least {needed:.2} m with world.robot_collisions on (twice the robot's \
+                     footprint radius from its URDF colliders, so that drawn robots never start \
+                     inside one another), found {} m",
+                    f.min_separation_m
+                ),
+            ));
+        }
+        return Ok(());
+    }
+    for i in 0..initial.len() {
+        if let Some(j) = (0..i).find(|&j| footprint.overlaps_at(initial[i], initial[j])) {
+            return Err(Error::invalid(
+                &scenario.path,
+                &format!("fleet.poses[{i}]"),
+                format!(
+                    "a pose whose footprint (the URDF colliders' {:.2} x {:.2} m seen from \
+                     above) does not overlap that of fleet.poses[{j}] with \
+                     world.robot_collisions on",
+                    footprint.max[0] - footprint.min[0],
+                    footprint.max[1] - footprint.min[1]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Load the robot model, build the world and place the fleet.
 pub fn build(scenario: &Scenario, seed: u64) -> Result<RunSetup> {
     let initial = initial_poses(scenario, seed)?;
@@ -297,6 +342,10 @@ pub fn build(scenario: &Scenario, seed: u64) -> Result<RunSetup> {
     }
     for p in &initial {
         world.spawn_robot(p[0], p[1], p[2])?;
+    }
+    if scenario.file.world.robot_collisions && initial.len() > 1 {
+        let footprint = Footprint::of_extent(world.planar_extent(0));
+        check_starts_apart(scenario, &footprint, &initial)?;
     }
     let name = world.model.name.clone();
     let scene = SceneInfo {

@@ -44,8 +44,8 @@ impl Axis {
         let bad = |why: &str| Error::arg("--set", spec, format!("field=v1,v2,... ({why})"));
         let (field, values) = spec.split_once('=').ok_or_else(|| bad("no `=`"))?;
         let field = field.trim();
-        if field.is_empty() {
-            return Err(bad("the field name is empty"));
+        if field.split('.').any(str::is_empty) {
+            return Err(bad("a dotted field name without empty parts"));
         }
         let values = values
             .split(',')
@@ -176,6 +176,11 @@ fn with_assignment(e: Error, assignment: &Assignment) -> Error {
             path,
             field,
             expected: format!("{expected} (with --set {})", describe(assignment)),
+        },
+        // An unknown or mistyped field that only a --set brought in.
+        Error::Parse { path, message } if !assignment.is_empty() => Error::Parse {
+            path,
+            message: format!("{message} (with --set {})", describe(assignment)),
         },
         e => e,
     }

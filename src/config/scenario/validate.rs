@@ -39,16 +39,46 @@ fn in_world(v: &Validator<'_>, field: &str, values: &[f64]) -> Result<()> {
     Ok(())
 }
 
+/// Longest scenario name or report file name (bytes): with the extensions
+/// and the temporary names' suffixes added, a file name must stay within
+/// the 255 bytes of common file systems (a 300-byte name failed only after
+/// the whole run, when the recording was renamed).
+pub const MAX_NAME_BYTES: usize = 200;
+
+/// A name that can be a file name on its own: not empty, `.` or `..`, at
+/// most [`MAX_NAME_BYTES`], no path separator or control character (a NUL
+/// is refused by the OS; a newline made `a⏎b.rrd`).
+fn file_name_ok(n: &str) -> bool {
+    !n.is_empty()
+        && n.len() <= MAX_NAME_BYTES
+        && n != "."
+        && n != ".."
+        && !n.chars().any(|c| c == '/' || c == '\\' || c.is_control())
+}
+
+/// The first 40 characters of `s`, for a message.
+fn shorten(s: &str) -> String {
+    match s.char_indices().nth(40) {
+        Some((k, _)) => format!("{}…", &s[..k]),
+        None => s.to_string(),
+    }
+}
+
 impl ScenarioFile {
     /// Range and consistency checks. Returns (physics steps per control tick,
     /// number of ticks).
     pub fn validate(&self, path: &Path) -> Result<(usize, u64)> {
         let v = Validator::new(path);
         if let Some(n) = &self.name {
-            if n.is_empty() || n.contains(['/', '\\']) || n == "." || n == ".." {
+            if !file_name_ok(n) {
                 return Err(v.fail(
                     "name",
-                    "a non-empty name without path separators, not `.` or `..`",
+                    format!(
+                        "a non-empty name of at most {MAX_NAME_BYTES} bytes without path \
+                         separators or control characters, not `.` or `..` (it names the \
+                         output files), found {:?}",
+                        shorten(n)
+                    ),
                 ));
             }
         }
@@ -109,7 +139,7 @@ impl ScenarioFile {
                 "world.timestep_s",
                 format!(
                     "at most {MAX_STEPS_PER_TICK} physics steps per control tick (1 / \
-                     control_rate_hz / world.timestep_s = 1 / {:?} Hz / {:?} s), found {steps:.0}",
+                     control_rate_hz / world.timestep_s = 1 / {:?} Hz / {:?} s), found {steps:.3e}",
                     self.control_rate_hz, w.timestep_s
                 ),
             ));
@@ -406,12 +436,13 @@ impl ScenarioFile {
             }
         }
         if let Some(report) = &self.output.report {
-            if report.is_empty() || report.contains(['/', '\\']) || report == "." || report == ".."
-            {
+            if !file_name_ok(report) {
                 return Err(v.fail(
                     "output.report",
                     format!(
-                        "a file name inside output.dir, without path separators, found {report:?}"
+                        "a file name inside output.dir of at most {MAX_NAME_BYTES} bytes, \
+                         without path separators or control characters, found {:?}",
+                        shorten(report)
                     ),
                 ));
             }

@@ -187,6 +187,11 @@ fn domain_second_moment(low: [f64; 2], high: [f64; 2], mean: [f64; 2]) -> f64 {
 /// grown to half the long one every robot ended within 1.3 m.
 pub const MIN_DOMAIN_ASPECT: f64 = 0.5;
 
+/// The narrowest target `train --scenario` takes (m, standard deviation
+/// along the ellipse's minor axis): far below the robot's own placement,
+/// and in f32 a 1e-10 m target left the derived config invalid.
+pub const MIN_TARGET_STD_M: f64 = 0.01;
+
 /// The domain extends this far (m) beyond the start region on every side,
 /// so a robot that starts at its edge and swerves stays where the policy
 /// was trained.
@@ -225,6 +230,20 @@ impl TrainConfig {
         let (v_max, w_max) = (f.robot.max_speed_mps, f.robot.max_yaw_rate_rps);
         let mean = f.target.mean_m;
         let std = [c[0][0].sqrt(), c[1][1].sqrt()];
+        // The narrowest axis of the target ellipse.
+        let half_trace = 0.5 * (c[0][0] + c[1][1]);
+        let minor_var = half_trace - (0.25 * (c[0][0] - c[1][1]).powi(2) + c[0][1].powi(2)).sqrt();
+        let minor_std = minor_var.max(0.0).sqrt();
+        if minor_std < MIN_TARGET_STD_M {
+            return Err(fail(
+                "target.covariance_m2",
+                format!(
+                    "a target at least {MIN_TARGET_STD_M} m wide (standard deviation) along \
+                     its narrowest axis for `train --scenario`, found {minor_std:.2e} m: the \
+                     recipe's schedule and kernel are set in the target's width"
+                ),
+            ));
+        }
         // The start region, with p_target's ±3σ box, grown by the margin.
         let (lo, hi) = f.fleet.start_box();
         let mut low: [f64; 2] =

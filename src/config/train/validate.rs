@@ -376,6 +376,13 @@ fn validate_obstacle_spec(spec: &ObstacleSpec, v: &Validator<'_>, field: &str) -
                     "at least 3 points that span an area (not all on one line)",
                 ));
             }
+            // The contact code and the intrusion cost must see one shape.
+            if !crate::geom::is_strictly_convex(points) {
+                return Err(v.fail(
+                    &format!("{field}.points"),
+                    "the vertices of a convex polygon in order (no three collinear, no crossing)",
+                ));
+            }
         }
     }
     Ok(())

@@ -57,6 +57,22 @@ pub(super) fn check_urdf(robot: &urdf_rs::Robot, path: &Path, mesh_dir: &Path) -
                 format!("link `{name}`: inertia ({ixx:?}, {iyy:?}, {izz:?}) or its origin, expected ixx, iyy, izz in 0..={MAX_MASS_KG:e} kg m², products at most that large, an origin within {MAX_OFFSET_M} m and {MAX_ABS_ANGLE_RAD} rad"),
             ));
         }
+        // A mass needs an inertia and no mass none: a chassis of zero
+        // inertia flew off (7–17 m up within 10 s). A massless link is a
+        // bare frame (the root and the wheels must have mass: `RobotModel`).
+        let principal = [ixx, iyy, izz];
+        let massless = m == 0.0 && principal.iter().all(|&i| i == 0.0);
+        let solid = m > 0.0 && principal.iter().all(|&i| i > 0.0);
+        if !massless && !solid {
+            return Err(urdf_err(
+                path,
+                format!(
+                    "link `{name}`: mass {m:?} and inertia ({ixx:?}, {iyy:?}, {izz:?}), \
+                     expected either all zero (a bare frame) or a mass and ixx, iyy, izz \
+                     all above 0"
+                ),
+            ));
+        }
         let shapes = link
             .collision
             .iter()
@@ -136,4 +152,102 @@ pub(super) fn check_urdf(robot: &urdf_rs::Robot, path: &Path, mesh_dir: &Path) -
         }
     }
     Ok(())
+}
+
+/// Deepest element nesting a URDF may have (the Husky's is 4): the XML
+/// parser recurses once per level, and 40 000 levels overflowed its stack.
+const MAX_XML_DEPTH: usize = 100;
+
+/// Refuse a URDF nested deeper than [`MAX_XML_DEPTH`] before it is parsed.
+/// Comments, CDATA, processing instructions and declarations do not nest;
+/// anything malformed is left for the parser to report.
+pub(super) fn check_xml_depth(text: &str, path: &Path) -> Result<()> {
+    let b = text.as_bytes();
+    let find = |from: usize, pat: &str| text[from..].find(pat).map(|k| from + k);
+    let mut depth = 0usize;
+    let mut i = 0;
+    while let Some(open) = find(i, "<") {
+        let rest = &text[open..];
+        let skip_to = |end: &str| find(open, end).map(|k| k + end.len());
+        let next = if rest.starts_with("<!--") {
+            skip_to("-->")
+        } else if rest.starts_with("<![CDATA[") {
+            skip_to("]]>")
+        } else if rest.starts_with("<?") {
+            skip_to("?>")
+        } else if rest.starts_with("<!") {
+            // A DOCTYPE's internal subset holds '>'s of its own.
+            match (find(open, "["), find(open, ">")) {
+                (Some(sq), Some(gt)) if sq < gt => skip_to("]>"),
+                _ => skip_to(">"),
+            }
+        } else {
+            // The tag's end, past quoted attribute values.
+            let mut k = open + 1;
+            let mut quote = None;
+            while k < b.len() {
+                match (quote, b[k]) {
+                    (None, b'"' | b'\'') => quote = Some(b[k]),
+                    (Some(q), c) if c == q => quote = None,
+                    (None, b'>') => break,
+                    _ => {}
+                }
+                k += 1;
+            }
+            if k == b.len() {
+                None
+            } else {
+                if rest.starts_with("</") {
+                    depth = depth.saturating_sub(1);
+                } else if b[k - 1] != b'/' {
+                    depth += 1;
+                    if depth > MAX_XML_DEPTH {
+                        return Err(urdf_err(
+                            path,
+                            format!(
+                                "elements nested more than {MAX_XML_DEPTH} deep, expected a \
+                                 URDF's few levels (robot, link, collision, geometry, …)"
+                            ),
+                        ));
+                    }
+                }
+                Some(k + 1)
+            }
+        };
+        match next {
+            Some(n) => i = n,
+            None => break,
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn depth_ok(text: &str) -> bool {
+        check_xml_depth(text, Path::new("t.urdf")).is_ok()
+    }
+
+    #[test]
+    fn nesting_counts_elements_not_comments_or_self_closing_tags() {
+        let deep = |n: usize| format!("{}{}", "<a>".repeat(n), "</a>".repeat(n));
+        assert!(depth_ok(&deep(MAX_XML_DEPTH)));
+        assert!(!depth_ok(&deep(MAX_XML_DEPTH + 1)));
+        // Siblings do not nest.
+        assert!(depth_ok(&"<a></a>".repeat(10 * MAX_XML_DEPTH)));
+        let flat = format!(
+            "<?xml version=\"1.0\"?><!DOCTYPE r [<!ENTITY e \"x\">]><r>{}{}</r>",
+            "<b x=\"a>b\" />".repeat(500),
+            "<!-- <c> -->".repeat(500)
+        );
+        assert!(depth_ok(&flat));
+        assert!(depth_ok(&format!(
+            "<r><![CDATA[{}]]></r>",
+            "<a>".repeat(500)
+        )));
+        // Unterminated input is the parser's to report.
+        assert!(depth_ok("<robot name=\"x"));
+    }
 }

@@ -181,6 +181,7 @@ impl RobotModel {
     /// each side) with cylinder or sphere collision shapes.
     pub fn load(path: &Path, params: &RobotParams) -> Result<Self> {
         let text = crate::io::read_to_string(path)?;
+        checks::check_xml_depth(&text, path)?;
         let mut robot = urdf_rs::read_from_string(&text)
             .map_err(|e| urdf_err(path, format!("does not parse: {e}")))?;
         let mesh_dir = path.parent().unwrap_or_else(|| Path::new("."));
@@ -333,6 +334,17 @@ impl RobotModel {
                 .ok_or_else(|| urdf_err(path, format!("wheel joint `{}` was dropped", uj.name)))?;
             let link_index = template.joints[joint_index].link2;
             let link = &robot.links[template.links[link_index].urdf_link_index];
+            // A massless wheel never turned the robot (it stood still).
+            if link.inertial.mass.value <= 0.0 {
+                return Err(urdf_err(
+                    path,
+                    format!(
+                        "wheel link `{}` has no mass, expected a mass above 0 and ixx, iyy, \
+                         izz above 0 (<inertial>)",
+                        link.name
+                    ),
+                ));
+            }
             let radius = link
                 .collision
                 .iter()

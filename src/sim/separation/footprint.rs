@@ -41,6 +41,32 @@ impl Footprint {
             .fold(0.0, f64::max)
     }
 
+    /// Whether two robots with this footprint at poses `a` and `b`
+    /// (`[x, y, yaw]`) overlap (touching is not overlapping): the
+    /// separating-axis test of the two rectangles.
+    pub fn overlaps_at(&self, a: [f64; 3], b: [f64; 3]) -> bool {
+        let (pa, pb) = (Placed::new(&a), Placed::new(&b));
+        let ca = self.corners().map(|c| pa.world_point(c));
+        let cb = self.corners().map(|c| pb.world_point(c));
+        let axes = [
+            pa.rotate([1.0, 0.0]),
+            pa.rotate([0.0, 1.0]),
+            pb.rotate([1.0, 0.0]),
+            pb.rotate([0.0, 1.0]),
+        ];
+        let span = |cs: &[[f64; 2]; 4], n: [f64; 2]| {
+            cs.iter()
+                .map(|c| c[0] * n[0] + c[1] * n[1])
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                    (lo.min(p), hi.max(p))
+                })
+        };
+        axes.iter().all(|&n| {
+            let ((a_lo, a_hi), (b_lo, b_hi)) = (span(&ca, n), span(&cb, n));
+            a_lo < b_hi && b_lo < a_hi
+        })
+    }
+
     /// The signed distance of the base-frame point `p` to the rectangle
     /// (negative inside), the nearest boundary point and the outward unit
     /// normal there (from that point towards `p`).
