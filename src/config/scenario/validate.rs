@@ -135,11 +135,17 @@ impl ScenarioFile {
         let period = 1.0 / self.control_rate_hz;
         let steps = period / w.timestep_s;
         if steps > MAX_STEPS_PER_TICK as f64 + 0.5 {
+            // Whole below 1e9, else in exponent form (not 300 digits).
+            let shown = if steps < 1e9 {
+                format!("{steps:.0}")
+            } else {
+                format!("{steps:.3e}")
+            };
             return Err(v.fail(
                 "world.timestep_s",
                 format!(
                     "at most {MAX_STEPS_PER_TICK} physics steps per control tick (1 / \
-                     control_rate_hz / world.timestep_s = 1 / {:?} Hz / {:?} s), found {steps:.3e}",
+                     control_rate_hz / world.timestep_s = 1 / {:?} Hz / {:?} s), found {shown}",
                     self.control_rate_hz, w.timestep_s
                 ),
             ));
