@@ -112,6 +112,98 @@ fn four_husky_derives_the_shipped_husky_recipe() {
     );
 }
 
+/// four_husky in slower time units (both limits halved, the run twice as
+/// long) is the same discrete task: as many steps of twice the length, the
+/// schedule's rates halved, the hold doubled, the drive prices halved (their
+/// integrals run twice as long); in space nothing changes.
+#[test]
+fn a_slower_robot_takes_the_recipe_in_its_own_time_units() {
+    let dir = tempfile::tempdir().unwrap();
+    let husky = derived(&root().join("scenarios/four_husky.toml"));
+    let path = edited_four_husky(
+        dir.path(),
+        &[
+            ("duration_s = 80.0", "duration_s = 160.0"),
+            ("max_speed_mps = 1.0", "max_speed_mps = 0.5"),
+            ("max_yaw_rate_rps = 2.0", "max_yaw_rate_rps = 1.0"),
+        ],
+    );
+    let slow = derived(&path);
+    let steps = |c: &TrainConfig| (c.forward.horizon_s / c.forward.dt_s).round() as usize;
+    assert_eq!(steps(&slow), steps(&husky));
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1.0);
+    for (what, slow, husky, factor) in [
+        ("dt_s", slow.forward.dt_s, husky.forward.dt_s, 2.0),
+        ("hold_s", slow.forward.hold_s, husky.forward.hold_s, 2.0),
+        (
+            "horizon_s",
+            slow.forward.horizon_s,
+            husky.forward.horizon_s,
+            2.0,
+        ),
+        (
+            "std_rate",
+            slow.forward.std_rate,
+            husky.forward.std_rate,
+            0.5,
+        ),
+        ("alpha", slow.forward.alpha, husky.forward.alpha, 0.5),
+        (
+            "sigma",
+            slow.forward.sigma,
+            husky.forward.sigma,
+            0.5f64.sqrt(),
+        ),
+        (
+            "effort_weight",
+            slow.cost.effort_weight,
+            husky.cost.effort_weight,
+            0.5,
+        ),
+        (
+            "turn_weight",
+            slow.cost.turn_weight,
+            husky.cost.turn_weight,
+            0.5,
+        ),
+        (
+            "path_weight",
+            slow.cost.path_weight,
+            husky.cost.path_weight,
+            0.5,
+        ),
+        (
+            "reverse_weight",
+            slow.cost.reverse_weight,
+            husky.cost.reverse_weight,
+            1.0,
+        ),
+    ] {
+        assert!(
+            close(slow, factor * husky),
+            "{what}: {slow} against {factor} x {husky}"
+        );
+    }
+    assert_eq!(slow.policy.control_bounds, Some(vec![0.5, 1.0]));
+    assert_eq!(slow.domain.low, husky.domain.low);
+    assert_eq!(slow.target.std, husky.target.std);
+    // A robot faster than the Husky keeps the recipe's step.
+    let path = edited_four_husky(
+        dir.path(),
+        &[
+            ("max_speed_mps = 1.0", "max_speed_mps = 2.0"),
+            ("max_yaw_rate_rps = 2.0", "max_yaw_rate_rps = 4.0"),
+        ],
+    );
+    let fast = derived(&path);
+    assert_eq!(fast.forward.hold_s, husky.forward.hold_s);
+    assert!(
+        (0.2..=0.3).contains(&fast.forward.dt_s),
+        "{}",
+        fast.forward.dt_s
+    );
+}
+
 #[test]
 fn the_schedule_follows_the_start_region_the_target_and_the_limits() {
     let dir = tempfile::tempdir().unwrap();
@@ -141,7 +233,9 @@ fn the_schedule_follows_the_start_region_the_target_and_the_limits() {
     // then linearly to S = √(14²/12 + 1) m, the 14 m box's about the target,
     // at c: a sample at the farthest corner (8√2 m away) then reverses at
     // c · 8√2 / S = 0.9 × 0.5 m/s, and the drive takes
-    // [s_c ln 5.5 + S − s_c] / c = 30.4 s, then 8 s at the target.
+    // [s_c ln 5.5 + S − s_c] / c = 30.4 s, then 16 s at the target: the
+    // robot is half the Husky in both limits, so its hold and step are
+    // twice the recipe's.
     let (s0, spread) = (0.05f64.sqrt(), (14.0f64 * 14.0 / 12.0 + 1.0).sqrt());
     let s_c = 5.5 * s0;
     let rate = 0.9 * 0.5 * spread / (8.0 * 2f64.sqrt());
@@ -149,11 +243,16 @@ fn the_schedule_follows_the_start_region_the_target_and_the_limits() {
     assert!((c.forward.alpha - 2.0 * rate / s_c).abs() < 1e-12);
     let moving = (s_c * 5.5f64.ln() + spread - s_c) / rate;
     assert!((moving - 30.4).abs() < 0.05, "{moving}");
-    assert!((c.forward.horizon_s - moving - 8.0).abs() < 1e-9);
+    assert!((c.forward.horizon_s - moving - 16.0).abs() < 1e-9);
+    assert_eq!(c.forward.hold_s, 16.0);
     assert!((c.forward.sigma - c.forward.alpha.sqrt() * s0).abs() < 1e-12);
     let steps = (c.forward.horizon_s / c.forward.dt_s).round() as usize;
     assert_eq!(steps % 16, 0, "the instances fall on steps");
-    assert!((0.2..=0.3).contains(&c.forward.dt_s));
+    assert!(
+        (0.45..=0.55).contains(&c.forward.dt_s),
+        "{}",
+        c.forward.dt_s
+    );
     // The drive weights are priced for the task's drive-time scale S / v_max
     // against four_husky's, √(42²/12) m at 1 m/s: this task's 14 m box at
     // 0.5 m/s pays 1.46× for effort, turns and path; reversing keeps its price.

@@ -25,7 +25,9 @@
 //! [`Recipe::corner_speed_share`] of the speed limit, unless T would then
 //! exceed [`HORIZON_SHARE_OF_RUN`] of the scenario's duration (c grows to
 //! fit) or be shorter than a drive from that corner plus a half turn. The
-//! horizon adds [`Recipe::hold_s`] at the target.
+//! horizon adds [`Recipe::hold_s`] at the target. A robot slower than the
+//! Husky in both its limits takes the recipe in its own time units: step
+//! and hold stretched by [`time_stretch`].
 
 use super::*;
 use crate::config::scenario::Scenario;
@@ -160,6 +162,22 @@ pub const REFERENCE_DOMAIN_HALF_WIDTH_M: f64 = 21.0;
 /// See [`REFERENCE_DOMAIN_HALF_WIDTH_M`].
 pub const REFERENCE_SPEED_MPS: f64 = 1.0;
 
+/// The reference robot's yaw-rate limit (rad/s), the Husky's: with
+/// [`REFERENCE_SPEED_MPS`], what a step of [`Recipe::dt_s`] was set for.
+pub const REFERENCE_YAW_RATE_RPS: f64 = 2.0;
+
+/// How many times slower than the reference robot one is in both limits
+/// (at least 1): its integration step and hold are the recipe's times this,
+/// so that a step covers at most the reference's 0.25 m and 0.5 rad and a
+/// task that is four_husky's in slower time units trains in as many steps
+/// (a Husky at half its limits: 176 steps of 0.5 s, not 352 of 0.25 s;
+/// docs/train_from_scenario.md). A faster robot keeps the recipe's step.
+pub fn time_stretch(max_speed_mps: f64, max_yaw_rate_rps: f64) -> f64 {
+    (REFERENCE_SPEED_MPS / max_speed_mps)
+        .min(REFERENCE_YAW_RATE_RPS / max_yaw_rate_rps)
+        .max(1.0)
+}
+
 /// The reference task's drive-time scale S / v_max (s), computed as a
 /// derived task's is, so that four_husky's weights are the recipe's to the
 /// bit.
@@ -289,11 +307,19 @@ impl TrainConfig {
         // c · T for the schedule's shape: the geometric part, then the linear one.
         let length = s_c * (s_c / s0).ln() + spread_std - s_c;
         let steady = RECIPE.corner_speed_share * v_max * spread_std / corner;
+        // A robot slower than the reference in both limits takes the
+        // recipe in its own time units: the step and the hold grow with it
+        // (the hold as far as the run's duration leaves room).
+        let slowness = time_stretch(v_max, w_max);
+        let hold_s = (RECIPE.hold_s * slowness)
+            .min(HORIZON_SHARE_OF_RUN * f.duration_s - drive_time)
+            .max(RECIPE.hold_s);
+        let longest = HORIZON_SHARE_OF_RUN * f.duration_s - hold_s;
         let moving_s = (length / steady).min(longest).max(drive_time);
         let std_rate = length / moving_s;
-        let horizon_s = moving_s + RECIPE.hold_s;
+        let horizon_s = moving_s + hold_s;
         let alpha = 2.0 * std_rate / s_c;
-        let steps = ((horizon_s / RECIPE.dt_s / 16.0).round() as usize * 16)
+        let steps = ((horizon_s / (RECIPE.dt_s * slowness) / 16.0).round() as usize * 16)
             .clamp(MIN_STEPS, MAX_DERIVED_STEPS);
         let sigma = alpha.sqrt() * s0;
         let inflate = footprint_radius_m + RECIPE.obstacle_margin_m;
@@ -369,7 +395,7 @@ impl TrainConfig {
                 alpha,
                 std_rate,
                 sigma_min: 0.0,
-                hold_s: RECIPE.hold_s,
+                hold_s,
                 drift_k: 0.0,
                 drift_center: None,
                 horizon_s,
