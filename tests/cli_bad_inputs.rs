@@ -361,11 +361,14 @@ fn bad_policies_are_refused_before_anything_runs() {
 #[test]
 fn bad_training_configs_name_the_field() {
     for (from, to, needles) in [
+        // Both trained to a NaN cost (exit 1) instead of being refused.
+        ("\nlearning_rate = 0.015", "\nlearning_rate = 1e300", &["t.toml", "optim.learning_rate", "<= 1e1"][..]),
+        ("\nbandwidth = 0.17", "\nbandwidth = 1e300", &["t.toml", "cost.bandwidth", "<= 1e3"]),
         // The contact code used its hull, the intrusion cost the points.
         (
             "[policy]\n",
             "[[obstacles]]\nshape = \"convex_polygon\"\npoints = [[1.0, 1.0], [2.5, 1.0], [1.5, 1.5], [2.5, 2.5], [1.0, 2.5]]\n\n[policy]\n",
-            &["t.toml", "obstacles[0].points", "convex polygon"][..],
+            &["t.toml", "obstacles[0].points", "convex polygon"],
         ),
         (
             "[policy]\n",

@@ -97,9 +97,18 @@ const LOG_CSV: &str = "training_log.csv";
 const COST_PNG: &str = "cost.png";
 /// Where a policy that did not learn goes instead of the policy path.
 const REJECTED_POLICY: &str = "rejected_policy.json";
+/// Where a trained policy goes when its own path cannot be written.
+const UNSAVED_POLICY: &str = "unsaved_policy.json";
 /// Every file `train` writes into its output directory (a rejected training
 /// writes them under [`crate::io::rejected_name`]s).
-const OUT_DIR_FILES: [&str; 5] = [LOG_CSV, EVAL_JSON, COST_PNG, CLOUDS_PNG, REJECTED_POLICY];
+const OUT_DIR_FILES: [&str; 6] = [
+    LOG_CSV,
+    EVAL_JSON,
+    COST_PNG,
+    CLOUDS_PNG,
+    REJECTED_POLICY,
+    UNSAVED_POLICY,
+];
 
 /// Refuse an output of `train` that is one of its inputs (the config or
 /// scenario, the scenario's URDF, the policy to start from) or another of
@@ -295,8 +304,19 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         }
     };
     // The policy first and on its own (minutes of training); its log,
-    // figures and plots then change together.
-    crate::io::write_atomic(&written_to, json.as_bytes())?;
+    // figures and plots then change together. Where the policy's own path
+    // cannot take it (a full or read-only disk), the output directory
+    // keeps it, so the training is not lost.
+    if let Err(e) = crate::io::write_atomic(&written_to, json.as_bytes()) {
+        let fallback = out_dir.join(UNSAVED_POLICY);
+        if rejected || crate::io::write_atomic(&fallback, json.as_bytes()).is_err() {
+            return Err(e);
+        }
+        return Err(Error::Runtime(format!(
+            "{e}; the trained policy is in {} (copy it where it belongs)",
+            fallback.display()
+        )));
+    }
     crate::io::all_or_none(|| {
         write_log(&companion(LOG_CSV), &outcome.log)?;
         let eval_json = serde_json::to_string_pretty(&outcome.eval.summary).expect("plain data");

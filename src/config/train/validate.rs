@@ -189,7 +189,7 @@ impl TrainConfig {
                 format!("at most T/dt = {} instances", self.steps()),
             ));
         }
-        v.positive("cost.bandwidth", c.bandwidth)?;
+        v.positive_at_most("cost.bandwidth", c.bandwidth, MAX_BANDWIDTH, BANDWIDTH_WHY)?;
         v.non_negative("cost.obstacle_weight", c.obstacle_weight)?;
         v.non_negative("cost.obstacle_clearance", c.obstacle_clearance)?;
         v.non_negative("cost.effort_weight", c.effort_weight)?;
@@ -214,6 +214,8 @@ impl TrainConfig {
             ));
         }
         if let Some(h) = c.eval_bandwidth {
+            // Unbounded: too wide a kernel leaves eval unable to judge, which
+            // `train` reports (it cannot make the training diverge).
             v.positive("cost.eval_bandwidth", h)?;
         }
         v.non_negative("cost.angle_weight", c.angle_weight)?;
@@ -274,9 +276,10 @@ impl TrainConfig {
             }
         }
         v.in_range("optim.epochs", self.optim.epochs, 1, MAX_EPOCHS)?;
-        v.positive("optim.learning_rate", self.optim.learning_rate)?;
+        let (lr, why) = (MAX_LEARNING_RATE, LEARNING_RATE_WHY);
+        v.positive_at_most("optim.learning_rate", self.optim.learning_rate, lr, why)?;
         if let Some(end) = self.optim.final_learning_rate {
-            v.positive("optim.final_learning_rate", end)?;
+            v.positive_at_most("optim.final_learning_rate", end, lr, why)?;
         }
         v.non_negative("optim.weight_decay", self.optim.weight_decay)?;
         v.non_negative("optim.grad_clip_norm", self.optim.grad_clip_norm)?;
@@ -315,6 +318,16 @@ impl TrainConfig {
         }
     }
 }
+
+/// Widest kernel (state units, or × the cloud's spread when relative):
+/// far beyond it every sample looks alike to the divergence, and 1e300
+/// trained to a NaN cost instead of being refused.
+const MAX_BANDWIDTH: f64 = 1e3;
+const BANDWIDTH_WHY: &str = "wider kernels see every sample alike";
+/// Largest Adam learning rate: Adam moves each weight by about this much
+/// per epoch (the shipped recipes use 0.003–0.015; 1e300 diverged to NaN).
+const MAX_LEARNING_RATE: f64 = 10.0;
+const LEARNING_RATE_WHY: &str = "Adam moves each weight by about this much per epoch";
 
 /// Whether `c` may appear in a training config's `name` (which names output
 /// files): an ASCII letter or digit, `_` or `-`.
