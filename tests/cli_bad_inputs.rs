@@ -133,6 +133,8 @@ fn bad_scenarios_name_the_field() {
         ("dir = \"o\"", "dir = \"o\"\nreport = \"../../escaped.json\"", &["s.toml", "output.report"]),
         ("dir = \"o\"", "dir = \"\"", &["s.toml", "output.dir"]),
         ("name = \"bad\"", "name = \"..\"", &["s.toml", "name"]),
+        // Rounded up, it simulated a whole 0.05 s.
+        ("duration_s = 0.5", "duration_s = 0.026", &["s.toml", "duration_s", "at least one control period"]),
         // Too long for a file name: it failed only when the finished
         // recording was renamed.
         ("name = \"bad\"", format!("name = \"{}\"", "n".repeat(300)).as_str(), &["s.toml", "name", "at most 200 bytes"]),

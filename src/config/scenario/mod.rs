@@ -98,7 +98,8 @@ pub struct ScenarioFile {
     /// the recording.
     #[serde(default)]
     pub name: Option<String>,
-    /// Simulated duration (s).
+    /// Simulated duration (s), at least one control period; a run lasts
+    /// the nearest whole number of periods (1.07 s at 20 Hz: 1.05 s).
     pub duration_s: f64,
     /// Control ticks per second, Hz (default: 20). The control period must
     /// be a whole number of physics timesteps.

@@ -162,11 +162,14 @@ impl ScenarioFile {
             ));
         }
         let ticks = (self.duration_s * self.control_rate_hz).round();
-        if ticks < 1.0 {
+        // Not rounded up to one: 0.026 s at 20 Hz simulated 0.05 s.
+        if self.duration_s * self.control_rate_hz < 1.0 - 1e-9 {
             return Err(v.fail(
                 "duration_s",
                 format!(
-                    "a duration of at least one control period, found {:?} s",
+                    "a duration of at least one control period (1 / control_rate_hz = {:?} s; \
+                     a run lasts whole periods, the nearest number of them), found {:?} s",
+                    1.0 / self.control_rate_hz,
                     self.duration_s
                 ),
             ));
