@@ -318,7 +318,7 @@ fn check_starts_apart(
         if let Some(j) = (0..i).find(|&j| footprint.overlaps_at(initial[i], initial[j])) {
             return Err(Error::invalid(
                 &scenario.path,
-                &format!("fleet.poses[{i}]"),
+                format!("fleet.poses[{i}]"),
                 format!(
                     "a pose whose footprint (the URDF colliders' {:.2} x {:.2} m seen from \
                      above) does not overlap that of fleet.poses[{j}] with \
