@@ -303,6 +303,10 @@ fn bad_policies_are_refused_before_anything_runs() {
     let c = Case::new();
     c.edit_policy(|v| v["meta"]["state_scale"] = serde_json::json!([1e-40, 20.0, 3.0]));
     c.refused(&["eval", "p.json"], &["p.json", "meta.state_scale", "1e-9"]);
+    // Blamed on meta.dt_s before (at most horizon_s).
+    let c = Case::new();
+    c.edit_policy(|v| v["meta"]["horizon_s"] = serde_json::json!(0.0));
+    c.refused(&["eval", "p.json"], &["p.json", "meta.horizon_s"]);
     let c = Case::new();
     c.edit_policy(|v| v["meta"]["system"] = serde_json::json!("bicycle"));
     c.refused(&["eval", "p.json"], &["p.json", "meta.system"]);

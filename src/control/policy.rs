@@ -272,13 +272,14 @@ impl Policy {
                 "`meta.domain_low[{k}]` must be below `meta.domain_high[{k}]`"
             )));
         }
+        // The horizon first: the step is judged against it.
+        if !(m.horizon_s.is_finite() && m.horizon_s > 0.0) {
+            return Err(bad("`meta.horizon_s` must be finite and > 0".into()));
+        }
         if !(m.dt_s.is_finite() && m.dt_s > 0.0 && m.dt_s <= m.horizon_s) {
             return Err(bad(
                 "`meta.dt_s` must be finite, > 0 and at most horizon_s".into()
             ));
-        }
-        if !(m.horizon_s.is_finite() && m.horizon_s > 0.0) {
-            return Err(bad("`meta.horizon_s` must be finite and > 0".into()));
         }
         if !(m.time_scale_s.is_finite() && (MIN_SCALE..=MAX_ABS_STATE).contains(&m.time_scale_s)) {
             return Err(bad(format!(
