@@ -367,8 +367,10 @@ fn bad_policies_are_refused_before_anything_runs() {
 #[test]
 fn bad_training_configs_name_the_field() {
     for (from, to, needles) in [
+        // A start policy of another shape: its file and field are named.
+        ("hidden = [100, 50]", "hidden = [64, 32]\ninit_from = \"p.json\"", &["p.json", "`network`", "policy.init_from", "widths"][..]),
         // Both trained to a NaN cost (exit 1) instead of being refused.
-        ("\nlearning_rate = 0.015", "\nlearning_rate = 1e300", &["t.toml", "optim.learning_rate", "<= 1e1"][..]),
+        ("\nlearning_rate = 0.015", "\nlearning_rate = 1e300", &["t.toml", "optim.learning_rate", "<= 1e1"]),
         ("\nbandwidth = 0.17", "\nbandwidth = 1e300", &["t.toml", "cost.bandwidth", "<= 1e3"]),
         // The contact code used its hull, the intrusion cost the points.
         (
@@ -507,6 +509,14 @@ fn outputs_that_would_replace_inputs_or_each_other_are_refused() {
     c.refused(
         &[RUN[0], RUN[1], "--rrd", "o/../o/report.json"],
         &["--rrd", "the report", "also writes"],
+    );
+    // A report named like the default recording: the report is blamed
+    // (it was --out, which the user never gave).
+    let named = Case::new();
+    named.edit("s.toml", "dir = \"o\"", "dir = \"o\"\nreport = \"bad.rrd\"");
+    named.refused(
+        &RUN,
+        &["s.toml", "output.report", "the recording", "also writes"],
     );
     c.refused(
         &["train", "t.toml", "--policy", "t.toml"],

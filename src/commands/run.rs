@@ -103,7 +103,18 @@ pub fn execute(args: &RunArgs) -> Result<()> {
             out_origin
         };
         crate::io::check_output_file(rrd, origin)?;
-        outputs.push((rrd, origin, format!("the recording {}", rrd.display())));
+        let recording = (
+            rrd.as_path(),
+            origin,
+            format!("the recording {}", rrd.display()),
+        );
+        // The one the user named goes last, so that it is the one refused:
+        // a default recording named like output.report blames the report.
+        if args.rrd.is_some() {
+            outputs.push(recording);
+        } else {
+            outputs.insert(0, recording);
+        }
     }
     crate::io::check_distinct(&run_inputs(&scenario), &outputs)?;
     let mut recorder = open_recorder(&target, &scenario)?;

@@ -242,10 +242,15 @@ fn train_candidate<'a>(
                 .chain(init.network().layers.iter().map(|l| l.outputs))
                 .collect();
             if have != widths {
+                // The start policy's own field: the config only names it.
                 return Err(Error::Invalid {
                     path: path.clone(),
-                    field: "policy.init_from".into(),
-                    expected: format!("a network of widths {widths:?}, found {have:?}"),
+                    field: "network".into(),
+                    expected: format!(
+                        "a network of the widths this training config's policy (its \
+                         policy.init_from) needs, {widths:?} (inputs, policy.hidden, \
+                         controls), found {have:?}"
+                    ),
                 });
             }
             Mlp::from_weights(init.network(), &device)

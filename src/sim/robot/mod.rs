@@ -182,8 +182,12 @@ impl RobotModel {
     pub fn load(path: &Path, params: &RobotParams) -> Result<Self> {
         let text = crate::io::read_to_string(path)?;
         checks::check_xml_depth(&text, path)?;
-        let mut robot = urdf_rs::read_from_string(&text)
-            .map_err(|e| urdf_err(path, format!("does not parse: {e}")))?;
+        let mut robot = urdf_rs::read_from_string(&text).map_err(|e| {
+            urdf_err(
+                path,
+                format!("does not parse as a URDF (XML with one <robot> element): {e}"),
+            )
+        })?;
         let mesh_dir = path.parent().unwrap_or_else(|| Path::new("."));
         let mut model = Self::from_robot(&mut robot, path, mesh_dir, params)?;
         if params.wheel_model == WheelModel::Contact {
