@@ -44,6 +44,13 @@ pub fn signed_area(p: &[[f64; 2]]) -> f64 {
         * 0.5
 }
 
+/// The eigenvalues `(smaller, larger)` of the symmetric 2 × 2 matrix
+/// `[[a, b], [b, d]]` (a covariance: the variances along its axes).
+pub fn symmetric_eigenvalues([[a, b], [_, d]]: [[f64; 2]; 2]) -> (f64, f64) {
+    let (mid, half_gap) = (0.5 * (a + d), (0.25 * (a - d).powi(2) + b * b).sqrt());
+    (mid - half_gap, mid + half_gap)
+}
+
 /// The convex hull of planar points, counter-clockwise (Andrew's monotone
 /// chain), so a stored polygon lists only its corners, in order.
 pub fn convex_hull(mut points: Vec<[f64; 2]>) -> Vec<[f64; 2]> {

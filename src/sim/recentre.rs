@@ -46,9 +46,7 @@ impl Recentring {
         period_s: f64,
     ) -> Self {
         let n = n.max(1) as f64;
-        let [[a, b], [_, d]] = covariance;
-        // The larger eigenvalue of the 2 × 2 covariance.
-        let widest = 0.5 * (a + d) + (0.25 * (a - d).powi(2) + b * b).sqrt();
+        let (_, widest) = crate::geom::symmetric_eigenvalues(covariance);
         // A pack of n footprints at the density of a loose hexagonal
         // packing (0.9) has this radius.
         let packed_radius = (n * footprint_m2 / (0.9 * std::f64::consts::PI)).sqrt();

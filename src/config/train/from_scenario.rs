@@ -249,9 +249,7 @@ impl TrainConfig {
         let mean = f.target.mean_m;
         let std = [c[0][0].sqrt(), c[1][1].sqrt()];
         // The narrowest axis of the target ellipse.
-        let half_trace = 0.5 * (c[0][0] + c[1][1]);
-        let minor_var = half_trace - (0.25 * (c[0][0] - c[1][1]).powi(2) + c[0][1].powi(2)).sqrt();
-        let minor_std = minor_var.max(0.0).sqrt();
+        let minor_std = crate::geom::symmetric_eigenvalues(c).0.max(0.0).sqrt();
         if minor_std < MIN_TARGET_STD_M {
             return Err(fail(
                 "target.covariance_m2",
@@ -287,8 +285,9 @@ impl TrainConfig {
             .sum::<f64>()
             .sqrt();
         let drive_time = corner / v_max + std::f64::consts::PI / w_max;
-        let longest = HORIZON_SHARE_OF_RUN * f.duration_s - RECIPE.hold_s;
-        if drive_time > longest {
+        // The horizon's share of the run: the drive plus the hold.
+        let room = HORIZON_SHARE_OF_RUN * f.duration_s;
+        if drive_time > room - RECIPE.hold_s {
             return Err(fail(
                 "duration_s",
                 format!(
@@ -312,10 +311,9 @@ impl TrainConfig {
         // (the hold as far as the run's duration leaves room).
         let slowness = time_stretch(v_max, w_max);
         let hold_s = (RECIPE.hold_s * slowness)
-            .min(HORIZON_SHARE_OF_RUN * f.duration_s - drive_time)
+            .min(room - drive_time)
             .max(RECIPE.hold_s);
-        let longest = HORIZON_SHARE_OF_RUN * f.duration_s - hold_s;
-        let moving_s = (length / steady).min(longest).max(drive_time);
+        let moving_s = (length / steady).min(room - hold_s).max(drive_time);
         let std_rate = length / moving_s;
         let horizon_s = moving_s + hold_s;
         let alpha = 2.0 * std_rate / s_c;
