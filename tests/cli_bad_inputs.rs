@@ -616,6 +616,14 @@ fn bad_run_lists_are_refused_by_merge() {
         &["sweep", "--merge", "r.json", "--out", "m"],
         &["r.json", "runs[0].physics_m", "1e7"],
     );
+    let mut extra = bad.clone();
+    extra["runs"][0]["physics_m"] = serde_json::json!([0.5]);
+    extra["seed_offset"] = serde_json::json!(5);
+    std::fs::write(c.path("r.json"), serde_json::to_string(&extra).unwrap()).unwrap();
+    c.refused(
+        &["sweep", "--merge", "r.json", "--out", "m"],
+        &["r.json", "unknown field `seed_offset`"],
+    );
     std::fs::write(c.path("r.json"), "{\"format\": 3}").unwrap();
     c.refused(&["sweep", "--merge", "r.json", "--out", "m"], &["r.json"]);
     // 10 values on each of 9 axes: 1e9 variants, refused before any is built.

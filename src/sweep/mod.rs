@@ -253,8 +253,11 @@ pub struct TargetShape {
     pub covariance_m2: [[f64; 2]; 2],
 }
 
-/// The run list a sweep (or a shard of one) writes.
+/// The run list a sweep (or a shard of one) writes. Unknown top-level
+/// fields are refused: a hand-edited or foreign list would otherwise merge
+/// with its extra settings silently dropped.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SweepRuns {
     /// Always [`SWEEP_FORMAT`].
     pub format: String,
