@@ -6,7 +6,7 @@ use super::eval::{final_divergence, TestDraw};
 use super::policy::{MlpWeights, Policy, PolicyFile, PolicyMeta};
 use super::worker::Worker;
 use crate::config::train::{TrainConfig, VALIDATION_SAMPLES};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use std::path::Path;
 use std::sync::mpsc;
 
@@ -84,6 +84,11 @@ impl Validator {
         let worker = Worker::spawn(move || {
             let mut v = Validation::new(&config, &draw);
             for (epoch, network) in receiver {
+                // Ctrl-C stops training at its next epoch: the validations
+                // still queued are not worth waiting for.
+                if crate::interrupt::requested() {
+                    return Err(Error::Interrupted);
+                }
                 v.consider(epoch, network, &meta)?;
             }
             Ok(Validated {
