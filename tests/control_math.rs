@@ -472,9 +472,8 @@ fn a_passing_step_enters_the_obstacle_and_pays_for_every_step_inside() {
 #[test]
 fn target_frame_inputs_turn_with_the_robot_about_the_target() {
     use husky_sim::bench::physics::unicycle_meta;
-    use husky_sim::control::policy::{
-        box_radius, network_inputs, target_in_robot_frame, MlpWeights, Policy, PolicyFile,
-    };
+    use husky_sim::control::features::{box_radius, network_inputs, target_in_robot_frame};
+    use husky_sim::control::policy::{MlpWeights, Policy, PolicyFile};
     let mut meta = unicycle_meta(20.0, 20.0, 44.0);
     meta.target_frame = true;
     meta.target_mean = vec![1.0, -2.0, 0.0];

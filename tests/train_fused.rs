@@ -85,7 +85,7 @@ fn compare(config: &TrainConfig, engine: &mut FusedEngine, seed: u64) -> (f64, f
 /// A freshly initialised network for `config`.
 fn initial_weights(config: &TrainConfig, seed: u64) -> MlpWeights {
     let problem = Problem::new(config).unwrap();
-    let mut widths = vec![husky_sim::control::policy::input_width(&problem.meta)];
+    let mut widths = vec![husky_sim::control::features::input_width(&problem.meta)];
     widths.extend(&config.policy.hidden);
     widths.push(problem.meta.control_dim);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -254,7 +254,7 @@ fn fused_epoch_matches_burn_with_the_running_cost_on_the_controls() {
     config.target.correlation_xy = 0.4;
     let problem = Problem::new(&config).unwrap();
     assert!(problem.meta.target_axis_rad.is_some());
-    assert_eq!(husky_sim::control::policy::input_width(&problem.meta), 6);
+    assert_eq!(husky_sim::control::features::input_width(&problem.meta), 6);
     let (c, g) = compare(&config, &mut FusedEngine::new(), 2);
     eprintln!("husky with the target's axis: cost {c:.1e}, gradient {g:.1e}");
     let (c, g) = compare(&config, &mut FusedEngine::portable(), 3);

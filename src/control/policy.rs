@@ -11,10 +11,7 @@
 //! with [`MlpWeights::from_layers`]; both paths apply [`PolicyMeta`]'s mapping
 //! through the functions below, so they cannot drift apart.
 
-pub use super::features::{
-    box_radius, input_width, network_inputs, state_features, target_frame_scale,
-    target_in_robot_frame, time_input,
-};
+use super::features::{input_width, network_inputs, state_features, time_input};
 use crate::config::train::TrainConfig;
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -96,6 +93,10 @@ pub struct PolicyMeta {
     /// frame, (p, q) = R(−θ)(μ − (x, y)) / [`target_frame_scale`] (state
     /// (x, y, θ); see [`target_in_robot_frame`]), and the [`box_radius`],
     /// instead of the state itself. Default false.
+    ///
+    /// [`target_frame_scale`]: super::features::target_frame_scale
+    /// [`target_in_robot_frame`]: super::features::target_in_robot_frame
+    /// [`box_radius`]: super::features::box_radius
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub target_frame: bool,
     /// With `target_frame`, the major axis of a target that is not round in

@@ -166,7 +166,7 @@ impl Rollout<'_> {
             let x = self.wrap_angles(x);
             (x - row(&m.state_offset, device)) / row(&m.state_scale, device)
         };
-        let t = super::policy::time_input(t_s, m);
+        let t = super::features::time_input(t_s, m);
         let tcol = Tensor::<2>::full([n, 1], t as f32, device);
         let raw = net.forward(Tensor::cat(vec![xn, tcol], 1));
         match &m.control_bounds {
@@ -175,7 +175,7 @@ impl Rollout<'_> {
         }
     }
 
-    /// [`super::policy::network_inputs`] on tensors: cos θ in each angle's
+    /// [`super::features::network_inputs`] on tensors: cos θ in each angle's
     /// column, the other columns scaled, then sin θ of each angle.
     fn cos_sin_features(&self, x: Tensor<2>) -> Tensor<2> {
         let m = &self.meta;
@@ -204,7 +204,7 @@ impl Rollout<'_> {
     /// round, [`super::features::target_axis_inputs`] on tensors: `[M, 3]`
     /// or `[M, 5]`.
     fn target_frame_features(m: &super::policy::PolicyMeta, x: Tensor<2>) -> Tensor<2> {
-        let s = super::policy::target_frame_scale(m) as f32;
+        let s = super::features::target_frame_scale(m) as f32;
         let dx = x
             .clone()
             .narrow(1, 0, 1)

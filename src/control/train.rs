@@ -231,7 +231,7 @@ fn train_candidate<'a>(
     let run_seed = restart_seed(config.seed, restart);
     let mut problem = Problem::with_seed(config, run_seed)?;
     let mut rng = ChaCha8Rng::seed_from_u64(run_seed ^ 0x5eed_0001);
-    let mut widths = vec![super::policy::input_width(&problem.meta)];
+    let mut widths = vec![super::features::input_width(&problem.meta)];
     widths.extend(&config.policy.hidden);
     widths.push(problem.meta.control_dim);
     let mut net = match &config.policy.init_from {

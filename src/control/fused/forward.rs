@@ -25,7 +25,7 @@ impl TargetFrame {
     pub(super) fn of(meta: &crate::control::policy::PolicyMeta) -> Self {
         Self {
             target: [meta.target_mean[0] as f32, meta.target_mean[1] as f32],
-            inv_scale: (1.0 / crate::control::policy::target_frame_scale(meta)) as f32,
+            inv_scale: (1.0 / crate::control::features::target_frame_scale(meta)) as f32,
             boxed: [
                 meta.state_offset[0] as f32,
                 meta.state_offset[1] as f32,

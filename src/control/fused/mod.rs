@@ -436,7 +436,7 @@ impl<'a> Setup<'a> {
         let steps = problem.config.steps();
         let dt_s = problem.config.forward.dt_s;
         let t_in = (0..steps)
-            .map(|k| super::policy::time_input(k as f64 * dt_s, meta) as f32)
+            .map(|k| super::features::time_input(k as f64 * dt_s, meta) as f32)
             .collect();
         let mut low: Vec<f32> = meta.domain_low.iter().map(|&v| v as f32).collect();
         let mut high: Vec<f32> = meta.domain_high.iter().map(|&v| v as f32).collect();
@@ -467,7 +467,7 @@ impl<'a> Setup<'a> {
             })
             .collect();
         assert!(layers.len() >= 2, "the fused epoch needs a hidden layer");
-        let n_in = super::policy::state_features(meta);
+        let n_in = super::features::state_features(meta);
         assert_eq!(layers[0].ni, n_in + 1, "network input width");
         let mut sin_row = vec![None; d];
         if meta.cos_sin_angles {
