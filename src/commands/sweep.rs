@@ -50,9 +50,13 @@ pub fn execute(args: &SweepArgs) -> Result<()> {
     }
     let last_seed = args.first_seed.checked_add(args.seeds - 1).ok_or_else(|| {
         Error::arg(
-            "--seeds",
-            args.seeds,
-            "first_seed + seeds - 1 to fit in 64 bits",
+            "--first-seed",
+            args.first_seed,
+            format!(
+                "--first-seed + --seeds - 1 to fit in 64 bits (at most {} with --seeds {})",
+                u64::MAX - (args.seeds - 1),
+                args.seeds
+            ),
         )
     })?;
     let seeds: Vec<u64> = (args.first_seed..=last_seed).collect();

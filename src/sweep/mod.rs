@@ -54,7 +54,12 @@ impl Axis {
                 toml::from_str::<toml::Table>(&format!("v = {v}"))
                     .ok()
                     .and_then(|mut t| t.remove("v"))
-                    .ok_or_else(|| bad(&format!("{v:?} is not a TOML scalar")))
+                    .ok_or_else(|| {
+                        bad(&format!(
+                            "{v:?} is not a TOML scalar: strings need TOML quotes inside the \
+                             shell's, e.g. --set '{field}=\"{v}\"'"
+                        ))
+                    })
             })
             .collect::<Result<Vec<_>>>()?;
         if values.is_empty() {
@@ -179,6 +184,12 @@ fn with_assignment(e: Error, assignment: &Assignment) -> Error {
         },
         // An unknown or mistyped field that only a --set brought in.
         Error::Parse { path, message } if !assignment.is_empty() => Error::Parse {
+            path,
+            message: format!("{message} (with --set {})", describe(assignment)),
+        },
+        // A policy that does not fit the variant (its robot's limits, its
+        // scales), though it fits the file.
+        Error::Policy { path, message } if !assignment.is_empty() => Error::Policy {
             path,
             message: format!("{message} (with --set {})", describe(assignment)),
         },
