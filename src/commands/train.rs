@@ -384,7 +384,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
                     "training did not reach p_target: on {} fresh test states the divergence is \
                  {:.3}, {:.0} % of the way (log scale) from p_initial's {:.3} to the floor \
                  {:.3}, below the {:.0} % a policy needs to be shipped (mean xy distance \
-                 {:.3}). Training ended {}: change the recipe or the seed",
+                 {:.3}). Training ended {}: {}",
                     s.samples,
                     s.final_divergence,
                     f * 100.0,
@@ -393,6 +393,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
                     MIN_LEARNED_FRACTION * 100.0,
                     s.mean_xy_distance,
                     outcome.stop.describe(config.optim.epochs),
+                    unlearned_hint(&config, scenario.is_some()),
                 ),
             };
             return Err(Error::Runtime(format!(
@@ -427,6 +428,25 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
 }
 
 /// The training log as CSV: epoch, cost, kl_1..kl_N, seconds.
+/// What to try after a policy that did not learn, by where its config came
+/// from.
+fn unlearned_hint(config: &TrainConfig, derived: bool) -> &'static str {
+    match (derived, config.obstacles.is_empty()) {
+        (true, false) => {
+            "the derived recipe trained round the scenario's obstacles from scratch (its \
+             avoidance is off), which it does not learn round large ones; leave the avoidance \
+             on (the default: the policy trains on the free task and the avoidance steers it \
+             round them at run time), or train a config that starts from a free-task policy \
+             (policy.init_from, as scenarios/train_husky_obstacles.toml)"
+        }
+        (true, true) => {
+            "try another --seed, or edit the derived config (husky-sim train --scenario ... \
+             --print-config) and train that"
+        }
+        (false, _) => "change the recipe or the seed",
+    }
+}
+
 fn write_log(path: &Path, log: &[EpochLog]) -> Result<()> {
     let n = log.first().map_or(0, |l| l.per_instance.len());
     let mut text = String::from("epoch,cost");
