@@ -53,7 +53,24 @@ fn bad_flags_exit_2_and_name_the_flag() {
         &["sweep", "s.toml", "--set", "robot..x=1"],
         &["--set", "empty parts"],
     );
+    // A bare word is no TOML string: the message shows the quoting.
+    c.refused(
+        &["sweep", "s.toml", "--set", "policy.after_horizon=stop,hold"],
+        &["--set", "TOML quotes", "policy.after_horizon=\"stop\""],
+    );
     c.refused(&["sweep", "s.toml", "--seeds", "0"], &["--seeds"]);
+    // The seed that overflows is the first one's doing.
+    c.refused(
+        &[
+            "sweep",
+            "s.toml",
+            "--seeds",
+            "2",
+            "--first-seed",
+            "18446744073709551615",
+        ],
+        &["--first-seed", "fit in 64 bits", "18446744073709551614"],
+    );
     c.refused(
         &["sweep", "s.toml", "--seeds", "1000000000000000000"],
         &["--seeds"],
@@ -133,6 +150,10 @@ fn bad_scenarios_name_the_field() {
         ("dir = \"o\"", "dir = \"o\"\nreport = \"../../escaped.json\"", &["s.toml", "output.report"]),
         ("dir = \"o\"", "dir = \"\"", &["s.toml", "output.dir"]),
         ("name = \"bad\"", "name = \"..\"", &["s.toml", "name"]),
+        // A safety layer's default that does not fit a slow control rate
+        // is named as the default, with a value that fits.
+        ("control_rate_hz = 20.0", "control_rate_hz = 2.0", &["s.toml", "avoidance.turn_time_s", "the default 0.25", "e.g. to 0.500"]),
+        ("robot_collisions = false", "robot_collisions = true\n[separation]\nrate_hz = 50.0", &["s.toml", "separation.rate_hz", "at most half the control rate (10 1/s), found 50"]),
         // Rounded up, it simulated a whole 0.05 s.
         ("duration_s = 0.5", "duration_s = 0.026", &["s.toml", "duration_s", "at least one control period"]),
         // Too long for a file name: it failed only when the finished
@@ -207,7 +228,7 @@ fn bad_scenarios_name_the_field() {
         &[
             "s.toml",
             "fleet.min_separation_m",
-            "1.20 m",
+            "1.202 m",
             "robot_collisions",
         ],
     );
@@ -575,7 +596,11 @@ fn bad_sweep_variants_are_refused_before_any_run() {
     );
     c.refused(
         &with("robot.max_speed_mps=2.0,0.1"),
-        &["p.json", "more than robot.max_speed_mps"],
+        &[
+            "p.json",
+            "more than robot.max_speed_mps",
+            "with --set robot.max_speed_mps=0.1",
+        ],
     );
     c.refused(&with("robot.urdf=\"s.toml\""), &["URDF", "s.toml"]);
 }
@@ -668,6 +693,87 @@ fn a_policy_without_a_readable_schedule_runs_with_a_note() {
     let stderr = run(&c);
     assert!(
         stderr.contains(note) && stderr.contains("p.json"),
+        "{stderr}"
+    );
+}
+
+/// A policy aiming elsewhere is refused whatever the success radius (a
+/// radius of 20 m passed one steering 15 m off), and obstacles out of the
+/// robots' height, which every layer would take as walls, are refused.
+#[test]
+fn a_policy_for_another_target_and_obstacles_out_of_reach_are_refused() {
+    let c = Case::new();
+    c.edit("s.toml", "mean_m = [0.0, 0.0]", "mean_m = [15.0, 0.0]")
+        .edit(
+            "s.toml",
+            "success_radius_m = 1.0",
+            "success_radius_m = 20.0",
+        );
+    c.refused(&RUN, &["p.json", "steers to", "15.000 m apart", "0.447 m"]);
+    // Within a metre but two stds off: the old bar (the radius) passed it.
+    let c = Case::new();
+    c.edit("s.toml", "mean_m = [0.0, 0.0]", "mean_m = [0.9, 0.0]");
+    c.refused(&RUN, &["p.json", "steers to", "0.900 m apart"]);
+    for z in ["10.0", "-5.0"] {
+        let c = Case::new();
+        c.edit(
+            "s.toml",
+            "position_m = [3.0, 3.0, 0.5]",
+            &format!("position_m = [3.0, 3.0, {z}]"),
+        );
+        c.refused(
+            &RUN,
+            &["s.toml", "obstacles[0].position_m", "robots' height"],
+        );
+        c.refused(
+            &["train", "--scenario", "s.toml", "--print-config"],
+            &["s.toml", "obstacles[0].position_m", "robots' height"],
+        );
+    }
+}
+
+/// A scenario whose target the policy was not trained for (another
+/// covariance), or whose target mean is closer to an obstacle than a
+/// robot's footprint reaches, runs with a note saying so; the plain
+/// scenario gets neither note.
+#[test]
+fn a_mismatched_or_cramped_target_runs_with_a_note() {
+    let run = |c: &Case| {
+        let out = c.output(&["run", "s.toml", "--no-record", "--quiet"]);
+        let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+        assert_eq!(out.status.code(), Some(0), "{stderr}");
+        stderr
+    };
+    let (covariance, cramped) = (
+        "trained to end with the covariance",
+        "may not be able to stop",
+    );
+    let plain = run(&Case::new());
+    assert!(
+        !plain.contains(covariance) && !plain.contains(cramped),
+        "{plain}"
+    );
+    let c = Case::new();
+    c.edit(
+        "s.toml",
+        "[[0.2, 0.0], [0.0, 0.2]]",
+        "[[1.0, 0.6], [0.6, 0.5]]",
+    );
+    let stderr = run(&c);
+    assert!(
+        stderr.contains(covariance) && stderr.contains("[[0.200, 0.000]"),
+        "{stderr}"
+    );
+    // A ball of 0.5 m whose surface is 0.4 m from the target mean.
+    let c = Case::new();
+    c.edit(
+        "s.toml",
+        "position_m = [3.0, 3.0, 0.5]",
+        "position_m = [0.0, 0.9, 0.5]",
+    );
+    let stderr = run(&c);
+    assert!(
+        stderr.contains(cramped) && stderr.contains("0.400 m from obstacles[0]"),
         "{stderr}"
     );
 }

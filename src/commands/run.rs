@@ -78,6 +78,8 @@ pub fn execute(args: &RunArgs) -> Result<()> {
     let notes = [
         runner::bounds_note(&scenario, commander.policy()),
         runner::reentry_note(&scenario, &commander),
+        runner::target_note(&scenario, commander.policy()),
+        runner::target_reach_note(&setup),
     ];
     for note in notes.into_iter().flatten() {
         eprintln!("husky-sim: note: {note}");

@@ -152,38 +152,53 @@ impl<'a> Validator<'a> {
         }
     }
 
-    /// A time constant of a turn enforced once per control tick must last at
-    /// least one control period, or each tick would overshoot the heading
-    /// error and the turn would oscillate.
-    pub fn at_least_one_period(&self, field: &str, value_s: f64, rate_hz: f64) -> Result<f64> {
-        if value_s * rate_hz >= 1.0 {
-            Ok(value_s)
-        } else {
-            Err(self.fail(
-                field,
-                format!(
-                    "at least one control period (1 / control_rate_hz = {:.3} s), found {value_s}",
-                    1.0 / rate_hz
-                ),
-            ))
+    /// Check a safety layer's `value` of `field` against `control_rate_hz`
+    /// where the layer acts, or where the value is not its `default` (the user
+    /// wrote it). A default of a layer that does not act is never used, and
+    /// refusing it refused valid scenarios (`control_rate_hz = 8` without robot
+    /// collisions failed on `separation.rate_hz`). A default that does not fit
+    /// is named as the default, with the value that would.
+    pub fn fit_control_rate(
+        &self,
+        field: &str,
+        fit: RateFit,
+        layer_active: bool,
+        (value, default): (f64, f64),
+        control_rate_hz: f64,
+    ) -> Result<()> {
+        if !layer_active && value == default {
+            return Ok(());
         }
-    }
-
-    /// A barrier's rate enforced once per control tick may be at most half
-    /// the control rate, or a gap could close by more than half of itself in
-    /// one tick.
-    pub fn at_most_half_rate(&self, field: &str, value_hz: f64, rate_hz: f64) -> Result<f64> {
-        if value_hz <= 0.5 * rate_hz {
-            Ok(value_hz)
-        } else {
-            Err(self.fail(
-                field,
+        let (fits, expected, fitting) = match fit {
+            RateFit::AtLeastOnePeriod => (
+                value * control_rate_hz >= 1.0,
                 format!(
-                    "at most half the control rate ({} 1/s), found {value_hz}",
-                    0.5 * rate_hz
+                    "at least one control period (1 / control_rate_hz = {:.3} s)",
+                    1.0 / control_rate_hz
                 ),
-            ))
+                1.0 / control_rate_hz,
+            ),
+            RateFit::AtMostHalfRate => (
+                value <= 0.5 * control_rate_hz,
+                format!(
+                    "at most half the control rate ({} 1/s)",
+                    0.5 * control_rate_hz
+                ),
+                0.5 * control_rate_hz,
+            ),
+        };
+        if fits {
+            return Ok(());
         }
+        let found = if value == default {
+            format!(
+                "the default {value}, which does not fit control_rate_hz = {control_rate_hz}: \
+                 set {field} (e.g. to {fitting:.3}) or raise control_rate_hz"
+            )
+        } else {
+            format!("{value}")
+        };
+        Err(self.fail(field, format!("{expected}, found {found}")))
     }
 
     /// A count must be at least `min`.
@@ -270,4 +285,16 @@ impl<'a> Validator<'a> {
             Err(self.fail(field, format!("{len} values, found {found}")))
         }
     }
+}
+
+/// How a safety layer's timing must fit the control rate, which enforces it
+/// once per tick.
+#[derive(Debug, Clone, Copy)]
+pub enum RateFit {
+    /// A turn's time constant (s): at least one control period, or each
+    /// tick would overshoot the heading error and the turn would oscillate.
+    AtLeastOnePeriod,
+    /// A barrier's rate (1/s): at most half the control rate, or a gap
+    /// could close by more than half of itself in one tick.
+    AtMostHalfRate,
 }

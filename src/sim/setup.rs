@@ -143,17 +143,67 @@ pub fn check_policy(scenario: &Scenario, policy: &Policy, path: &Path) -> Result
             )));
         }
     }
-    let tm = [m.target_mean[0] * s, m.target_mean[1] * s];
-    let sm = scenario.file.target.mean_m;
+    let (tm, policy_cov) = policy_target_m(scenario, policy);
+    let t = &scenario.file.target;
+    let sm = t.mean_m;
     let gap = (tm[0] - sm[0]).hypot(tm[1] - sm[1]);
-    if gap > scenario.file.target.success_radius_m {
+    // Farther apart than either target's spread along its major axis, the
+    // policy aims at another target, whatever the success radius (a radius
+    // of 20 m passed a policy steering 15 m off).
+    let spread = major_std(policy_cov).max(major_std(t.covariance_m2));
+    if gap > spread {
         return Err(bad(format!(
             "steers to ({:.3}, {:.3}) m, but the scenario's target.mean_m is ({}, {}) ({gap:.3} m \
-             apart, more than target.success_radius_m)",
+             apart, more than the targets' spread along their major axes, {spread:.3} m): train \
+             a policy for this target (husky-sim train --scenario)",
             tm[0], tm[1], sm[0], sm[1]
         )));
     }
     Ok(())
+}
+
+/// The standard deviation along a covariance's major axis.
+fn major_std(covariance: [[f64; 2]; 2]) -> f64 {
+    crate::geom::symmetric_eigenvalues(covariance)
+        .1
+        .max(0.0)
+        .sqrt()
+}
+
+/// The policy's p_target in (x, y), robot metres: its mean and covariance
+/// (the correlation from its stored training config; 0 where that cannot be
+/// read).
+fn policy_target_m(scenario: &Scenario, policy: &Policy) -> ([f64; 2], [[f64; 2]; 2]) {
+    let m = &policy.meta;
+    let s = scenario.file.policy.position_scale;
+    let rho = TrainConfig::from_toml_str(&m.train_config_toml, Path::new("<policy>"))
+        .map_or(0.0, |c| c.target.correlation_xy);
+    let (sx, sy) = (m.target_std[0] * s, m.target_std[1] * s);
+    (
+        [m.target_mean[0] * s, m.target_mean[1] * s],
+        [[sx * sx, rho * sx * sy], [rho * sx * sy, sy * sy]],
+    )
+}
+
+/// A note when the policy was trained for a target covariance other than
+/// the scenario's (by more than a quarter, in the Frobenius norm), else
+/// `None`: the run's distribution figures measure against the scenario's.
+pub fn target_note(scenario: &Scenario, policy: &Policy) -> Option<String> {
+    let (_, p) = policy_target_m(scenario, policy);
+    let s = scenario.file.target.covariance_m2;
+    let norm = |a: [[f64; 2]; 2]| a.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
+    let diff = [
+        [p[0][0] - s[0][0], p[0][1] - s[0][1]],
+        [p[1][0] - s[1][0], p[1][1] - s[1][1]],
+    ];
+    (norm(diff) > 0.25 * norm(s)).then(|| {
+        format!(
+            "the policy was trained to end with the covariance [[{:.3}, {:.3}], [{:.3}, {:.3}]] m², \
+             the scenario's target.covariance_m2 is {s:?} m²: the energy distance and the \
+             reference median measure the robots against the scenario's",
+            p[0][0], p[0][1], p[1][0], p[1][1]
+        )
+    })
 }
 
 /// Draw (or list) the fleet's initial poses `(x m, y m, yaw rad)` from the
@@ -252,6 +302,34 @@ pub struct RunSetup {
     pub scene: SceneInfo,
 }
 
+/// A note when the target mean lies closer to an obstacle than the robot's
+/// footprint radius, so that no robot may be able to stop on it, else
+/// `None`. Not refused: a target against a wall is a legitimate task, but
+/// its success and distances then measure the obstacle as much as the
+/// policy. (`train --scenario` refuses such a target: it cannot train
+/// samples to end where a robot cannot be.)
+pub fn target_reach_note(setup: &RunSetup) -> Option<String> {
+    let f = &setup.scenario.file;
+    if f.obstacles.is_empty() || setup.initial.is_empty() {
+        return None;
+    }
+    let reach = Footprint::of_extent(setup.world.planar_extent(0)).reach();
+    let [x, y] = f.target.mean_m;
+    let (k, d) = f
+        .obstacles
+        .iter()
+        .map(|o| footprint_distance(o, x, y))
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(&b.1))?;
+    (d < reach).then(|| {
+        format!(
+            "target.mean_m ({x}, {y}) is {d:.3} m from obstacles[{k}], less than the robot's \
+             footprint radius ({reach:.2} m): robots may not be able to stop on it, and the \
+             figures then measure the obstacle as much as the policy"
+        )
+    })
+}
+
 /// Robot parameters from a scenario.
 pub fn robot_params(scenario: &Scenario) -> RobotParams {
     RobotParams::of(&scenario.file.robot, &scenario.file.world)
@@ -259,10 +337,11 @@ pub fn robot_params(scenario: &Scenario) -> RobotParams {
 
 /// The radius (m) of the robot's footprint about its base origin: the
 /// farthest corner of its colliders' rectangle seen from above (the Husky:
-/// 0.60 m).
+/// 0.60 m). Refuses, as `run` does, obstacles out of the robots' height.
 pub fn footprint_radius(scenario: &Scenario) -> Result<f64> {
     let mut world = empty_world(scenario)?;
     world.spawn_robot(0.0, 0.0, 0.0)?;
+    check_obstacles_at_robot_height(scenario, &world)?;
     Ok(Footprint::of_extent(world.planar_extent(0)).reach())
 }
 
@@ -305,9 +384,11 @@ fn check_starts_apart(
                 &scenario.path,
                 "fleet.min_separation_m",
                 format!(
-                    "at least {needed:.2} m with world.robot_collisions on (twice the robot's \
+                    "at least {:.3} m with world.robot_collisions on (twice the robot's \
                      footprint radius from its URDF colliders, so that drawn robots never start \
                      inside one another), found {} m",
+                    // Rounded up, so that the value shown passes.
+                    (needed * 1e3).ceil() / 1e3,
                     f.min_separation_m
                 ),
             ));
@@ -332,6 +413,30 @@ fn check_starts_apart(
     Ok(())
 }
 
+/// Refuse an obstacle wholly above the robots or below the ground: the
+/// avoidance, the footprints of `train --scenario` and the target checks
+/// take every obstacle as a wall from the ground up, so one the robots
+/// pass under (or that is buried) would be steered round for nothing.
+fn check_obstacles_at_robot_height(scenario: &Scenario, world: &SimWorld) -> Result<()> {
+    let [lo, hi] = world.vertical_extent(0);
+    let lo = lo.max(0.0);
+    for (k, o) in scenario.file.obstacles.iter().enumerate() {
+        let [bottom, top] = o.vertical_range();
+        if bottom >= hi || top <= lo {
+            return Err(Error::invalid(
+                &scenario.path,
+                format!("obstacles[{k}].position_m"),
+                format!(
+                    "an obstacle that reaches into the robots' height (z from {lo:.3} to {hi:.3} \
+                     m, from the URDF colliders): every obstacle is taken as a wall from the \
+                     ground up; found z from {bottom} to {top} m"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Load the robot model, build the world and place the fleet.
 pub fn build(scenario: &Scenario, seed: u64) -> Result<RunSetup> {
     let initial = initial_poses(scenario, seed)?;
@@ -342,6 +447,9 @@ pub fn build(scenario: &Scenario, seed: u64) -> Result<RunSetup> {
     }
     for p in &initial {
         world.spawn_robot(p[0], p[1], p[2])?;
+    }
+    if !initial.is_empty() {
+        check_obstacles_at_robot_height(scenario, &world)?;
     }
     if scenario.file.world.robot_collisions && initial.len() > 1 {
         let footprint = Footprint::of_extent(world.planar_extent(0));

@@ -418,6 +418,21 @@ impl SimWorld {
         e
     }
 
+    /// The height range `[z_min, z_max]` (m, world frame) of robot `i`'s
+    /// colliders.
+    pub fn vertical_extent(&self, i: usize) -> [f64; 2] {
+        let (part, r) = self.slot(i);
+        let cs = &part.physics.colliders;
+        let mut e = [f64::INFINITY, f64::NEG_INFINITY];
+        for &h in &r.colliders {
+            let c = &cs[h];
+            let aabb = c.shape().compute_aabb(c.position());
+            e[0] = e[0].min(aabb.mins.z as f64);
+            e[1] = e[1].max(aabb.maxs.z as f64);
+        }
+        e
+    }
+
     /// Number of obstacles.
     pub fn obstacle_count(&self) -> usize {
         self.obstacles.len()

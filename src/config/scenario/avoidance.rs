@@ -1,7 +1,7 @@
 //! `[avoidance]`: obstacle avoidance in the policy's stage (see
 //! [`crate::sim::avoidance`]), on by default wherever there are obstacles.
 
-use super::validate::rate_bound_applies;
+use crate::config::RateFit;
 use crate::config::Validator;
 use crate::error::Result;
 use serde::{Deserialize, Serialize};
@@ -65,7 +65,7 @@ impl AvoidanceConfig {
 
     /// Range checks; `control_rate_hz` bounds the turn time and the rate
     /// where the layer is `active` or they are not the defaults (see
-    /// [`super::validate::rate_bound_applies`]).
+    /// [`crate::config::Validator::fit_control_rate`]).
     pub(super) fn validate(&self, v: &Validator, control_rate_hz: f64, active: bool) -> Result<()> {
         v.non_negative("avoidance.margin_m", self.margin_m)?;
         v.positive("avoidance.range_m", self.range_m)?;
@@ -89,12 +89,19 @@ impl AvoidanceConfig {
             }
         }
         let default = Self::default();
-        if rate_bound_applies(active, self.turn_time_s, default.turn_time_s) {
-            v.at_least_one_period("avoidance.turn_time_s", self.turn_time_s, control_rate_hz)?;
-        }
-        if rate_bound_applies(active, self.rate_hz, default.rate_hz) {
-            v.at_most_half_rate("avoidance.rate_hz", self.rate_hz, control_rate_hz)?;
-        }
-        Ok(())
+        v.fit_control_rate(
+            "avoidance.turn_time_s",
+            RateFit::AtLeastOnePeriod,
+            active,
+            (self.turn_time_s, default.turn_time_s),
+            control_rate_hz,
+        )?;
+        v.fit_control_rate(
+            "avoidance.rate_hz",
+            RateFit::AtMostHalfRate,
+            active,
+            (self.rate_hz, default.rate_hz),
+            control_rate_hz,
+        )
     }
 }

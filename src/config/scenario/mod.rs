@@ -329,6 +329,19 @@ impl ObstacleConfig {
         self.footprint().grown(margin)
     }
 
+    /// The height range `[bottom, top]` (m) of the obstacle (its yaw turns
+    /// it about z only).
+    pub fn vertical_range(&self) -> [f64; 2] {
+        let half = match self.shape {
+            ObstacleShape::Ball => self.radius_m,
+            ObstacleShape::Cuboid => self.half_extents_m.map(|h| h[2]),
+            ObstacleShape::Cylinder | ObstacleShape::Prism => self.half_height_m,
+        }
+        .unwrap_or(0.0);
+        let z = self.position_m[2];
+        [z - half, z + half]
+    }
+
     /// The exact ground footprint of a scenario obstacle (a ball counts with
     /// its full radius).
     pub fn footprint(&self) -> ObstacleSpec {

@@ -1,6 +1,7 @@
 //! Range and consistency checks of a scenario: every failure names its field.
 
 use super::*;
+use crate::config::RateFit;
 use crate::geom::MAX_ABS_ANGLE_RAD;
 
 /// Why [`MAX_ABS_ANGLE_RAD`] bounds an angle, for its messages.
@@ -347,17 +348,13 @@ impl ScenarioFile {
         v.positive("safety.lookahead_s", self.safety.lookahead_s)?;
         v.positive("safety.turn_time_s", self.safety.turn_time_s)?;
         let safety_default = SafetyConfig::default();
-        if rate_bound_applies(
+        v.fit_control_rate(
+            "safety.turn_time_s",
+            RateFit::AtLeastOnePeriod,
             self.safety.slide_filter,
-            self.safety.turn_time_s,
-            safety_default.turn_time_s,
-        ) {
-            v.at_least_one_period(
-                "safety.turn_time_s",
-                self.safety.turn_time_s,
-                self.control_rate_hz,
-            )?;
-        }
+            (self.safety.turn_time_s, safety_default.turn_time_s),
+            self.control_rate_hz,
+        )?;
 
         let avoidance_on = self.avoidance.active(!self.obstacles.is_empty());
         self.avoidance
@@ -368,13 +365,13 @@ impl ScenarioFile {
         v.non_negative("separation.margin_m", sep.margin_m)?;
         v.positive("separation.rate_hz", sep.rate_hz)?;
         let separation_on = sep.active(w.robot_collisions);
-        if rate_bound_applies(
+        v.fit_control_rate(
+            "separation.rate_hz",
+            RateFit::AtMostHalfRate,
             separation_on,
-            sep.rate_hz,
-            SeparationConfig::default().rate_hz,
-        ) {
-            v.at_most_half_rate("separation.rate_hz", sep.rate_hz, self.control_rate_hz)?;
-        }
+            (sep.rate_hz, SeparationConfig::default().rate_hz),
+            self.control_rate_hz,
+        )?;
 
         // [target]
         let t = &self.target;
@@ -459,16 +456,6 @@ impl ScenarioFile {
 
         Ok((steps_per_tick as usize, ticks as u64))
     }
-}
-
-/// Whether a safety layer's value must fit the control rate (a turn time of
-/// at least one period, a barrier rate of at most half the rate): where
-/// the layer acts, or where the value is not its default, i.e. the user
-/// wrote it. A default of a layer that does not act is never used, and
-/// refusing it refused valid scenarios (`control_rate_hz = 8` without robot
-/// collisions failed on `separation.rate_hz`).
-pub(super) fn rate_bound_applies(layer_active: bool, value: f64, default: f64) -> bool {
-    layer_active || value != default
 }
 
 /// Range and shape checks of one `[[obstacles]]` entry, naming `field`.
