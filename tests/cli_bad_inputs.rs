@@ -733,9 +733,9 @@ fn a_policy_for_another_target_and_obstacles_out_of_reach_are_refused() {
 }
 
 /// A scenario whose target the policy was not trained for (another
-/// covariance), or whose target mean is closer to an obstacle than a
-/// robot's footprint reaches, runs with a note saying so; the plain
-/// scenario gets neither note.
+/// covariance), whose target mean is closer to an obstacle than a robot's
+/// footprint reaches, or that ends before the policy's horizon, runs with a
+/// note saying so; the plain scenario gets only the last.
 #[test]
 fn a_mismatched_or_cramped_target_runs_with_a_note() {
     let run = |c: &Case| {
@@ -753,6 +753,13 @@ fn a_mismatched_or_cramped_target_runs_with_a_note() {
         !plain.contains(covariance) && !plain.contains(cramped),
         "{plain}"
     );
+    // The case's 0.5 s end long before husky.json's 44 s horizon.
+    let cut = "robots may still be on their way";
+    assert!(plain.contains(cut) && plain.contains("44.0 s"), "{plain}");
+    let c = Case::new();
+    c.edit("s.toml", "duration_s = 0.5", "duration_s = 44.0");
+    let whole = run(&c);
+    assert!(!whole.contains(cut), "{whole}");
     let c = Case::new();
     c.edit(
         "s.toml",

@@ -80,6 +80,7 @@ pub fn execute(args: &RunArgs) -> Result<()> {
         runner::reentry_note(&scenario, &commander),
         runner::target_note(&scenario, commander.policy()),
         runner::target_reach_note(&setup),
+        runner::horizon_note(&scenario, &commander),
     ];
     for note in notes.into_iter().flatten() {
         eprintln!("husky-sim: note: {note}");

@@ -23,8 +23,8 @@
 pub use crate::sim::commander::{Commander, ConstantCommander, PolicyCommander};
 pub use crate::sim::events::TIP_OVER_UP_Z;
 pub use crate::sim::setup::{
-    bounds_note, build, check_policy, initial_poses, prepare, reentry_note, robot_params,
-    target_note, target_reach_note, target_reference_median, RunSetup,
+    bounds_note, build, check_policy, horizon_note, initial_poses, prepare, reentry_note,
+    robot_params, target_note, target_reach_note, target_reference_median, RunSetup,
 };
 
 use crate::config::scenario::{Scenario, WheelModel};

@@ -65,6 +65,21 @@ pub fn reentry_note(scenario: &Scenario, commander: &dyn Commander) -> Option<St
     })
 }
 
+/// A note when the run ends before the policy's horizon (in robot time),
+/// else `None`: its robots may still be on their way, and the figures are
+/// of a journey cut short.
+pub fn horizon_note(scenario: &Scenario, commander: &dyn Commander) -> Option<String> {
+    let horizon = commander.horizon_s()?;
+    let duration = scenario.file.duration_s;
+    (duration < horizon).then(|| {
+        format!(
+            "the run ends at duration_s = {duration} s, before {}'s horizon ({horizon:.1} s: \
+             meta.horizon_s / policy.time_scale): robots may still be on their way",
+            commander.describe()
+        )
+    })
+}
+
 /// Refuse a policy whose metadata does not fit the scenario.
 pub fn check_policy(scenario: &Scenario, policy: &Policy, path: &Path) -> Result<()> {
     let bad = |message: String| Error::Policy {
