@@ -675,22 +675,24 @@ fn bad_run_lists_are_refused_by_merge() {
     );
 }
 
+/// The stderr of a `run` of the case's scenario, which must succeed.
+fn stderr_of_run(c: &Case) -> String {
+    let out = c.output(&["run", "s.toml", "--no-record", "--quiet"]);
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    stderr
+}
+
 /// A policy file whose training config cannot be read still runs, but the
 /// run says that the avoidance's schedule re-entry is off; with a readable
 /// one it says nothing of it.
 #[test]
 fn a_policy_without_a_readable_schedule_runs_with_a_note() {
-    let run = |c: &Case| {
-        let out = c.output(&["run", "s.toml", "--no-record", "--quiet"]);
-        let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-        assert_eq!(out.status.code(), Some(0), "{stderr}");
-        stderr
-    };
     let note = "do not re-enter its schedule";
-    assert!(!run(&Case::new()).contains(note));
+    assert!(!stderr_of_run(&Case::new()).contains(note));
     let c = Case::new();
     c.edit_policy(|v| v["meta"]["train_config_toml"] = serde_json::json!("not toml ["));
-    let stderr = run(&c);
+    let stderr = stderr_of_run(&c);
     assert!(
         stderr.contains(note) && stderr.contains("p.json"),
         "{stderr}"
@@ -738,17 +740,11 @@ fn a_policy_for_another_target_and_obstacles_out_of_reach_are_refused() {
 /// note saying so; the plain scenario gets only the last.
 #[test]
 fn a_mismatched_or_cramped_target_runs_with_a_note() {
-    let run = |c: &Case| {
-        let out = c.output(&["run", "s.toml", "--no-record", "--quiet"]);
-        let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-        assert_eq!(out.status.code(), Some(0), "{stderr}");
-        stderr
-    };
     let (covariance, cramped) = (
         "trained to end with the covariance",
         "may not be able to stop",
     );
-    let plain = run(&Case::new());
+    let plain = stderr_of_run(&Case::new());
     assert!(
         !plain.contains(covariance) && !plain.contains(cramped),
         "{plain}"
@@ -758,7 +754,7 @@ fn a_mismatched_or_cramped_target_runs_with_a_note() {
     assert!(plain.contains(cut) && plain.contains("44.0 s"), "{plain}");
     let c = Case::new();
     c.edit("s.toml", "duration_s = 0.5", "duration_s = 44.0");
-    let whole = run(&c);
+    let whole = stderr_of_run(&c);
     assert!(!whole.contains(cut), "{whole}");
     let c = Case::new();
     c.edit(
@@ -766,7 +762,7 @@ fn a_mismatched_or_cramped_target_runs_with_a_note() {
         "[[0.2, 0.0], [0.0, 0.2]]",
         "[[1.0, 0.6], [0.6, 0.5]]",
     );
-    let stderr = run(&c);
+    let stderr = stderr_of_run(&c);
     assert!(
         stderr.contains(covariance) && stderr.contains("[[0.200, 0.000]"),
         "{stderr}"
@@ -778,7 +774,7 @@ fn a_mismatched_or_cramped_target_runs_with_a_note() {
         "position_m = [3.0, 3.0, 0.5]",
         "position_m = [0.0, 0.9, 0.5]",
     );
-    let stderr = run(&c);
+    let stderr = stderr_of_run(&c);
     assert!(
         stderr.contains(cramped) && stderr.contains("0.400 m from obstacles[0]"),
         "{stderr}"
