@@ -737,7 +737,8 @@ fn a_policy_for_another_target_and_obstacles_out_of_reach_are_refused() {
 /// A scenario whose target the policy was not trained for (another
 /// covariance), whose target mean is closer to an obstacle than a robot's
 /// footprint reaches, or that ends before the policy's horizon, runs with a
-/// note saying so; the plain scenario gets only the last.
+/// note saying so (a sweep, once per variant); the plain scenario gets only
+/// the last.
 #[test]
 fn a_mismatched_or_cramped_target_runs_with_a_note() {
     let (covariance, cramped) = (
@@ -752,29 +753,41 @@ fn a_mismatched_or_cramped_target_runs_with_a_note() {
     // The case's 0.5 s end long before husky.json's 44 s horizon.
     let cut = "robots may still be on their way";
     assert!(plain.contains(cut) && plain.contains("44.0 s"), "{plain}");
-    let c = Case::new();
-    c.edit("s.toml", "duration_s = 0.5", "duration_s = 44.0");
-    let whole = stderr_of_run(&c);
+    let edited = |from: &str, to: &str| {
+        let c = Case::new();
+        c.edit("s.toml", from, to);
+        stderr_of_run(&c)
+    };
+    let whole = edited("duration_s = 0.5", "duration_s = 44.0");
     assert!(!whole.contains(cut), "{whole}");
-    let c = Case::new();
-    c.edit(
+    // A sweep gives each variant's notes once, naming its --set.
+    let out = Case::new().output(&[
+        "sweep",
         "s.toml",
-        "[[0.2, 0.0], [0.0, 0.2]]",
-        "[[1.0, 0.6], [0.6, 0.5]]",
+        "--seeds",
+        "2",
+        "--set",
+        "duration_s=0.5,44.0",
+        "--out",
+        "sw",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    assert_eq!(stderr.matches(cut).count(), 1, "{stderr}");
+    assert!(
+        stderr.contains(&format!("{cut} (with --set duration_s=0.5)")),
+        "{stderr}"
     );
-    let stderr = stderr_of_run(&c);
+    let stderr = edited("[[0.2, 0.0], [0.0, 0.2]]", "[[1.0, 0.6], [0.6, 0.5]]");
     assert!(
         stderr.contains(covariance) && stderr.contains("[[0.200, 0.000]"),
         "{stderr}"
     );
     // A ball of 0.5 m whose surface is 0.4 m from the target mean.
-    let c = Case::new();
-    c.edit(
-        "s.toml",
+    let stderr = edited(
         "position_m = [3.0, 3.0, 0.5]",
         "position_m = [0.0, 0.9, 0.5]",
     );
-    let stderr = stderr_of_run(&c);
     assert!(
         stderr.contains(cramped) && stderr.contains("0.400 m from obstacles[0]"),
         "{stderr}"

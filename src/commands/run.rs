@@ -75,14 +75,7 @@ pub fn execute(args: &RunArgs) -> Result<()> {
         scenario.set_out_dir(dir.clone());
     }
     let (mut setup, mut commander) = runner::prepare(&scenario, args.seed)?;
-    let notes = [
-        runner::bounds_note(&scenario, commander.policy()),
-        runner::reentry_note(&scenario, &commander),
-        runner::target_note(&scenario, commander.policy()),
-        runner::target_reach_note(&setup),
-        runner::horizon_note(&scenario, &commander),
-    ];
-    for note in notes.into_iter().flatten() {
+    for note in runner::notes(&setup, &commander) {
         eprintln!("husky-sim: note: {note}");
     }
     let target = record_target(args, &scenario);

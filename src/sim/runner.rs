@@ -23,7 +23,7 @@
 pub use crate::sim::commander::{Commander, ConstantCommander, PolicyCommander};
 pub use crate::sim::events::TIP_OVER_UP_Z;
 pub use crate::sim::setup::{
-    bounds_note, build, check_policy, horizon_note, initial_poses, prepare, reentry_note,
+    bounds_note, build, check_policy, horizon_note, initial_poses, notes, prepare, reentry_note,
     robot_params, target_note, target_reach_note, target_reference_median, RunSetup,
 };
 

@@ -36,6 +36,22 @@ pub fn bounds_in_robot_units(scenario: &Scenario, policy: &Policy) -> Option<[f6
     Some([b[0] * p.position_scale * p.time_scale, b[1] * p.time_scale])
 }
 
+/// Everything worth telling before a run that is not wrong enough to refuse:
+/// the notes below, in order.
+pub fn notes(setup: &RunSetup, commander: &PolicyCommander) -> Vec<String> {
+    let scenario = &setup.scenario;
+    [
+        bounds_note(scenario, commander.policy()),
+        reentry_note(scenario, commander),
+        target_note(scenario, commander.policy()),
+        target_reach_note(setup),
+        horizon_note(scenario, commander),
+    ]
+    .into_iter()
+    .flatten()
+    .collect()
+}
+
 /// A note when the policy's bounds stay below the robot's limits (the robot
 /// can follow it, but never uses its full speed), else `None`.
 pub fn bounds_note(scenario: &Scenario, policy: &Policy) -> Option<String> {

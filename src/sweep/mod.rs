@@ -8,17 +8,20 @@
 //! always computed from the run list, so a merged table equals the table of an
 //! unsharded sweep.
 
+mod axes;
 mod merge;
 mod table;
 
 pub use crate::report::{DistanceStats, DriveStats};
 use crate::report::{PackingReport, RobotDrive};
+pub use axes::{run_count, scenario_with, variants, Assignment, Axis, MAX_RUNS};
+use axes::{set_suffix, with_assignment};
 pub use merge::merge;
 pub use table::{describe, table, table_csv, table_text, VariantRow};
 
-use crate::config::scenario::{Scenario, ScenarioFile, WheelModel};
+use crate::config::scenario::{Scenario, WheelModel};
 use crate::error::{Error, Result};
-use crate::sim::runner::{prepare, run_loop, RunOptions};
+use crate::sim::runner::{notes, prepare, run_loop, RunOptions};
 use crate::sim::setup::initial_poses;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -28,174 +31,10 @@ use std::sync::Mutex;
 /// File format tag of a sweep's run list.
 pub const SWEEP_FORMAT: &str = "husky-sim-sweep-runs";
 
-/// One `--set path=v1,v2,…`: a dotted scenario field and the values to try.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Axis {
-    /// Dotted path into the scenario, e.g. `robot.wheel_friction`.
-    pub field: String,
-    /// Values, as TOML scalars.
-    pub values: Vec<toml::Value>,
-}
-
-impl Axis {
-    /// Parse `field=v1,v2,…`; values are TOML scalars (numbers, booleans,
-    /// quoted strings).
-    pub fn parse(spec: &str) -> Result<Self> {
-        let bad = |why: &str| Error::arg("--set", spec, format!("field=v1,v2,... ({why})"));
-        let (field, values) = spec.split_once('=').ok_or_else(|| bad("no `=`"))?;
-        let field = field.trim();
-        if field.split('.').any(str::is_empty) {
-            return Err(bad("a dotted field name without empty parts"));
-        }
-        let values = values
-            .split(',')
-            .map(|v| {
-                let v = v.trim();
-                toml::from_str::<toml::Table>(&format!("v = {v}"))
-                    .ok()
-                    .and_then(|mut t| t.remove("v"))
-                    .ok_or_else(|| {
-                        bad(&format!(
-                            "{v:?} is not a TOML scalar: strings need TOML quotes inside the \
-                             shell's, e.g. --set '{field}=\"{v}\"'"
-                        ))
-                    })
-            })
-            .collect::<Result<Vec<_>>>()?;
-        if values.is_empty() {
-            return Err(bad("no values"));
-        }
-        if let Some(v) = values
-            .iter()
-            .enumerate()
-            .find_map(|(i, v)| values[..i].contains(v).then_some(v))
-        {
-            return Err(bad(&format!("{v} is listed twice")));
-        }
-        // The seed comes from --seeds / --first-seed, the outputs from --out:
-        // a sweep over these would not do what it says.
-        if field == "seed" || field == "name" || field == "output" || field.starts_with("output.") {
-            return Err(bad(&format!(
-                "`{field}` cannot be swept (seeds: --seeds, --first-seed; outputs: --out)"
-            )));
-        }
-        Ok(Self {
-            field: field.to_string(),
-            values,
-        })
-    }
-}
-
-/// Set a dotted field of a TOML document; the field must already exist or its
-/// parent table must (so a typo is refused, not silently added).
-fn set_field(doc: &mut toml::Table, field: &str, value: toml::Value, path: &Path) -> Result<()> {
-    let mut parts: Vec<&str> = field.split('.').collect();
-    let last = parts.pop().expect("split yields one part");
-    let mut table = doc;
-    for p in &parts {
-        table = table
-            .entry(p.to_string())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
-            .as_table_mut()
-            .ok_or_else(|| Error::invalid(path, field, format!("`{p}` to be a table")))?;
-    }
-    if let Some(old) = table.get(last) {
-        if std::mem::discriminant(old) != std::mem::discriminant(&value)
-            && !(old.is_float() && value.is_integer())
-        {
-            return Err(Error::invalid(
-                path,
-                field,
-                format!("a value of the same type as {old} (got {value})"),
-            ));
-        }
-    }
-    let value = match (table.get(last), value) {
-        (Some(old), toml::Value::Integer(i)) if old.is_float() => toml::Value::Float(i as f64),
-        (_, v) => v,
-    };
-    table.insert(last.to_string(), value);
-    Ok(())
-}
-
-/// Most runs of one sweep (variants × seeds, and of a run list read back):
-/// the run list is held in memory and every combination of the axes is
-/// built before the first run, so the count is checked first (10 values on
-/// each of 9 axes, 1e9 variants, hung a `--merge`).
-pub const MAX_RUNS: usize = 1_000_000;
-
-/// The number of runs (variants × `seeds`) of a sweep over `axes`, counted
-/// without building them; `None` beyond [`MAX_RUNS`].
-pub fn run_count(axes: &[Axis], seeds: usize) -> Option<usize> {
-    axes.iter()
-        .try_fold(seeds, |n, a| n.checked_mul(a.values.len()))
-        .filter(|&n| n <= MAX_RUNS)
-}
-
-/// One variant: a value per axis.
-pub type Assignment = Vec<(String, toml::Value)>;
-
-/// Every combination of the axes' values (one empty assignment without axes).
-pub fn variants(axes: &[Axis]) -> Vec<Assignment> {
-    let mut out: Vec<Assignment> = vec![Vec::new()];
-    for axis in axes {
-        out = out
-            .into_iter()
-            .flat_map(|a| {
-                axis.values.iter().map(move |v| {
-                    let mut b = a.clone();
-                    b.push((axis.field.clone(), v.clone()));
-                    b
-                })
-            })
-            .collect();
-    }
-    out
-}
-
 /// The largest final distance a run list may hold: a run's world is
 /// bounded by 1e5 m (scenario validation), so anything beyond is corrupt
 /// (1e308 overflowed the tables' means to inf and hung the plot).
 const MAX_DISTANCE_M: f64 = 1e7;
-
-/// A scenario with an assignment applied (validated like a file).
-pub fn scenario_with(path: &Path, assignment: &Assignment) -> Result<Scenario> {
-    let text = crate::io::read_to_string(path)?;
-    let mut doc = crate::config::parse_toml(&text, path)?;
-    for (field, value) in assignment {
-        set_field(&mut doc, field, value.clone(), path)?;
-    }
-    crate::config::from_table(doc, path)
-        .and_then(|file: ScenarioFile| Scenario::from_file(file, path))
-        .map_err(|e| with_assignment(e, assignment))
-}
-
-/// Say which `--set` made a scenario bad (the file alone may be fine).
-fn with_assignment(e: Error, assignment: &Assignment) -> Error {
-    match e {
-        Error::Invalid {
-            path,
-            field,
-            expected,
-        } if !assignment.is_empty() => Error::Invalid {
-            path,
-            field,
-            expected: format!("{expected} (with --set {})", describe(assignment)),
-        },
-        // An unknown or mistyped field that only a --set brought in.
-        Error::Parse { path, message } if !assignment.is_empty() => Error::Parse {
-            path,
-            message: format!("{message} (with --set {})", describe(assignment)),
-        },
-        // A policy that does not fit the variant (its robot's limits, its
-        // scales), though it fits the file.
-        Error::Policy { path, message } if !assignment.is_empty() => Error::Policy {
-            path,
-            message: format!("{message} (with --set {})", describe(assignment)),
-        },
-        e => e,
-    }
-}
 
 /// The outcome of one run of a sweep.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -435,7 +274,8 @@ pub fn run_sweep(
     let mine: Vec<usize> = (0..total)
         .filter(|i| i % shard.count == shard.index)
         .collect();
-    check_runs(&scenarios, seeds, &mine)
+    let suffixes: Vec<String> = variants.iter().map(set_suffix).collect();
+    check_runs(&scenarios, &suffixes, seeds, &mine)
         .map_err(|(variant, e)| with_assignment(e, &variants[variant]))?;
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
@@ -515,7 +355,15 @@ pub fn run_sweep(
 /// first seed, by building the world as the run will), and the start poses
 /// of every seed. A bad variant is then bad input, refused with the message
 /// `run` gives, before the first run, instead of a failed run midway.
-fn check_runs(scenarios: &[Scenario], seeds: &[u64], mine: &[usize]) -> Result<(), (usize, Error)> {
+///
+/// The notes `run` would give are printed once per variant, followed by
+/// `suffixes[variant]` (which `--set` made it).
+fn check_runs(
+    scenarios: &[Scenario],
+    suffixes: &[String],
+    seeds: &[u64],
+    mine: &[usize],
+) -> Result<(), (usize, Error)> {
     let mut prepared = vec![false; scenarios.len()];
     for &index in mine {
         let (variant, seed) = (index / seeds.len(), seeds[index % seeds.len()]);
@@ -525,7 +373,11 @@ fn check_runs(scenarios: &[Scenario], seeds: &[u64], mine: &[usize]) -> Result<(
         let checked = if std::mem::replace(&mut prepared[variant], true) {
             initial_poses(&scenarios[variant], seed).map(|_| ())
         } else {
-            prepare(&scenarios[variant], Some(seed)).map(|_| ())
+            prepare(&scenarios[variant], Some(seed)).map(|(setup, commander)| {
+                for note in notes(&setup, &commander) {
+                    eprintln!("husky-sim: note: {note}{}", suffixes[variant]);
+                }
+            })
         };
         checked.map_err(|e| (variant, e))?;
     }
