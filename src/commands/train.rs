@@ -427,7 +427,6 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
     Ok(())
 }
 
-/// The training log as CSV: epoch, cost, kl_1..kl_N, seconds.
 /// What to try after a policy that did not learn, by where its config came
 /// from.
 fn unlearned_hint(config: &TrainConfig, derived: bool) -> &'static str {
@@ -447,6 +446,7 @@ fn unlearned_hint(config: &TrainConfig, derived: bool) -> &'static str {
     }
 }
 
+/// The training log as CSV: epoch, cost, kl_1..kl_N, seconds.
 fn write_log(path: &Path, log: &[EpochLog]) -> Result<()> {
     let n = log.first().map_or(0, |l| l.per_instance.len());
     let mut text = String::from("epoch,cost");

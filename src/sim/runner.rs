@@ -39,7 +39,7 @@ use crate::sim::events::EventDetector;
 use crate::sim::observe::{RobotFrame, RunEvent, RunObserver, TickFrame, UnicycleState};
 use crate::sim::reentry::ScheduleReentry;
 use crate::sim::safety::SlideFilter;
-use crate::sim::separation::{Footprint, SeparationFilter, EXACT_MOTION_CLOSING_MPS};
+use crate::sim::separation::{SeparationFilter, EXACT_MOTION_CLOSING_MPS};
 use crate::sim::world::SimWorld;
 use std::path::Path;
 use std::time::Instant;
@@ -212,7 +212,7 @@ fn run_inner(
             ObstacleAvoidance::new(
                 &sc.file.avoidance,
                 &sc.file.obstacles,
-                Footprint::of_extent(world.planar_extent(0)).reach(),
+                world.footprint(0).reach(),
                 target,
                 drive.max_speed_mps,
                 rows,
@@ -231,7 +231,7 @@ fn run_inner(
     let mut separation = (n > 0 && sc.file.separation.active(robots_collide)).then(|| {
         let layer = SeparationFilter::new(
             &sc.file.separation,
-            Footprint::of_extent(world.planar_extent(0)),
+            world.footprint(0),
             [drive.max_speed_mps, drive.max_yaw_rate_rps],
             period,
             target,

@@ -106,8 +106,9 @@ pub fn check_policy(scenario: &Scenario, policy: &Policy, path: &Path) -> Result
     // An unreadable stored config only costs the schedule re-entry (see
     // `reentry_note`); a readable one that contradicts the metadata means
     // an edited file, which eval refuses too.
-    if let Ok(config) = TrainConfig::from_toml_str(&m.train_config_toml, path) {
-        policy.check_stored_config(&config, path)?;
+    let stored = TrainConfig::from_toml_str(&m.train_config_toml, path).ok();
+    if let Some(config) = &stored {
+        policy.check_stored_config(config, path)?;
     }
     if m.system != "unicycle" {
         return Err(bad(format!(
@@ -174,7 +175,7 @@ pub fn check_policy(scenario: &Scenario, policy: &Policy, path: &Path) -> Result
             )));
         }
     }
-    let (tm, policy_cov) = policy_target_m(scenario, policy);
+    let (tm, policy_cov) = policy_target_m(scenario, policy, stored.as_ref());
     let t = &scenario.file.target;
     let sm = t.mean_m;
     let gap = (tm[0] - sm[0]).hypot(tm[1] - sm[1]);
@@ -202,13 +203,16 @@ fn major_std(covariance: [[f64; 2]; 2]) -> f64 {
 }
 
 /// The policy's p_target in (x, y), robot metres: its mean and covariance
-/// (the correlation from its stored training config; 0 where that cannot be
-/// read).
-fn policy_target_m(scenario: &Scenario, policy: &Policy) -> ([f64; 2], [[f64; 2]; 2]) {
+/// (the correlation from its `stored` training config; 0 where that cannot
+/// be read).
+fn policy_target_m(
+    scenario: &Scenario,
+    policy: &Policy,
+    stored: Option<&TrainConfig>,
+) -> ([f64; 2], [[f64; 2]; 2]) {
     let m = &policy.meta;
     let s = scenario.file.policy.position_scale;
-    let rho = TrainConfig::from_toml_str(&m.train_config_toml, Path::new("<policy>"))
-        .map_or(0.0, |c| c.target.correlation_xy);
+    let rho = stored.map_or(0.0, |c| c.target.correlation_xy);
     let (sx, sy) = (m.target_std[0] * s, m.target_std[1] * s);
     (
         [m.target_mean[0] * s, m.target_mean[1] * s],
@@ -220,7 +224,8 @@ fn policy_target_m(scenario: &Scenario, policy: &Policy) -> ([f64; 2], [[f64; 2]
 /// the scenario's (by more than a quarter, in the Frobenius norm), else
 /// `None`: the run's distribution figures measure against the scenario's.
 pub fn target_note(scenario: &Scenario, policy: &Policy) -> Option<String> {
-    let (_, p) = policy_target_m(scenario, policy);
+    let stored = TrainConfig::from_toml_str(&policy.meta.train_config_toml, Path::new("<policy>"));
+    let (_, p) = policy_target_m(scenario, policy, stored.as_ref().ok());
     let s = scenario.file.target.covariance_m2;
     let norm = |a: [[f64; 2]; 2]| a.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
     let diff = [
@@ -344,7 +349,7 @@ pub fn target_reach_note(setup: &RunSetup) -> Option<String> {
     if f.obstacles.is_empty() || setup.initial.is_empty() {
         return None;
     }
-    let reach = Footprint::of_extent(setup.world.planar_extent(0)).reach();
+    let reach = setup.world.footprint(0).reach();
     let [x, y] = f.target.mean_m;
     let (k, d) = f
         .obstacles
@@ -373,7 +378,7 @@ pub fn footprint_radius(scenario: &Scenario) -> Result<f64> {
     let mut world = empty_world(scenario)?;
     world.spawn_robot(0.0, 0.0, 0.0)?;
     check_obstacles_at_robot_height(scenario, &world)?;
-    Ok(Footprint::of_extent(world.planar_extent(0)).reach())
+    Ok(world.footprint(0).reach())
 }
 
 /// The scenario's world with its robot model loaded, without obstacles or robots.
@@ -483,7 +488,7 @@ pub fn build(scenario: &Scenario, seed: u64) -> Result<RunSetup> {
         check_obstacles_at_robot_height(scenario, &world)?;
     }
     if scenario.file.world.robot_collisions && initial.len() > 1 {
-        let footprint = Footprint::of_extent(world.planar_extent(0));
+        let footprint = world.footprint(0);
         check_starts_apart(scenario, &footprint, &initial)?;
     }
     let name = world.model.name.clone();

@@ -418,6 +418,12 @@ impl SimWorld {
         e
     }
 
+    /// Robot `i`'s footprint: its [`Self::planar_extent`] as the rectangle
+    /// the separation layer, the avoidance and the start checks use.
+    pub fn footprint(&self, i: usize) -> crate::sim::separation::Footprint {
+        crate::sim::separation::Footprint::of_extent(self.planar_extent(i))
+    }
+
     /// The height range `[z_min, z_max]` (m, world frame) of robot `i`'s
     /// colliders.
     pub fn vertical_extent(&self, i: usize) -> [f64; 2] {
