@@ -5,6 +5,7 @@
 //!   over or touches another, the fleet packs around the target;
 //! - with the separation layer off, the same robots do collide (the layer is
 //!   what keeps them apart);
+//! - a fleet that can collide queues along a wall and drives round it;
 //! - a fleet from one side packs about the target, not beside it (the
 //!   slots, `policy.after_horizon = "pack"`, and the re-centring after
 //!   the horizon, `"recentre"`);
@@ -234,6 +235,31 @@ fn a_packed_fleet_goes_round_obstacles_to_its_slots() {
     assert!(r.robots.iter().all(|x| x.schedule_reentries == 0));
     assert!(max_distance(&r) <= 7.0, "{:?}", r.fleet.physics);
     assert!(r.fleet.physics.median_m <= 4.5, "{:?}", r.fleet.physics);
+}
+
+/// wall.toml with robot collisions on (the default, and with it the
+/// separation layer): 16 robots queue along the wall to drive round its
+/// ends. Over seeds 1-4, 3 of 64 robots ended more than 5 m out, none
+/// touching another; when the later robot in fleet order always gave way,
+/// the leader of a queue backed off into the robots behind it and 26 of 64
+/// were left behind the wall, 4 robots touching (seeds 1-8: 12 of 128
+/// against 43; docs/fleets.md).
+#[test]
+fn a_fleet_with_collisions_queues_round_a_wall() {
+    let scenario = with("wall.toml", &[("world.robot_collisions", true.into())]);
+    let mut left_behind = 0;
+    for seed in 1..=4 {
+        let r = run(&scenario, seed);
+        println!("seed {seed}: {}", r.summary());
+        assert_eq!(r.fleet.robots_tipped_over, 0, "seed {seed}");
+        assert_eq!(r.fleet.interaction.robots_touching_robots, 0, "seed {seed}");
+        assert!(r.fleet.interaction.robots_separated > 0, "seed {seed}");
+        left_behind += r.robots.iter().filter(|x| x.final_distance_m > 5.0).count();
+    }
+    assert!(
+        left_behind <= 8,
+        "{left_behind} of 64 robots ended over 5 m out"
+    );
 }
 
 /// The distance of a fleet's final centroid to the target mean (m).

@@ -77,10 +77,13 @@
 //! ahead (docs/fleets.md has the figures).
 
 mod footprint;
+mod manoeuvres;
 mod qp;
 
 pub use footprint::Footprint;
 use footprint::Placed;
+pub(crate) use manoeuvres::outward_sense;
+use manoeuvres::{back_off_command, driving_sense, slide_command, slide_sense, start_yielding};
 use qp::{closest_feasible, solve, HalfPlane};
 
 use crate::config::scenario::SeparationConfig;
@@ -297,16 +300,18 @@ impl SeparationFilter {
                     constraints[i].len() > before_i,
                     constraints[j].len() > before_j,
                 );
+                let gives_way = self.gives_way(i, j, states, controls);
                 if grew_i || grew_j {
-                    yields[i.max(j)] = true;
+                    yields[gives_way] = true;
                 }
                 neighbours_stuck[i] &= !grew_i || stuck_before[j];
                 neighbours_stuck[j] &= !grew_j || stuck_before[i];
+                let has_way = i + j - gives_way;
                 if (grew_i || grew_j)
-                    && controls[2 * i.min(j)].abs() > BLOCKED_MIN_COMMAND * self.limits[0]
+                    && controls[2 * has_way].abs() > BLOCKED_MIN_COMMAND * self.limits[0]
                     && self.abreast(&states[3 * i..], &states[3 * j..])
                 {
-                    alongside[i.max(j)] = true;
+                    alongside[gives_way] = true;
                 }
                 inward_blocker[i] |=
                     grew_i && self.in_the_way(i, &states[3 * i..], &states[3 * j..]);
@@ -439,9 +444,32 @@ impl SeparationFilter {
     fn in_the_way(&self, row: usize, s: &[f64], other: &[f64]) -> bool {
         let goal = self.goals.get(row).copied().unwrap_or(self.target);
         let to_target = [goal[0] - s[0], goal[1] - s[1]];
-        let to_other = [other[0] - s[0], other[1] - s[1]];
-        let dot = to_target[0] * to_other[0] + to_target[1] * to_other[1];
-        dot > 0.5 * to_target[0].hypot(to_target[1]) * to_other[0].hypot(to_other[1])
+        within_cone(to_target, [other[0] - s[0], other[1] - s[1]])
+    }
+
+    /// Which of robots `i` and `j`, which constrain each other, gives way:
+    /// the one that drives towards the other while the other does not (the
+    /// robot behind in a queue, the one that merges into a lane), else the
+    /// later in fleet order. With fleet order alone, the leader of a queue
+    /// along a wall that came later in the fleet backed off into the robots
+    /// behind it, and they jammed (wall.toml with robot collisions:
+    /// docs/fleets.md).
+    fn gives_way(&self, i: usize, j: usize, states: &[f64], controls: &[f64]) -> usize {
+        let heads_for = |a: usize, b: usize| {
+            let (s, other) = (&states[3 * a..], &states[3 * b..]);
+            let v = controls[2 * a];
+            let (sin, cos) = s[2].sin_cos();
+            v.abs() > BLOCKED_MIN_COMMAND * self.limits[0]
+                && within_cone(
+                    [v.signum() * cos, v.signum() * sin],
+                    [other[0] - s[0], other[1] - s[1]],
+                )
+        };
+        match (heads_for(i, j), heads_for(j, i)) {
+            (true, false) => i,
+            (false, true) => j,
+            _ => i.max(j),
+        }
     }
 
     /// Whether robots at `s` and `other` (x, y, θ, …) drive alongside each
@@ -489,111 +517,14 @@ impl SeparationFilter {
     }
 }
 
+/// Whether `b` lies within 60° of the direction `a`.
+fn within_cone(a: [f64; 2], b: [f64; 2]) -> bool {
+    a[0] * b[0] + a[1] * b[1] > 0.5 * a[0].hypot(a[1]) * b[0].hypot(b[1])
+}
+
 /// The whole control ticks in `seconds` (at least one) at `period_s`.
 pub(crate) fn ticks_in(seconds: f64, period_s: f64) -> u32 {
     (seconds / period_s).round().max(1.0) as u32
-}
-
-/// +1 for a command `u0` that drives forwards (or stands), −1 backwards.
-fn driving_sense(u0: [f64; 2]) -> f64 {
-    if u0[0] < 0.0 {
-        -1.0
-    } else {
-        1.0
-    }
-}
-
-/// +1 where driving forwards takes a robot at `s` (x, y, θ) away from
-/// `target`, −1 where reversing does.
-pub(crate) fn outward_sense(s: &[f64], target: [f64; 2]) -> f64 {
-    let outward = [s[0] - target[0], s[1] - target[1]];
-    if outward[0] * s[2].cos() + outward[1] * s[2].sin() >= 0.0 {
-        1.0
-    } else {
-        -1.0
-    }
-}
-
-/// Start a robot yielding for `yield_ticks`: backing off against the sense
-/// its command `u0` drives in, keeping its turn; the command of the first
-/// tick. A robot `first` in fleet order (it yields only after standing
-/// still) drives on straight instead where it can: the later one of its
-/// pair backs off, and the two come apart instead of backing off together.
-fn start_yielding(
-    backing: &mut (u32, f64),
-    yield_ticks: u32,
-    u0: [f64; 2],
-    cons: &[HalfPlane],
-    closing_mps: f64,
-    first: bool,
-) -> [f64; 2] {
-    let sense = driving_sense(u0);
-    if first {
-        let on = back_off_command(-sense, u0, cons, closing_mps);
-        if on[0] * sense >= 0.5 * YIELD_SPEED {
-            *backing = (yield_ticks, -sense);
-            return on;
-        }
-    }
-    *backing = (yield_ticks, sense);
-    back_off_command(sense, u0, cons, closing_mps)
-}
-
-/// The command of a robot backing off against `sense`: at `YIELD_SPEED`,
-/// keeping the turn of its command `u0` where the constraints allow it;
-/// straight back where they allow only that. Two robots alongside inside the
-/// margin may only not close in, which leaves them a thin wedge of commands
-/// about pure translation (any turn swings a corner into the other), and
-/// the nearest point of it to a turning command is standing still: such a
-/// pair stood side by side for ever (docs/fleets.md).
-fn back_off_command(sense: f64, u0: [f64; 2], cons: &[HalfPlane], closing_mps: f64) -> [f64; 2] {
-    let turning = solve([-sense * YIELD_SPEED, u0[1]], cons, closing_mps);
-    if turning[0].abs() >= 0.5 * YIELD_SPEED {
-        return turning;
-    }
-    let straight = solve([-sense * YIELD_SPEED, 0.0], cons, closing_mps);
-    if straight[0].abs() > turning[0].abs() {
-        straight
-    } else {
-        turning
-    }
-}
-
-/// Which way round `target` row `row` of `states` slides (+1
-/// counterclockwise): towards the crowd's thin side, the one of the two
-/// sectors about the target within [`THIN_SIDE_SECTOR_RAD`] of the robot's
-/// bearing that holds fewer robots (a crowd forms on the side its robots
-/// came from, and its rim is nearest the target where the fewest lie).
-/// Counterclockwise on a tie.
-fn slide_sense(states: &[f64], row: usize, target: [f64; 2]) -> f64 {
-    let bearing = |k: usize| (states[3 * k + 1] - target[1]).atan2(states[3 * k] - target[0]);
-    let own = bearing(row);
-    // Robots in the counterclockwise sector minus those in the clockwise one.
-    let balance: i64 = (0..states.len() / 3)
-        .filter(|&k| k != row)
-        .map(|k| crate::geom::wrap_angle(bearing(k) - own))
-        .filter(|d| d.abs() <= THIN_SIDE_SECTOR_RAD)
-        .map(|d| if d > 0.0 { 1 } else { -1 })
-        .sum();
-    if balance > 0 {
-        -1.0
-    } else {
-        1.0
-    }
-}
-
-/// The command (in units of the limits) that slides a robot at `s`
-/// (x, y, θ) round the crowd about `target`: heading along the circle about
-/// it in `sense` (+1 counterclockwise, to the right of a robot facing the
-/// target), a little inwards, at `SLIDE_SPEED`.
-fn slide_command(s: &[f64], target: [f64; 2], sense: f64) -> [f64; 2] {
-    let inward = [target[0] - s[0], target[1] - s[1]];
-    let r = inward[0].hypot(inward[1]).max(1e-9);
-    let (ix, iy) = (inward[0] / r, inward[1] / r);
-    let (tx, ty) = (sense * iy, -sense * ix);
-    let heading = (ty + SLIDE_INWARD * iy).atan2(tx + SLIDE_INWARD * ix);
-    let (forward, error) = crate::geom::steer_onto(heading, s[2], SLIDE_SPEED);
-    [forward, (SLIDE_TURN_GAIN * error).clamp(-1.0, 1.0)]
 }
 
 #[cfg(test)]
