@@ -45,9 +45,11 @@
 //! along what blocks it: the right-hand rule,
 //! the same for every robot, so they pass each other and flow round a
 //! crowd until they find room. Where no turn is free (two robots alongside:
-//! either turn swings a corner into the other), the one later in fleet
-//! order backs off for a second, which makes room for the earlier one to
-//! turn; where it cannot (pinned from behind), the earlier one yields
+//! either turn swings a corner into the other), the one that gives way
+//! backs off for a second, which makes room for the other to turn: the one
+//! driving towards the other while the other does not (the robot behind in
+//! a queue, the one that merges), else the later in fleet order. Where it
+//! cannot (pinned from behind), the other one yields
 //! once both have stood still for two seconds: it drives on straight where
 //! it can, else backs off. A pair inside the margin may
 //! only not close in, which leaves little more than driving straight: a
@@ -72,9 +74,9 @@
 //! slide, until a turn is free.
 //!
 //! Two robots that meet alongside, nearly parallel, hold each other's turn
-//! and would drive on in lockstep; the later one in fleet order waits while
-//! its turn is held and its way ahead is free, so the earlier one draws
-//! ahead (docs/fleets.md has the figures).
+//! and would drive on in lockstep; the one that gives way waits while its
+//! turn is held and its way ahead is free, so the other draws ahead
+//! (docs/fleets.md has the figures).
 
 mod footprint;
 mod manoeuvres;
@@ -415,9 +417,9 @@ impl SeparationFilter {
             // Two robots that meet alongside, nearly parallel, hold each
             // other's turn (either turn swings a corner into the other) and
             // drive on in lockstep, as far as the crowd (fleet64 seed 6: 10 m
-            // so, then jammed 9 m out). The later one in fleet order waits
+            // so, then jammed 9 m out). The one that gives way waits
             // where its turn is held and its way ahead is free, so the
-            // earlier one draws ahead and both can turn.
+            // other draws ahead and both can turn.
             let turn_held = u0[1].abs() > BLOCKED_MIN_COMMAND
                 && (u[1] - u0[1]).abs() > 0.5 * u0[1].abs()
                 && u0[0].abs() > BLOCKED_MIN_COMMAND;
