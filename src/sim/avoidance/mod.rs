@@ -77,7 +77,8 @@ pub enum AvoidMode {
     /// Following the band's boundary.
     Following {
         /// +1: along the counter-clockwise tangent of the outward normal
-        /// (the obstacle on the robot's right); −1: the other way.
+        /// (counter-clockwise round the obstacle, which is then on the
+        /// robot's left); −1: the other way.
         sense: f64,
         /// Distance to the target when the follow began (m).
         hit_distance: f64,

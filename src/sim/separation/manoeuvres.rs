@@ -28,9 +28,10 @@ pub(crate) fn outward_sense(s: &[f64], target: [f64; 2]) -> f64 {
 
 /// Start a robot yielding for `yield_ticks`: backing off against the sense
 /// its command `u0` drives in, keeping its turn; the command of the first
-/// tick. A robot `first` in fleet order (it yields only after standing
-/// still) drives on straight instead where it can: the later one of its
-/// pair backs off, and the two come apart instead of backing off together.
+/// tick. A robot `first`, which gives way to none of its neighbours (it
+/// yields only after standing still), drives on straight instead where it
+/// can: the one that gives way to it backs off, and the two come apart
+/// instead of backing off together.
 pub(super) fn start_yielding(
     backing: &mut (u32, f64),
     yield_ticks: u32,

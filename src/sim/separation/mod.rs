@@ -106,8 +106,8 @@ const YIELD_S: f64 = 1.0;
 /// the same way and pass (the right-hand rule of traffic).
 const DEADLOCK_TURN: f64 = 0.5;
 
-/// How long (s) a blocked robot that comes first in fleet order, and every
-/// robot that constrains it, stand still before it yields.
+/// How long (s) a blocked robot that gives way to none of the robots that
+/// constrain it, and every one of them, stand still before it yields.
 const STALL_S: f64 = 2.0;
 
 /// How long (s) a blocked robot slides round the crowd before its policy
@@ -166,8 +166,9 @@ pub struct SeparationFilter {
     slide_ticks: u32,
     /// Control ticks between the starts of two back-outs of one robot.
     back_out_every_ticks: u32,
-    /// Control ticks a blocked robot that comes first in fleet order, and
-    /// every robot that constrains it, stand still before it yields.
+    /// Control ticks a blocked robot that gives way to none of the robots
+    /// that constrain it, and every one of them, stand still before it
+    /// yields.
     stall_ticks: u32,
     /// How fast (m/s) a gap may close where no command keeps every
     /// constraint (0: not at all).
@@ -270,7 +271,8 @@ impl SeparationFilter {
         let mut order: Vec<usize> = (0..rows).collect();
         order.sort_by(|&a, &b| states[3 * a].total_cmp(&states[3 * b]).then(a.cmp(&b)));
         let mut constraints: Vec<Vec<HalfPlane>> = vec![Vec::new(); rows];
-        // Whether a robot earlier in the fleet constrains this one.
+        // Whether this robot gives way to one that constrains it
+        // ([`Self::gives_way`]).
         let mut yields = vec![false; rows];
         // Whether a robot nearer the target constrains this one.
         let mut inward_blocker = vec![false; rows];
@@ -282,7 +284,7 @@ impl SeparationFilter {
             .map(|r| r.stalled >= self.stall_ticks)
             .collect();
         let mut neighbours_stuck = vec![true; rows];
-        // Whether a robot earlier in the fleet drives alongside this one
+        // Whether a robot this one gives way to drives alongside it
         // (waiting for a parked one to draw ahead would be for ever).
         let mut alongside = vec![false; rows];
         for (k, &i) in order.iter().enumerate() {
@@ -302,19 +304,18 @@ impl SeparationFilter {
                     constraints[i].len() > before_i,
                     constraints[j].len() > before_j,
                 );
-                let gives_way = self.gives_way(i, j, states, controls);
                 if grew_i || grew_j {
+                    let gives_way = self.gives_way(i, j, states, controls);
                     yields[gives_way] = true;
+                    let has_way = i + j - gives_way;
+                    if controls[2 * has_way].abs() > BLOCKED_MIN_COMMAND * self.limits[0]
+                        && self.abreast(&states[3 * i..], &states[3 * j..])
+                    {
+                        alongside[gives_way] = true;
+                    }
                 }
                 neighbours_stuck[i] &= !grew_i || stuck_before[j];
                 neighbours_stuck[j] &= !grew_j || stuck_before[i];
-                let has_way = i + j - gives_way;
-                if (grew_i || grew_j)
-                    && controls[2 * has_way].abs() > BLOCKED_MIN_COMMAND * self.limits[0]
-                    && self.abreast(&states[3 * i..], &states[3 * j..])
-                {
-                    alongside[gives_way] = true;
-                }
                 inward_blocker[i] |=
                     grew_i && self.in_the_way(i, &states[3 * i..], &states[3 * j..]);
                 inward_blocker[j] |=
@@ -347,10 +348,11 @@ impl SeparationFilter {
             let asked = u0[0].hypot(u0[1]);
             let change = (u[0] - u0[0]).hypot(u[1] - u0[1]);
             let blocked = asked > BLOCKED_MIN_COMMAND && change > 0.5 * asked;
-            // Yields where no turn is free: the later robot of a pair at
-            // once; the earlier one when it and every robot that constrains
-            // it have stood still for `STALL_S` (the later one may have no
-            // way back, pinned by others or by a parked robot).
+            // Yields where no turn is free: the robot of a pair that gives
+            // way at once; the other when it and every robot that
+            // constrains it have stood still for `STALL_S` (the one that
+            // gives way may have no way back, pinned by others or by a
+            // parked robot).
             let must_yield = yields[row] || (stuck_before[row] && neighbours_stuck[row]);
             if blocked && inward_blocker[row] && backing.0 == 0 && sliding.0 == 0 {
                 *sliding = (self.slide_ticks, slide_sense(states, row, self.target));
@@ -408,9 +410,9 @@ impl SeparationFilter {
                     u = t;
                 } else if must_yield {
                     // No turn is free (alongside another robot, either turn
-                    // swings a corner into it): the later robot in fleet
-                    // order backs off for `YIELD_S` and makes room for the
-                    // earlier one.
+                    // swings a corner into it): the robot that gives way
+                    // backs off for `YIELD_S` and makes room for the
+                    // other.
                     u = yield_now(backing);
                 }
             }
