@@ -242,7 +242,7 @@ fn a_packed_fleet_goes_round_obstacles_to_its_slots() {
 /// ends. Over seeds 1-4, 3 of 64 robots ended more than 5 m out, none
 /// touching another; when the later robot in fleet order always gave way,
 /// the leader of a queue backed off into the robots behind it and 26 of 64
-/// were left behind the wall, 4 robots touching (seeds 1-8: 12 of 128
+/// were left behind the wall, 4 robots touching (seeds 1-8: 11 of 128
 /// against 43; docs/fleets.md).
 #[test]
 fn a_fleet_with_collisions_queues_round_a_wall() {

@@ -46,9 +46,10 @@
 //! the same for every robot, so they pass each other and flow round a
 //! crowd until they find room. Where no turn is free (two robots alongside:
 //! either turn swings a corner into the other), the one that gives way
-//! backs off for a second, which makes room for the other to turn: the one
-//! driving towards the other while the other does not (the robot behind in
-//! a queue, the one that merges), else the later in fleet order. Where it
+//! backs off for a second, which makes room for the other to turn: where
+//! one of them follows an obstacle's boundary, the one driving towards the
+//! other while the other does not (the robot behind in a queue, the one
+//! that merges into the lane), else the later in fleet order. Where it
 //! cannot (pinned from behind), the other one yields
 //! once both have stood still for two seconds: it drives on straight where
 //! it can, else backs off. A pair inside the margin may
@@ -175,6 +176,8 @@ pub struct SeparationFilter {
     relaxed_closing_mps: f64,
     /// Each row's own goal, where robots have one (their slots).
     goals: Vec<[f64; 2]>,
+    /// Per row: whether the obstacle avoidance sends it along a boundary.
+    detouring: Vec<bool>,
 }
 
 /// What one robot of the layer is in the middle of, carried from tick to
@@ -237,6 +240,7 @@ impl SeparationFilter {
             stall_ticks: ticks_in(STALL_S, period_s),
             relaxed_closing_mps: 0.0,
             goals: Vec::new(),
+            detouring: Vec::new(),
         }
     }
 
@@ -258,6 +262,13 @@ impl SeparationFilter {
     pub fn set_goals(&mut self, goals: &[[f64; 2]]) {
         self.goals.clear();
         self.goals.extend_from_slice(goals);
+    }
+
+    /// Mark the rows the obstacle avoidance sends along a boundary (which
+    /// decides who gives way: [`Self::gives_way`]).
+    pub fn set_detouring(&mut self, rows: impl IntoIterator<Item = bool>) {
+        self.detouring.clear();
+        self.detouring.extend(rows);
     }
 
     /// Filter the commands (`controls`, rows × (v, ω), already within the
@@ -451,13 +462,16 @@ impl SeparationFilter {
         within_cone(to_target, [other[0] - s[0], other[1] - s[1]])
     }
 
-    /// Which of robots `i` and `j`, which constrain each other, gives way:
+    /// Which of robots `i` and `j`, which constrain each other, gives way.
+    /// Along a boundary (one of them follows one, [`Self::set_detouring`]):
     /// the one that drives towards the other while the other does not (the
-    /// robot behind in a queue, the one that merges into a lane), else the
-    /// later in fleet order. With fleet order alone, the leader of a queue
-    /// along a wall that came later in the fleet backed off into the robots
-    /// behind it, and they jammed (wall.toml with robot collisions:
-    /// docs/fleets.md).
+    /// robot behind in a queue, the one that merges into the lane). With
+    /// fleet order there, the leader of a queue along a wall that came
+    /// later in the fleet backed off into the robots behind it, and they
+    /// jammed (wall.toml with robot collisions: docs/fleets.md). Elsewhere,
+    /// and head-on or apart, the later in fleet order: on open ground the
+    /// rule moved which pack-rim deadlocks formed, not how many (fleet64
+    /// and its one-sided copy, 88 seeds: 81 within 6 m against 83).
     fn gives_way(&self, i: usize, j: usize, states: &[f64], controls: &[f64]) -> usize {
         let heads_for = |a: usize, b: usize| {
             let (s, other) = (&states[3 * a..], &states[3 * b..]);
@@ -469,6 +483,10 @@ impl SeparationFilter {
                     [other[0] - s[0], other[1] - s[1]],
                 )
         };
+        let along_boundary = |a: usize| self.detouring.get(a).copied().unwrap_or(false);
+        if !(along_boundary(i) || along_boundary(j)) {
+            return i.max(j);
+        }
         match (heads_for(i, j), heads_for(j, i)) {
             (true, false) => i,
             (false, true) => j,

@@ -444,12 +444,19 @@ fn a_robot_pinned_in_a_pocket_backs_out_at_the_start_of_its_slide() {
 
 #[test]
 fn the_robot_driving_into_another_gives_way() {
-    let f = filter();
+    let mut f = filter();
     let ahead = [1.0, 0.0, 1.0, 0.0];
+    // On open ground: fleet order.
+    let queue = [-1.15, 0.0, 0.0, 0.0, 0.0, 0.0];
+    assert_eq!(f.gives_way(0, 1, &queue, &ahead), 1);
+    // One of them follows a boundary.
+    f.set_detouring([true, false]);
     // A queue along +x: the one behind gives way, whichever comes first
     // in the fleet.
-    let queue = [-1.15, 0.0, 0.0, 0.0, 0.0, 0.0];
     assert_eq!(f.gives_way(0, 1, &queue, &ahead), 0);
+    // A robot arriving at a parked one gives way, even before it in the
+    // fleet.
+    assert_eq!(f.gives_way(0, 1, &queue, &[1.0, 0.0, 0.0, 0.0]), 0);
     let queue = [0.0, 0.0, 0.0, -1.15, 0.0, 0.0];
     assert_eq!(f.gives_way(0, 1, &queue, &ahead), 1);
     // Reversing into the robot behind is driving into it.
@@ -457,9 +464,10 @@ fn the_robot_driving_into_another_gives_way() {
     // Robot 1, to the front left of robot 0's lane, merges into it.
     let merge = [0.0, 0.0, 0.0, 0.3, 1.0, -1.9];
     assert_eq!(f.gives_way(0, 1, &merge, &ahead), 1);
-    // A robot arriving at a parked one gives way, even before it in the
-    // fleet.
-    assert_eq!(f.gives_way(0, 1, &queue, &[0.0, 0.0, 1.0, 0.0]), 1);
+    // Either may be the one along the boundary.
+    f.set_detouring([false, true]);
+    assert_eq!(f.gives_way(0, 1, &merge, &ahead), 1);
+    assert_eq!(f.gives_way(0, 1, &queue, &ahead), 1);
     // Head-on, or apart: the later in fleet order.
     let head_on = [0.0, 0.0, 0.0, 1.15, 0.0, std::f64::consts::PI];
     assert_eq!(f.gives_way(0, 1, &head_on, &ahead), 1);
