@@ -264,8 +264,10 @@ impl SeparationFilter {
         self.goals.extend_from_slice(goals);
     }
 
-    /// Mark the rows the obstacle avoidance sends along a boundary (which
-    /// decides who gives way: [`Self::gives_way`]).
+    /// Mark the rows the obstacle avoidance sends along a boundary: of two
+    /// robots that block each other where one of them does, the one that
+    /// drives towards the other gives way (elsewhere the later in fleet
+    /// order).
     pub fn set_detouring(&mut self, rows: impl IntoIterator<Item = bool>) {
         self.detouring.clear();
         self.detouring.extend(rows);
