@@ -385,8 +385,8 @@ fn run_inner(
             }
             // Along a boundary, the robot behind gives way.
             if let Some(a) = &avoidance {
-                robot_layer.set_detouring((0..n).map(|row| a.holds_clock(row)));
-                twin_layer.set_detouring((n..rows).map(|row| a.holds_clock(row)));
+                robot_layer.set_following((0..n).map(|row| a.follows_boundary(row)));
+                twin_layer.set_following((n..rows).map(|row| a.follows_boundary(row)));
             }
             robot_layer.apply(robot_states, robot_controls, robot_flags);
             twin_layer.apply(twin_states, twin_controls, twin_flags);

@@ -167,6 +167,11 @@ impl ObstacleAvoidance {
     /// keep to its schedule; a detour must not use up the time the field
     /// gives a robot to reach the target.
     pub fn holds_clock(&self, row: usize) -> bool {
+        self.follows_boundary(row)
+    }
+
+    /// Whether robot `row` follows the band's boundary.
+    pub fn follows_boundary(&self, row: usize) -> bool {
         matches!(self.modes[row], AvoidMode::Following { .. })
     }
 

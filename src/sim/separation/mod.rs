@@ -176,8 +176,9 @@ pub struct SeparationFilter {
     relaxed_closing_mps: f64,
     /// Each row's own goal, where robots have one (their slots).
     goals: Vec<[f64; 2]>,
-    /// Per row: whether the obstacle avoidance sends it along a boundary.
-    detouring: Vec<bool>,
+    /// Per row: whether it follows an obstacle's boundary (the avoidance's
+    /// mode).
+    following: Vec<bool>,
 }
 
 /// What one robot of the layer is in the middle of, carried from tick to
@@ -240,7 +241,7 @@ impl SeparationFilter {
             stall_ticks: ticks_in(STALL_S, period_s),
             relaxed_closing_mps: 0.0,
             goals: Vec::new(),
-            detouring: Vec::new(),
+            following: Vec::new(),
         }
     }
 
@@ -264,13 +265,13 @@ impl SeparationFilter {
         self.goals.extend_from_slice(goals);
     }
 
-    /// Mark the rows the obstacle avoidance sends along a boundary: of two
+    /// Mark the rows that follow an obstacle's boundary: of two
     /// robots that block each other where one of them does, the one that
     /// drives towards the other gives way (elsewhere the later in fleet
     /// order).
-    pub fn set_detouring(&mut self, rows: impl IntoIterator<Item = bool>) {
-        self.detouring.clear();
-        self.detouring.extend(rows);
+    pub fn set_following(&mut self, rows: impl IntoIterator<Item = bool>) {
+        self.following.clear();
+        self.following.extend(rows);
     }
 
     /// Filter the commands (`controls`, rows × (v, ω), already within the
@@ -465,7 +466,7 @@ impl SeparationFilter {
     }
 
     /// Which of robots `i` and `j`, which constrain each other, gives way.
-    /// Along a boundary (one of them follows one, [`Self::set_detouring`]):
+    /// Along a boundary (one of them follows one, [`Self::set_following`]):
     /// the one that drives towards the other while the other does not (the
     /// robot behind in a queue, the one that merges into the lane). With
     /// fleet order there, the leader of a queue along a wall that came
@@ -475,6 +476,10 @@ impl SeparationFilter {
     /// rule moved which pack-rim deadlocks formed, not how many (fleet64
     /// and its one-sided copy, 88 seeds: 81 within 6 m against 83).
     fn gives_way(&self, i: usize, j: usize, states: &[f64], controls: &[f64]) -> usize {
+        let following = |a: usize| self.following.get(a).copied().unwrap_or(false);
+        if !(following(i) || following(j)) {
+            return i.max(j);
+        }
         let heads_for = |a: usize, b: usize| {
             let (s, other) = (&states[3 * a..], &states[3 * b..]);
             let v = controls[2 * a];
@@ -485,10 +490,6 @@ impl SeparationFilter {
                     [other[0] - s[0], other[1] - s[1]],
                 )
         };
-        let along_boundary = |a: usize| self.detouring.get(a).copied().unwrap_or(false);
-        if !(along_boundary(i) || along_boundary(j)) {
-            return i.max(j);
-        }
         match (heads_for(i, j), heads_for(j, i)) {
             (true, false) => i,
             (false, true) => j,

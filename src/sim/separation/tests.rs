@@ -450,7 +450,7 @@ fn the_robot_driving_into_another_gives_way() {
     let queue = [-1.15, 0.0, 0.0, 0.0, 0.0, 0.0];
     assert_eq!(f.gives_way(0, 1, &queue, &ahead), 1);
     // One of them follows a boundary.
-    f.set_detouring([true, false]);
+    f.set_following([true, false]);
     // A queue along +x: the one behind gives way, whichever comes first
     // in the fleet.
     assert_eq!(f.gives_way(0, 1, &queue, &ahead), 0);
@@ -465,7 +465,7 @@ fn the_robot_driving_into_another_gives_way() {
     let merge = [0.0, 0.0, 0.0, 0.3, 1.0, -1.9];
     assert_eq!(f.gives_way(0, 1, &merge, &ahead), 1);
     // Either may be the one along the boundary.
-    f.set_detouring([false, true]);
+    f.set_following([false, true]);
     assert_eq!(f.gives_way(0, 1, &merge, &ahead), 1);
     assert_eq!(f.gives_way(0, 1, &queue, &ahead), 1);
     // Head-on, or apart: the later in fleet order.
