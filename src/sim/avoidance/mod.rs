@@ -16,13 +16,14 @@
 //! - **Barrier**: the approach speed towards the band is at most
 //!   `rate_hz` · D, so D never reaches 0 on the unicycle (Ames et al.).
 //! - **Boundary following** (Bug2, Lumelsky and Stepanov, 1987): a robot
-//!   blocked near the band while the target lies behind it follows the
-//!   band's boundary in one sense (the one its motion already had) until it
-//!   is nearer the target than where it started following and the target is
-//!   on the free side. That is what gets a robot out of a pocket (a concave
-//!   corner, the inside of a U), where the modulation alone would hold it.
-//!   The sense is the one whose way round is shorter, probed along the
-//!   band's contour from where the follow begins (the layer knows the
+//!   blocked near the band (its target behind the band and out of sight)
+//!   follows the band's boundary in one sense until it is nearer the target
+//!   than where it started following and no longer blocked: the target on
+//!   the free side, or the straight way to it clear of the band, as through
+//!   a gap between two obstacles. That is what gets a robot out of a pocket
+//!   (a concave corner, the inside of a U), where the modulation alone would
+//!   hold it. The sense is the one whose way round is shorter, probed along
+//!   the band's contour from where the follow begins (the layer knows the
 //!   layout: the probe asks where each way would let the robot leave); where
 //!   neither way leaves within the probe's reach, the one that turns towards
 //!   the target.
@@ -59,6 +60,13 @@ const FOLLOW_SPEED: f64 = 0.8;
 /// inside a band, where the barrier stops all but outward motion, stood
 /// still so for 40 s.
 const RELEASE_OUTWARD: f64 = 0.2;
+
+/// The least distance to the band (m) a straight way to the goal keeps for
+/// the goal to count as in sight: a robot on it is kept outside by the
+/// barrier, so a small margin suffices.
+const CLEAR_WAY_MARGIN_M: f64 = 0.05;
+/// The most sphere-tracing steps of a straight way's check.
+const CLEAR_WAY_STEPS: usize = 64;
 
 /// Step of the contour probe that picks a follow's sense (m).
 const PROBE_STEP_M: f64 = 0.25;
@@ -230,8 +238,6 @@ impl ObstacleAvoidance {
         } else {
             [0.0, 0.0]
         };
-        // The target lies beyond the band (its direction enters it).
-        let target_behind = dot(target_dir, n) < 0.0;
         let tangent = [-n[1], n[0]];
 
         if let AvoidMode::Following {
@@ -265,7 +271,10 @@ impl ObstacleAvoidance {
                 dot(travel, tangent)
             };
             let sense = if side >= 0.0 { 1.0 } else { -1.0 };
-            if d < c.follow_within_m && target_behind && target_distance > FOLLOW_BEYOND_M {
+            if d < c.follow_within_m
+                && target_distance > FOLLOW_BEYOND_M
+                && self.blocked([x, y], n, goal)
+            {
                 // The shorter way round; where the probe finds none and
                 // the band is met again near where the last follow ended,
                 // the same way round (else a robot that the policy turns
@@ -318,12 +327,45 @@ impl ObstacleAvoidance {
     }
 
     /// Whether a follow that began `hit_distance` from `goal` may end at
-    /// `p`, where the band's outward normal is `n`: nearer the goal, with
-    /// the goal on the free side.
+    /// `p`, where the band's outward normal is `n`: nearer the goal, and
+    /// not [`Self::blocked`] from it.
     fn may_leave(&self, p: [f64; 2], n: [f64; 2], hit_distance: f64, goal: [f64; 2]) -> bool {
-        let to_target = [goal[0] - p[0], goal[1] - p[1]];
-        let distance = to_target[0].hypot(to_target[1]);
-        distance < hit_distance - LEAVE_PROGRESS_M && (distance < 1e-9 || dot(to_target, n) >= 0.0)
+        let distance = (goal[0] - p[0]).hypot(goal[1] - p[1]);
+        distance < hit_distance - LEAVE_PROGRESS_M && !self.blocked(p, n, goal)
+    }
+
+    /// Whether the band stands between `p` (outward normal `n`) and `goal`:
+    /// the goal lies beyond the band's local tangent and the straight way
+    /// to it meets the band. The second test matters at a gap: there the
+    /// normal points across the gap, so the goal beyond the gap looks
+    /// "behind" by the normal alone and a follow went on past the gap.
+    fn blocked(&self, p: [f64; 2], n: [f64; 2], goal: [f64; 2]) -> bool {
+        let to_goal = [goal[0] - p[0], goal[1] - p[1]];
+        dot(to_goal, n) < 0.0 && !self.clear_way(p, goal)
+    }
+
+    /// Whether the segment from `p` to `goal` stays outside the band, by
+    /// sphere tracing the distance field (exact for every footprint, so a
+    /// step of D never crosses the band). A way that grazes the band so
+    /// closely that [`CLEAR_WAY_STEPS`] do not cover it counts as blocked.
+    fn clear_way(&self, p: [f64; 2], goal: [f64; 2]) -> bool {
+        let length = (goal[0] - p[0]).hypot(goal[1] - p[1]);
+        if length < 1e-9 {
+            return true;
+        }
+        let dir = [(goal[0] - p[0]) / length, (goal[1] - p[1]) / length];
+        let mut t = 0.0;
+        for _ in 0..CLEAR_WAY_STEPS {
+            let d = self.distance(p[0] + t * dir[0], p[1] + t * dir[1]);
+            if d <= CLEAR_WAY_MARGIN_M {
+                return false;
+            }
+            t += d;
+            if t >= length {
+                return true;
+            }
+        }
+        false
     }
 
     /// The sense (+1 or −1, as [`AvoidMode::Following`]) in which a follow

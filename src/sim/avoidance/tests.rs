@@ -261,3 +261,53 @@ fn a_follow_goes_the_shorter_way_round() {
         d.final_distance
     );
 }
+
+/// A doorway: two walls in a line with a 3 m gap above the target. A robot
+/// that meets the wall beside the gap follows it to the gap and leaves the
+/// boundary there, where the way to the target is clear, instead of going
+/// on round the wall's far end: in a gap the band's normal points across
+/// the gap, so by the normal alone the target stayed "behind" the band.
+#[test]
+fn a_follow_leaves_through_a_gap() {
+    let door = [
+        "shape = \"cuboid\"\nhalf_extents_m = [6.0, 0.4, 0.5]\nposition_m = [-7.5, 6.0, 0.5]",
+        "shape = \"cuboid\"\nhalf_extents_m = [6.0, 0.4, 0.5]\nposition_m = [7.5, 6.0, 0.5]",
+    ];
+    // The Husky's half diagonal (0.57 m) and the default margin leave the
+    // centres a corridor 0.66 m wide.
+    let mut a = ObstacleAvoidance::new(
+        &AvoidanceConfig::default(),
+        &obstacles(&door),
+        0.57,
+        [0.0, 0.0],
+        1.0,
+        1,
+    )
+    .unwrap();
+    for start in [[4.0, 12.0, -1.8], [-6.0, 11.0, -1.2]] {
+        let mut p = start;
+        let mut farthest_x: f64 = 0.0;
+        let mut closest = f64::INFINITY;
+        let mut follows = 0;
+        for _ in 0..(25.0 / DT) as usize {
+            let (v, w) = go_to_target(p);
+            let cmd = a.apply(0, p, v, w);
+            follows += u32::from(a.follows_boundary(0));
+            p = unicycle_step(p, cmd.v.clamp(-1.0, 1.0), cmd.omega.clamp(-2.0, 2.0), DT);
+            farthest_x = farthest_x.max(p[0].abs());
+            closest = closest.min(a.distance(p[0], p[1]));
+        }
+        assert!(follows > 0, "from {start:?}: never followed the wall");
+        assert!(
+            closest >= 0.0,
+            "from {start:?}: entered the band ({closest:.3} m)"
+        );
+        // The way round a far end (x = 14.7 m) is about 30 m: not in 25 s.
+        assert!(
+            farthest_x < 7.0,
+            "from {start:?}: went out to x = {farthest_x:.1} m"
+        );
+        let d = p[0].hypot(p[1]);
+        assert!(d < 0.2, "from {start:?}: ended {d:.2} m out");
+    }
+}
