@@ -90,6 +90,9 @@ pub enum AvoidMode {
         sense: f64,
         /// Distance to the target when the follow began (m).
         hit_distance: f64,
+        /// The part of the band whose boundary it follows: footprints whose
+        /// contours `follow_distance_m` outside them meet.
+        component: usize,
     },
 }
 
@@ -108,6 +111,13 @@ pub struct Avoided {
 #[derive(Debug, Clone)]
 pub struct ObstacleAvoidance {
     band: Vec<ObstacleSpec>,
+    /// Per footprint of the band: which part of it the footprint belongs
+    /// to. Footprints whose contours `follow_distance_m` outside them meet
+    /// form one part, whose boundary a follow traces; the contours of two
+    /// footprints with a narrower gap between them than twice that distance
+    /// do not meet, and a follow that reached such a gap (a doorway) jumped
+    /// to the other footprint's contour and went on along it.
+    component: Vec<usize>,
     config: AvoidanceConfig,
     /// Per robot: where it is driving (the target, or its slot when the
     /// fleet is packed: [`Self::set_goals`]).
@@ -139,15 +149,17 @@ impl ObstacleAvoidance {
         // An obstacle near the target is grown less, so that the target
         // stays `TARGET_CLEARANCE_M` outside the band (else no robot could
         // reach it, and one following the band would circle for ever).
-        let band = obstacles
+        let band: Vec<ObstacleSpec> = obstacles
             .iter()
             .map(|o| {
                 let target_gap = o.footprint().signed_distance(target[0], target[1]);
                 o.grown_footprint(grow.min(target_gap - TARGET_CLEARANCE_M).max(0.0))
             })
             .collect();
+        let component = components(&band, 2.0 * config.follow_distance_m);
         Some(Self {
             band,
+            component,
             config: config.clone(),
             goals: vec![target; rows],
             max_speed,
@@ -191,17 +203,36 @@ impl ObstacleAvoidance {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// The distance (m) from (x, y) to the band's part `component`.
+    fn distance_to(&self, component: usize, x: f64, y: f64) -> f64 {
+        self.band
+            .iter()
+            .zip(&self.component)
+            .filter(|(_, &c)| c == component)
+            .map(|(s, _)| s.signed_distance(x, y))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// The part of the band nearest (x, y).
+    fn nearest_component(&self, x: f64, y: f64) -> usize {
+        let (nearest, _) = self
+            .band
+            .iter()
+            .enumerate()
+            .map(|(k, s)| (k, s.signed_distance(x, y)))
+            .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+        self.component[nearest]
+    }
+
     /// The band's outward unit normal at (x, y): the distance's gradient
     /// (where two footprints meet, the nearer one's).
     fn normal(&self, x: f64, y: f64) -> [f64; 2] {
-        let h = GRADIENT_STEP_M;
-        let gx = self.distance(x + h, y) - self.distance(x - h, y);
-        let gy = self.distance(x, y + h) - self.distance(x, y - h);
-        let len = gx.hypot(gy);
-        if len < 1e-12 {
-            return [0.0, 0.0];
-        }
-        [gx / len, gy / len]
+        gradient(|x, y| self.distance(x, y), x, y)
+    }
+
+    /// The outward unit normal of the band's part `component` at (x, y).
+    fn normal_to(&self, component: usize, x: f64, y: f64) -> [f64; 2] {
+        gradient(|x, y| self.distance_to(component, x, y), x, y)
     }
 
     /// The command for robot `row` at `(x, y, θ)`, which the policy (after
@@ -219,7 +250,9 @@ impl ObstacleAvoidance {
         // Out of range (most robots, most ticks): nothing more to compute.
         match self.modes[row] {
             AvoidMode::Free if d >= c.range_m || v.abs() < STILL_MPS => return unchanged,
-            AvoidMode::Following { sense, .. } if d > c.range_m => {
+            AvoidMode::Following {
+                sense, component, ..
+            } if self.distance_to(component, x, y) > c.range_m => {
                 self.modes[row] = AvoidMode::Free;
                 self.last_follow[row] = Some((sense, [x, y]));
                 return unchanged;
@@ -243,9 +276,11 @@ impl ObstacleAvoidance {
         if let AvoidMode::Following {
             hit_distance,
             sense,
+            component,
         } = self.modes[row]
         {
-            if self.may_leave([x, y], n, hit_distance, goal) {
+            let own_normal = self.normal_to(component, x, y);
+            if self.may_leave([x, y], own_normal, hit_distance, goal) {
                 self.modes[row] = AvoidMode::Free;
                 self.last_follow[row] = Some((sense, [x, y]));
             }
@@ -283,13 +318,15 @@ impl ObstacleAvoidance {
                     Some((last, at)) if (at[0] - x).hypot(at[1] - y) < c.range_m => Some(last),
                     _ => None,
                 };
+                let component = self.nearest_component(x, y);
                 let sense = self
-                    .shorter_way_round([x, y], target_distance, goal)
+                    .shorter_way_round(component, [x, y], target_distance, goal)
                     .or(repeat)
                     .unwrap_or(sense);
                 self.modes[row] = AvoidMode::Following {
                     sense,
                     hit_distance: target_distance,
+                    component,
                 };
             } else {
                 // Bend the travel towards the tangent on its own side, and
@@ -321,7 +358,15 @@ impl ObstacleAvoidance {
             }
         }
         match self.modes[row] {
-            AvoidMode::Following { sense, .. } => self.follow(sense, theta, v, d, n),
+            AvoidMode::Following {
+                sense, component, ..
+            } => {
+                let own = (
+                    self.distance_to(component, x, y),
+                    self.normal_to(component, x, y),
+                );
+                self.follow(sense, theta, v, own, (d, n))
+            }
             AvoidMode::Free => unchanged,
         }
     }
@@ -369,17 +414,23 @@ impl ObstacleAvoidance {
     }
 
     /// The sense (+1 or −1, as [`AvoidMode::Following`]) in which a follow
-    /// beginning at `start`, `hit_distance` from `goal`, reaches a
-    /// point where it may leave after the shorter way along the contour
-    /// `follow_distance_m` outside the band; `None` where neither does
+    /// of the band's part `component` beginning at `start`, `hit_distance`
+    /// from `goal`, reaches a point where it may leave after the shorter way
+    /// along the part's contour `follow_distance_m` outside it; `None` where neither does
     /// within [`PROBE_REACH_M`] (or the contour closes first).
-    fn shorter_way_round(&self, start: [f64; 2], hit_distance: f64, goal: [f64; 2]) -> Option<f64> {
+    fn shorter_way_round(
+        &self,
+        component: usize,
+        start: [f64; 2],
+        hit_distance: f64,
+        goal: [f64; 2],
+    ) -> Option<f64> {
         // The probe's steps along the contour in `sense` to the first point
         // where the follow may leave, within `most` steps.
         let way = |sense: f64, most: usize| -> Option<usize> {
             let level = self.config.follow_distance_m;
             let mut p = start;
-            let mut n = self.normal(p[0], p[1]);
+            let mut n = self.normal_to(component, p[0], p[1]);
             for k in 1..=most {
                 if n == [0.0, 0.0] {
                     return None;
@@ -390,11 +441,11 @@ impl ObstacleAvoidance {
                 ];
                 // Back onto the contour (two Newton steps on D).
                 for _ in 0..2 {
-                    let off = self.distance(p[0], p[1]) - level;
-                    let n = self.normal(p[0], p[1]);
+                    let off = self.distance_to(component, p[0], p[1]) - level;
+                    let n = self.normal_to(component, p[0], p[1]);
                     p = [p[0] - off * n[0], p[1] - off * n[1]];
                 }
-                n = self.normal(p[0], p[1]);
+                n = self.normal_to(component, p[0], p[1]);
                 if self.may_leave(p, n, hit_distance, goal) {
                     return Some(k);
                 }
@@ -418,11 +469,21 @@ impl ObstacleAvoidance {
     }
 
     /// The command of a robot following the boundary in `sense`, at
-    /// distance `d` with outward normal `n`: along the boundary, steering
-    /// back to `follow_distance_m` outside the band; forwards, at the
-    /// policy's speed `v` or at least `FOLLOW_SPEED` of the limit.
-    fn follow(&self, sense: f64, theta: f64, v: f64, d: f64, n: [f64; 2]) -> Avoided {
+    /// distance `d` with outward normal `n` from the part of the band it
+    /// follows (`own`) and from the whole band (`band`): along the part's
+    /// boundary, steering back to `follow_distance_m` outside it; forwards,
+    /// at the policy's speed `v` or at least `FOLLOW_SPEED` of the limit,
+    /// with the barrier of the whole band.
+    fn follow(
+        &self,
+        sense: f64,
+        theta: f64,
+        v: f64,
+        own: (f64, [f64; 2]),
+        band: (f64, [f64; 2]),
+    ) -> Avoided {
         let c = &self.config;
+        let (d, n) = own;
         let tangent = [-n[1], n[0]];
         let pull = c.follow_gain * (c.follow_distance_m - d);
         let dir = [
@@ -433,7 +494,7 @@ impl ObstacleAvoidance {
         let (forward, err) = steer_onto(dir[1].atan2(dir[0]), theta, speed);
         let heading = [theta.cos(), theta.sin()];
         Avoided {
-            v: self.barrier(forward, heading, n, d),
+            v: self.barrier(forward, heading, band.1, band.0),
             omega: err / c.turn_time_s,
             changed: true,
         }
@@ -453,6 +514,52 @@ impl ObstacleAvoidance {
             v * allowed / closing
         }
     }
+}
+
+/// The unit gradient of `f` at (x, y) by central differences; zero where
+/// it vanishes.
+fn gradient(f: impl Fn(f64, f64) -> f64, x: f64, y: f64) -> [f64; 2] {
+    let h = GRADIENT_STEP_M;
+    let gx = f(x + h, y) - f(x - h, y);
+    let gy = f(x, y + h) - f(x, y - h);
+    let len = gx.hypot(gy);
+    if len < 1e-12 {
+        return [0.0, 0.0];
+    }
+    [gx / len, gy / len]
+}
+
+/// Per footprint, the index of its part of the band: footprints nearer
+/// each other than `within` (m, by parry's exact distance of the two
+/// shapes) are in one part, and so is every chain of such footprints.
+fn components(band: &[ObstacleSpec], within: f64) -> Vec<usize> {
+    let shapes: Vec<_> = band.iter().map(ObstacleSpec::shape).collect();
+    let mut part: Vec<usize> = (0..band.len()).collect();
+    fn root(part: &mut [usize], mut k: usize) -> usize {
+        while part[k] != k {
+            part[k] = part[part[k]];
+            k = part[k];
+        }
+        k
+    }
+    for i in 0..band.len() {
+        for j in i + 1..band.len() {
+            let near = match (&shapes[i], &shapes[j]) {
+                (Some((a, pa)), Some((b, pb))) => {
+                    parry3d::query::distance(pa, a.as_ref(), pb, b.as_ref())
+                        .map(|d| f64::from(d.distance) <= within)
+                        .unwrap_or(true)
+                }
+                // A degenerate footprint joins everything (no jump past it).
+                _ => true,
+            };
+            if near {
+                let (ri, rj) = (root(&mut part, i), root(&mut part, j));
+                part[ri.max(rj)] = ri.min(rj);
+            }
+        }
+    }
+    (0..band.len()).map(|k| root(&mut part, k)).collect()
 }
 
 fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {

@@ -16,9 +16,10 @@ fn layer(obs: &[ObstacleConfig]) -> ObstacleAvoidance {
     ObstacleAvoidance::new(&AvoidanceConfig::default(), obs, 0.6, [0.0, 0.0], 1.0, 1).unwrap()
 }
 
-/// A policy that knows nothing of obstacles: heading for the target
-/// (0, 0), at full speed until a metre out.
-fn go_to_target(p: [f64; 3]) -> (f64, f64) {
+/// A policy that knows nothing of obstacles: heading for the origin (the
+/// target; for another goal, pass the pose relative to it), at full speed
+/// until a metre out.
+fn go_to(p: [f64; 3]) -> (f64, f64) {
     let bearing = (-p[1]).atan2(-p[0]);
     let (speed, err) = steer_onto(bearing, p[2], p[0].hypot(p[1]).min(1.0));
     (speed, (3.0 * err).clamp(-2.0, 2.0))
@@ -43,7 +44,7 @@ fn drive(a: &mut ObstacleAvoidance, start: [f64; 3], seconds: f64) -> Drive {
     };
     let mut was_following = false;
     for _ in 0..(seconds / DT) as usize {
-        let (v, w) = go_to_target(p);
+        let (v, w) = go_to(p);
         let cmd = a.apply(0, p, v, w);
         let following = a.holds_clock(0);
         out.follows += u32::from(following && !was_following);
@@ -228,7 +229,12 @@ fn a_follow_goes_the_shorter_way_round() {
     // west).
     let hit = [-1.5, 6.9];
     assert_eq!(
-        a.shorter_way_round(hit, hit[0].hypot(hit[1]), [0.0, 0.0]),
+        a.shorter_way_round(
+            a.nearest_component(hit[0], hit[1]),
+            hit,
+            hit[0].hypot(hit[1]),
+            [0.0, 0.0]
+        ),
         Some(1.0)
     );
     // Mirrored, the other way.
@@ -238,7 +244,12 @@ fn a_follow_goes_the_shorter_way_round() {
     ];
     let b = layer(&obstacles(&mirrored));
     assert_eq!(
-        b.shorter_way_round([1.5, 6.9], 1.5f64.hypot(6.9), [0.0, 0.0]),
+        b.shorter_way_round(
+            b.nearest_component(1.5, 6.9),
+            [1.5, 6.9],
+            1.5f64.hypot(6.9),
+            [0.0, 0.0]
+        ),
         Some(-1.0)
     );
     // A closed ring round the start has no way out either way.
@@ -248,7 +259,11 @@ fn a_follow_goes_the_shorter_way_round() {
         "shape = \"cuboid\"\nhalf_extents_m = [0.4, 6.4, 0.5]\nposition_m = [-6.0, 12.0, 0.5]",
         "shape = \"cuboid\"\nhalf_extents_m = [0.4, 6.4, 0.5]\nposition_m = [6.0, 12.0, 0.5]",
     ]));
-    assert_eq!(ring.shorter_way_round([0.0, 8.5], 8.5, [0.0, 0.0]), None);
+    let part = ring.nearest_component(0.0, 8.5);
+    assert_eq!(
+        ring.shorter_way_round(part, [0.0, 8.5], 8.5, [0.0, 0.0]),
+        None
+    );
     // Driven: round the free end and home, well inside the time the long
     // way (about 35 m along the band at 0.8 m/s) would take.
     let mut a = layer(&obstacles(&l_shape));
@@ -263,10 +278,15 @@ fn a_follow_goes_the_shorter_way_round() {
 }
 
 /// A doorway: two walls in a line with a 3 m gap above the target. A robot
-/// that meets the wall beside the gap follows it to the gap and leaves the
-/// boundary there, where the way to the target is clear, instead of going
-/// on round the wall's far end: in a gap the band's normal points across
-/// the gap, so by the normal alone the target stayed "behind" the band.
+/// that meets the wall beside the gap follows it into the gap and leaves
+/// the boundary where the way to its goal is clear, instead of going on
+/// round the wall's far end. Two things sent it there: in a gap the band's
+/// normal points across the gap, so by the normal alone the goal stayed
+/// "behind" the band; and the gap is narrower than twice the follow
+/// distance, so the walls' contours do not meet and a follow that reached
+/// the gap's mouth jumped to the other wall's contour. The second matters
+/// for a goal that is not in sight from the mouth (a packed fleet's slot
+/// off to the side).
 #[test]
 fn a_follow_leaves_through_a_gap() {
     let door = [
@@ -274,7 +294,7 @@ fn a_follow_leaves_through_a_gap() {
         "shape = \"cuboid\"\nhalf_extents_m = [6.0, 0.4, 0.5]\nposition_m = [7.5, 6.0, 0.5]",
     ];
     // The Husky's half diagonal (0.57 m) and the default margin leave the
-    // centres a corridor 0.66 m wide.
+    // centres a corridor 0.66 m wide; the walls are two parts of the band.
     let mut a = ObstacleAvoidance::new(
         &AvoidanceConfig::default(),
         &obstacles(&door),
@@ -284,30 +304,37 @@ fn a_follow_leaves_through_a_gap() {
         1,
     )
     .unwrap();
-    for start in [[4.0, 12.0, -1.8], [-6.0, 11.0, -1.2]] {
+    assert_ne!(a.component[0], a.component[1]);
+    for (start, goal) in [
+        ([4.0, 12.0, -1.8], [0.0, 0.0]),
+        ([-6.0, 11.0, -1.2], [0.0, 0.0]),
+        ([4.0, 12.0, -1.8], [-2.5, 1.0]),
+        ([-6.0, 11.0, -1.2], [2.5, 2.0]),
+    ] {
+        a.set_goals(0, &[goal]);
+        a.modes[0] = AvoidMode::Free;
+        a.last_follow[0] = None;
         let mut p = start;
         let mut farthest_x: f64 = 0.0;
         let mut closest = f64::INFINITY;
         let mut follows = 0;
         for _ in 0..(25.0 / DT) as usize {
-            let (v, w) = go_to_target(p);
+            let (v, w) = go_to([p[0] - goal[0], p[1] - goal[1], p[2]]);
             let cmd = a.apply(0, p, v, w);
             follows += u32::from(a.follows_boundary(0));
             p = unicycle_step(p, cmd.v.clamp(-1.0, 1.0), cmd.omega.clamp(-2.0, 2.0), DT);
             farthest_x = farthest_x.max(p[0].abs());
             closest = closest.min(a.distance(p[0], p[1]));
         }
-        assert!(follows > 0, "from {start:?}: never followed the wall");
-        assert!(
-            closest >= 0.0,
-            "from {start:?}: entered the band ({closest:.3} m)"
-        );
+        let case = format!("from {start:?} to {goal:?}");
+        assert!(follows > 0, "{case}: never followed the wall");
+        assert!(closest >= 0.0, "{case}: entered the band ({closest:.3} m)");
         // The way round a far end (x = 14.7 m) is about 30 m: not in 25 s.
         assert!(
             farthest_x < 7.0,
-            "from {start:?}: went out to x = {farthest_x:.1} m"
+            "{case}: went out to x = {farthest_x:.1} m"
         );
-        let d = p[0].hypot(p[1]);
-        assert!(d < 0.2, "from {start:?}: ended {d:.2} m out");
+        let d = (p[0] - goal[0]).hypot(p[1] - goal[1]);
+        assert!(d < 0.2, "{case}: ended {d:.2} m from the goal");
     }
 }
