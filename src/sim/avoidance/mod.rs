@@ -35,6 +35,7 @@
 use crate::config::scenario::{AvoidanceConfig, ObstacleConfig};
 use crate::geom::obstacles::ObstacleSpec;
 use crate::geom::steer_onto;
+use parts::components;
 
 /// Step of the finite differences of the distance field (m).
 const GRADIENT_STEP_M: f64 = 1e-4;
@@ -67,6 +68,12 @@ const RELEASE_OUTWARD: f64 = 0.2;
 const CLEAR_WAY_MARGIN_M: f64 = 0.05;
 /// The most sphere-tracing steps of a straight way's check.
 const CLEAR_WAY_STEPS: usize = 64;
+
+/// How much narrower than twice the follow distance (m) a gap between two
+/// footprints' bands may be and still be open: a doorway that leaves the
+/// robot's centre exactly that much room (the Husky's half diagonal and the
+/// default margin at a 3 m gap) is open, not closed by rounding.
+const OPEN_GAP_TOLERANCE_M: f64 = 0.01;
 
 /// Step of the contour probe that picks a follow's sense (m).
 const PROBE_STEP_M: f64 = 0.25;
@@ -112,12 +119,16 @@ pub struct Avoided {
 pub struct ObstacleAvoidance {
     band: Vec<ObstacleSpec>,
     /// Per footprint of the band: which part of it the footprint belongs
-    /// to. Footprints whose contours `follow_distance_m` outside them meet
-    /// form one part, whose boundary a follow traces; the contours of two
-    /// footprints with a narrower gap between them than twice that distance
-    /// do not meet, and a follow that reached such a gap (a doorway) jumped
-    /// to the other footprint's contour and went on along it.
+    /// to. Footprints nearer each other than the narrowest open gap (about
+    /// twice `follow_distance_m`, where their contours at that distance
+    /// meet) form one part, whose boundary a follow traces. Across a wider
+    /// gap (a doorway) a follow that took the nearer footprint's contour
+    /// jumped to the far side's and went on along it.
     component: Vec<usize>,
+    /// The pairs of footprints of one part nearer each other than the
+    /// narrowest open gap: the gaps between them are closed to a straight
+    /// way (see [`Self::clear_way`]).
+    narrow_pairs: Vec<(usize, usize)>,
     config: AvoidanceConfig,
     /// Per robot: where it is driving (the target, or its slot when the
     /// fleet is packed: [`Self::set_goals`]).
@@ -156,10 +167,11 @@ impl ObstacleAvoidance {
                 o.grown_footprint(grow.min(target_gap - TARGET_CLEARANCE_M).max(0.0))
             })
             .collect();
-        let component = components(&band, 2.0 * config.follow_distance_m);
+        let (component, narrow_pairs) = components(&band, config.narrowest_open_gap());
         Some(Self {
             band,
             component,
+            narrow_pairs,
             config: config.clone(),
             goals: vec![target; rows],
             max_speed,
@@ -391,8 +403,12 @@ impl ObstacleAvoidance {
 
     /// Whether the segment from `p` to `goal` stays outside the band, by
     /// sphere tracing the distance field (exact for every footprint, so a
-    /// step of D never crosses the band). A way that grazes the band so
-    /// closely that [`CLEAR_WAY_STEPS`] do not cover it counts as blocked.
+    /// step of D never crosses the band), and out of the gaps between the
+    /// footprints of one part: where two such footprints' distances sum to
+    /// less than the narrowest open gap (a corridor too narrow for a follow
+    /// to enter, which a robot leaving the boundary could thread only by
+    /// luck). A way that grazes the band so closely that
+    /// [`CLEAR_WAY_STEPS`] do not cover it counts as blocked.
     fn clear_way(&self, p: [f64; 2], goal: [f64; 2]) -> bool {
         let length = (goal[0] - p[0]).hypot(goal[1] - p[1]);
         if length < 1e-9 {
@@ -400,9 +416,17 @@ impl ObstacleAvoidance {
         }
         let dir = [(goal[0] - p[0]) / length, (goal[1] - p[1]) / length];
         let mut t = 0.0;
+        let closed = self.config.narrowest_open_gap();
         for _ in 0..CLEAR_WAY_STEPS {
-            let d = self.distance(p[0] + t * dir[0], p[1] + t * dir[1]);
+            let q = [p[0] + t * dir[0], p[1] + t * dir[1]];
+            let d = self.distance(q[0], q[1]);
             if d <= CLEAR_WAY_MARGIN_M {
+                return false;
+            }
+            if self.narrow_pairs.iter().any(|&(i, j)| {
+                self.band[i].signed_distance(q[0], q[1]) + self.band[j].signed_distance(q[0], q[1])
+                    < closed
+            }) {
                 return false;
             }
             t += d;
@@ -486,10 +510,22 @@ impl ObstacleAvoidance {
         let (d, n) = own;
         let tangent = [-n[1], n[0]];
         let pull = c.follow_gain * (c.follow_distance_m - d);
-        let dir = [
+        let mut dir = [
             sense * tangent[0] + pull * n[0],
             sense * tangent[1] + pull * n[1],
         ];
+        // Where another part of the band is the nearer (the far side of a
+        // gap), the robot slides along it rather than into it, and is
+        // pushed off it inside the follow distance as its own part's pull
+        // would push it: the barrier held still, for the rest of a run, a
+        // robot whose own part's contour lay across a gap with the far
+        // side's band in the way.
+        if band.0 < d {
+            let m = band.1;
+            let into = dot(dir, m).min(0.0);
+            let push = c.follow_gain * (c.follow_distance_m - band.0).max(0.0);
+            dir = [dir[0] + (push - into) * m[0], dir[1] + (push - into) * m[1]];
+        }
         let speed = v.abs().max(FOLLOW_SPEED * self.max_speed);
         let (forward, err) = steer_onto(dir[1].atan2(dir[0]), theta, speed);
         let heading = [theta.cos(), theta.sin()];
@@ -529,37 +565,14 @@ fn gradient(f: impl Fn(f64, f64) -> f64, x: f64, y: f64) -> [f64; 2] {
     [gx / len, gy / len]
 }
 
-/// Per footprint, the index of its part of the band: footprints nearer
-/// each other than `within` (m, by parry's exact distance of the two
-/// shapes) are in one part, and so is every chain of such footprints.
-fn components(band: &[ObstacleSpec], within: f64) -> Vec<usize> {
-    let shapes: Vec<_> = band.iter().map(ObstacleSpec::shape).collect();
-    let mut part: Vec<usize> = (0..band.len()).collect();
-    fn root(part: &mut [usize], mut k: usize) -> usize {
-        while part[k] != k {
-            part[k] = part[part[k]];
-            k = part[k];
-        }
-        k
+impl AvoidanceConfig {
+    /// The narrowest gap (m) between two footprints' bands that is open to
+    /// a follow and a straight way: twice the follow distance (narrower,
+    /// the two contours a follow traces do not meet), less
+    /// [`OPEN_GAP_TOLERANCE_M`].
+    fn narrowest_open_gap(&self) -> f64 {
+        2.0 * self.follow_distance_m - OPEN_GAP_TOLERANCE_M
     }
-    for i in 0..band.len() {
-        for j in i + 1..band.len() {
-            let near = match (&shapes[i], &shapes[j]) {
-                (Some((a, pa)), Some((b, pb))) => {
-                    parry3d::query::distance(pa, a.as_ref(), pb, b.as_ref())
-                        .map(|d| f64::from(d.distance) <= within)
-                        .unwrap_or(true)
-                }
-                // A degenerate footprint joins everything (no jump past it).
-                _ => true,
-            };
-            if near {
-                let (ri, rj) = (root(&mut part, i), root(&mut part, j));
-                part[ri.max(rj)] = ri.min(rj);
-            }
-        }
-    }
-    (0..band.len()).map(|k| root(&mut part, k)).collect()
 }
 
 fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -572,5 +585,6 @@ fn smoothstep(x: f64) -> f64 {
     x * x * (3.0 - 2.0 * x)
 }
 
+mod parts;
 #[cfg(test)]
 mod tests;

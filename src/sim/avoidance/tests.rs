@@ -293,17 +293,10 @@ fn a_follow_leaves_through_a_gap() {
         "shape = \"cuboid\"\nhalf_extents_m = [6.0, 0.4, 0.5]\nposition_m = [-7.5, 6.0, 0.5]",
         "shape = \"cuboid\"\nhalf_extents_m = [6.0, 0.4, 0.5]\nposition_m = [7.5, 6.0, 0.5]",
     ];
-    // The Husky's half diagonal (0.57 m) and the default margin leave the
-    // centres a corridor 0.66 m wide; the walls are two parts of the band.
-    let mut a = ObstacleAvoidance::new(
-        &AvoidanceConfig::default(),
-        &obstacles(&door),
-        0.57,
-        [0.0, 0.0],
-        1.0,
-        1,
-    )
-    .unwrap();
+    // The Husky's half diagonal (0.6 m) and the default margin leave the
+    // centres a corridor 0.6 m wide, twice the follow distance: the
+    // narrowest open gap, so the walls are two parts of the band.
+    let mut a = layer(&obstacles(&door));
     assert_ne!(a.component[0], a.component[1]);
     for (start, goal) in [
         ([4.0, 12.0, -1.8], [0.0, 0.0]),
@@ -337,4 +330,14 @@ fn a_follow_leaves_through_a_gap() {
         let d = (p[0] - goal[0]).hypot(p[1] - goal[1]);
         assert!(d < 0.2, "{case}: ended {d:.2} m from the goal");
     }
+    // A gap of 2.8 m leaves a corridor narrower than a follow's two
+    // contours: one part, closed to the straight way, and a robot from
+    // above goes round a wall's far end instead of trying to thread it.
+    let narrow = layer(&obstacles(&[
+        "shape = \"cuboid\"\nhalf_extents_m = [6.0, 0.4, 0.5]\nposition_m = [-7.4, 6.0, 0.5]",
+        "shape = \"cuboid\"\nhalf_extents_m = [6.0, 0.4, 0.5]\nposition_m = [7.4, 6.0, 0.5]",
+    ]));
+    assert_eq!(narrow.component[0], narrow.component[1]);
+    assert!(!narrow.clear_way([0.0, 9.0], [0.0, 0.0]));
+    assert!(a.clear_way([0.0, 9.0], [0.0, 0.0]));
 }
