@@ -341,3 +341,42 @@ fn a_follow_leaves_through_a_gap() {
     assert!(!narrow.clear_way([0.0, 9.0], [0.0, 0.0]));
     assert!(a.clear_way([0.0, 9.0], [0.0, 0.0]));
 }
+
+/// A robot that follows the far side of a gap while it stands at the near
+/// side's band (a random layout's doorway, robot 5 of seed 8): its own
+/// part's contour lies across the gap, the near side's band in the way.
+/// It slides along the near side instead of pressing into it, where the
+/// barrier held it still for the rest of the run (it moved 0 m in 3 s;
+/// now 0.9 m).
+#[test]
+fn a_follow_slides_along_the_near_side_of_a_gap() {
+    let walls = [
+        "shape = \"cuboid\"\nhalf_extents_m = [6.42, 0.3, 0.5]\nposition_m = [11.15, -16.37, 0.5]\nyaw_rad = 1.010",
+        "shape = \"cuboid\"\nhalf_extents_m = [6.42, 0.3, 0.5]\nposition_m = [19.59, -2.92, 0.5]\nyaw_rad = 1.010",
+    ];
+    let mut a = ObstacleAvoidance::new(
+        &AvoidanceConfig::default(),
+        &obstacles(&walls),
+        0.57,
+        [0.0, 0.0],
+        1.0,
+        1,
+    )
+    .unwrap();
+    assert_ne!(a.component[0], a.component[1]);
+    let p = [16.43, -10.73, 1.45];
+    assert!(a.distance(p[0], p[1]) < 0.01, "not at the near side's band");
+    a.modes[0] = AvoidMode::Following {
+        sense: -1.0,
+        hit_distance: 30.0,
+        component: a.component[1],
+    };
+    let mut q = p;
+    for _ in 0..(3.0 / DT) as usize {
+        let cmd = a.apply(0, q, 0.5, 0.0);
+        q = unicycle_step(q, cmd.v.clamp(-1.0, 1.0), cmd.omega.clamp(-2.0, 2.0), DT);
+        assert!(a.distance(q[0], q[1]) > -0.01, "entered the band at {q:?}");
+    }
+    let moved = (q[0] - p[0]).hypot(q[1] - p[1]);
+    assert!(moved > 0.5, "moved {moved:.2} m in 3 s");
+}
