@@ -567,9 +567,9 @@ fn gradient(f: impl Fn(f64, f64) -> f64, x: f64, y: f64) -> [f64; 2] {
 
 impl AvoidanceConfig {
     /// The narrowest gap (m) between two footprints' bands that is open to
-    /// a follow and a straight way: twice the follow distance (narrower,
-    /// the two contours a follow traces do not meet), less
-    /// [`OPEN_GAP_TOLERANCE_M`].
+    /// a follow and a straight way: twice the follow distance (in a
+    /// narrower gap the two footprints' contours at that distance overlap,
+    /// and no follow passes between them), less [`OPEN_GAP_TOLERANCE_M`].
     fn narrowest_open_gap(&self) -> f64 {
         2.0 * self.follow_distance_m - OPEN_GAP_TOLERANCE_M
     }
