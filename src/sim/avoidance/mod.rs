@@ -69,12 +69,6 @@ const CLEAR_WAY_MARGIN_M: f64 = 0.05;
 /// The most sphere-tracing steps of a straight way's check.
 const CLEAR_WAY_STEPS: usize = 64;
 
-/// How much narrower than twice the follow distance (m) a gap between two
-/// footprints' bands may be and still be open: a doorway that leaves the
-/// robot's centre exactly that much room (the Husky's half diagonal and the
-/// default margin at a 3 m gap) is open, not closed by rounding.
-const OPEN_GAP_TOLERANCE_M: f64 = 0.01;
-
 /// Step of the contour probe that picks a follow's sense (m).
 const PROBE_STEP_M: f64 = 0.25;
 /// The contour probe looks this far along the boundary (m), at most: far
@@ -259,12 +253,17 @@ impl ObstacleAvoidance {
         let c = &self.config;
         let d = self.distance(x, y);
         let was_bending = std::mem::take(&mut self.bending[row]);
+        // A follower's distance to its own part of the band (and below, the
+        // part's normal): computed once a tick, for the leave test and the
+        // follow command.
+        let own_distance = match self.modes[row] {
+            AvoidMode::Following { component, .. } => self.distance_to(component, x, y),
+            AvoidMode::Free => d,
+        };
         // Out of range (most robots, most ticks): nothing more to compute.
         match self.modes[row] {
             AvoidMode::Free if d >= c.range_m || v.abs() < STILL_MPS => return unchanged,
-            AvoidMode::Following {
-                sense, component, ..
-            } if self.distance_to(component, x, y) > c.range_m => {
+            AvoidMode::Following { sense, .. } if own_distance > c.range_m => {
                 self.modes[row] = AvoidMode::Free;
                 self.last_follow[row] = Some((sense, [x, y]));
                 return unchanged;
@@ -285,6 +284,9 @@ impl ObstacleAvoidance {
         };
         let tangent = [-n[1], n[0]];
 
+        // The followed part, its distance and normal, where the robot was
+        // following at the start of the tick.
+        let mut own = None;
         if let AvoidMode::Following {
             hit_distance,
             sense,
@@ -292,6 +294,7 @@ impl ObstacleAvoidance {
         } = self.modes[row]
         {
             let own_normal = self.normal_to(component, x, y);
+            own = Some((component, (own_distance, own_normal)));
             if self.may_leave([x, y], own_normal, hit_distance, goal) {
                 self.modes[row] = AvoidMode::Free;
                 self.last_follow[row] = Some((sense, [x, y]));
@@ -373,10 +376,14 @@ impl ObstacleAvoidance {
             AvoidMode::Following {
                 sense, component, ..
             } => {
-                let own = (
-                    self.distance_to(component, x, y),
-                    self.normal_to(component, x, y),
-                );
+                // A follow begun this tick has no part measured yet.
+                let own = match own {
+                    Some((part, measured)) if part == component => measured,
+                    _ => (
+                        self.distance_to(component, x, y),
+                        self.normal_to(component, x, y),
+                    ),
+                };
                 self.follow(sense, theta, v, own, (d, n))
             }
             AvoidMode::Free => unchanged,
@@ -563,16 +570,6 @@ fn gradient(f: impl Fn(f64, f64) -> f64, x: f64, y: f64) -> [f64; 2] {
         return [0.0, 0.0];
     }
     [gx / len, gy / len]
-}
-
-impl AvoidanceConfig {
-    /// The narrowest gap (m) between two footprints' bands that is open to
-    /// a follow and a straight way: twice the follow distance (in a
-    /// narrower gap the two footprints' contours at that distance overlap,
-    /// and no follow passes between them), less [`OPEN_GAP_TOLERANCE_M`].
-    fn narrowest_open_gap(&self) -> f64 {
-        2.0 * self.follow_distance_m - OPEN_GAP_TOLERANCE_M
-    }
 }
 
 fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {

@@ -1,7 +1,24 @@
 //! The band's parts: which footprints a boundary follow traces as one
 //! obstacle.
 
+use crate::config::scenario::AvoidanceConfig;
 use crate::geom::obstacles::ObstacleSpec;
+
+/// How much narrower than twice the follow distance (m) a gap between two
+/// footprints' bands may be and still be open: a doorway that leaves the
+/// robot's centre exactly that much room (the Husky's half diagonal and the
+/// default margin at a 3 m gap) is open, not closed by rounding.
+const OPEN_GAP_TOLERANCE_M: f64 = 0.01;
+
+impl AvoidanceConfig {
+    /// The narrowest gap (m) between two footprints' bands that is open to
+    /// a follow and a straight way: twice the follow distance (in a
+    /// narrower gap the two footprints' contours at that distance overlap,
+    /// and no follow passes between them), less [`OPEN_GAP_TOLERANCE_M`].
+    pub(super) fn narrowest_open_gap(&self) -> f64 {
+        2.0 * self.follow_distance_m - OPEN_GAP_TOLERANCE_M
+    }
+}
 
 /// Per footprint, the index of its part of the band: footprints nearer
 /// each other than `within` (m, by parry's exact distance of the two
