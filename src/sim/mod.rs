@@ -16,6 +16,8 @@
 //!   a unicycle (optional, `[safety]`).
 //! - [`separation`]: the robot–robot safety layer, a control barrier function
 //!   on every two footprints (on where robots collide, `[separation]`).
+//! - [`doorways`]: where robots that can collide meet a narrow gap between
+//!   obstacles, they take it one way at a time, nearest first.
 //! - [`crowd`]: how a fleet that meets is steered about the policy:
 //!   [`pack`], slots of a hexagonal lattice for a target too small for the
 //!   fleet (`policy.after_horizon = "pack"`, the default with robot
@@ -29,6 +31,7 @@
 pub mod avoidance;
 pub mod commander;
 pub mod crowd;
+pub mod doorways;
 pub mod drive;
 pub mod events;
 pub mod observe;

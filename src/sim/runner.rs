@@ -34,6 +34,7 @@ use crate::interrupt;
 use crate::report::{CrowdMeta, ReportBuilder, ReportMeta, RunReport, TargetReport, Timing};
 use crate::sim::avoidance::ObstacleAvoidance;
 use crate::sim::crowd::CrowdSteering;
+use crate::sim::doorways::DoorwayQueues;
 use crate::sim::drive::unicycle_step;
 use crate::sim::events::EventDetector;
 use crate::sim::observe::{RobotFrame, RunEvent, RunObserver, TickFrame, UnicycleState};
@@ -245,6 +246,20 @@ fn run_inner(
         (layer.clone(), layer)
     });
     let mut separated = vec![false; rows];
+    // The doorways' queues, for the robots and for the twins.
+    let mut doorways = avoidance
+        .as_ref()
+        .filter(|_| separation.is_some() && sc.file.separation.queue_at_doorways)
+        .and_then(|a| {
+            let reach = world.footprint(0).reach();
+            let limits = [drive.max_speed_mps, drive.max_yaw_rate_rps];
+            let queues = |rows| DoorwayQueues::new(a, reach, limits, period, rows);
+            Some((queues(n)?, queues(rows - n)?))
+        });
+    // Per row: whether it follows a boundary, and whether it waits for a
+    // doorway (either holds its policy clock).
+    let mut follows = vec![false; rows];
+    let mut waiting = vec![false; rows];
     // The re-centring servo or the slots, for the robots and for the twins.
     let mut crowd = commander.horizon_s().and_then(|from_s| {
         let limits = [drive.max_speed_mps, drive.max_yaw_rate_rps];
@@ -322,21 +337,38 @@ fn run_inner(
         // 3-4. saturate (and with the slide filter, filter and saturate
         // again: its turn may ask for more than the limit), map, motors.
         // `controls` then holds the commands every row is driven with.
+        for (row, (c, s)) in controls
+            .chunks_exact_mut(2)
+            .zip(states.chunks_exact(3))
+            .enumerate()
+        {
+            let (mut v, mut w) = drive.saturate(c[0], c[1]);
+            policy_v[row] = v;
+            follows[row] = false;
+            if let Some(a) = &mut avoidance {
+                let out = a.apply(row, [s[0], s[1], s[2]], v, w);
+                (v, w) = drive.saturate(out.v, out.omega);
+                avoided[row] = out.changed;
+                follows[row] = a.holds_clock(row);
+            }
+            c.copy_from_slice(&[v, w]);
+        }
+        // Robots that can collide take a doorway in turn.
+        if let (Some((robot_queues, twin_queues)), Some(a)) = (&mut doorways, &avoidance) {
+            let (robot_states, twin_states) = states.split_at(3 * n);
+            let (robot_controls, twin_controls) = controls.split_at_mut(2 * n);
+            let (robot_waits, twin_waits) = waiting.split_at_mut(n);
+            robot_queues.apply(robot_states, |r| a.goal(r), robot_controls, robot_waits);
+            twin_queues.apply(twin_states, |r| a.goal(n + r), twin_controls, twin_waits);
+        }
         for (row, ((c, s), changed)) in controls
             .chunks_exact_mut(2)
             .zip(states.chunks_exact(3))
             .zip(&mut filtered)
             .enumerate()
         {
-            let (mut v, mut w) = drive.saturate(c[0], c[1]);
-            policy_v[row] = v;
-            let mut clock_held = false;
-            if let Some(a) = &mut avoidance {
-                let out = a.apply(row, [s[0], s[1], s[2]], v, w);
-                (v, w) = drive.saturate(out.v, out.omega);
-                avoided[row] = out.changed;
-                clock_held = a.holds_clock(row);
-            }
+            let (mut v, mut w) = (c[0], c[1]);
+            let clock_held = follows[row] || waiting[row];
             if !clock_held {
                 clocks[row] += period;
             }
@@ -387,6 +419,11 @@ fn run_inner(
             if let Some(a) = &avoidance {
                 robot_layer.set_following((0..n).map(|row| a.follows_boundary(row)));
                 twin_layer.set_following((n..rows).map(|row| a.follows_boundary(row)));
+            }
+            // At a doorway, the robot whose turn it is has the way.
+            if let Some((robot_queues, twin_queues)) = &doorways {
+                robot_layer.set_passing((0..n).map(|r| robot_queues.passes(r)));
+                twin_layer.set_passing((0..rows - n).map(|r| twin_queues.passes(r)));
             }
             robot_layer.apply(robot_states, robot_controls, robot_flags);
             twin_layer.apply(twin_states, twin_controls, twin_flags);

@@ -430,6 +430,10 @@ pub struct SeparationConfig {
     /// fleet16's pack looser: median 2.11 m against 1.98 m on held-out
     /// seeds, docs/fleets.md).
     pub rate_hz: f64,
+    /// Whether robots take a doorway (a gap between obstacles too narrow
+    /// for two to turn in side by side) one way at a time, nearest first
+    /// (default: true; see [`crate::sim::doorways`]).
+    pub queue_at_doorways: bool,
 }
 
 impl Default for SeparationConfig {
@@ -438,6 +442,7 @@ impl Default for SeparationConfig {
             enabled: None,
             margin_m: 0.1,
             rate_hz: 5.0,
+            queue_at_doorways: true,
         }
     }
 }

@@ -35,7 +35,7 @@
 use crate::config::scenario::{AvoidanceConfig, ObstacleConfig};
 use crate::geom::obstacles::ObstacleSpec;
 use crate::geom::steer_onto;
-use parts::components;
+use parts::{components, gaps_between};
 
 /// Step of the finite differences of the distance field (m).
 const GRADIENT_STEP_M: f64 = 1e-4;
@@ -181,6 +181,17 @@ impl ObstacleAvoidance {
     /// `goals` are those of the rows from `first_row` on.
     pub fn set_goals(&mut self, first_row: usize, goals: &[[f64; 2]]) {
         self.goals[first_row..first_row + goals.len()].copy_from_slice(goals);
+    }
+
+    /// Where robot `row` is driving.
+    pub fn goal(&self, row: usize) -> [f64; 2] {
+        self.goals[row]
+    }
+
+    /// The narrowest gap narrower than `widest` (m) between each two parts
+    /// of the band: a point on each side (`sim::doorways`).
+    pub fn gaps(&self, widest: f64) -> Vec<([f64; 2], [f64; 2])> {
+        gaps_between(&self.band, &self.component, widest)
     }
 
     /// Robot `row`'s mode.

@@ -56,3 +56,43 @@ pub(super) fn components(band: &[ObstacleSpec], within: f64) -> (Vec<usize>, Vec
     let component = (0..band.len()).map(|k| root(&mut part, k)).collect();
     (component, narrow)
 }
+
+/// The narrowest gap between each two parts of the band narrower than
+/// `widest` (m): the nearest points of the two parts' footprints, one on
+/// each, in the order of the parts. Where two parts leave more than one
+/// gap between them (a box inside a U), only the narrowest is found.
+pub(super) fn gaps_between(
+    band: &[ObstacleSpec],
+    component: &[usize],
+    widest: f64,
+) -> Vec<([f64; 2], [f64; 2])> {
+    use parry3d::query::{closest_points, ClosestPoints};
+    let shapes: Vec<_> = band.iter().map(ObstacleSpec::shape).collect();
+    // Per pair of parts: the narrowest gap's width and its two points.
+    let mut narrowest = std::collections::BTreeMap::new();
+    for i in 0..band.len() {
+        for j in i + 1..band.len() {
+            let (ci, cj) = (component[i], component[j]);
+            let (Some((a, pa)), Some((b, pb)), true) = (&shapes[i], &shapes[j], ci != cj) else {
+                continue;
+            };
+            let Ok(ClosestPoints::WithinMargin(p, q)) =
+                closest_points(pa, a.as_ref(), pb, b.as_ref(), widest as f32)
+            else {
+                continue;
+            };
+            let (p, q) = (
+                [f64::from(p.x), f64::from(p.y)],
+                [f64::from(q.x), f64::from(q.y)],
+            );
+            let width = (q[0] - p[0]).hypot(q[1] - p[1]);
+            let key = (ci.min(cj), ci.max(cj));
+            let (p, q) = if ci < cj { (p, q) } else { (q, p) };
+            let entry = narrowest.entry(key).or_insert((width, p, q));
+            if width < entry.0 {
+                *entry = (width, p, q);
+            }
+        }
+    }
+    narrowest.into_values().map(|(_, p, q)| (p, q)).collect()
+}

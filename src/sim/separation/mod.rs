@@ -179,6 +179,8 @@ pub struct SeparationFilter {
     /// Per row: whether it follows an obstacle's boundary (the avoidance's
     /// mode).
     following: Vec<bool>,
+    /// Per row: whether it has a doorway's turn (`sim::doorways`).
+    passing: Vec<bool>,
 }
 
 /// What one robot of the layer is in the middle of, carried from tick to
@@ -242,6 +244,7 @@ impl SeparationFilter {
             relaxed_closing_mps: 0.0,
             goals: Vec::new(),
             following: Vec::new(),
+            passing: Vec::new(),
         }
     }
 
@@ -272,6 +275,15 @@ impl SeparationFilter {
     pub fn set_following(&mut self, rows: impl IntoIterator<Item = bool>) {
         self.following.clear();
         self.following.extend(rows);
+    }
+
+    /// Mark the rows that have a doorway's turn: of two robots that block
+    /// each other where one of them has it, the other gives way, and the
+    /// one with the turn never yields to it (the robots about a doorway
+    /// stand still or back away to make room for it).
+    pub fn set_passing(&mut self, rows: impl IntoIterator<Item = bool>) {
+        self.passing.clear();
+        self.passing.extend(rows);
     }
 
     /// Filter the commands (`controls`, rows × (v, ω), already within the
@@ -328,8 +340,11 @@ impl SeparationFilter {
                         alongside[gives_way] = true;
                     }
                 }
-                neighbours_stuck[i] &= !grew_i || stuck_before[j];
-                neighbours_stuck[j] &= !grew_j || stuck_before[i];
+                // The robot with a doorway's turn yields to nobody
+                // without it.
+                let yields_to = |a: usize, b: usize| self.passes(b) || !self.passes(a);
+                neighbours_stuck[i] &= !grew_i || (stuck_before[j] && yields_to(i, j));
+                neighbours_stuck[j] &= !grew_j || (stuck_before[i] && yields_to(j, i));
                 inward_blocker[i] |=
                     grew_i && self.in_the_way(i, &states[3 * i..], &states[3 * j..]);
                 inward_blocker[j] |=
@@ -465,6 +480,11 @@ impl SeparationFilter {
         within_cone(to_target, [other[0] - s[0], other[1] - s[1]])
     }
 
+    /// Whether row `row` has a doorway's turn ([`Self::set_passing`]).
+    fn passes(&self, row: usize) -> bool {
+        self.passing.get(row).copied().unwrap_or(false)
+    }
+
     /// Which of robots `i` and `j`, which constrain each other, gives way.
     /// Along a boundary (one of them follows one, [`Self::set_following`]):
     /// the one that drives towards the other while the other does not (the
@@ -476,6 +496,11 @@ impl SeparationFilter {
     /// rule moved which pack-rim deadlocks formed, not how many (fleet64
     /// and its one-sided copy, 88 seeds: 81 within 6 m against 83).
     fn gives_way(&self, i: usize, j: usize, states: &[f64], controls: &[f64]) -> usize {
+        match (self.passes(i), self.passes(j)) {
+            (true, false) => return j,
+            (false, true) => return i,
+            _ => {}
+        }
         let following = |a: usize| self.following.get(a).copied().unwrap_or(false);
         if !(following(i) || following(j)) {
             return i.max(j);
