@@ -36,8 +36,10 @@ use std::f64::consts::PI;
 
 /// The widest band gap (in robot reaches, the footprint's half diagonal)
 /// that is a doorway: a robot turning sweeps a disc of its reach, so two
-/// robots turning side by side need four.
-pub const WIDEST_DOOR_REACHES: f64 = 4.0;
+/// robots turning side by side need four; at three and more, queueing
+/// gained nothing (a 4.8 m doorway for the Husky) or cost (a random layout
+/// with a 4.4 m gap: 4 robots more than 3 m out became 20; docs/fleets.md).
+pub const WIDEST_DOOR_REACHES: f64 = 3.0;
 
 /// How far from a door's centre (reaches, beyond half its width) a robot
 /// is in its zone: about three robot lengths, the room a queue of robots

@@ -383,7 +383,14 @@ impl SeparationFilter {
             // gives way may have no way back, pinned by others or by a
             // parked robot).
             let must_yield = yields[row] || (stuck_before[row] && neighbours_stuck[row]);
-            if blocked && inward_blocker[row] && backing.0 == 0 && sliding.0 == 0 {
+            // A robot with a doorway's turn keeps to its way, as near as
+            // the constraints let it: the robots about it make room (a
+            // turn away from them took it off its way into the next).
+            let keeps_way = self.passing.get(row).copied().unwrap_or(false);
+            if keeps_way {
+                backing.0 = 0;
+                sliding.0 = 0;
+            } else if blocked && inward_blocker[row] && backing.0 == 0 && sliding.0 == 0 {
                 *sliding = (self.slide_ticks, slide_sense(states, row, self.target));
                 backing_out.0 = 0;
             } else if !blocked && change < 0.1 * asked {
@@ -429,7 +436,7 @@ impl SeparationFilter {
                 } else if must_yield {
                     u = yield_now(backing);
                 }
-            } else if blocked {
+            } else if blocked && !keeps_way {
                 // Blocked: the nearest command that turns right (left when
                 // reversing) at least `DEADLOCK_TURN`, where one keeps the
                 // constraints (see the module doc).
