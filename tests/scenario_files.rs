@@ -1,9 +1,11 @@
 //! The shipped scenarios parse, validate and build: four_husky.toml is the
 //! paper's set-up, obstacles.toml a non-convex field whose robots start clear
-//! of the obstacles.
+//! of the obstacles, doorway.toml a single doorway.
 
 use husky_sim::config::scenario::{footprint_distance, Scenario};
 use husky_sim::geom::is_strictly_convex;
+use husky_sim::sim::avoidance::ObstacleAvoidance;
+use husky_sim::sim::doorways::DoorwayQueues;
 use husky_sim::sim::runner;
 use std::path::{Path, PathBuf};
 
@@ -100,4 +102,46 @@ fn footprint_distances() {
     assert!((footprint_distance(wall, -10.0, 15.5) - 1.5).abs() < 1e-12);
     assert!((footprint_distance(wall, -10.0, 13.5) + 0.5).abs() < 1e-12);
     assert!((footprint_distance(wall, -15.5, 13.5) - 2.0).abs() < 1e-12);
+}
+
+/// doorway.toml's two walls leave one doorway, in the gap's middle: 3 m
+/// less the band on each side (the Husky's half diagonal and the
+/// avoidance's margin) for the robot's centre, its way through along y.
+/// obstacles.toml has none (its gaps are wider than three reaches).
+#[test]
+fn doorway_has_one_doorway_and_obstacles_none() {
+    let doors = |name: &str| {
+        let scenario = Scenario::load(&path(name)).unwrap();
+        let (setup, _) = runner::prepare(&scenario, None).unwrap();
+        let reach = setup.world.footprint(0).reach();
+        let file = &scenario.file;
+        let avoidance = ObstacleAvoidance::new(
+            &file.avoidance,
+            &file.obstacles,
+            reach,
+            file.target.mean_m,
+            1.0,
+            file.fleet.count,
+        )
+        .unwrap();
+        let queues = DoorwayQueues::new(&avoidance, reach, [1.0, 2.0], 0.05, 16);
+        (
+            queues.map(|q| q.doors().to_vec()).unwrap_or_default(),
+            reach,
+            file.avoidance.margin_m,
+        )
+    };
+    let (found, reach, margin) = doors("doorway.toml");
+    assert_eq!(found.len(), 1, "{found:?}");
+    let door = found[0];
+    assert!(
+        (door.width_m - (3.0 - 2.0 * (reach + margin))).abs() < 1e-3,
+        "{door:?}"
+    );
+    assert!(
+        door.centre[0].abs() < 1e-3 && (door.centre[1] - 6.0).abs() < 1e-3,
+        "{door:?}"
+    );
+    assert!((door.through[1].abs() - 1.0).abs() < 1e-6, "{door:?}");
+    assert!(doors("obstacles.toml").0.is_empty());
 }

@@ -1,31 +1,34 @@
 //! Doorways: a fleet that can collide takes a narrow gap between obstacles
-//! one way at a time, nearest first.
+//! in turn.
 //!
 //! The separation layer keeps robots apart but has no notion of whose turn
 //! a bottleneck is. Sixteen robots sent through a 3 m doorway all reached
-//! its mouth together and held each other there: after 90 s only 2 of 128
-//! had arrived (docs/fleets.md, "Doorways").
+//! its mouth together and held each other there: after 90 s, 28 of 128
+//! were through (docs/fleets.md, "Doorways").
 //!
 //! A *doorway* is the narrowest gap between two parts of the avoidance's
-//! band (`sim::avoidance`) that is narrower than [`WIDEST_DOOR_REACHES`]
-//! robot reaches: too narrow for two robots to turn in side by side. Its
-//! *line* runs through the gap's middle, across the corridor the robots'
-//! centres may use. A robot *needs* a doorway when it is within the door's
-//! zone ([`ZONE_REACHES`]) on the other side of the line from its goal. A
-//! robot that needs a doorway and drives towards it queues for it:
+//! band (`sim::avoidance`) narrower than [`WIDEST_DOOR_REACHES`] robot
+//! reaches. Its *line* runs through the gap's middle, across the corridor
+//! the robots' centres may use. A robot *needs* a doorway when it is in
+//! the door's zone (half the gap and six reaches from its centre) on the
+//! other side of the line from its goal; one that needs it and drives
+//! towards it, or stands still, queues for it:
 //!
-//! - the queue is in order of distance to the door's centre;
-//! - its head passes when every robot passing comes from its own side and
-//!   is at least [`SPACING_REACHES`] nearer the centre (a platoon follows
-//!   its leader through), or nobody is passing;
-//! - nobody overtakes: once one robot must wait, the robots behind it wait
-//!   too;
-//! - a waiting robot stands still, or where it stands in the door's mouth
-//!   (where a robot coming through would meet it) backs out of it;
-//! - a robot passes until it is across the line or out of the zone.
+//! - the queue is in order of distance to the door's centre; its head
+//!   passes when its straight way to the centre is clear of the robots on
+//!   its side, else the next in order goes first;
+//! - a robot follows the one passing when it comes from the same side and
+//!   that one is in the door's throat and a spacing nearer the centre (a
+//!   platoon); from the other side only once the door is clear;
+//! - a robot passes until it is across the line or out of the zone, or
+//!   loses its turn when it has got no nearer the centre for a while (and
+//!   may not queue again for as long);
+//! - a waiting robot stands still, or makes room: away from a robot
+//!   passing near it and out of the door's mouth.
 //!
 //! A waiting robot's policy clock is held, as a follower's is: the wait is
-//! a detour in time.
+//! a detour in time. In the separation layer the robot passing has the way
+//! ([`crate::sim::separation::SeparationFilter::set_passing`]).
 //!
 //! Every decision depends on the robots' poses, goals and commands only,
 //! in a fixed order, so a run stays reproducible.
@@ -119,11 +122,13 @@ impl Doorway {
         }
     }
 
-    /// Which side of the line `p` lies on (+1, −1; 0 on it), and how far.
+    /// The signed distance (m) of `p` from the door's line, positive on
+    /// the side `through` points to.
     fn side(&self, p: [f64; 2]) -> f64 {
         (p[0] - self.centre[0]) * self.through[0] + (p[1] - self.centre[1]) * self.through[1]
     }
 
+    /// The distance (m) of `p` from the door's centre.
     fn distance(&self, p: [f64; 2]) -> f64 {
         (p[0] - self.centre[0]).hypot(p[1] - self.centre[1])
     }

@@ -261,7 +261,8 @@ impl EventDetector {
 
     /// The hold window: it restarts whenever the robot gets more than
     /// [`STUCK_RADIUS_M`] from where it started or [`STUCK_PROGRESS_M`]
-    /// nearer the target (or is inside the success radius); a window
+    /// nearer the target (or is inside the success radius, or waits at a
+    /// doorway); a window
     /// [`STUCK_AFTER_S`] long in which the filter or the avoidance changed at
     /// least half of the commands, each where the policy asked to move
     /// ([`HOLD_MIN_POLICY_SPEED_MPS`]), makes the robot stuck.
@@ -276,7 +277,8 @@ impl EventDetector {
         let [x, y, _] = f.base.translation;
         let moved = (x - track.anchor[0]).hypot(y - track.anchor[1]) > STUCK_RADIUS_M;
         let progressed = track.anchor_distance - f.distance_to_target >= STUCK_PROGRESS_M;
-        if moved || progressed || f.distance_to_target <= radius {
+        // A robot waiting for its turn at a doorway is held on purpose.
+        if moved || progressed || f.distance_to_target <= radius || f.waiting {
             if track.stuck {
                 track.stuck = false;
                 events.push(RunEvent::Unstuck { robot, time_s });
@@ -318,6 +320,7 @@ mod tests {
             separated: false,
             avoided: false,
             following: false,
+            waiting: false,
             touching_robot: false,
         }
     }

@@ -134,6 +134,9 @@ pub struct RobotFrame {
     pub avoided: bool,
     /// Whether the avoidance had the robot follow an obstacle's boundary.
     pub following: bool,
+    /// Whether the robot waited for its turn at a doorway
+    /// ([`crate::sim::doorways`]).
+    pub waiting: bool,
     /// Whether the slide filter (`[safety]`) changed this tick's command.
     pub filtered: bool,
     /// Whether the separation layer (`[separation]`) changed it.

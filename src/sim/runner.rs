@@ -206,6 +206,7 @@ fn run_inner(
         separated: false,
         avoided: false,
         following: false,
+        waiting: false,
         touching_robot: false,
     };
     let mut avoidance = (n > 0)
@@ -436,6 +437,7 @@ fn run_inner(
             f.avoided = avoided[i];
             f.policy_cmd_v = policy_v[i];
             f.following = avoidance.as_ref().is_some_and(|a| a.holds_clock(i));
+            f.waiting = waiting[i];
         }
         // 5. physics, and the twins over the same period.
         if robots_collide && n > 1 {

@@ -225,6 +225,7 @@ pub fn robot_frame(i: usize, k: u64, rate_hz: f64) -> RobotFrame {
         // The obstacle avoidance on one tick in three, following on one in six.
         avoided: (k + i as u64).is_multiple_of(3),
         following: (k + i as u64).is_multiple_of(6),
+        waiting: false,
         touching_robot: false,
     }
 }

@@ -485,6 +485,7 @@ mod tests {
             separated: false,
             avoided: false,
             following: false,
+            waiting: false,
             touching_robot: false,
         }
     }
