@@ -32,7 +32,7 @@ use crate::error::Result;
 use crate::geom::wrap_angle;
 use crate::interrupt;
 use crate::report::{CrowdMeta, ReportBuilder, ReportMeta, RunReport, TargetReport, Timing};
-use crate::sim::avoidance::ObstacleAvoidance;
+use crate::sim::avoidance::{HeadOnTurns, ObstacleAvoidance};
 use crate::sim::crowd::CrowdSteering;
 use crate::sim::doorways::DoorwayQueues;
 use crate::sim::drive::unicycle_step;
@@ -257,6 +257,18 @@ fn run_inner(
             let queues = |rows| DoorwayQueues::new(a, reach, limits, period, rows);
             Some((queues(n)?, queues(rows - n)?))
         });
+    // Robots that can collide and follow one boundary head-on: the later
+    // turns back (for the robots, and for the twins).
+    let mut head_on = avoidance
+        .as_ref()
+        .filter(|_| separation.is_some())
+        .map(|_| {
+            let reach = world.footprint(0).reach();
+            (
+                HeadOnTurns::new(reach, n),
+                HeadOnTurns::new(reach, rows - n),
+            )
+        });
     // Per row: whether it follows a boundary, and whether it waits for a
     // doorway (either holds its policy clock).
     let mut follows = vec![false; rows];
@@ -353,6 +365,11 @@ fn run_inner(
                 follows[row] = a.holds_clock(row);
             }
             c.copy_from_slice(&[v, w]);
+        }
+        if let (Some(a), Some((robot_turns, twin_turns))) = (&mut avoidance, &mut head_on) {
+            let (robot_states, twin_states) = states.split_at(3 * n);
+            robot_turns.apply(a, 0, robot_states, t);
+            twin_turns.apply(a, n, twin_states, t);
         }
         // Robots that can collide take a doorway in turn.
         if let (Some((robot_queues, twin_queues)), Some(a)) = (&mut doorways, &avoidance) {

@@ -593,6 +593,8 @@ fn smoothstep(x: f64) -> f64 {
     x * x * (3.0 - 2.0 * x)
 }
 
+mod head_on;
 mod parts;
 #[cfg(test)]
 mod tests;
+pub use head_on::HeadOnTurns;
