@@ -358,6 +358,10 @@ impl SeparationFilter {
             .enumerate()
         {
             *flag = false;
+            // A robot with a doorway's turn keeps to its way, as near as
+            // the constraints let it: the robots about it make room (a
+            // turn away from them took it off its way into the next).
+            let keeps_way = self.passes(row);
             let RowState {
                 backing,
                 sliding,
@@ -383,10 +387,6 @@ impl SeparationFilter {
             // gives way may have no way back, pinned by others or by a
             // parked robot).
             let must_yield = yields[row] || (stuck_before[row] && neighbours_stuck[row]);
-            // A robot with a doorway's turn keeps to its way, as near as
-            // the constraints let it: the robots about it make room (a
-            // turn away from them took it off its way into the next).
-            let keeps_way = self.passing.get(row).copied().unwrap_or(false);
             if keeps_way {
                 backing.0 = 0;
                 sliding.0 = 0;
