@@ -48,38 +48,27 @@ fn layout(k: u64) -> String {
     tables
 }
 
+/// Layout `k` in `dir`: `scenarios/doorway.toml`'s fleet, policy and
+/// target (its start box above the obstacles' band, the target below), for
+/// 90 s, the robots unable to collide, and the layout's obstacles instead
+/// of the doorway.
 fn scenario(dir: &std::path::Path, k: u64) -> Scenario {
-    let assets = concat!(env!("CARGO_MANIFEST_DIR"), "/assets");
-    let text = format!(
-        r#"name = "layout{k}"
-duration_s = 90.0
-control_rate_hz = 20.0
-seed = 1
-
-[world]
-ground_friction = 1.0
-robot_collisions = false
-
-[robot]
-urdf = "{assets}/husky/husky.urdf"
-linear_damping = 0.1
-angular_damping = 0.1
-
-[fleet]
-count = 16
-min_separation_m = 1.5
-uniform = {{ x_m = [-8.0, 8.0], y_m = [10.0, 19.0] }}
-
-[policy]
-file = "{assets}/policies/husky_obstacles.json"
-
-[target]
-mean_m = [0.0, 0.0]
-covariance_m2 = [[0.2, 0.0], [0.0, 0.2]]
-success_radius_m = 1.0
-{}"#,
-        layout(k)
-    );
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("scenarios/doorway.toml")).unwrap();
+    let mut file: toml::Table = text.parse().unwrap();
+    file.insert("name".into(), format!("layout{k}").into());
+    file.insert("duration_s".into(), 90.0.into());
+    file["world"]["robot_collisions"] = false.into();
+    let assets = root.join("assets");
+    file["robot"]["urdf"] = assets.join("husky/husky.urdf").display().to_string().into();
+    file["policy"]["file"] = assets
+        .join("policies/husky_obstacles.json")
+        .display()
+        .to_string()
+        .into();
+    file.remove("separation");
+    file.remove("obstacles");
+    let text = toml::to_string(&file).unwrap() + &layout(k);
     let path = dir.join(format!("layout{k}.toml"));
     std::fs::write(&path, text).unwrap();
     Scenario::load(&path).unwrap()

@@ -209,18 +209,19 @@ fn run_inner(
         waiting: false,
         touching_robot: false,
     };
-    let mut avoidance = (n > 0)
-        .then(|| {
-            ObstacleAvoidance::new(
-                &sc.file.avoidance,
-                &sc.file.obstacles,
-                world.footprint(0).reach(),
-                target,
-                drive.max_speed_mps,
-                rows,
-            )
-        })
-        .flatten();
+    // The robots' footprint reach (their half diagonal), where there are
+    // robots.
+    let reach = (n > 0).then(|| world.footprint(0).reach());
+    let mut avoidance = reach.and_then(|reach| {
+        ObstacleAvoidance::new(
+            &sc.file.avoidance,
+            &sc.file.obstacles,
+            reach,
+            target,
+            drive.max_speed_mps,
+            rows,
+        )
+    });
     let mut avoided = vec![false; rows];
     let mut policy_v = vec![0.0; rows];
     // Each row's policy clock: the run's time, held while the avoidance
@@ -251,19 +252,17 @@ fn run_inner(
     let mut doorways = avoidance
         .as_ref()
         .filter(|_| separation.is_some() && sc.file.separation.queue_at_doorways)
-        .and_then(|a| {
-            let reach = world.footprint(0).reach();
+        .zip(reach)
+        .and_then(|(a, reach)| {
             let limits = [drive.max_speed_mps, drive.max_yaw_rate_rps];
             let queues = |rows| DoorwayQueues::new(a, reach, limits, period, rows);
             Some((queues(n)?, queues(rows - n)?))
         });
     // Robots that can collide and follow one boundary head-on: the later
     // turns back (for the robots, and for the twins).
-    let mut head_on = avoidance
-        .as_ref()
-        .filter(|_| separation.is_some())
-        .map(|_| {
-            let reach = world.footprint(0).reach();
+    let mut head_on = reach
+        .filter(|_| avoidance.is_some() && separation.is_some())
+        .map(|reach| {
             (
                 HeadOnTurns::new(reach, n),
                 HeadOnTurns::new(reach, rows - n),

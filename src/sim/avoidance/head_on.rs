@@ -19,6 +19,14 @@ const FACING_COS: f64 = 0.7;
 const TURN_BACK_EVERY_S: f64 = 20.0;
 
 impl ObstacleAvoidance {
+    /// The sense of robot `row`'s follow (0 where it follows none).
+    fn follow_sense(&self, row: usize) -> f64 {
+        match self.modes[row] {
+            AvoidMode::Following { sense, .. } => sense,
+            AvoidMode::Free => 0.0,
+        }
+    }
+
     /// Reverse robot `row`'s follow (if it follows a boundary).
     fn turn_back(&mut self, row: usize) {
         if let AvoidMode::Following { sense, .. } = &mut self.modes[row] {
@@ -56,21 +64,22 @@ impl HeadOnTurns {
         time_s: f64,
     ) {
         let rows = self.last_s.len();
-        let follow = |a: &ObstacleAvoidance, r: usize| match a.modes[first_row + r] {
-            AvoidMode::Following {
-                sense, component, ..
-            } => Some((sense, component)),
-            AvoidMode::Free => None,
-        };
+        // The followers and their parts: only they can meet.
+        let followers: Vec<(usize, usize)> = (0..rows)
+            .filter_map(|r| match avoidance.modes[first_row + r] {
+                AvoidMode::Following { component, .. } => Some((r, component)),
+                AvoidMode::Free => None,
+            })
+            .collect();
         let within = MEET_REACHES * self.reach_m;
-        for i in 0..rows {
-            let Some((sense_i, part_i)) = follow(avoidance, i) else {
-                continue;
-            };
-            for j in i + 1..rows {
-                let Some((sense_j, part_j)) = follow(avoidance, j) else {
-                    continue;
-                };
+        for (a, &(i, part_i)) in followers.iter().enumerate() {
+            for &(j, part_j) in &followers[a + 1..] {
+                // The senses as they stand now: a robot turned back this
+                // tick no longer meets the others head-on.
+                let (sense_i, sense_j) = (
+                    avoidance.follow_sense(first_row + i),
+                    avoidance.follow_sense(first_row + j),
+                );
                 if part_i != part_j || sense_i == sense_j {
                     continue;
                 }
@@ -117,12 +126,7 @@ mod tests {
     }
 
     fn senses(a: &ObstacleAvoidance) -> Vec<f64> {
-        (0..2)
-            .map(|r| match a.modes[r] {
-                AvoidMode::Following { sense, .. } => sense,
-                AvoidMode::Free => 0.0,
-            })
-            .collect()
+        (0..2).map(|r| a.follow_sense(r)).collect()
     }
 
     #[test]
